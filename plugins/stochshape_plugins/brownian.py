@@ -1,0 +1,41 @@
+"""Brownian motion on the coefficients: the Q-Wiener process."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stochshape import GaussianLaw, Process, hookimpl
+
+
+class BrownianMotion(Process):
+    """The Q-Wiener process ``X_t = sum_k sqrt(lambda_k) B_k(t) e_k``, sampled exactly.
+
+    Each coordinate of coefficient ``k`` moves by independent Gaussian increments
+    ``sqrt(lambda_k) * N(0, t_{i+1} - t_i)`` (variance ``dt``, not ``sqrt(dt)`` as the
+    paper's text misprints it), on any increasing grid. Law:
+    ``x_k(t) ~ N(x_k(t_0), lambda_k (t - t_0))`` with independent increments, so
+    ``Cov(x_k(s), x_k(t)) = lambda_k (min(s, t) - t_0)``.
+
+    Cost: one normal draw per coefficient, coordinate and step; ``O(T K)``.
+    """
+
+    name = "brownian"
+
+    def drive(self, x0, times, eigenvalues, noise):
+        scale = np.sqrt(np.diff(times))[:, None, None] * np.sqrt(eigenvalues)[None, :, None]  # (T, K, 1)
+        paths = np.empty((noise.shape[0], len(times), *x0.shape))
+        paths[:, 0] = x0
+        np.cumsum(noise * scale, axis=1, out=paths[:, 1:])
+        paths[:, 1:] += x0
+        return paths
+
+    def law(self, x0, times, eigenvalues):
+        t = times - times[0]
+        mean = np.broadcast_to(x0, (len(times), *x0.shape)).copy()
+        cov = eigenvalues[:, None, None] * np.minimum.outer(t, t)[None]
+        return GaussianLaw(mean=mean, covariance=cov)
+
+
+@hookimpl
+def register_processes():
+    return [BrownianMotion]

@@ -1,0 +1,59 @@
+"""stochshape: stochastic evolutions of 3-D shapes in function space.
+
+A shape is a map ``S^2 -> R^3`` expanded in an orthonormal basis of ``L^2(S^2)``; a
+stochastic process runs on its coefficients with a trace-class covariance. The four
+interchangeable parts (:class:`Basis`, :class:`Parameterisation`, :class:`Covariance`,
+:class:`Process`) are plugins found by a :class:`Registry` and composed by a
+:class:`Simulator`.
+"""
+
+from .basis import Basis
+from .component import KINDS, Component
+from .covariance import Covariance
+from .errors import (
+    ConfigError,
+    DuplicateComponentError,
+    IncompatibleComponentsError,
+    InputError,
+    InvalidParameterError,
+    MeshError,
+    NumericalError,
+    PluginError,
+    StochShapeError,
+    UnknownComponentError,
+)
+from .hookspecs import hookimpl
+from .parameterisation import Parameterisation, SphericalMap
+from .process import GaussianLaw, Process
+from .quality import MapQuality
+from .registry import Registry
+from .simulator import Simulator, Trajectory, run_config
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Basis",
+    "Component",
+    "ConfigError",
+    "Covariance",
+    "DuplicateComponentError",
+    "GaussianLaw",
+    "IncompatibleComponentsError",
+    "InputError",
+    "InvalidParameterError",
+    "KINDS",
+    "MapQuality",
+    "MeshError",
+    "NumericalError",
+    "Parameterisation",
+    "PluginError",
+    "Process",
+    "Registry",
+    "Simulator",
+    "SphericalMap",
+    "StochShapeError",
+    "Trajectory",
+    "UnknownComponentError",
+    "hookimpl",
+    "run_config",
+]

@@ -1,0 +1,176 @@
+"""The :class:`Basis` interface: an orthonormal family of functions on the unit sphere."""
+
+from __future__ import annotations
+
+import abc
+import math
+from typing import ClassVar
+
+import numpy as np
+import scipy.linalg
+
+from .component import Component
+from .errors import InputError, NumericalError
+from .validation import as_array, as_unit_points
+
+__all__ = ["Basis"]
+
+
+class Basis(Component, abc.ABC):
+    """An orthonormal family ``e_0, ..., e_{K-1}`` of real functions in ``L^2(S^2)``.
+
+    ``L^2(S^2)`` carries the area measure (total ``4 pi``). Points of the sphere are unit
+    vectors, arrays of shape ``(n, 3)``. Coefficients of a function are an array whose
+    first axis has length ``K`` (``(K,)`` for one function, ``(K, 3)`` for a shape).
+
+    Obligations of an implementation:
+
+    * :attr:`size` is ``K``; :attr:`levels` gives each element's integer level (degree
+      ``l`` for spherical harmonics, scale ``j`` for wavelets), non-decreasing in ``k`` so
+      that the first ``K'`` elements are a coarser basis;
+    * :attr:`frequencies` gives a degree-equivalent frequency ``f_k >= 1`` (``l + 1`` for
+      harmonics, ``2**j`` for wavelets) such that the number of elements with frequency
+      below ``F`` grows like ``F**2``; covariances use it so that a decay law means the
+      same Sobolev regularity in any basis;
+    * :meth:`evaluate` returns ``E[i, k] = e_k(points[i])``;
+    * :meth:`quadrature` returns points and weights on which ``sum_q w_q f(x_q) g(x_q)``
+      equals ``<f, g>`` exactly for every ``f, g`` in the span, so that
+      :meth:`analyse` inverts :meth:`synthesise` on that grid.
+
+    :attr:`smoothness` is the supremum of the Sobolev orders ``s`` such that every element
+    lies in ``H^s`` (infinite for harmonics, ``1/2`` for Haar wavelets).
+    """
+
+    kind: ClassVar[str] = "basis"
+    smoothness: ClassVar[float] = math.inf
+
+    @property
+    @abc.abstractmethod
+    def size(self) -> int:
+        """The number ``K`` of basis elements."""
+
+    @property
+    @abc.abstractmethod
+    def levels(self) -> np.ndarray:
+        """``(K,)`` int64 level of each element, non-decreasing."""
+
+    @property
+    def frequencies(self) -> np.ndarray:
+        """``(K,)`` float degree-equivalent frequency of each element; default ``levels + 1``."""
+        return self.levels.astype(np.float64) + 1.0
+
+    @property
+    def locations(self) -> np.ndarray | None:
+        """``(K, 3)`` unit vector at which each element is centred, or ``None`` if not local."""
+        return None
+
+    @abc.abstractmethod
+    def evaluate(self, points: np.ndarray) -> np.ndarray:
+        """Values of every element at the given points.
+
+        Parameters
+        ----------
+        points : (n, 3) array of unit vectors.
+
+        Returns
+        -------
+        (n, K) float64 array, ``E[i, k] = e_k(points[i])``.
+        """
+
+    @abc.abstractmethod
+    def quadrature(self) -> tuple[np.ndarray, np.ndarray]:
+        """A grid ``(points (Q, 3), weights (Q,))`` exact for products of elements."""
+
+    # -- derived operations -------------------------------------------------------------
+
+    def synthesise(self, coefficients: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Values ``sum_k c_k e_k`` at the points: ``(n,)`` or ``(n, m)`` for ``(K,)`` or ``(K, m)`` input."""
+        c = self._coefficients(coefficients)
+        return self.evaluate(self._points(points)) @ c
+
+    def analyse(self, values: np.ndarray) -> np.ndarray:
+        """Coefficients of a function from its values at the :meth:`quadrature` points.
+
+        Exact for functions in the span. ``values`` is ``(Q,)`` or ``(Q, m)``; returns
+        ``(K,)`` or ``(K, m)``.
+        """
+        pts, w = self.quadrature()
+        v = as_array(values, "values")
+        if v.ndim not in (1, 2) or v.shape[0] != pts.shape[0]:
+            raise InputError(
+                f"values must have {pts.shape[0]} rows, one per quadrature point of {self.describe()}, "
+                f"got shape {v.shape}"
+            )
+        wv = v * w if v.ndim == 1 else v * w[:, None]
+        return self.evaluate(pts).T @ wv
+
+    def project(self, function) -> np.ndarray:
+        """Coefficients of ``function`` (a callable of ``(Q, 3)`` unit vectors) by quadrature."""
+        pts, _ = self.quadrature()
+        return self.analyse(function(pts))
+
+    def fit(
+        self,
+        points: np.ndarray,
+        values: np.ndarray,
+        weights: np.ndarray | None = None,
+        ridge: float = 0.0,
+    ) -> np.ndarray:
+        """Weighted least-squares coefficients from values at scattered points.
+
+        Minimises ``sum_i w_i |sum_k c_k e_k(x_i) - v_i|^2 + ridge * |c|^2`` through the
+        Gram matrix and a Cholesky factorisation.
+
+        Parameters
+        ----------
+        points : (n, 3) unit vectors.
+        values : (n,) or (n, m) values at the points.
+        weights : (n,) non-negative weights (for example the spherical area around each
+            point); uniform when omitted.
+        ridge : non-negative Tikhonov weight; needed when the points do not determine the
+            ``K`` coefficients (fewer points than coefficients, or clustered points).
+
+        Raises
+        ------
+        NumericalError
+            If the normal equations are singular; the message gives the fix.
+        """
+        pts = self._points(points)
+        v = as_array(values, "values")
+        if v.ndim not in (1, 2) or v.shape[0] != pts.shape[0]:
+            raise InputError(f"values must have one row per point ({pts.shape[0]}), got shape {v.shape}")
+        E = self.evaluate(pts)
+        if weights is None:
+            w = np.ones(pts.shape[0])
+        else:
+            w = as_array(weights, "weights", shape=(pts.shape[0],))
+            if np.any(w < 0):
+                raise InputError("weights must be non-negative")
+        Ew = E * w[:, None]
+        gram = E.T @ Ew
+        if ridge:
+            gram[np.diag_indices_from(gram)] += ridge
+        rhs = Ew.T @ v
+        try:
+            factor = scipy.linalg.cho_factor(gram, lower=False, check_finite=False)
+            coef = scipy.linalg.cho_solve(factor, rhs, check_finite=False)
+        except np.linalg.LinAlgError:
+            raise NumericalError(
+                f"{pts.shape[0]} points do not determine the {self.size} coefficients of {self.describe()}: "
+                "use fewer coefficients, more points, or ridge > 0"
+            ) from None
+        return coef
+
+    # -- helpers for implementations ----------------------------------------------------
+
+    def _points(self, points: np.ndarray) -> np.ndarray:
+        return as_unit_points(points)
+
+    def _coefficients(self, coefficients: np.ndarray) -> np.ndarray:
+        c = as_array(coefficients, "coefficients")
+        if c.ndim not in (1, 2) or c.shape[0] != self.size:
+            raise InputError(
+                f"coefficients must have {self.size} rows for {self.describe()} (shape (K,) or (K, m)), "
+                f"got shape {c.shape}"
+            )
+        return c

@@ -1,0 +1,110 @@
+"""Simulation configs: plain mappings or TOML files with one table per component.
+
+A config has the tables ``[basis]``, ``[parameterisation]``, ``[covariance]`` and
+``[process]``, each with the component's ``name`` and its parameters, and ``[run]`` with
+the shape (``"builtin:NAME"`` or a mesh file), ``steps``, ``t_end``, ``seed`` and,
+optionally, ``n_paths``::
+
+    [basis]
+    name = "spherical-harmonics"
+    max_degree = 15
+
+    [covariance]
+    name = "bessel"
+    s = 2.0
+    scale = 0.01
+
+    [run]
+    shape = "builtin:blob"
+    steps = 100
+
+Missing tables and keys take the values of :data:`DEFAULT_CONFIG`; a table that names a
+different component than the default keeps none of the default's parameters.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from .component import KINDS
+from .errors import ConfigError
+from .meshio import atomic_path
+
+__all__ = ["DEFAULT_CONFIG", "RUN_KEYS", "load_config", "merge_config", "write_config"]
+
+#: The documented default: a Q-Wiener process with a Bessel-potential covariance on the
+#: built-in blob, projected radially, in spherical harmonics up to degree 15.
+DEFAULT_CONFIG: dict[str, dict[str, Any]] = {
+    "basis": {"name": "spherical-harmonics", "max_degree": 15},
+    "parameterisation": {"name": "radial"},
+    "covariance": {"name": "bessel", "s": 2.0, "scale": 0.02},
+    "process": {"name": "brownian"},
+    "run": {"shape": "builtin:blob", "steps": 100, "t_end": 1.0, "seed": 0},
+}
+
+#: Keys the ``[run]`` table accepts.
+RUN_KEYS: tuple[str, ...] = ("shape", "steps", "t_end", "seed", "n_paths")
+
+SECTIONS: tuple[str, ...] = (*KINDS, "run")
+
+
+def load_config(source: str | os.PathLike | Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Read a config from a TOML file or a mapping and fill it with the defaults.
+
+    Raises :class:`~stochshape.errors.ConfigError` for unreadable TOML, unknown tables or
+    unknown ``[run]`` keys.
+    """
+    if isinstance(source, Mapping):
+        raw = copy.deepcopy(dict(source))
+    else:
+        path = Path(source)
+        try:
+            with open(path, "rb") as fh:
+                raw = tomllib.load(fh)
+        except FileNotFoundError:
+            raise ConfigError(f"config file {str(path)!r} does not exist") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
+    return merge_config(DEFAULT_CONFIG, raw)
+
+
+def merge_config(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """``base`` updated table by table with ``override``.
+
+    A component table in ``override`` whose ``name`` differs from ``base``'s replaces it
+    whole; otherwise keys are updated one by one.
+    """
+    unknown = sorted(set(override) - set(SECTIONS))
+    if unknown:
+        raise ConfigError(
+            f"unknown config table(s) {', '.join(map(repr, unknown))}; tables are: {', '.join(SECTIONS)}"
+        )
+    out = {k: dict(v) for k, v in copy.deepcopy(dict(base)).items()}
+    for section, table in override.items():
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"config table [{section}] must be a table of keys, got {table!r}")
+        table = dict(table)
+        current = out.get(section, {})
+        if section != "run" and "name" in table and table["name"] != current.get("name"):
+            out[section] = table
+        else:
+            out[section] = {**current, **table}
+    bad = sorted(set(out.get("run", {})) - set(RUN_KEYS))
+    if bad:
+        raise ConfigError(f"unknown key(s) {', '.join(map(repr, bad))} in [run]; keys are: {', '.join(RUN_KEYS)}")
+    return out
+
+
+def write_config(path: str | os.PathLike, config: Mapping[str, Any]) -> None:
+    """Write a config as TOML, atomically (tables in the order of :data:`SECTIONS`)."""
+    ordered = {k: dict(config[k]) for k in SECTIONS if k in config}
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            tomli_w.dump(ordered, fh)

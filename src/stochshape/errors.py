@@ -1,0 +1,65 @@
+"""The exception hierarchy of stochshape.
+
+Every error the framework raises on purpose derives from :class:`StochShapeError`, so a
+caller can catch them all at once; each message names the problem and, where one exists,
+the fix. Subclasses also derive from the matching built-in exception (``ValueError``,
+``KeyError``, ...) so that generic code keeps working.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "StochShapeError",
+    "ConfigError",
+    "InvalidParameterError",
+    "PluginError",
+    "UnknownComponentError",
+    "DuplicateComponentError",
+    "IncompatibleComponentsError",
+    "InputError",
+    "MeshError",
+    "NumericalError",
+]
+
+
+class StochShapeError(Exception):
+    """Base class of every error raised by stochshape."""
+
+
+class ConfigError(StochShapeError, ValueError):
+    """A configuration (mapping or TOML file) is malformed or incomplete."""
+
+
+class InvalidParameterError(ConfigError):
+    """A component was given a parameter outside its valid range, or an unknown one."""
+
+
+class PluginError(StochShapeError):
+    """A plugin could not be loaded or registered."""
+
+
+class UnknownComponentError(PluginError, KeyError):
+    """No registered component has the requested kind and name."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""
+
+
+class DuplicateComponentError(PluginError):
+    """Two plugins register a component of the same kind under the same name."""
+
+
+class IncompatibleComponentsError(StochShapeError, ValueError):
+    """Two components of a simulator cannot work together."""
+
+
+class InputError(StochShapeError, ValueError):
+    """An array argument has the wrong shape or dtype, or holds NaN or infinite values."""
+
+
+class MeshError(InputError):
+    """A mesh cannot be handled (degenerate, non-manifold, open, wrong genus, ...)."""
+
+
+class NumericalError(StochShapeError, ArithmeticError):
+    """A numerical step failed (singular system, non-convergence, ...)."""

@@ -1,0 +1,78 @@
+"""Small geometric helpers on triangle meshes and the sphere (numpy only)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "face_normals",
+    "face_areas",
+    "vertex_areas",
+    "corner_angles",
+    "solid_angles",
+    "signed_volume",
+    "to_angles",
+    "from_angles",
+]
+
+
+def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Un-normalised face normals ``(b - a) x (c - a)``, shape ``(F, 3)``; their norm is twice the area."""
+    a, b, c = (vertices[faces[:, i]] for i in range(3))
+    return np.cross(b - a, c - a)
+
+
+def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area of each triangle, shape ``(F,)``."""
+    return 0.5 * np.linalg.norm(face_normals(vertices, faces), axis=1)
+
+
+def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Lumped (barycentric) mass: a third of the area of the triangles around each vertex, ``(V,)``."""
+    share = np.repeat(face_areas(vertices, faces) / 3.0, 3)
+    return np.bincount(faces.ravel(), weights=share, minlength=len(vertices))
+
+
+def corner_angles(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Interior angle (radians) at each corner of each triangle, shape ``(F, 3)``."""
+    p = vertices[faces]  # (F, 3 corners, 3 coords)
+    out = np.empty(faces.shape, dtype=np.float64)
+    for i in range(3):
+        u = p[:, (i + 1) % 3] - p[:, i]
+        v = p[:, (i + 2) % 3] - p[:, i]
+        cross = np.linalg.norm(np.cross(u, v), axis=1)
+        out[:, i] = np.arctan2(cross, np.einsum("ij,ij->i", u, v))
+    return out
+
+
+def solid_angles(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Signed solid angle of each spherical triangle with vertices ``points[faces]`` (unit vectors).
+
+    Van Oosterom & Strackee (1983): ``tan(Omega / 2) = det[a, b, c] / (1 + a.b + b.c + c.a)``;
+    positive for counter-clockwise triangles seen from outside.
+    """
+    a, b, c = (points[faces[:, i]] for i in range(3))
+    det = np.einsum("ij,ij->i", a, np.cross(b, c))
+    den = 1.0 + np.einsum("ij,ij->i", a, b) + np.einsum("ij,ij->i", b, c) + np.einsum("ij,ij->i", c, a)
+    return 2.0 * np.arctan2(det, den)
+
+
+def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Signed volume enclosed by a closed mesh (positive for outward-facing normals)."""
+    centre = vertices.mean(axis=0)
+    a, b, c = (vertices[faces[:, i]] - centre for i in range(3))
+    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+
+def to_angles(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Polar angle ``theta in [0, pi]`` and azimuth ``phi in [0, 2 pi)`` of unit vectors ``(n, 3)``."""
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    theta = np.arctan2(np.hypot(x, y), z)
+    phi = np.mod(np.arctan2(y, x), 2.0 * np.pi)
+    return theta, phi
+
+
+def from_angles(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """Unit vectors ``(n, 3)`` from polar angle ``theta`` and azimuth ``phi``."""
+    st = np.sin(theta)
+    return np.stack([st * np.cos(phi), st * np.sin(phi), np.cos(theta)], axis=-1)

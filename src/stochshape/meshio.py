@@ -1,0 +1,71 @@
+"""Reading meshes and writing results, with writes that never leave a partial file."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError, MeshError
+from .shapes import builtin
+
+__all__ = ["load_mesh", "load_shape", "atomic_path", "save_npz"]
+
+BUILTIN_PREFIX = "builtin:"
+
+
+def load_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """Read a triangle mesh file (OBJ, PLY, STL, OFF, ... anything trimesh reads).
+
+    Duplicate and unreferenced vertices are merged or dropped (trimesh's ``process=True``).
+    Returns ``(vertices (V, 3) float64, faces (F, 3) int64)``.
+    """
+    import trimesh
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"mesh file {str(p)!r} does not exist")
+    try:
+        mesh = trimesh.load(p, force="mesh", process=True)
+    except Exception as exc:
+        raise MeshError(f"could not read mesh file {str(p)!r}: {exc}") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise MeshError(f"{str(p)!r} holds no triangles; give a triangle mesh file")
+    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+
+
+def load_shape(spec: str) -> tuple[np.ndarray, np.ndarray]:
+    """A mesh from ``"builtin:NAME"`` or a file path."""
+    if spec.startswith(BUILTIN_PREFIX):
+        return builtin(spec[len(BUILTIN_PREFIX) :])
+    return load_mesh(spec)
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically.
+
+    If the body raises (or the process is interrupted), ``path`` is left as it was and
+    the temporary file is removed.
+    """
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, target)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(tmp)
+
+
+def save_npz(path: str | os.PathLike, **arrays: np.ndarray) -> None:
+    """Write arrays to a compressed ``.npz`` file atomically."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)

@@ -1,0 +1,92 @@
+"""The :class:`Parameterisation` interface: a map from a mesh's vertices to the unit sphere."""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+from typing import ClassVar, Literal
+
+import numpy as np
+
+from .component import Component
+from .quality import MapQuality, map_quality
+
+__all__ = ["Parameterisation", "SphericalMap", "UPDATE_RULES"]
+
+#: How a trajectory in coefficient space moves the mesh (see :class:`SphericalMap`).
+UPDATE_RULES: tuple[str, ...] = ("additive", "radial")
+
+
+@dataclass(frozen=True)
+class SphericalMap:
+    """The result of :meth:`Parameterisation.fit`.
+
+    Attributes
+    ----------
+    points : (V, 3) unit vectors, the image ``omega_i`` of each vertex.
+    quality : the map's :class:`~stochshape.quality.MapQuality` report.
+    update : how a change ``D = c(t) - c(0)`` of the coefficients moves vertex ``i``:
+
+        * ``"additive"``: ``v_i(t) = v_i + sum_k E[i, k] D_k``; the shape function is the
+          mesh itself, ``s(omega_i) = v_i``;
+        * ``"radial"`` (the paper's rule for radial projection): the shape function is the
+          unit sphere, deformed by the process, and each vertex follows its point of the
+          sphere scaled by its distance to :attr:`centre`:
+          ``v_i(t) = v_i + r_i sum_k E[i, k] D_k`` with ``r_i = |v_i - centre|``.
+    centre : (3,) centre of the radial rule, or ``None`` for the additive rule.
+    """
+
+    points: np.ndarray
+    quality: MapQuality
+    update: Literal["additive", "radial"] = "additive"
+    centre: np.ndarray | None = field(default=None)
+
+    def gains(self, vertices: np.ndarray) -> np.ndarray | None:
+        """Per-vertex factor ``r_i`` of the radial rule, ``(V,)``; ``None`` for the additive rule."""
+        if self.update == "additive":
+            return None
+        return np.linalg.norm(vertices - self.centre, axis=1)
+
+    def shape_values(self, vertices: np.ndarray) -> np.ndarray:
+        """Values ``(V, 3)`` at :attr:`points` of the shape function the process starts from."""
+        return vertices if self.update == "additive" else self.points
+
+
+class Parameterisation(Component, abc.ABC):
+    """Maps every vertex of a triangle mesh to a point of the unit sphere.
+
+    Obligations of an implementation:
+
+    * :meth:`fit` takes ``vertices (V, 3)`` and ``faces (F, 3)`` and returns a
+      :class:`SphericalMap` with one unit vector per vertex, in vertex order, and a quality
+      report (use :meth:`make_map`, which measures it);
+    * a mesh the method cannot handle raises :class:`~stochshape.errors.MeshError` naming
+      the problem and the fix; bad arrays raise :class:`~stochshape.errors.InputError`;
+    * the map does not depend on the mesh's position or scale, so the quality report is
+      invariant under rigid motions and uniform scaling.
+    """
+
+    kind: ClassVar[str] = "parameterisation"
+
+    @abc.abstractmethod
+    def fit(self, vertices: np.ndarray, faces: np.ndarray) -> SphericalMap:
+        """Map the mesh to the sphere; see the class docstring for the contract."""
+
+    @staticmethod
+    def make_map(
+        vertices: np.ndarray,
+        faces: np.ndarray,
+        points: np.ndarray,
+        *,
+        update: str = "additive",
+        centre: np.ndarray | None = None,
+    ) -> SphericalMap:
+        """Normalise ``points`` onto the sphere, measure the map and wrap it in a :class:`SphericalMap`."""
+        pts = np.asarray(points, dtype=np.float64)
+        pts = pts / np.linalg.norm(pts, axis=1, keepdims=True)
+        return SphericalMap(
+            points=pts,
+            quality=map_quality(vertices, faces, pts),
+            update=update,  # type: ignore[arg-type]
+            centre=None if centre is None else np.asarray(centre, dtype=np.float64),
+        )

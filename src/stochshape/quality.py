@@ -1,0 +1,131 @@
+"""How good a map from a mesh to the sphere is: distortion, flips and bijectivity."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .geometry import corner_angles, face_areas, face_normals, signed_volume, solid_angles
+
+__all__ = ["MapQuality", "map_quality"]
+
+
+@dataclass(frozen=True)
+class MapQuality:
+    """Quality report of a spherical map of a triangle mesh.
+
+    Attributes
+    ----------
+    n_faces : number of triangles.
+    n_flipped : spherical triangles whose orientation is opposite to the mesh's (or
+        degenerate, zero solid angle).
+    solid_angle : total signed solid angle of the spherical triangles (``4 pi`` for a map
+        of degree one).
+    bijective : ``True`` when no triangle is flipped and the total solid angle is ``4 pi``
+        (to ``1e-6`` relative): the map is then a bijection of the closed surface onto the
+        sphere.
+    angle_mean, angle_sd, angle_p95 : mean of the absolute angle error per corner
+        (spherical-chord triangle angle minus mesh angle), its standard deviation and
+        95th percentile, in degrees.
+    beltrami_mean : mean over faces of the Beltrami coefficient ``|mu| = (s1 - s2) / (s1 + s2)``
+        of the affine map from the mesh triangle to its chord triangle (0 is conformal).
+    area_log_mean : mean ``|log(a' / a)|`` of the normalised triangle areas (each area over
+        the total), a measure of area distortion (0 is area-preserving).
+    area_ratio_min : the smallest normalised area ratio ``a' / a``.
+    """
+
+    n_faces: int
+    n_flipped: int
+    solid_angle: float
+    bijective: bool
+    angle_mean: float
+    angle_sd: float
+    angle_p95: float
+    beltrami_mean: float
+    area_log_mean: float
+    area_ratio_min: float
+
+    def as_dict(self) -> dict:
+        """The report as a plain dict (JSON- and TOML-friendly)."""
+        return asdict(self)
+
+    def summary(self) -> str:
+        """One line for people: flips, bijectivity, angle and area distortion."""
+        return (
+            f"{self.n_flipped}/{self.n_faces} flipped triangles, "
+            f"{'bijective' if self.bijective else 'not bijective'}, "
+            f"angle error mean {self.angle_mean:.2f} deg (sd {self.angle_sd:.2f}, p95 {self.angle_p95:.2f}), "
+            f"mean |mu| {self.beltrami_mean:.3f}, area mean |log ratio| {self.area_log_mean:.3f} "
+            f"(min ratio {self.area_ratio_min:.2g})"
+        )
+
+
+def map_quality(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> MapQuality:
+    """Measure the map ``vertices[i] -> points[i]`` of a triangle mesh to the unit sphere.
+
+    Parameters
+    ----------
+    vertices : (V, 3) mesh vertices.
+    faces : (F, 3) vertex indices.
+    points : (V, 3) unit vectors, the image of each vertex.
+
+    The orientation of the mesh is taken from its signed volume about the vertex centroid,
+    so inward-wound meshes are measured against their own orientation. Every quantity is
+    invariant under rigid motions and uniform scaling of the mesh.
+    """
+    orientation = 1.0 if signed_volume(vertices, faces) >= 0 else -1.0
+    omega = orientation * solid_angles(points, faces)
+    n_flipped = int(np.count_nonzero(omega <= 0))
+    total = float(omega.sum())
+    bijective = n_flipped == 0 and abs(total - 4 * math.pi) < 1e-6 * 4 * math.pi
+
+    d = np.degrees(np.abs(corner_angles(points, faces) - corner_angles(vertices, faces))).ravel()
+
+    a0 = face_areas(vertices, faces)
+    a1 = face_areas(points, faces)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = (a1 / a1.sum()) / (a0 / a0.sum())
+        log_ratio = np.abs(np.log(ratio))
+    finite = np.isfinite(log_ratio)
+
+    mu = _beltrami(vertices, faces, points)
+    return MapQuality(
+        n_faces=int(len(faces)),
+        n_flipped=n_flipped,
+        solid_angle=total,
+        bijective=bool(bijective),
+        angle_mean=float(d.mean()),
+        angle_sd=float(d.std()),
+        angle_p95=float(np.percentile(d, 95)),
+        beltrami_mean=float(np.nanmean(mu)),
+        area_log_mean=float(log_ratio[finite].mean()) if finite.any() else math.inf,
+        area_ratio_min=float(np.nanmin(ratio)),
+    )
+
+
+def _local_frames(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """2-D coordinates of each triangle's edges in its own plane: ``(F, 2, 2)`` columns ``b - a``, ``c - a``."""
+    a, b, c = (vertices[faces[:, i]] for i in range(3))
+    e1, e2 = b - a, c - a
+    n = face_normals(vertices, faces)
+    x = e1 / np.maximum(np.linalg.norm(e1, axis=1, keepdims=True), 1e-300)
+    y = np.cross(n, x)
+    y /= np.maximum(np.linalg.norm(y, axis=1, keepdims=True), 1e-300)
+    m = np.empty((len(faces), 2, 2))
+    m[:, 0, 0] = np.einsum("ij,ij->i", e1, x)
+    m[:, 1, 0] = np.einsum("ij,ij->i", e1, y)
+    m[:, 0, 1] = np.einsum("ij,ij->i", e2, x)
+    m[:, 1, 1] = np.einsum("ij,ij->i", e2, y)
+    return m
+
+
+def _beltrami(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``|mu|`` of the affine map between each mesh triangle and its chord triangle, ``(F,)``."""
+    src = _local_frames(vertices, faces)
+    dst = _local_frames(points, faces)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        jac = dst @ np.linalg.pinv(src)
+        s = np.linalg.svd(jac, compute_uv=False)
+        return (s[:, 0] - s[:, 1]) / (s[:, 0] + s[:, 1])

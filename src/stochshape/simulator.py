@@ -1,0 +1,285 @@
+"""The :class:`Simulator`: a basis, a parameterisation, a covariance and a process composed."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from .basis import Basis
+from .component import KINDS, Component
+from .config import load_config
+from .covariance import Covariance
+from .errors import IncompatibleComponentsError, InputError, InvalidParameterError, StochShapeError
+from .geometry import vertex_areas
+from .meshio import load_shape, save_npz
+from .parameterisation import Parameterisation, SphericalMap
+from .process import Process, Reference
+from .random import path_generators
+from .registry import INTERFACES, Registry
+from .validation import as_faces, as_times, as_vertices, int_parameter, real_parameter
+
+__all__ = ["Simulator", "Trajectory", "FRAME_BLOCK", "run_config"]
+
+#: Frames are synthesised in aligned blocks of this many, so that any chunking of a
+#: trajectory gives bit-identical vertices (a BLAS product's rounding depends on the
+#: shape of the block it is computed in).
+FRAME_BLOCK = 32
+
+#: Paths are simulated this many at a time, to bound the memory of the noise draws.
+PATH_BLOCK = 256
+
+#: Tikhonov weight of the least-squares encoding of a mesh, relative to a spherical
+#: area of 4 pi (a Gram matrix with unit diagonal).
+ENCODING_RIDGE = 1e-9
+
+
+@dataclass
+class Trajectory:
+    """Coefficient paths and the mesh they move.
+
+    Attributes
+    ----------
+    times : (T+1,) time grid.
+    coefficients : (T+1, K, 3) coefficient path, or (P, T+1, K, 3) for ``P`` paths.
+    faces : (F, 3) triangles, the same at every frame.
+    start : (V, 3) the mesh's vertices at ``times[0]``.
+    map : the :class:`~stochshape.parameterisation.SphericalMap` of the mesh.
+    basis_values : (K, V) basis values at the mapped vertices (row ``k`` is ``e_k``).
+    config : the full configuration of the run.
+
+    :attr:`vertices` is ``(T+1, V, 3)`` (or ``(P, T+1, V, 3)``), computed on first access;
+    :meth:`frames` computes a range of frames alone, with bit-identical values.
+    """
+
+    times: np.ndarray
+    coefficients: np.ndarray
+    faces: np.ndarray
+    start: np.ndarray
+    map: SphericalMap
+    basis_values: np.ndarray
+    config: dict[str, Any]
+    _vertices: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def n_paths(self) -> int | None:
+        """Number of paths, or ``None`` for a single-path trajectory."""
+        return None if self.coefficients.ndim == 3 else self.coefficients.shape[0]
+
+    @property
+    def vertices(self) -> np.ndarray:
+        """Vertex positions at every time, ``(T+1, V, 3)`` or ``(P, T+1, V, 3)``."""
+        if self._vertices is None:
+            self._vertices = self.frames(0, len(self.times))
+        return self._vertices
+
+    def frames(self, start: int, stop: int) -> np.ndarray:
+        """Vertices of frames ``start <= i < stop``: ``(n, V, 3)`` (or ``(P, n, V, 3)``).
+
+        Frames are computed in blocks of :data:`FRAME_BLOCK` aligned to frame 0, so the
+        values do not depend on the range asked for.
+        """
+        n_frames = len(self.times)
+        if not (0 <= start <= stop <= n_frames):
+            raise InputError(f"frame range [{start}, {stop}) is outside [0, {n_frames})")
+        coef = self.coefficients if self.coefficients.ndim == 4 else self.coefficients[None]
+        P, _, K, _ = coef.shape
+        V = self.start.shape[0]
+        first = (start // FRAME_BLOCK) * FRAME_BLOCK
+        last = min(-(-stop // FRAME_BLOCK) * FRAME_BLOCK, n_frames)
+        buf = np.empty((P, last - first, 3, V))  # (frame, coordinate, vertex): the GEMM's own layout
+        gains = self.map.gains(self.start)
+        for p in range(P):
+            for a in range(first, last, FRAME_BLOCK):
+                b = min(a + FRAME_BLOCK, last)
+                delta = coef[p, a:b] - coef[p, 0]  # (n, K, 3)
+                lhs = np.ascontiguousarray(delta.transpose(0, 2, 1)).reshape(-1, K)
+                out = buf[p, a - first : b - first].reshape(-1, V)
+                np.matmul(lhs, self.basis_values, out=out)
+        if gains is not None:
+            buf *= gains
+        buf += self.start.T
+        result = buf[:, start - first : stop - first].transpose(0, 1, 3, 2)
+        return result if self.coefficients.ndim == 4 else result[0]
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write ``vertices``, ``faces``, ``times`` and ``coefficients`` to an ``.npz`` file atomically."""
+        save_npz(path, vertices=self.vertices, faces=self.faces, times=self.times, coefficients=self.coefficients)
+
+
+class Simulator:
+    """Composes a basis, a parameterisation, a covariance and a process.
+
+    Construction checks that the four fit together: each is a component of its kind,
+    the covariance accepts the basis and gives it ``K`` finite non-negative eigenvalues.
+    A mismatch raises :class:`~stochshape.errors.IncompatibleComponentsError` naming both
+    components.
+
+    Parameters
+    ----------
+    basis, parameterisation, covariance, process : the components.
+    """
+
+    def __init__(
+        self,
+        basis: Basis,
+        parameterisation: Parameterisation,
+        covariance: Covariance,
+        process: Process,
+    ) -> None:
+        for kind, comp in zip(KINDS, (basis, parameterisation, covariance, process)):
+            if not isinstance(comp, INTERFACES[kind]):
+                raise IncompatibleComponentsError(
+                    f"the {kind} of a Simulator must be a {INTERFACES[kind].__name__}, got {comp!r}"
+                )
+        self.basis = basis
+        self.parameterisation = parameterisation
+        self.covariance = covariance
+        self.process = process
+        try:
+            covariance.check_compatible(basis)
+            lam = np.asarray(covariance.eigenvalues(basis), dtype=np.float64)
+        except IncompatibleComponentsError:
+            raise
+        except StochShapeError as exc:
+            raise IncompatibleComponentsError(
+                f"{covariance.describe()} cannot be used with {basis.describe()}: {exc}"
+            ) from exc
+        if lam.shape != (basis.size,) or not np.all(np.isfinite(lam)) or np.any(lam < 0):
+            raise IncompatibleComponentsError(
+                f"{covariance.describe()} gave {basis.describe()} eigenvalues of shape {lam.shape} "
+                f"(need ({basis.size},), finite and non-negative)"
+            )
+        self.eigenvalues = lam
+
+    @classmethod
+    def from_config(
+        cls, config: Mapping[str, Any] | str | os.PathLike, registry: Registry | None = None
+    ) -> Simulator:
+        """Build from a config mapping or TOML file (see :mod:`stochshape.config`)."""
+        conf = load_config(config)
+        reg = registry if registry is not None else Registry()
+        parts = [reg.from_config(kind, conf[kind]) for kind in KINDS]
+        return cls(*parts)  # type: ignore[arg-type]
+
+    def components(self) -> dict[str, Component]:
+        """The four components by kind."""
+        return dict(zip(KINDS, (self.basis, self.parameterisation, self.covariance, self.process)))
+
+    def to_config(self) -> dict[str, dict[str, Any]]:
+        """The four component tables of a config that rebuilds this simulator."""
+        return {kind: comp.to_config() for kind, comp in self.components().items()}
+
+    # -- running ----------------------------------------------------------------------------
+
+    def encode(self, vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, SphericalMap, np.ndarray]:
+        """Map a mesh to the sphere and encode the shape function the process starts from.
+
+        For the additive rule the shape function is the mesh itself, encoded by least
+        squares weighted with the spherical area around each mapped vertex (with a tiny
+        ridge, :data:`ENCODING_RIDGE`, so that meshes with fewer vertices than coefficients
+        still encode); for the radial rule it is the unit sphere, by quadrature.
+
+        Returns
+        -------
+        coefficients : (K, 3).
+        map : the :class:`~stochshape.parameterisation.SphericalMap`.
+        basis_values : (K, V) values of the basis at the mapped vertices.
+        """
+        v = as_vertices(vertices)
+        f = as_faces(faces, len(v))
+        smap = self.parameterisation.fit(v, f)
+        Et = np.ascontiguousarray(self.basis.evaluate(smap.points).T)
+        if smap.update == "radial":
+            return self.sphere_coefficients(), smap, Et
+        w = vertex_areas(smap.points, f)
+        w *= 4 * np.pi / w.sum()
+        Ew = Et.T * w[:, None]
+        gram = Et @ Ew
+        gram[np.diag_indices_from(gram)] += ENCODING_RIDGE
+        return scipy.linalg.solve(gram, Ew.T @ v, assume_a="pos"), smap, Et
+
+    def sphere_coefficients(self) -> np.ndarray:
+        """Coefficients ``(K, 3)`` of the unit sphere, the identity map ``omega -> omega``."""
+        return self.basis.project(lambda p: p)
+
+    def run(
+        self,
+        vertices: np.ndarray,
+        faces: np.ndarray,
+        *,
+        steps: int | None = None,
+        t_end: float = 1.0,
+        times: np.ndarray | None = None,
+        seed: int = 0,
+        n_paths: int | None = None,
+    ) -> Trajectory:
+        """Simulate the mesh's stochastic evolution.
+
+        Parameters
+        ----------
+        vertices : (V, 3) mesh vertices; faces : (F, 3) triangles.
+        steps : number of time steps on the even grid ``[0, t_end]`` (default 100).
+        t_end : end time of the even grid.
+        times : an explicit increasing grid ``(T+1,)`` instead of ``steps`` and ``t_end``.
+        seed : non-negative integer; path ``i`` uses its own child seed, so it is the same
+            in any batch (see :mod:`stochshape.random`).
+        n_paths : number of independent paths; ``None`` for one path without the leading axis.
+        """
+        v = as_vertices(vertices)
+        f = as_faces(faces, len(v))
+        t = self._grid(steps, t_end, times)
+        P = 1 if n_paths is None else int_parameter(n_paths, "n_paths", low=1)
+        x0, smap, Et = self.encode(v, f)
+        reference = Reference(start=x0, sphere=self.sphere_coefficients(), encode=lambda vv, ff: self.encode(vv, ff)[0])
+        process = self.process.bind(reference)
+        coef = np.empty((P, len(t), self.basis.size, 3))
+        for a in range(0, P, PATH_BLOCK):
+            b = min(a + PATH_BLOCK, P)
+            coef[a:b] = process.simulate_paths(x0, t, self.eigenvalues, path_generators(seed, b - a, start=a))
+        config = {
+            **self.to_config(),
+            "run": {"steps": len(t) - 1, "t_end": float(t[-1]), "seed": seed}
+            | ({} if n_paths is None else {"n_paths": P}),
+        }
+        return Trajectory(
+            times=t,
+            coefficients=coef[0] if n_paths is None else coef,
+            faces=f,
+            start=v,
+            map=smap,
+            basis_values=Et,
+            config=config,
+        )
+
+    @staticmethod
+    def _grid(steps: int | None, t_end: float, times: np.ndarray | None) -> np.ndarray:
+        if times is not None:
+            if steps is not None:
+                raise InvalidParameterError("give either times or steps (with t_end), not both")
+            return as_times(times)
+        n = int_parameter(100 if steps is None else steps, "steps", low=1)
+        end = real_parameter(t_end, "t_end", low=0.0, low_open=True)
+        return np.linspace(0.0, end, n + 1)
+
+
+def run_config(config: Mapping[str, Any] | str | os.PathLike, registry: Registry | None = None) -> Trajectory:
+    """Build a simulator from a config and run it on the config's ``[run]`` shape."""
+    conf = load_config(config)
+    sim = Simulator.from_config(conf, registry)
+    run = conf["run"]
+    vertices, faces = load_shape(str(run["shape"]))
+    traj = sim.run(
+        vertices,
+        faces,
+        steps=run.get("steps"),
+        t_end=run.get("t_end", 1.0),
+        seed=run.get("seed", 0),
+        n_paths=run.get("n_paths"),
+    )
+    traj.config["run"] = {"shape": str(run["shape"]), **traj.config["run"]}
+    return traj

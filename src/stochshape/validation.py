@@ -1,0 +1,179 @@
+"""Argument checks shared by the core and by plugins.
+
+Each function returns the argument converted to a float64 (or int64) numpy array and
+raises :class:`~stochshape.errors.InputError` or
+:class:`~stochshape.errors.InvalidParameterError` with a message naming the argument,
+what was expected and what was given.
+"""
+
+from __future__ import annotations
+
+import math
+from numbers import Integral, Real
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError, InvalidParameterError
+
+__all__ = [
+    "as_array",
+    "as_points",
+    "as_unit_points",
+    "as_coefficients",
+    "as_times",
+    "as_eigenvalues",
+    "as_faces",
+    "as_vertices",
+    "real_parameter",
+    "int_parameter",
+    "choice_parameter",
+]
+
+
+def as_array(value: Any, name: str, *, ndim: int | None = None, shape: tuple | None = None) -> np.ndarray:
+    """Return ``value`` as a finite float64 array of the given rank or shape.
+
+    ``shape`` may hold ``None`` for a free axis. Raises :class:`InputError` when the
+    value is not numeric, has the wrong shape, or holds NaN or infinite entries.
+    """
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be a numeric array, got {type(value).__name__}: {exc}") from None
+    if shape is not None:
+        ndim = len(shape)
+    if ndim is not None and arr.ndim != ndim:
+        raise InputError(f"{name} must have {ndim} dimensions{_shape_text(shape)}, got shape {arr.shape}")
+    if shape is not None:
+        for axis, (want, got) in enumerate(zip(shape, arr.shape)):
+            if want is not None and want != got:
+                raise InputError(f"{name} must have shape {_shape_str(shape)}, got {arr.shape} (axis {axis})")
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.size(arr) - np.count_nonzero(np.isfinite(arr)))
+        raise InputError(f"{name} holds {bad} NaN or infinite value(s); remove or repair them first")
+    return arr
+
+
+def _shape_str(shape: tuple) -> str:
+    return "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
+
+
+def _shape_text(shape: tuple | None) -> str:
+    return f" {_shape_str(shape)}" if shape is not None else ""
+
+
+def as_points(points: Any, name: str = "points") -> np.ndarray:
+    """Return ``points`` as a finite ``(n, 3)`` array (no normalisation)."""
+    return as_array(points, name, shape=(None, 3))
+
+
+def as_unit_points(points: Any, name: str = "points", *, atol: float = 1e-8) -> np.ndarray:
+    """Return ``points`` as ``(n, 3)`` unit vectors; raise if any is off the sphere by more than ``atol``."""
+    pts = as_points(points, name)
+    if pts.size:
+        err = np.abs(np.linalg.norm(pts, axis=1) - 1.0).max()
+        if err > atol:
+            raise InputError(
+                f"{name} must be unit vectors (points of the sphere); the largest | |x| - 1 | is {err:.3g}. "
+                "Normalise them with x / np.linalg.norm(x, axis=1, keepdims=True)"
+            )
+    return pts
+
+
+def as_coefficients(value: Any, size: int, name: str = "coefficients") -> np.ndarray:
+    """Return ``value`` as a finite ``(size, 3)`` coefficient array."""
+    return as_array(value, name, shape=(size, 3))
+
+
+def as_times(times: Any, name: str = "times") -> np.ndarray:
+    """Return ``times`` as a finite, strictly increasing 1-d array of at least two entries."""
+    t = as_array(times, name, ndim=1)
+    if t.size < 2:
+        raise InputError(f"{name} must hold at least two time points (start and end), got {t.size}")
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        i = int(np.argmax(steps <= 0))
+        raise InputError(
+            f"{name} must be strictly increasing; {name}[{i + 1}] = {t[i + 1]!r} does not exceed "
+            f"{name}[{i}] = {t[i]!r}"
+        )
+    return t
+
+
+def as_eigenvalues(value: Any, size: int | None = None, name: str = "eigenvalues") -> np.ndarray:
+    """Return ``value`` as a finite, non-negative 1-d array (of length ``size`` if given)."""
+    lam = as_array(value, name, shape=(size,))
+    if np.any(lam < 0):
+        raise InputError(f"{name} must be non-negative; the smallest is {lam.min()!r}")
+    return lam
+
+
+def as_vertices(vertices: Any, name: str = "vertices") -> np.ndarray:
+    """Return mesh vertices as a finite ``(V, 3)`` array with at least four rows."""
+    v = as_points(vertices, name)
+    if v.shape[0] < 4:
+        raise InputError(f"{name} must hold at least 4 vertices for a closed surface, got {v.shape[0]}")
+    return v
+
+
+def as_faces(faces: Any, n_vertices: int, name: str = "faces") -> np.ndarray:
+    """Return triangle indices as an ``(F, 3)`` int64 array with every index in ``[0, n_vertices)``."""
+    f = np.asarray(faces)
+    if f.ndim != 2 or f.shape[1] != 3 or f.shape[0] == 0:
+        raise InputError(f"{name} must be a non-empty (F, 3) array of vertex indices, got shape {f.shape}")
+    if not np.issubdtype(f.dtype, np.integer):
+        if not np.issubdtype(f.dtype, np.floating) or not np.all(np.isfinite(f)) or np.any(f != np.round(f)):
+            raise InputError(f"{name} must hold integer vertex indices, got dtype {f.dtype}")
+    f = f.astype(np.int64)
+    lo, hi = int(f.min()), int(f.max())
+    if lo < 0 or hi >= n_vertices:
+        raise InputError(
+            f"{name} index vertices out of range: indices span [{lo}, {hi}] but there are {n_vertices} vertices"
+        )
+    return f
+
+
+def real_parameter(
+    value: Any,
+    name: str,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> float:
+    """Check that a scalar parameter is a finite real number in the given interval.
+
+    Returns it as a float; raises :class:`InvalidParameterError` naming the interval.
+    """
+    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(float(value)):
+        raise InvalidParameterError(f"{name} must be a finite real number, got {value!r}")
+    x = float(value)
+    too_low = low is not None and (x <= low if low_open else x < low)
+    too_high = high is not None and (x >= high if high_open else x > high)
+    if too_low or too_high:
+        lb = "(" if low_open else "["
+        rb = ")" if high_open else "]"
+        lo = "-inf" if low is None else repr(low)
+        hi = "inf" if high is None else repr(high)
+        raise InvalidParameterError(f"{name} must lie in {lb}{lo}, {hi}{rb}, got {value!r}")
+    return x
+
+
+def int_parameter(value: Any, name: str, *, low: int | None = None, high: int | None = None) -> int:
+    """Check that a parameter is an integer in ``[low, high]``; return it as an int."""
+    if isinstance(value, bool) or not isinstance(value, Integral):
+        raise InvalidParameterError(f"{name} must be an integer, got {value!r}")
+    if (low is not None and value < low) or (high is not None and value > high):
+        lo = "-inf" if low is None else str(low)
+        hi = "inf" if high is None else str(high)
+        raise InvalidParameterError(f"{name} must lie in [{lo}, {hi}], got {value!r}")
+    return int(value)
+
+
+def choice_parameter(value: Any, name: str, choices: tuple[str, ...]) -> str:
+    """Check that a parameter is one of ``choices``; return it."""
+    if value not in choices:
+        raise InvalidParameterError(f"{name} must be one of {', '.join(map(repr, choices))}; got {value!r}")
+    return value
