@@ -1,1 +1,94 @@
-"""placeholder"""
+"""Radial projection: each vertex goes to its direction from a centre.
+
+The map is defined for any mesh (any genus, open or closed) but is injective only on
+meshes that are star-shaped about the centre; none of the real meshes in the shared test
+set is, so the quality report's flipped-triangle count matters. It is the map the paper
+uses (its section 4.2), and its ``"radial"`` update rule reproduces the paper's figures.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stochshape import MeshError, Parameterisation, SphericalMap, hookimpl
+from stochshape.errors import InvalidParameterError
+from stochshape.geometry import face_areas, face_normals
+from stochshape.parameterisation import UPDATE_RULES
+from stochshape.validation import as_array, as_faces, as_vertices, choice_parameter
+
+CENTRES = ("centroid", "volume", "vertices")
+
+
+class Radial(Parameterisation):
+    """``omega_i = (v_i - c) / |v_i - c|`` for a centre ``c``.
+
+    Parameters
+    ----------
+    centre : ``"centroid"`` (area-weighted centroid of the surface, the default),
+        ``"volume"`` (centre of mass of the enclosed solid, for closed meshes),
+        ``"vertices"`` (mean of the vertices) or explicit coordinates ``[x, y, z]``.
+    update : ``"additive"`` (vertices move by the change of the shape function) or
+        ``"radial"`` (the paper's rule: the process deforms the unit sphere and each vertex
+        follows its point, scaled by its distance to the centre); see
+        :class:`~stochshape.parameterisation.SphericalMap`.
+    """
+
+    name = "radial"
+    check_params = ({}, {"update": "radial"}, {"centre": "volume"})
+    invalid_params = ({"update": "sideways"}, {"centre": "middle"}, {"centre": [0.0, 0.0]}, {"centre": [0, 0, np.nan]})
+
+    def __init__(self, *, centre: str | list[float] = "centroid", update: str = "additive") -> None:
+        if isinstance(centre, str):
+            choice_parameter(centre, "centre", CENTRES)
+        else:
+            try:
+                as_array(centre, "centre", shape=(3,))
+            except Exception as exc:
+                raise InvalidParameterError(
+                    f"centre must be one of {', '.join(map(repr, CENTRES))} or three coordinates; {exc}"
+                ) from None
+        choice_parameter(update, "update", UPDATE_RULES)
+        self.centre = centre
+        self.update = update
+
+    def centre_of(self, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+        """The centre ``(3,)`` of the projection for this mesh."""
+        if not isinstance(self.centre, str):
+            return np.asarray(self.centre, dtype=np.float64)
+        if self.centre == "vertices":
+            return vertices.mean(axis=0)
+        tri = vertices[faces]  # (F, 3, 3)
+        if self.centre == "centroid":
+            area = face_areas(vertices, faces)
+            if area.sum() <= 0:
+                raise MeshError("the mesh has zero area; radial projection needs a non-degenerate surface")
+            return (area[:, None] * tri.mean(axis=1)).sum(axis=0) / area.sum()
+        # volume: signed tetrahedra from the origin, each with centroid at 1/4 of the sum
+        o = vertices.mean(axis=0)
+        vol = np.einsum("ij,ij->i", face_normals(vertices - o, faces), tri[:, 0] - o) / 6.0
+        if abs(vol.sum()) <= 1e-12 * np.ptp(vertices, axis=0).max() ** 3:
+            raise MeshError(
+                "the mesh encloses no volume, so centre='volume' is undefined; use centre='centroid' "
+                "or give the centre's coordinates"
+            )
+        return o + (vol[:, None] * (tri.sum(axis=1) - 3 * o)).sum(axis=0) / (4.0 * vol.sum())
+
+    def fit(self, vertices: np.ndarray, faces: np.ndarray) -> SphericalMap:
+        v = as_vertices(vertices)
+        f = as_faces(faces, len(v))
+        c = self.centre_of(v, f)
+        d = v - c
+        r = np.linalg.norm(d, axis=1)
+        scale = np.linalg.norm(np.ptp(v, axis=0))
+        at_centre = np.flatnonzero(r <= 1e-12 * scale)
+        if at_centre.size:
+            raise MeshError(
+                f"{at_centre.size} vertex(es) (first: {int(at_centre[0])}) lie at the projection centre "
+                f"{c.tolist()}; choose another centre"
+            )
+        return self.make_map(v, f, d / r[:, None], update=self.update, centre=c)
+
+
+@hookimpl
+def register_parameterisations():
+    return [Radial]

@@ -44,7 +44,7 @@ __all__ = ["DEFAULT_CONFIG", "RUN_KEYS", "load_config", "merge_config", "write_c
 DEFAULT_CONFIG: dict[str, dict[str, Any]] = {
     "basis": {"name": "spherical-harmonics", "max_degree": 15},
     "parameterisation": {"name": "radial"},
-    "covariance": {"name": "bessel", "s": 2.0, "scale": 0.02},
+    "covariance": {"name": "bessel", "s": 2.0, "scale": 0.05},
     "process": {"name": "brownian"},
     "run": {"shape": "builtin:blob", "steps": 100, "t_end": 1.0, "seed": 0},
 }

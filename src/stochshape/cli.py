@@ -1,0 +1,169 @@
+"""The ``stochshape`` command line.
+
+``stochshape plugins [--json]`` lists the registered components;
+``stochshape simulate [SHAPE] [options] --out DIR`` runs a simulation and writes
+``DIR/trajectory.npz``, ``DIR/config.toml``, ``DIR/quality.json`` and rendered images.
+Errors print one line and exit with status 1 (``--debug`` shows the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import tomllib
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from .component import KINDS
+from .config import DEFAULT_CONFIG, load_config, merge_config, write_config
+from .errors import ConfigError, StochShapeError
+from .meshio import atomic_path
+from .registry import Registry
+from .simulator import run_config
+
+__all__ = ["main", "build_parser"]
+
+DEFAULT_OUT = "stochshape-out"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="stochshape", description="Stochastic evolutions of 3-D shapes.")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    plugins = sub.add_parser("plugins", help="list the registered components")
+    plugins.add_argument("--json", action="store_true", help="print {kind: [names]} as JSON")
+
+    sim = sub.add_parser(
+        "simulate",
+        help="simulate a shape's stochastic evolution",
+        description=(
+            "Simulate a shape's stochastic evolution. With no shape and no options: a Q-Wiener process "
+            f"with a Bessel covariance on {DEFAULT_CONFIG['run']['shape']}, spherical harmonics up to degree "
+            f"{DEFAULT_CONFIG['basis']['max_degree']}, radial projection, "
+            f"{DEFAULT_CONFIG['run']['steps']} steps to t = {DEFAULT_CONFIG['run']['t_end']}, seed 0."
+        ),
+    )
+    sim.add_argument("shape", nargs="?", help="a mesh file, or builtin:NAME (sphere, ellipsoid, torus, blob)")
+    sim.add_argument("--config", type=Path, help="a TOML config (tables [basis], [parameterisation], ...)")
+    for kind in KINDS:
+        sim.add_argument(f"--{kind}", metavar="NAME", help=f"the {kind} plugin to use")
+    sim.add_argument(
+        "--set",
+        dest="settings",
+        action="append",
+        default=[],
+        metavar="TABLE.KEY=VALUE",
+        help="set a parameter, e.g. basis.max_degree=20 or covariance.scale=0.1 (VALUE in TOML syntax)",
+    )
+    sim.add_argument("--steps", type=int, help="number of time steps")
+    sim.add_argument("--t-end", type=float, help="end time")
+    sim.add_argument("--seed", type=int, help="random seed (non-negative)")
+    sim.add_argument("--n-paths", type=int, help="number of independent paths")
+    sim.add_argument("--out", type=Path, default=Path(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT})")
+    sim.add_argument("--no-render", action="store_true", help="write no images")
+    sim.add_argument("--frames", type=int, default=6, help="frames in the rendered strip (default 6)")
+    return parser
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {}
+    for kind in KINDS:
+        name = getattr(args, kind)
+        if name:
+            out[kind] = {"name": name}
+    for item in args.settings:
+        key, sep, value = item.partition("=")
+        table, dot, param = key.strip().partition(".")
+        if not sep or not dot or not param:
+            raise ConfigError(f"--set expects TABLE.KEY=VALUE (e.g. basis.max_degree=20), got {item!r}")
+        out.setdefault(table, {})[param] = _parse_value(value.strip())
+    run = {
+        "shape": args.shape,
+        "steps": args.steps,
+        "t_end": args.t_end,
+        "seed": args.seed,
+        "n_paths": args.n_paths,
+    }
+    run = {k: v for k, v in run.items() if v is not None}
+    if run:
+        out.setdefault("run", {}).update(run)
+    return out
+
+
+def _plugins(args: argparse.Namespace) -> int:
+    registry = Registry()
+    listing = registry.as_dict()
+    if args.json:
+        print(json.dumps(listing, indent=2))
+        return 0
+    for kind, names in listing.items():
+        print(f"{kind}:")
+        for name in names:
+            print(f"  {name:24s} {registry.provider(kind, name)}")
+    return 0
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    base = load_config(args.config) if args.config else load_config({})
+    config = merge_config(base, _overrides(args))
+    start = time.perf_counter()
+    traj = run_config(config)
+    vertices = traj.vertices
+    elapsed = time.perf_counter() - start
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    traj.save(out / "trajectory.npz")
+    write_config(out / "config.toml", traj.config)
+    with atomic_path(out / "quality.json") as tmp:
+        tmp.write_text(json.dumps(traj.map.quality.as_dict(), indent=2) + "\n")
+    written = ["trajectory.npz", "config.toml", "quality.json"]
+    if not args.no_render:
+        from .render import render_gif, render_strip
+
+        first = vertices if traj.n_paths is None else vertices[0]
+        labels = [f"t = {t:.2f}" for t in traj.times]
+        render_strip(first, traj.faces, out / "trajectory.png", n=args.frames, labels=labels)
+        render_gif(first, traj.faces, out / "trajectory.gif", n=min(len(traj.times), 60))
+        written += ["trajectory.png", "trajectory.gif"]
+    c = traj.config
+    print(
+        f"simulated {c['run']['shape']}: {traj.start.shape[0]} vertices, {traj.basis_values.shape[0]} coefficients "
+        f"({c['basis']['name']}), {c['process']['name']} with {c['covariance']['name']} covariance, "
+        f"{len(traj.times) - 1} steps to t = {traj.times[-1]:g}"
+        + ("" if traj.n_paths is None else f", {traj.n_paths} paths")
+        + f", in {elapsed:.2f} s"
+    )
+    print(f"map ({c['parameterisation']['name']}): {traj.map.quality.summary()}")
+    print(f"wrote {', '.join(written)} to {out}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return _plugins(args) if args.command == "plugins" else _simulate(args)
+    except BrokenPipeError:  # output piped into a program that stopped reading
+        sys.stderr.close()
+        return 0
+    except (StochShapeError, OSError) as exc:
+        if args.debug:
+            raise
+        print(f"stochshape: error: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,108 @@
+"""Contract checks of :class:`~stochshape.basis.Basis` implementations."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InputError
+from .data import random_unit_points
+
+#: Largest allowed ``max |G - I|`` of the Gram matrix on the basis' own quadrature.
+ORTHONORMALITY_TOL = 1e-12
+
+
+def _raises_input_error(func, *args, what: str) -> None:
+    try:
+        func(*args)
+    except InputError as exc:
+        assert str(exc), f"{what}: InputError without a message"
+    else:
+        raise AssertionError(f"{what} did not raise InputError")
+
+
+def check_basis_shapes(cls, params) -> None:
+    """Size, levels, frequencies, locations and evaluate() have the documented shapes."""
+    b = cls(**params)
+    K = b.size
+    assert isinstance(K, (int, np.integer)) and K > 0, f"size must be a positive int, got {K!r}"
+    levels = np.asarray(b.levels)
+    assert levels.shape == (K,) and np.issubdtype(levels.dtype, np.integer), f"levels: shape {levels.shape}, {levels.dtype}"
+    assert np.all(np.diff(levels) >= 0), "levels must be non-decreasing"
+    f = np.asarray(b.frequencies, dtype=float)
+    assert f.shape == (K,) and np.all(np.isfinite(f)) and np.all(f >= 1), "frequencies must be (K,) finite and >= 1"
+    loc = b.locations
+    if loc is not None:
+        loc = np.asarray(loc)
+        assert loc.shape == (K, 3), f"locations must be (K, 3), got {loc.shape}"
+        assert np.allclose(np.linalg.norm(loc, axis=1), 1.0, atol=1e-9), "locations must be unit vectors"
+    pts = random_unit_points(50)
+    E = np.asarray(b.evaluate(pts))
+    assert E.shape == (50, K), f"evaluate((50, 3)) returned shape {E.shape}, expected (50, {K})"
+    assert np.all(np.isfinite(E)), "evaluate() returned non-finite values"
+
+
+def check_basis_orthonormal(cls, params) -> None:
+    """Gram matrix on the quadrature grid: ``max |G - I| < 1e-12``; weights sum to 4 pi."""
+    b = cls(**params)
+    pts, w = b.quadrature()
+    assert pts.ndim == 2 and pts.shape[1] == 3 and w.shape == (pts.shape[0],), "quadrature shapes"
+    assert np.allclose(np.linalg.norm(pts, axis=1), 1.0, atol=1e-12), "quadrature points must be unit vectors"
+    assert np.all(w > 0), "quadrature weights must be positive"
+    assert abs(w.sum() - 4 * np.pi) < 1e-10, f"quadrature weights sum to {w.sum()!r}, not 4 pi"
+    E = np.asarray(b.evaluate(pts))
+    gram = E.T @ (E * w[:, None])
+    err = np.abs(gram - np.eye(b.size)).max()
+    assert err < ORTHONORMALITY_TOL, f"max |G - I| = {err:.3g} exceeds {ORTHONORMALITY_TOL:g}"
+
+
+def check_basis_analysis_synthesis(cls, params) -> None:
+    """analyse(synthesise(c)) == c on the quadrature grid, for (K,) and (K, 3) coefficients."""
+    b = cls(**params)
+    rng = np.random.default_rng(3)
+    pts, _ = b.quadrature()
+    for shape in [(b.size,), (b.size, 3)]:
+        c = rng.standard_normal(shape)
+        values = b.synthesise(c, pts)
+        assert values.shape == (pts.shape[0], *shape[1:]), f"synthesise returned shape {values.shape}"
+        back = b.analyse(values)
+        err = np.abs(back - c).max()
+        assert err < 1e-10, f"analyse(synthesise(c)) differs from c by {err:.3g}"
+
+
+def check_basis_fit_scattered(cls, params) -> None:
+    """Least squares at scattered points recovers the coefficients of a function in the span."""
+    b = cls(**params)
+    rng = np.random.default_rng(4)
+    pts, _ = b.quadrature()
+    axis = rng.standard_normal(3)
+    axis /= np.linalg.norm(axis)
+    angle = 1e-3  # a small rotation keeps each point in its cell for piecewise bases
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    rot = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+    scattered = pts @ rot.T
+    c = rng.standard_normal((b.size, 3))
+    fitted = b.fit(scattered, b.synthesise(c, scattered))
+    err = np.abs(fitted - c).max()
+    assert err < 1e-8, f"least-squares fit at scattered points is off by {err:.3g}"
+
+
+def check_basis_bad_input(cls, params) -> None:
+    """NaN, non-unit or wrongly shaped points and coefficients raise InputError."""
+    b = cls(**params)
+    pts = random_unit_points(5)
+    nan = pts.copy()
+    nan[2, 1] = np.nan
+    _raises_input_error(b.evaluate, nan, what="evaluate() with a NaN point")
+    _raises_input_error(b.evaluate, pts[:, :2], what="evaluate() with (n, 2) points")
+    _raises_input_error(b.evaluate, 2 * pts, what="evaluate() with points off the sphere")
+    _raises_input_error(b.synthesise, np.zeros(b.size + 1), pts, what="synthesise() with K + 1 coefficients")
+    _raises_input_error(b.analyse, np.zeros(3), what="analyse() with the wrong number of values")
+
+
+CHECKS = (
+    check_basis_shapes,
+    check_basis_orthonormal,
+    check_basis_analysis_synthesis,
+    check_basis_fit_scattered,
+    check_basis_bad_input,
+)

@@ -1,0 +1,71 @@
+"""Contract checks of :class:`~stochshape.covariance.Covariance` implementations.
+
+A covariance is checked against every registered basis it accepts (its
+``check_compatible`` decides), each built with its first ``check_params`` set.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import IncompatibleComponentsError
+
+
+def _compatible_bases(cov) -> list:
+    from ..registry import Registry
+
+    bases = []
+    registry = Registry()
+    for name in registry.names("basis"):
+        cls = registry.get("basis", name)
+        basis = cls(**dict(cls.check_params[0]))
+        try:
+            cov.check_compatible(basis)
+        except IncompatibleComponentsError:
+            continue
+        bases.append(basis)
+    assert bases, f"{cov.describe()} accepts none of the registered bases"
+    return bases
+
+
+def check_eigenvalues(cls, params) -> None:
+    """``K`` finite, non-negative eigenvalues, not all zero, for each compatible basis."""
+    cov = cls(**params)
+    for basis in _compatible_bases(cov):
+        lam = np.asarray(cov.eigenvalues(basis), dtype=float)
+        assert lam.shape == (basis.size,), f"{basis.name}: eigenvalues of shape {lam.shape}, expected ({basis.size},)"
+        assert np.all(np.isfinite(lam)), f"{basis.name}: non-finite eigenvalues"
+        assert np.all(lam >= 0), f"{basis.name}: negative eigenvalue {lam.min()!r}"
+        assert np.any(lam > 0), f"{basis.name}: every eigenvalue is zero"
+
+
+def check_regularity(cls, params) -> None:
+    """The reported regularity is capped by the basis and matches the eigenvalues' decay.
+
+    The decay exponent ``p`` of ``lambda ~ f^(-p)`` is fitted (log-log least squares over
+    the upper half of the frequencies) and ``p/2 - 1`` must agree with the reported value
+    to within 0.3 (or both exceed the basis' smoothness).
+    """
+    cov = cls(**params)
+    for basis in _compatible_bases(cov):
+        nu = cov.regularity(basis)
+        assert isinstance(nu, float), f"regularity() must return a float, got {nu!r}"
+        if math.isnan(nu):
+            continue
+        assert nu <= basis.smoothness, f"{basis.name}: regularity {nu} exceeds the basis' smoothness {basis.smoothness}"
+        f = np.asarray(basis.frequencies, dtype=float)
+        lam = np.asarray(cov.eigenvalues(basis), dtype=float)
+        upper = (f >= np.median(f)) & (lam > 0)
+        if np.unique(f[upper]).size < 3:
+            continue
+        slope = np.polyfit(np.log(f[upper]), np.log(lam[upper]), 1)[0]
+        fitted = min(-slope / 2.0 - 1.0, basis.smoothness)
+        assert abs(fitted - nu) < 0.3, (
+            f"{basis.name}: regularity() says {nu:.3f} but the eigenvalues decay like f^{slope:.2f} "
+            f"(regularity {fitted:.3f})"
+        )
+
+
+CHECKS = (check_eigenvalues, check_regularity)

@@ -1,0 +1,136 @@
+"""Contract checks of :class:`~stochshape.process.Process` implementations.
+
+Processes that declare their exact law (:meth:`~stochshape.process.Process.law`) are
+sampled and tested against it: means and time covariances with tolerances of five
+standard errors at the sample size, and a Kolmogorov–Smirnov test of the samples
+whitened by the law's covariance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.stats
+
+from ..errors import InputError
+from ..random import path_generators
+
+#: Eigenvalues and grids the process checks run on.
+EIGENVALUES = np.array([1.0, 0.3, 0.05])
+UNEVEN_TIMES = np.array([0.0, 0.1, 0.15, 0.4, 0.5, 0.9, 1.0])
+EVEN_TIMES = np.linspace(0.0, 1.2, 7)
+#: Paths sampled for the law check (times 3 coordinates).
+LAW_PATHS = 2000
+#: Standard errors allowed on each moment, and the KS p-value floor.
+Z_MAX = 5.0
+KS_P_MIN = 1e-4
+
+
+def _grid(proc) -> np.ndarray:
+    """The uneven test grid, or an even one for processes that need it."""
+    try:
+        proc.check_times(UNEVEN_TIMES)
+    except InputError:
+        return EVEN_TIMES
+    return UNEVEN_TIMES
+
+
+def _x0() -> np.ndarray:
+    return np.random.default_rng(11).standard_normal((EIGENVALUES.size, 3))
+
+
+def _random_start(proc, t) -> bool:
+    law = proc.law(_x0(), t, EIGENVALUES)
+    return law is not None and bool(np.any(law.covariance[:, 0, 0] > 0))
+
+
+def check_paths_shape_and_start(cls, params) -> None:
+    """Output ``(T+1, K, 3)`` (and ``(P, T+1, K, 3)``), finite, starting exactly at ``x0``."""
+    proc = cls(**params)
+    t = _grid(proc)
+    x0 = _x0()
+    path = proc.simulate(x0, t, EIGENVALUES, 0)
+    assert path.shape == (len(t), EIGENVALUES.size, 3), f"simulate() returned shape {path.shape}"
+    assert np.all(np.isfinite(path)), "simulate() returned non-finite values"
+    paths = proc.simulate_paths(x0, t, EIGENVALUES, path_generators(0, 4))
+    assert paths.shape == (4, len(t), EIGENVALUES.size, 3), f"simulate_paths() returned shape {paths.shape}"
+    if not _random_start(proc, t):
+        assert np.array_equal(path[0], x0), "x(t0) differs from x0"
+        assert np.array_equal(paths[:, 0], np.broadcast_to(x0, paths[:, 0].shape)), "x(t0) differs from x0"
+
+
+def check_reproducible(cls, params) -> None:
+    """Same seed, same path; another seed, another path; path i is the same in any batch."""
+    proc = cls(**params)
+    t = _grid(proc)
+    x0 = _x0()
+    a = proc.simulate(x0, t, EIGENVALUES, 5)
+    assert np.array_equal(a, proc.simulate(x0, t, EIGENVALUES, 5)), "the same seed gave different paths"
+    assert not np.array_equal(a, proc.simulate(x0, t, EIGENVALUES, 6)), "different seeds gave the same path"
+    batch = proc.simulate_paths(x0, t, EIGENVALUES, path_generators(5, 6))
+    alone = proc.simulate_paths(x0, t, EIGENVALUES, path_generators(5, 1, start=4))
+    assert np.array_equal(batch[4], alone[0]), "path 4 differs between a batch of 6 and a run alone"
+    assert np.array_equal(batch[0], a), "simulate(seed) differs from path 0 of simulate_paths(seed)"
+
+
+def check_exact_law(cls, params) -> None:
+    """Samples agree with the declared Gaussian law (moments within 5 standard errors; KS)."""
+    proc = cls(**params)
+    t = _grid(proc)
+    x0 = _x0()
+    law = proc.law(x0, t, EIGENVALUES)
+    if law is None:
+        return
+    T1, K = len(t), EIGENVALUES.size
+    assert law.mean.shape == (T1, K, 3) and law.covariance.shape == (K, T1, T1), "law() shapes"
+    paths = proc.simulate_paths(x0, t, EIGENVALUES, path_generators(2024, LAW_PATHS))
+    n = LAW_PATHS
+    resid = paths - law.mean  # (n, T+1, K, 3)
+    var = np.einsum("kii->ki", law.covariance)  # (K, T+1)
+    se_mean = np.sqrt(var.T[:, :, None] / n)
+    worst = np.abs(resid.mean(axis=0)) - Z_MAX * se_mean
+    assert np.all(worst <= 1e-12), f"sample mean off the law's by more than {Z_MAX} standard errors"
+    samples = resid.transpose(2, 0, 3, 1).reshape(K, n * 3, T1)  # coordinates pooled: 3n samples
+    for k in range(K):
+        cov = law.covariance[k]
+        emp = samples[k].T @ samples[k] / (3 * n)
+        se = np.sqrt((np.outer(np.diag(cov), np.diag(cov)) + cov**2) / (3 * n))
+        excess = np.abs(emp - cov) - Z_MAX * se
+        i, j = np.unravel_index(np.argmax(excess), excess.shape)
+        assert excess[i, j] <= 1e-12, (
+            f"coefficient {k}: sample Cov(x(t{i}), x(t{j})) = {emp[i, j]:.5g}, law {cov[i, j]:.5g} "
+            f"(more than {Z_MAX} standard errors {se[i, j]:.2g})"
+        )
+        random = np.diag(cov) > 1e-12 * np.diag(cov).max()
+        c = cov[np.ix_(random, random)]
+        z = np.linalg.solve(np.linalg.cholesky(c), samples[k][:, random].T)
+        p = scipy.stats.kstest(z.ravel(), "norm").pvalue
+        assert p > KS_P_MIN, f"coefficient {k}: whitened samples fail a KS test against N(0, 1) (p = {p:.2g})"
+        fixed = ~random
+        assert np.all(np.abs(samples[k][:, fixed]) < 1e-9), "a time the law says is deterministic varies"
+
+
+def check_bad_input(cls, params) -> None:
+    """NaN start, non-increasing times and wrong eigenvalues raise InputError."""
+    proc = cls(**params)
+    t = _grid(proc)
+    x0 = _x0()
+    nan = x0.copy()
+    nan[1, 2] = np.nan
+    backwards = t.copy()
+    backwards[[2, 3]] = backwards[[3, 2]]
+    for args, what in [
+        ((nan, t, EIGENVALUES), "a NaN start"),
+        ((x0, backwards, EIGENVALUES), "non-increasing times"),
+        ((x0, t, EIGENVALUES[:2]), "K - 1 eigenvalues"),
+        ((x0, t, -EIGENVALUES), "negative eigenvalues"),
+        ((x0[:, :2], t, EIGENVALUES), "a (K, 2) start"),
+    ]:
+        try:
+            proc.simulate(*args, 0)
+        except InputError as exc:
+            assert str(exc)
+        else:
+            raise AssertionError(f"simulate() with {what} did not raise InputError")
+
+
+CHECKS = (check_paths_shape_and_start, check_reproducible, check_exact_law, check_bad_input)
