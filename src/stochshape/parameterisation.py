@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass, field
+from functools import cached_property
 from typing import ClassVar, Literal
 
 import numpy as np
@@ -17,14 +17,14 @@ __all__ = ["Parameterisation", "SphericalMap", "UPDATE_RULES"]
 UPDATE_RULES: tuple[str, ...] = ("additive", "radial")
 
 
-@dataclass(frozen=True)
 class SphericalMap:
     """The result of :meth:`Parameterisation.fit`.
 
     Attributes
     ----------
     points : (V, 3) unit vectors, the image ``omega_i`` of each vertex.
-    quality : the map's :class:`~stochshape.quality.MapQuality` report.
+    quality : the map's :class:`~stochshape.quality.MapQuality` report, measured on first
+        access (a simulation does not need it).
     update : how a change ``D = c(t) - c(0)`` of the coefficients moves vertex ``i``:
 
         * ``"additive"``: ``v_i(t) = v_i + sum_k E[i, k] D_k``; the shape function is the
@@ -36,10 +36,24 @@ class SphericalMap:
     centre : (3,) centre of the radial rule, or ``None`` for the additive rule.
     """
 
-    points: np.ndarray
-    quality: MapQuality
-    update: Literal["additive", "radial"] = "additive"
-    centre: np.ndarray | None = field(default=None)
+    def __init__(
+        self,
+        points: np.ndarray,
+        vertices: np.ndarray,
+        faces: np.ndarray,
+        *,
+        update: Literal["additive", "radial"] = "additive",
+        centre: np.ndarray | None = None,
+    ) -> None:
+        self.points = points
+        self.vertices = vertices
+        self.faces = faces
+        self.update = update
+        self.centre = centre
+
+    @cached_property
+    def quality(self) -> MapQuality:
+        return map_quality(self.vertices, self.faces, self.points)
 
     def gains(self, vertices: np.ndarray) -> np.ndarray | None:
         """Per-vertex factor ``r_i`` of the radial rule, ``(V,)``; ``None`` for the additive rule."""
@@ -47,9 +61,8 @@ class SphericalMap:
             return None
         return np.linalg.norm(vertices - self.centre, axis=1)
 
-    def shape_values(self, vertices: np.ndarray) -> np.ndarray:
-        """Values ``(V, 3)`` at :attr:`points` of the shape function the process starts from."""
-        return vertices if self.update == "additive" else self.points
+    def __repr__(self) -> str:
+        return f"SphericalMap({len(self.points)} points, update={self.update!r})"
 
 
 class Parameterisation(Component, abc.ABC):
@@ -81,12 +94,13 @@ class Parameterisation(Component, abc.ABC):
         update: str = "additive",
         centre: np.ndarray | None = None,
     ) -> SphericalMap:
-        """Normalise ``points`` onto the sphere, measure the map and wrap it in a :class:`SphericalMap`."""
+        """Normalise ``points`` onto the sphere and wrap them in a :class:`SphericalMap`."""
         pts = np.asarray(points, dtype=np.float64)
         pts = pts / np.linalg.norm(pts, axis=1, keepdims=True)
         return SphericalMap(
-            points=pts,
-            quality=map_quality(vertices, faces, pts),
+            pts,
+            vertices,
+            faces,
             update=update,  # type: ignore[arg-type]
             centre=None if centre is None else np.asarray(centre, dtype=np.float64),
         )

@@ -122,10 +122,19 @@ def _local_frames(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def _beltrami(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """``|mu|`` of the affine map between each mesh triangle and its chord triangle, ``(F,)``."""
+    """``|mu|`` of the affine map between each mesh triangle and its chord triangle, ``(F,)``.
+
+    With ``J`` the 2x2 Jacobian in the triangles' own planes, ``Q = 2 |f_z|`` and
+    ``R = 2 |f_zbar|`` (its conformal and anti-conformal parts), the singular values are
+    ``(Q + R) / 2`` and ``|Q - R| / 2``, so ``|mu| = (s1 - s2) / (s1 + s2) = min(Q, R) / max(Q, R)``.
+    """
     src = _local_frames(vertices, faces)
     dst = _local_frames(points, faces)
+    a, b, c, d = src[:, 0, 0], src[:, 0, 1], src[:, 1, 0], src[:, 1, 1]
+    det = a * d - b * c
     with np.errstate(divide="ignore", invalid="ignore"):
-        jac = dst @ np.linalg.pinv(src)
-        s = np.linalg.svd(jac, compute_uv=False)
-        return (s[:, 0] - s[:, 1]) / (s[:, 0] + s[:, 1])
+        inv = np.stack([np.stack([d, -b], -1), np.stack([-c, a], -1)], -2) / det[:, None, None]
+        J = dst @ inv
+        q = np.hypot(J[:, 0, 0] + J[:, 1, 1], J[:, 1, 0] - J[:, 0, 1])
+        r = np.hypot(J[:, 0, 0] - J[:, 1, 1], J[:, 1, 0] + J[:, 0, 1])
+        return np.minimum(q, r) / np.maximum(q, r)

@@ -198,10 +198,10 @@ class Simulator:
             return self.sphere_coefficients(), smap, Et
         w = vertex_areas(smap.points, f)
         w *= 4 * np.pi / w.sum()
-        Ew = Et.T * w[:, None]
-        gram = Et @ Ew
+        A = Et * np.sqrt(w)  # (K, V)
+        gram = A @ A.T  # a symmetric rank-k update
         gram[np.diag_indices_from(gram)] += ENCODING_RIDGE
-        return scipy.linalg.solve(gram, Ew.T @ v, assume_a="pos"), smap, Et
+        return scipy.linalg.solve(gram, Et @ (w[:, None] * v), assume_a="pos"), smap, Et
 
     def sphere_coefficients(self) -> np.ndarray:
         """Coefficients ``(K, 3)`` of the unit sphere, the identity map ``omega -> omega``."""

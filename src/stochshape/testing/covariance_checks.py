@@ -46,7 +46,8 @@ def check_regularity(cls, params) -> None:
 
     The decay exponent ``p`` of ``lambda ~ f^(-p)`` is fitted (log-log least squares over
     the upper half of the frequencies) and ``p/2 - 1`` must agree with the reported value
-    to within 0.3 (or both exceed the basis' smoothness).
+    to within 0.3 (or both exceed the basis' smoothness); an infinite regularity (faster
+    than any power) is only checked against the cap.
     """
     cov = cls(**params)
     for basis in _compatible_bases(cov):
@@ -58,7 +59,7 @@ def check_regularity(cls, params) -> None:
         f = np.asarray(basis.frequencies, dtype=float)
         lam = np.asarray(cov.eigenvalues(basis), dtype=float)
         upper = (f >= np.median(f)) & (lam > 0)
-        if np.unique(f[upper]).size < 3:
+        if np.unique(f[upper]).size < 3 or math.isinf(nu):
             continue
         slope = np.polyfit(np.log(f[upper]), np.log(lam[upper]), 1)[0]
         fitted = min(-slope / 2.0 - 1.0, basis.smoothness)

@@ -1,0 +1,93 @@
+"""The command line: plugins, simulate with defaults, configs and options, one-line errors."""
+
+import json
+import subprocess
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+
+from stochshape.cli import main
+
+
+def test_plugins_json(capsys):
+    assert main(["plugins", "--json"]) == 0
+    listing = json.loads(capsys.readouterr().out)
+    assert set(listing) == {"basis", "parameterisation", "covariance", "process"}
+    assert "spherical-harmonics" in listing["basis"]
+
+
+def test_plugins_text(capsys):
+    assert main(["plugins"]) == 0
+    assert "radial" in capsys.readouterr().out
+
+
+def test_simulate_defaults_writes_everything(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", "--steps", "12", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "builtin:blob" in printed and "flipped" in printed
+    data = np.load(out / "trajectory.npz")
+    assert data["vertices"].shape == (13, 2562, 3)
+    assert data["faces"].shape == (5120, 3) and data["times"].shape == (13,)
+    config = tomllib.loads((out / "config.toml").read_text())
+    assert config["run"] == {"shape": "builtin:blob", "steps": 12, "t_end": 1.0, "seed": 0}
+    assert config["basis"] == {"name": "spherical-harmonics", "max_degree": 15}
+    assert json.loads((out / "quality.json").read_text())["n_flipped"] == 0
+    for name in ("trajectory.png", "trajectory.gif"):
+        assert (out / name).stat().st_size > 1000
+    assert not list(out.glob("*.tmp")) and not list(out.glob(".*"))
+
+
+def test_simulate_with_config_file_and_options(tmp_path):
+    conf = tmp_path / "run.toml"
+    conf.write_text('[covariance]\nname = "power-law"\nalpha = 5.0\n[run]\nshape = "builtin:sphere"\nsteps = 3\n')
+    out = tmp_path / "out"
+    args = ["simulate", "--config", str(conf), "--set", "basis.max_degree=4", "--seed", "7", "--no-render"]
+    assert main([*args, "--out", str(out)]) == 0
+    config = tomllib.loads((out / "config.toml").read_text())
+    assert config["covariance"] == {"name": "power-law", "alpha": 5.0, "scale": 1.0}
+    assert config["basis"]["max_degree"] == 4 and config["run"]["seed"] == 7
+    assert config["run"]["shape"] == "builtin:sphere"
+    # the written config reproduces the run bit for bit
+    again = tmp_path / "again"
+    assert main(["simulate", "--config", str(out / "config.toml"), "--no-render", "--out", str(again)]) == 0
+    np.testing.assert_array_equal(np.load(out / "trajectory.npz")["vertices"], np.load(again / "trajectory.npz")["vertices"])
+
+
+def test_simulate_mesh_file(tmp_path, mesh_dir):
+    out = tmp_path / "goat"
+    assert main(["simulate", str(mesh_dir / "goathead.obj"), "--steps", "2", "--no-render", "--out", str(out)]) == 0
+    assert np.load(out / "trajectory.npz")["vertices"].shape == (3, 2763, 3)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--basis", "fourier"], "no basis named 'fourier'"),
+        (["--set", "covariance.alpha=2"], "has no parameter 'alpha'"),
+        (["--set", "basis.max_degree=-3"], "max_degree must lie in"),
+        (["--set", "nonsense"], "TABLE.KEY=VALUE"),
+        (["missing.obj"], "does not exist"),
+        (["builtin:cube"], "no built-in shape named 'cube'"),
+    ],
+)
+def test_errors_are_one_line_without_traceback(tmp_path, args, message):
+    proc = subprocess.run(
+        [sys.executable, "-m", "stochshape.cli", "simulate", *args, "--no-render", "--out", str(tmp_path / "x")],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 1
+    assert message in proc.stderr
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "stochshape.cli", "--debug", "simulate", "--basis", "fourier", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode != 0 and "Traceback" in proc.stderr

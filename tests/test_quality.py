@@ -1,0 +1,51 @@
+"""The map quality report against hand-computed truth."""
+
+import math
+
+import numpy as np
+import pytest
+
+from stochshape.geometry import corner_angles, signed_volume, solid_angles, vertex_areas
+from stochshape.quality import map_quality
+from stochshape.shapes import sphere
+
+OCTANT = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]])
+
+
+def test_solid_angle_of_an_octant_is_pi_over_2():
+    assert solid_angles(OCTANT, np.array([[0, 1, 2]]))[0] == pytest.approx(math.pi / 2, abs=1e-15)
+    assert solid_angles(OCTANT, np.array([[0, 2, 1]]))[0] == pytest.approx(-math.pi / 2, abs=1e-15)
+
+
+def test_corner_angles_and_areas_of_one_triangle():
+    v = np.array([[0.0, 0, 0], [2.0, 0, 0], [0, 1.0, 0]])
+    f = np.array([[0, 1, 2]])
+    np.testing.assert_allclose(corner_angles(v, f)[0], [math.pi / 2, math.atan(0.5), math.atan(2.0)], atol=1e-15)
+    np.testing.assert_allclose(vertex_areas(v, f), [1 / 3] * 3, atol=1e-15)
+
+
+def test_octahedron_identity_map_is_perfect():
+    v = np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+    f = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    assert signed_volume(v, f) == pytest.approx(4 / 3)
+    q = map_quality(v, f, v)
+    assert q.bijective and q.n_flipped == 0 and q.solid_angle == pytest.approx(4 * math.pi)
+    assert q.angle_mean < 1e-12 and q.beltrami_mean < 1e-12 and q.area_log_mean < 1e-12
+    # stretch the mesh along z: the angles change by a known amount, the map stays bijective
+    s = map_quality(v * [1, 1, 2], f, v)
+    assert s.bijective
+    stretched = np.degrees(math.atan(2.0))  # the angle at the apex vertex of each face, before: 60 deg
+    assert s.angle_mean > 1.0 and s.angle_p95 < stretched
+    assert 0 < s.beltrami_mean < 1
+
+
+def test_flipped_triangles_and_inward_winding_are_counted():
+    v, f = sphere(2)
+    assert map_quality(v, f, v).n_flipped == 0
+    inward = f[:, ::-1]
+    q = map_quality(v, inward, v)  # judged against the mesh's own (inward) orientation
+    assert q.n_flipped == 0 and q.bijective
+    pts = v.copy()
+    pts[0] = -pts[0]  # fold one vertex over to the far side
+    folded = map_quality(v, f, pts)
+    assert folded.n_flipped > 0 and not folded.bijective

@@ -1,0 +1,188 @@
+"""The simulator: composition checks, configs, reproducibility, chunking and the law of vertices."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from stochshape import (
+    Covariance,
+    IncompatibleComponentsError,
+    InputError,
+    InvalidParameterError,
+    Simulator,
+    run_config,
+)
+from stochshape.config import load_config
+from stochshape.shapes import blob, sphere
+
+SMALL = {
+    "basis": {"name": "spherical-harmonics", "max_degree": 6},
+    "covariance": {"name": "power-law", "alpha": 3.0, "scale": 0.1},
+    "process": {"name": "brownian"},
+}
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return Simulator.from_config(SMALL)
+
+
+@pytest.fixture(scope="module")
+def mesh():
+    return blob(subdivisions=3)
+
+
+def test_run_shapes_and_start(sim, mesh):
+    v, f = mesh
+    traj = sim.run(v, f, steps=10, t_end=2.0, seed=3)
+    assert traj.vertices.shape == (11, len(v), 3)
+    assert traj.coefficients.shape == (11, 49, 3)
+    np.testing.assert_array_equal(traj.times, np.linspace(0, 2, 11))
+    np.testing.assert_array_equal(traj.vertices[0], v)
+    np.testing.assert_array_equal(traj.faces, f)
+    assert traj.config["run"] == {"steps": 10, "t_end": 2.0, "seed": 3}
+    assert traj.config["basis"] == {"name": "spherical-harmonics", "max_degree": 6}
+
+
+def test_same_seed_same_trajectory_other_seed_other(sim, mesh):
+    a = sim.run(*mesh, steps=5, seed=1).vertices
+    np.testing.assert_array_equal(a, sim.run(*mesh, steps=5, seed=1).vertices)
+    assert not np.array_equal(a, sim.run(*mesh, steps=5, seed=2).vertices)
+
+
+def test_chunked_frames_are_bit_identical(sim, mesh):
+    traj = sim.run(*mesh, steps=100, seed=0)
+    whole = traj.vertices
+    for size in (1, 7, 32, 45):
+        parts = np.concatenate([traj.frames(a, min(a + size, 101)) for a in range(0, 101, size)])
+        assert np.array_equal(parts, whole), size
+
+
+def test_path_is_the_same_in_any_batch(sim, mesh):
+    one = sim.run(*mesh, steps=4, seed=9)
+    few = sim.run(*mesh, steps=4, seed=9, n_paths=3)
+    many = sim.run(*mesh, steps=4, seed=9, n_paths=300)  # crosses a path block
+    assert few.vertices.shape == (3, 5, len(mesh[0]), 3)
+    np.testing.assert_array_equal(one.vertices, few.vertices[0])
+    np.testing.assert_array_equal(few.coefficients, many.coefficients[:3])
+    np.testing.assert_array_equal(few.vertices[2], many.frames(0, 5)[2])
+
+
+@pytest.mark.parametrize("update", ["additive", "radial"])
+def test_vertex_variance_matches_the_q_wiener_law(update):
+    """Var v_i(t) = g_i^2 t sum_k lambda_k E_ik^2 per coordinate (g_i = 1, or r_i for the radial rule)."""
+    sim = Simulator.from_config({**SMALL, "parameterisation": {"name": "radial", "update": update}})
+    v, f = blob(subdivisions=2)
+    n = 4000
+    traj = sim.run(v, f, times=[0.0, 0.5, 2.0], seed=5, n_paths=n)
+    E = traj.basis_values.T  # (V, K)
+    gain = np.ones(len(v)) if update == "additive" else np.linalg.norm(v - traj.map.centre, axis=1)
+    theory = gain[:, None] ** 2 * (E**2 @ sim.eigenvalues)[:, None] * np.array([0.5, 2.0])  # (V, 2)
+    disp = traj.vertices[:, 1:] - v  # (n, 2, V, 3)
+    emp = (disp**2).mean(axis=(0, 3)).T  # (V, 2); mean zero, 3n samples
+    rel_se = np.sqrt(2 / (3 * n))  # each vertex's estimate pools 3n independent samples
+    assert np.abs(emp / theory - 1).max() < 5 * rel_se
+
+
+def test_encoding_reproduces_the_mesh(mesh):
+    sim = Simulator.from_config({**SMALL, "basis": {"name": "spherical-harmonics", "max_degree": 10}})
+    v, f = mesh
+    x0, smap, Et = sim.encode(v, f)
+    assert x0.shape == (121, 3)
+    err = np.abs(Et.T @ x0 - v).max()
+    assert err < 0.05 * np.abs(v).max()  # the blob is smooth but not band-limited at degree 10
+
+
+def test_sphere_coefficients_are_degree_one(sim):
+    c = sim.sphere_coefficients()
+    expected = np.zeros_like(c)
+    s = np.sqrt(4 * np.pi / 3)
+    expected[3, 0], expected[1, 1], expected[2, 2] = s, s, s  # x = s Y_{1,1}, y = s Y_{1,-1}, z = s Y_{1,0}
+    np.testing.assert_allclose(c, expected, atol=1e-13)
+
+
+def test_explicit_and_bad_grids(sim, mesh):
+    traj = sim.run(*mesh, times=[0.0, 0.1, 0.5, 0.55])
+    assert traj.vertices.shape[0] == 4
+    with pytest.raises(InvalidParameterError, match="either"):
+        sim.run(*mesh, steps=3, times=[0, 1])
+    with pytest.raises(InputError, match="increasing"):
+        sim.run(*mesh, times=[0.0, 0.5, 0.5])
+    with pytest.raises(InvalidParameterError, match="steps"):
+        sim.run(*mesh, steps=0)
+    with pytest.raises(InvalidParameterError, match="seed"):
+        sim.run(*mesh, steps=2, seed=-1)
+
+
+def test_bad_meshes(sim):
+    v, f = sphere(1)
+    bad = v.copy()
+    bad[3, 0] = np.inf
+    with pytest.raises(InputError, match="NaN or infinite"):
+        sim.run(bad, f, steps=2)
+    with pytest.raises(InputError, match="out of range"):
+        sim.run(v, f + 1, steps=2)
+
+
+class WrongSize(Covariance):
+    name = "wrong-size"
+
+    def eigenvalues(self, basis):
+        return np.ones(basis.size - 1)
+
+
+def test_incompatible_components_are_named(registry):
+    parts = [registry.create(k, n) for k, n in [("basis", "spherical-harmonics"), ("parameterisation", "radial")]]
+    with pytest.raises(IncompatibleComponentsError, match="wrong-size.*spherical-harmonics"):
+        Simulator(parts[0], parts[1], WrongSize(), registry.create("process", "brownian"))
+    with pytest.raises(IncompatibleComponentsError, match="must be a Process"):
+        Simulator(parts[0], parts[1], registry.create("covariance", "identity"), parts[0])
+
+
+def test_config_roundtrip_through_toml(tmp_path, sim):
+    from stochshape.config import write_config
+
+    path = tmp_path / "run.toml"
+    write_config(path, {**sim.to_config(), "run": {"shape": "builtin:sphere", "steps": 3, "seed": 4}})
+    again = Simulator.from_config(path)
+    assert again.to_config() == sim.to_config()
+    traj = run_config(path)
+    assert traj.vertices.shape == (4, 2562, 3)
+    assert traj.config["run"]["shape"] == "builtin:sphere"
+    np.testing.assert_array_equal(traj.vertices, run_config(path).vertices)
+
+
+def test_default_config_is_complete():
+    conf = load_config({})
+    assert set(conf) == {"basis", "parameterisation", "covariance", "process", "run"}
+    Simulator.from_config(conf)
+
+
+def _combinations(registry):
+    kinds = ["basis", "parameterisation", "covariance", "process"]
+    classes = [[registry.get(k, n) for n in registry.names(k)] for k in kinds]
+    return list(itertools.product(*classes))
+
+
+def test_every_registered_combination_runs(registry):
+    """Each basis x parameterisation x covariance x process, with its first check parameters."""
+    v, f = sphere(2)
+    ran = 0
+    for combo in _combinations(registry):
+        parts = [cls(**dict(cls.check_params[0])) for cls in combo]
+        label = " + ".join(f"{c.kind}:{c.name}" for c in parts)
+        try:
+            sim = Simulator(*parts)
+        except IncompatibleComponentsError as exc:
+            assert parts[0].name in str(exc) and parts[2].name in str(exc), label
+            continue
+        try:
+            grid = np.linspace(0.0, 1.0, 5)
+            traj = sim.run(v, f, times=grid, seed=0)
+        except Exception as exc:  # noqa: BLE001
+            raise AssertionError(f"{label} failed: {type(exc).__name__}: {exc}") from exc
+        assert traj.vertices.shape == (5, len(v), 3), label
+        assert np.all(np.isfinite(traj.vertices)), label
+        ran += 1
+    assert ran >= 4
