@@ -56,6 +56,12 @@ class SphericalHarmonics(Basis):
     def size(self) -> int:
         return (self.max_degree + 1) ** 2
 
+    @classmethod
+    def with_size(cls, size: int) -> SphericalHarmonics:
+        """Harmonics up to the smallest degree ``L`` with ``(L + 1)^2 >= size``."""
+        int_parameter(size, "size", low=1)
+        return cls(max_degree=math.isqrt(size - 1))
+
     @cached_property
     def levels(self) -> np.ndarray:
         L = self.max_degree

@@ -81,6 +81,15 @@ class Basis(Component, abc.ABC):
     def quadrature(self) -> tuple[np.ndarray, np.ndarray]:
         """A grid ``(points (Q, 3), weights (Q,))`` exact for products of elements."""
 
+    @classmethod
+    def with_size(cls, size: int) -> Basis:
+        """The smallest member of this family with at least ``size`` elements.
+
+        Used to compare bases at equal coefficient budgets. Families without a size
+        parameter raise ``NotImplementedError`` (the default).
+        """
+        raise NotImplementedError(f"{cls.__qualname__} does not say how to build it with a given size")
+
     # -- derived operations -------------------------------------------------------------
 
     def synthesise(self, coefficients: np.ndarray, points: np.ndarray) -> np.ndarray:

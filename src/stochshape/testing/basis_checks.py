@@ -99,10 +99,21 @@ def check_basis_bad_input(cls, params) -> None:
     _raises_input_error(b.analyse, np.zeros(3), what="analyse() with the wrong number of values")
 
 
+def check_basis_with_size(cls, params) -> None:
+    """``with_size(n)``, where implemented, gives the smallest member with at least ``n`` elements."""
+    try:
+        b = cls.with_size(10)
+    except NotImplementedError:
+        return
+    assert isinstance(b, cls) and b.size >= 10, f"with_size(10) gave {b!r} of size {b.size}"
+    assert cls.with_size(b.size).size == b.size, "with_size(size) of a member's own size must give that size"
+
+
 CHECKS = (
     check_basis_shapes,
     check_basis_orthonormal,
     check_basis_analysis_synthesis,
     check_basis_fit_scattered,
     check_basis_bad_input,
+    check_basis_with_size,
 )
