@@ -30,8 +30,10 @@ __all__ = ["Simulator", "Trajectory", "FRAME_BLOCK", "run_config"]
 #: shape of the block it is computed in).
 FRAME_BLOCK = 32
 
-#: Paths are simulated this many at a time, to bound the memory of the noise draws.
+#: Paths are simulated in blocks of at most this many, and of at most
+#: :data:`NOISE_BLOCK` normal draws, to bound the memory of the noise.
 PATH_BLOCK = 256
+NOISE_BLOCK = 2**25
 
 #: Tikhonov weight of the least-squares encoding of a mesh, relative to a spherical
 #: area of 4 pi (a Gram matrix with unit diagonal).
@@ -46,6 +48,9 @@ class Trajectory:
     ----------
     times : (T+1,) time grid.
     coefficients : (T+1, K, 3) coefficient path, or (P, T+1, K, 3) for ``P`` paths.
+    start_coefficients : (K, 3) coefficients of the start shape: vertices move by
+        ``coefficients - start_coefficients`` (a process with a random start, such as a
+        stationary Ornstein–Uhlenbeck process, moves the mesh at ``times[0]`` already).
     faces : (F, 3) triangles, the same at every frame.
     start : (V, 3) the mesh's vertices at ``times[0]``.
     map : the :class:`~stochshape.parameterisation.SphericalMap` of the mesh.
@@ -58,6 +63,7 @@ class Trajectory:
 
     times: np.ndarray
     coefficients: np.ndarray
+    start_coefficients: np.ndarray
     faces: np.ndarray
     start: np.ndarray
     map: SphericalMap
@@ -96,7 +102,7 @@ class Trajectory:
         for p in range(P):
             for a in range(first, last, FRAME_BLOCK):
                 b = min(a + FRAME_BLOCK, last)
-                delta = coef[p, a:b] - coef[p, 0]  # (n, K, 3)
+                delta = coef[p, a:b] - self.start_coefficients  # (n, K, 3)
                 lhs = np.ascontiguousarray(delta.transpose(0, 2, 1)).reshape(-1, K)
                 out = buf[p, a - first : b - first].reshape(-1, V)
                 np.matmul(lhs, self.basis_values, out=out)
@@ -238,8 +244,10 @@ class Simulator:
         reference = Reference(start=x0, sphere=self.sphere_coefficients(), encode=lambda vv, ff: self.encode(vv, ff)[0])
         process = self.process.bind(reference)
         coef = np.empty((P, len(t), self.basis.size, 3))
-        for a in range(0, P, PATH_BLOCK):
-            b = min(a + PATH_BLOCK, P)
+        per_path = int(np.prod(process.noise_shape(t, self.basis.size)))
+        block = max(1, min(PATH_BLOCK, NOISE_BLOCK // max(per_path, 1)))
+        for a in range(0, P, block):
+            b = min(a + block, P)
             coef[a:b] = process.simulate_paths(x0, t, self.eigenvalues, path_generators(seed, b - a, start=a))
         config = {
             **self.to_config(),
@@ -249,6 +257,7 @@ class Simulator:
         return Trajectory(
             times=t,
             coefficients=coef[0] if n_paths is None else coef,
+            start_coefficients=x0,
             faces=f,
             start=v,
             map=smap,

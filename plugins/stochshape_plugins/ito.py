@@ -1,0 +1,197 @@
+"""Any Itô diffusion on the coefficients, integrated by Euler–Maruyama."""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from numbers import Real
+from typing import Any
+
+import numpy as np
+
+from stochshape import Process, hookimpl
+from stochshape.errors import InvalidParameterError, NumericalError
+from stochshape.validation import int_parameter
+
+__all__ = ["ItoDiffusion", "resolve_callable", "ou_drift", "ou_diffusion", "OU_THETA", "OU_SIGMA"]
+
+#: Rate and noise scale of the example drift :func:`ou_drift` and diffusion :func:`ou_diffusion`.
+OU_THETA = 1.0
+OU_SIGMA = 0.5
+
+Field = Callable[[float, np.ndarray], Any]
+
+
+def ou_drift(t: float, x: np.ndarray) -> np.ndarray:
+    """An Ornstein–Uhlenbeck drift towards zero, ``-OU_THETA * x``; ``x (P, K, 3)``."""
+    return -OU_THETA * x
+
+
+def ou_diffusion(t: float, x: np.ndarray) -> float:
+    """The constant (additive) diffusion ``OU_SIGMA`` that goes with :func:`ou_drift`."""
+    return OU_SIGMA
+
+
+def resolve_callable(value: Any, name: str) -> Field | float:
+    """A drift or diffusion from a callable, a ``"module:function"`` reference or a number.
+
+    ``"module:function"`` is imported with :mod:`importlib`; the part after the colon
+    may be dotted (``"pkg.mod:Class.method"``). A finite number is returned as a float
+    (a constant field). Raises :class:`InvalidParameterError` saying what could not be
+    found.
+    """
+    if callable(value):
+        return value
+    if isinstance(value, Real) and not isinstance(value, bool):
+        if not np.isfinite(float(value)):
+            raise InvalidParameterError(f"{name} must be finite, got {value!r}")
+        return float(value)
+    if not isinstance(value, str) or value.count(":") != 1 or value.startswith(":") or value.endswith(":"):
+        raise InvalidParameterError(
+            f"{name} must be a callable {name}(t, x) or a 'module:function' reference to one, got {value!r}"
+        )
+    module_name, attr = value.split(":")
+    if not all(part.isidentifier() for part in (*module_name.split("."), *attr.split("."))):
+        raise InvalidParameterError(
+            f"{name}={value!r} is not a 'module:function' reference (dotted Python names on both sides of the colon)"
+        )
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise InvalidParameterError(
+            f"{name}={value!r}: cannot import module {module_name!r} ({exc}); check the name and that the "
+            "module is installed or on sys.path"
+        ) from None
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise InvalidParameterError(f"{name}={value!r}: module {module_name!r} has no attribute {attr!r}") from None
+    if not callable(obj):
+        raise InvalidParameterError(f"{name}={value!r} is not callable (it is a {type(obj).__name__})")
+    return obj
+
+
+class ItoDiffusion(Process):
+    """The diffusion ``dx = b(t, x) dt + s(t, x) sqrt(lambda_k) dB`` on all coefficients at once.
+
+    ``x`` is the whole coefficient array of a batch of paths, ``(P, K, 3)``; each entry
+    has its own Brownian motion (diagonal noise) scaled by the covariance's
+    ``sqrt(lambda_k)``. Integrated by Euler–Maruyama on the output grid, with
+    ``substeps`` equal steps inside each output step::
+
+        x <- x + b(t, x) h + s(t, x) * sqrt(lambda_k) * sqrt(h) Z,   h = (t_{i+1} - t_i) / substeps
+
+    Parameters
+    ----------
+    drift : callable or str
+        ``drift(t, x)``: ``t`` a float (the time at the start of the sub-step), ``x`` the
+        ``(P, K, 3)`` state; returns an array of shape ``(P, K, 3)`` (anything that
+        broadcasts to it, such as a scalar, is accepted). Or a ``"module:function"``
+        reference to such a function, the form a config can store.
+    diffusion : callable, str or float
+        ``diffusion(t, x)``, the same shape rules, multiplying ``sqrt(lambda_k) dB``
+        entry by entry; a ``"module:function"`` reference; or a number for additive
+        noise (default ``1.0``: the Q-Wiener noise itself).
+    substeps : int >= 1
+        Euler–Maruyama steps per output step.
+
+    Notes
+    -----
+    Both fields are kept as given (string, number or callable); only strings and numbers
+    can be written to a config. For a path to be independent of the batch it is computed
+    in (bit-identical when run alone or in any batch), ``drift`` and ``diffusion`` must
+    act on each path ``x[p]`` separately, as the SDE says they do.
+
+    Accuracy (Kloeden & Platen, *Numerical Solution of Stochastic Differential
+    Equations*, Springer 1992): for Lipschitz coefficients Euler–Maruyama converges with
+    strong order 1/2 (``E|x_h(T) - x(T)| = O(h^{1/2})``), and with strong order 1 when
+    the noise is additive (``diffusion`` independent of ``x``); its weak order is 1
+    (``|E f(x_h(T)) - E f(x(T))| = O(h)`` for smooth ``f``). The path is not Gaussian in
+    general, so :meth:`law` returns ``None``; for a linear drift the exact processes
+    (``ou``, ``brownian``) are the better choice.
+
+    ``x(t_0) = x0`` exactly. A path that overflows raises
+    :class:`~stochshape.errors.NumericalError` naming the first non-finite time.
+
+    Cost: ``T * substeps`` evaluations of ``drift`` and ``diffusion`` on ``(P, K, 3)``
+    arrays and as many normal draws per coefficient and coordinate.
+    """
+
+    name = "ito"
+    check_params = (
+        {"drift": "stochshape_plugins.ito:ou_drift", "diffusion": "stochshape_plugins.ito:ou_diffusion"},
+        {"drift": "stochshape_plugins.ito:ou_drift", "diffusion": 0.3, "substeps": 4},
+    )
+    invalid_params = (
+        {"drift": "stochshape_plugins.ito:no_such_function"},
+        {"drift": "no_such_module_for_stochshape:f"},
+        {"drift": "not a reference"},
+        {"drift": 3.0},
+        {"drift": "stochshape_plugins.ito:OU_THETA"},
+        {"drift": "stochshape_plugins.ito:ou_drift", "diffusion": float("nan")},
+        {"drift": "stochshape_plugins.ito:ou_drift", "substeps": 0},
+        {"drift": "stochshape_plugins.ito:ou_drift", "substeps": 1.5},
+    )
+
+    def __init__(self, *, drift: Field | str, diffusion: Field | str | float = 1.0, substeps: int = 1) -> None:
+        if isinstance(drift, Real) and not isinstance(drift, bool):
+            raise InvalidParameterError(
+                f"drift must be a callable drift(t, x) or a 'module:function' reference, got the number {drift!r}; "
+                "for no drift give a function that returns 0"
+            )
+        int_parameter(substeps, "substeps", low=1)
+        self._drift = resolve_callable(drift, "drift")
+        self._diffusion = resolve_callable(diffusion, "diffusion")
+        self.drift = drift
+        self.diffusion = diffusion
+        self.substeps = substeps
+
+    def noise_shape(self, times, size):
+        return ((len(times) - 1) * int(self.substeps), size, 3)
+
+    def drive(self, x0, times, eigenvalues, noise):
+        P = noise.shape[0]
+        r = int(self.substeps)
+        root = np.sqrt(eigenvalues)[:, None]  # (K, 1)
+        paths = np.empty((P, len(times), *x0.shape))
+        paths[:, 0] = x0
+        x = paths[:, 0].copy()
+        for i in range(len(times) - 1):
+            h = (times[i + 1] - times[i]) / r
+            scale = np.sqrt(h) * root
+            for j in range(r):
+                t = float(times[i] + j * h)
+                b = self._evaluate(self._drift, "drift", t, x)
+                s = self._evaluate(self._diffusion, "diffusion", t, x)
+                x = x + b * h + s * (scale * noise[:, i * r + j])
+            paths[:, i + 1] = x
+        finite = np.isfinite(paths).reshape(P, len(times), -1).all(axis=(0, 2))
+        if not finite.all():
+            bad = int(np.argmin(finite))
+            raise NumericalError(
+                f"the Euler–Maruyama path of {self.describe()} is not finite from t = {times[bad]!r} on: "
+                "take smaller steps (more steps or substeps) or check the drift and diffusion"
+            )
+        return paths
+
+    @staticmethod
+    def _evaluate(field: Field | float, name: str, t: float, x: np.ndarray) -> np.ndarray | float:
+        if not callable(field):
+            return field
+        value = np.asarray(field(t, x), dtype=np.float64)
+        try:
+            fits = np.broadcast_shapes(value.shape, x.shape) == x.shape
+        except ValueError:
+            fits = False
+        if not fits:
+            raise InvalidParameterError(
+                f"{name}(t, x) returned shape {value.shape}, which does not broadcast to the state's shape "
+                f"{x.shape}; return an array of the shape of x (P, K, 3), or a scalar"
+            )
+        return value
+
+
+@hookimpl
+def register_processes():
+    return [ItoDiffusion]
