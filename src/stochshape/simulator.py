@@ -25,10 +25,10 @@ from .validation import as_faces, as_times, as_vertices, int_parameter, real_par
 
 __all__ = ["Simulator", "Trajectory", "FRAME_BLOCK", "run_config"]
 
-#: Frames are synthesised in aligned blocks of this many, so that any chunking of a
-#: trajectory gives bit-identical vertices (a BLAS product's rounding depends on the
-#: shape of the block it is computed in).
-FRAME_BLOCK = 32
+#: Frames are synthesised in aligned, zero-padded blocks of this many, so that any
+#: chunking of a trajectory gives bit-identical vertices (a BLAS product's rounding may
+#: depend on the shape of the block it is computed in).
+FRAME_BLOCK = 16
 
 #: Paths are simulated in blocks of at most this many, and of at most
 #: :data:`NOISE_BLOCK` normal draws, to bound the memory of the noise.
@@ -86,8 +86,10 @@ class Trajectory:
     def frames(self, start: int, stop: int) -> np.ndarray:
         """Vertices of frames ``start <= i < stop``: ``(n, V, 3)`` (or ``(P, n, V, 3)``).
 
-        Frames are computed in blocks of :data:`FRAME_BLOCK` aligned to frame 0, so the
-        values do not depend on the range asked for.
+        The frames of all paths form one sequence (path by path), synthesised in blocks of
+        :data:`FRAME_BLOCK` frames aligned to its start and zero-padded to that size, so
+        every product has the same shape and a frame's values do not depend on the range
+        asked for, nor on the number of paths.
         """
         n_frames = len(self.times)
         if not (0 <= start <= stop <= n_frames):
@@ -95,21 +97,23 @@ class Trajectory:
         coef = self.coefficients if self.coefficients.ndim == 4 else self.coefficients[None]
         P, _, K, _ = coef.shape
         V = self.start.shape[0]
-        first = (start // FRAME_BLOCK) * FRAME_BLOCK
-        last = min(-(-stop // FRAME_BLOCK) * FRAME_BLOCK, n_frames)
-        buf = np.empty((P, last - first, 3, V))  # (frame, coordinate, vertex): the GEMM's own layout
+        flat = coef.reshape(P * n_frames, K, 3)
+        wanted = (np.arange(P)[:, None] * n_frames + np.arange(start, stop)[None]).ravel()  # increasing
+        buf = np.empty((wanted.size, 3, self.start.shape[0]))  # (frame, coordinate, vertex): the GEMM's layout
+        lhs = np.zeros((FRAME_BLOCK, 3, K))
+        for block in np.unique(wanted // FRAME_BLOCK):
+            first = block * FRAME_BLOCK
+            ids = np.arange(first, min(first + FRAME_BLOCK, flat.shape[0]))
+            lhs[: ids.size] = (flat[ids] - self.start_coefficients).transpose(0, 2, 1)
+            lhs[ids.size :] = 0.0
+            result = (lhs.reshape(-1, K) @ self.basis_values).reshape(FRAME_BLOCK, 3, V)
+            lo, hi = np.searchsorted(wanted, [first, first + FRAME_BLOCK])
+            buf[lo:hi] = result[wanted[lo:hi] - first]
         gains = self.map.gains(self.start)
-        for p in range(P):
-            for a in range(first, last, FRAME_BLOCK):
-                b = min(a + FRAME_BLOCK, last)
-                delta = coef[p, a:b] - self.start_coefficients  # (n, K, 3)
-                lhs = np.ascontiguousarray(delta.transpose(0, 2, 1)).reshape(-1, K)
-                out = buf[p, a - first : b - first].reshape(-1, V)
-                np.matmul(lhs, self.basis_values, out=out)
         if gains is not None:
             buf *= gains
         buf += self.start.T
-        result = buf[:, start - first : stop - first].transpose(0, 1, 3, 2)
+        result = buf.reshape(P, stop - start, 3, V).transpose(0, 1, 3, 2)
         return result if self.coefficients.ndim == 4 else result[0]
 
     def save(self, path: str | os.PathLike) -> None:
