@@ -2,7 +2,9 @@
 
 ``stochshape plugins [--json]`` lists the registered components;
 ``stochshape simulate [SHAPE] [options] --out DIR`` runs a simulation and writes
-``DIR/trajectory.npz``, ``DIR/config.toml``, ``DIR/quality.json`` and rendered images.
+``DIR/trajectory.npz``, ``DIR/config.toml``, ``DIR/quality.json`` and rendered images;
+``stochshape compare [INPUTS] --out DIR`` compares the reconstruction error of every basis
+(:mod:`stochshape.compare`).
 Errors print one line and exit with status 1 (``--debug`` shows the traceback).
 """
 
@@ -17,10 +19,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from .compare import BUDGETS, compare_reconstruction, write_results
 from .component import KINDS
 from .config import DEFAULT_CONFIG, load_config, merge_config, write_config
 from .errors import ConfigError, StochShapeError
-from .meshio import atomic_path
+from .meshio import BUILTIN_PREFIX, atomic_path, load_shape
 from .registry import Registry
 from .simulator import run_config
 
@@ -66,6 +69,21 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", type=Path, default=Path(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT})")
     sim.add_argument("--no-render", action="store_true", help="write no images")
     sim.add_argument("--frames", type=int, default=6, help="frames in the rendered strip (default 6)")
+
+    cmp = sub.add_parser(
+        "compare",
+        help="reconstruction error of every basis at equal coefficient budgets",
+        description=(
+            "Encode each input in every registered basis (meshes: with every parameterisation that accepts "
+            "them) and rebuild it from K coefficients, linearly and best-K; write results.csv, summary.md "
+            "and errors.png. Analytic test functions on the sphere are always included."
+        ),
+    )
+    cmp.add_argument("inputs", nargs="*", help="mesh files or builtin:NAME (default: the built-in shapes)")
+    cmp.add_argument("--out", type=Path, default=Path("stochshape-compare"), help="output folder")
+    cmp.add_argument("--budgets", default=",".join(map(str, BUDGETS)), help="comma-separated K values")
+    cmp.add_argument("--reference-degree", type=int, default=191, help="degree of the reference grid for functions")
+    cmp.add_argument("--no-functions", action="store_true", help="leave out the analytic test functions")
     return parser
 
 
@@ -149,12 +167,34 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare(args: argparse.Namespace) -> int:
+    try:
+        budgets = [int(k) for k in args.budgets.split(",") if k.strip()]
+    except ValueError:
+        raise ConfigError(f"--budgets must be comma-separated integers, got {args.budgets!r}") from None
+    specs = args.inputs or [f"{BUILTIN_PREFIX}{name}" for name in ("ellipsoid", "blob", "torus")]
+    meshes = {Path(s).stem if not s.startswith(BUILTIN_PREFIX) else s[len(BUILTIN_PREFIX) :]: load_shape(s) for s in specs}
+    rows = compare_reconstruction(
+        meshes,
+        {} if args.no_functions else None,
+        budgets=budgets,
+        reference_degree=args.reference_degree,
+        progress=True,
+    )
+    paths = write_results(rows, args.out)
+    print(f"{len(rows)} rows; wrote {', '.join(p.name for p in paths.values())} to {args.out}")
+    return 0
+
+
+COMMANDS = {"plugins": _plugins, "simulate": _simulate, "compare": _compare}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return _plugins(args) if args.command == "plugins" else _simulate(args)
+        return COMMANDS[args.command](args)
     except BrokenPipeError:  # output piped into a program that stopped reading
         sys.stderr.close()
         return 0

@@ -8,14 +8,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 
 from .basis import Basis
 from .component import KINDS, Component
 from .config import load_config
 from .covariance import Covariance
 from .errors import IncompatibleComponentsError, InputError, InvalidParameterError, StochShapeError
-from .geometry import vertex_areas
+from .encoding import encode_mesh
 from .meshio import load_shape, save_npz
 from .parameterisation import Parameterisation, SphericalMap
 from .process import Process, Reference
@@ -190,9 +189,10 @@ class Simulator:
         """Map a mesh to the sphere and encode the shape function the process starts from.
 
         For the additive rule the shape function is the mesh itself, encoded by least
-        squares weighted with the spherical area around each mapped vertex (with a tiny
-        ridge, :data:`ENCODING_RIDGE`, so that meshes with fewer vertices than coefficients
-        still encode); for the radial rule it is the unit sphere, by quadrature.
+        squares weighted with the spherical area around each mapped vertex
+        (:func:`~stochshape.encoding.encode_mesh`, with a tiny ridge,
+        :data:`ENCODING_RIDGE`, so that meshes with fewer vertices than coefficients still
+        encode); for the radial rule it is the unit sphere, by quadrature.
 
         Returns
         -------
@@ -206,12 +206,8 @@ class Simulator:
         Et = np.ascontiguousarray(self.basis.evaluate(smap.points).T)
         if smap.update == "radial":
             return self.sphere_coefficients(), smap, Et
-        w = vertex_areas(smap.points, f)
-        w *= 4 * np.pi / w.sum()
-        A = Et * np.sqrt(w)  # (K, V)
-        gram = A @ A.T  # a symmetric rank-k update
-        gram[np.diag_indices_from(gram)] += ENCODING_RIDGE
-        return scipy.linalg.solve(gram, Et @ (w[:, None] * v), assume_a="pos"), smap, Et
+        coef = encode_mesh(self.basis, v, f, smap.points, ridge=ENCODING_RIDGE, basis_values=Et.T)
+        return coef, smap, Et
 
     def sphere_coefficients(self) -> np.ndarray:
         """Coefficients ``(K, 3)`` of the unit sphere, the identity map ``omega -> omega``."""

@@ -1,0 +1,128 @@
+"""The ``conformal`` parameterisation: a conformal map of a closed genus-0 mesh onto the sphere.
+
+A conformal map preserves angles, so the sphere's harmonics see the surface without the
+shear that radial projection brings, and, unlike radial projection, it is a bijection
+for any closed genus-0 surface, star-shaped or not. Methods:
+
+* ``"choi"`` (default): Choi, Lam & Lui (2015), "FLASH": two sparse Laplace solves
+  (:mod:`.flash`);
+* ``"cmcf"``: conformalized mean-curvature flow, Kazhdan, Solomon & Ben-Chen (2012)
+  (:mod:`.cmcf`), several times slower and nearly insensitive to small mesh changes;
+
+both followed by Möbius balancing (Baden, Crane & Kazhdan 2018, :mod:`.mobius`). The
+mesh is checked first (:func:`stochshape.meshcheck.check_mesh`): an open, non-manifold,
+disconnected, inconsistently wound or higher-genus mesh raises a
+:class:`~stochshape.errors.MeshError` subclass that says what to do.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from stochshape import Parameterisation, SphericalMap, hookimpl
+from stochshape.errors import InvalidParameterError
+from stochshape.validation import choice_parameter, int_parameter, real_parameter
+
+from .pipeline import LAPLACIAN_CHOICES, METHODS, conformal_map
+
+__all__ = ["Conformal", "conformal_map", "register_parameterisations"]
+
+
+def _bool_parameter(value: object, name: str) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise InvalidParameterError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+class Conformal(Parameterisation):
+    """Conformal map of a closed genus-0 mesh onto the unit sphere.
+
+    Parameters
+    ----------
+    method : ``"choi"`` (Choi, Lam & Lui 2015) or ``"cmcf"`` (Kazhdan, Solomon & Ben-Chen 2012).
+    laplacian : ``"auto"`` (cotangent; then intrinsic Delaunay, then Tutte's graph
+        Laplacian while a triangle folds), ``"cotan"``, ``"intrinsic-delaunay"`` or
+        ``"uniform"`` (Tutte: bijective but not conformal).
+    balance : Möbius balancing (Baden, Crane & Kazhdan 2018), on by default.
+    align : rotate the sphere to line up with the mesh, so the map rotates with it.
+    south_fraction : fraction of vertices fixed in Choi's south-pole correction, in (0, 0.5].
+    cmcf_step : time step of the flow for a unit-area surface, > 0.
+    cmcf_iterations : most flow steps, in [1, 10000].
+    cmcf_tol : flow stopping tolerance, degrees of mean corner-angle change, > 0.
+
+    The map uses the additive update rule: the shape function is the mesh itself,
+    ``s(omega_i) = v_i``. See :func:`.pipeline.conformal_map` for the steps and the
+    guarantees.
+    """
+
+    name: ClassVar[str] = "conformal"
+    check_params = (
+        {},
+        {"method": "cmcf"},
+        {"balance": False, "align": False},
+        {"laplacian": "intrinsic-delaunay", "south_fraction": 0.2},
+    )
+    invalid_params = (
+        {"method": "lscm"},
+        {"laplacian": "tutte"},
+        {"laplacian": None},
+        {"balance": "yes"},
+        {"align": 1},
+        {"south_fraction": 0.0},
+        {"south_fraction": 0.9},
+        {"cmcf_step": -0.1},
+        {"cmcf_iterations": 0},
+        {"cmcf_tol": float("nan")},
+    )
+
+    def __init__(
+        self,
+        *,
+        method: str = "choi",
+        laplacian: str = "auto",
+        balance: bool = True,
+        align: bool = True,
+        south_fraction: float = 0.1,
+        cmcf_step: float = 0.1,
+        cmcf_iterations: int = 100,
+        cmcf_tol: float = 1e-2,
+    ) -> None:
+        choice_parameter(method, "method", METHODS)
+        choice_parameter(laplacian, "laplacian", LAPLACIAN_CHOICES)
+        _bool_parameter(balance, "balance")
+        _bool_parameter(align, "align")
+        real_parameter(south_fraction, "south_fraction", low=0.0, high=0.5, low_open=True)
+        real_parameter(cmcf_step, "cmcf_step", low=0.0, low_open=True)
+        int_parameter(cmcf_iterations, "cmcf_iterations", low=1, high=10000)
+        real_parameter(cmcf_tol, "cmcf_tol", low=0.0, low_open=True)
+        self.method = method
+        self.laplacian = laplacian
+        self.balance = balance
+        self.align = align
+        self.south_fraction = south_fraction
+        self.cmcf_step = cmcf_step
+        self.cmcf_iterations = cmcf_iterations
+        self.cmcf_tol = cmcf_tol
+
+    def fit(self, vertices: np.ndarray, faces: np.ndarray) -> SphericalMap:
+        """Map the mesh; raises a :class:`~stochshape.errors.MeshError` subclass for unsuitable meshes.
+
+        Parameters
+        ----------
+        vertices : (V, 3); faces : (F, 3).
+
+        Returns
+        -------
+        SphericalMap with ``points`` (V, 3) and its quality report, additive update rule.
+        """
+        points = conformal_map(vertices, faces, **self.get_params())
+        v = np.asarray(vertices, dtype=np.float64)
+        f = np.asarray(faces, dtype=np.int64)
+        return self.make_map(v, f, points)
+
+
+@hookimpl
+def register_parameterisations():
+    return [Conformal]

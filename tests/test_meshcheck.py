@@ -1,0 +1,232 @@
+"""Mesh validation: each defect on a hand-built mesh, and the shared meshes' error paths."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stochshape.errors import InputError, MeshError
+from stochshape.meshcheck import (
+    DegenerateMeshError,
+    DisconnectedMeshError,
+    DuplicateVertexError,
+    FaceIndexError,
+    GenusError,
+    MeshReport,
+    NonFiniteVertexError,
+    NonManifoldError,
+    OpenMeshError,
+    WindingError,
+    check_mesh,
+)
+from stochshape.meshio import load_mesh
+from stochshape.shapes import blob, sphere, torus
+
+MESH_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"
+CLOSED_GENUS0 = ["spot.obj", "blub.obj", "bunny_closed.obj", "armadillo.obj", "hand_closed.obj", "goathead.obj"]
+
+
+def shared(name: str) -> Path:
+    path = MESH_DIR / name
+    if not path.is_file():
+        pytest.skip(f"shared mesh {name} not found in {MESH_DIR}")
+    return path
+
+
+def tetrahedron() -> tuple[np.ndarray, np.ndarray]:
+    """The unit corner tetrahedron with outward faces."""
+    v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    return v, f
+
+
+def test_tetrahedron_is_a_closed_genus0_surface():
+    v, f = tetrahedron()
+    r = check_mesh(v, f, closed_genus0=True)
+    assert isinstance(r, MeshReport)
+    assert (r.n_vertices, r.n_faces, r.n_edges) == (4, 4, 6)
+    assert r.euler_characteristic == 2 and r.genus == 0
+    assert r.boundary_loops == 0 and r.components == 1
+    assert r.winding_consistent and r.volume_sign == 1
+    assert r.is_closed and r.is_manifold and r.is_closed_genus0
+    assert r.problems() == []
+
+
+def test_inward_winding_is_valid_and_reported():
+    v, f = tetrahedron()
+    r = check_mesh(v, f[:, ::-1], closed_genus0=True)
+    assert r.volume_sign == -1 and r.winding_consistent
+
+
+def test_removed_face_is_a_boundary():
+    v, f = tetrahedron()
+    r = check_mesh(v, f[1:])
+    assert (r.boundary_edges, r.boundary_loops) == (3, 1)
+    assert r.genus == 0 and r.euler_characteristic == 1 and r.volume_sign == 0
+    with pytest.raises(OpenMeshError, match="1 boundary loop"):
+        check_mesh(v, f[1:], closed_genus0=True)
+
+
+def test_two_tetrahedra_are_two_components():
+    v, f = tetrahedron()
+    v2 = np.vstack([v, v + 5.0])
+    f2 = np.vstack([f, f + 4])
+    r = check_mesh(v2, f2)
+    assert r.components == 2 and r.euler_characteristic == 4 and r.genus == 0
+    with pytest.raises(DisconnectedMeshError, match="2 connected components"):
+        check_mesh(v2, f2, closed_genus0=True)
+
+
+def test_torus_has_genus_one():
+    v, f = torus()
+    r = check_mesh(v, f)
+    assert r.euler_characteristic == 0 and r.genus == 1 and r.is_closed
+    with pytest.raises(GenusError, match="genus 1"):
+        check_mesh(v, f, closed_genus0=True)
+
+
+def test_flipped_face_breaks_the_winding():
+    v, f = tetrahedron()
+    f = f.copy()
+    f[0] = f[0, ::-1]
+    r = check_mesh(v, f)
+    assert not r.winding_consistent and r.inconsistent_edges == 3
+    assert r.genus is None and r.volume_sign == 0
+    with pytest.raises(WindingError, match="inconsistent winding"):
+        check_mesh(v, f, closed_genus0=True)
+
+
+def test_duplicated_vertex():
+    v, f = tetrahedron()
+    v = np.vstack([v, v[:1]])  # vertex 4 is a copy of vertex 0
+    f = f.copy()
+    f[1] = [4, 1, 3]
+    r = check_mesh(v, f)
+    assert r.duplicate_vertices == 1
+    assert r.boundary_loops == 1  # the split vertex opens the surface along one loop through both copies
+    with pytest.raises(DuplicateVertexError, match="1 duplicate vertex"):
+        check_mesh(v, f, closed_genus0=True)
+
+
+def test_nan_and_infinite_coordinates_are_always_rejected():
+    v, f = tetrahedron()
+    for bad in (np.nan, np.inf):
+        w = v.copy()
+        w[2, 1] = bad
+        with pytest.raises(NonFiniteVertexError, match="index 2"):
+            check_mesh(w, f)
+
+
+def test_bad_face_arrays():
+    v, f = tetrahedron()
+    with pytest.raises(FaceIndexError, match="out of range"):
+        check_mesh(v, np.vstack([f, [0, 1, 9]]))
+    with pytest.raises(FaceIndexError, match="out of range"):
+        check_mesh(v, np.vstack([f, [0, -1, 2]]))
+    with pytest.raises(FaceIndexError):
+        check_mesh(v, f[:, :2])
+    with pytest.raises(FaceIndexError):
+        check_mesh(v, f + 0.5)
+    with pytest.raises(MeshError):
+        check_mesh(v[:, :2], f)
+
+
+def test_degenerate_faces():
+    v, f = tetrahedron()
+    r = check_mesh(v, np.vstack([f, [0, 0, 1]]))
+    assert r.degenerate_faces == 1
+    with pytest.raises(DegenerateMeshError, match="1 degenerate face"):
+        check_mesh(v, np.vstack([f, [0, 0, 1]]), closed_genus0=True)
+    flat = v.copy()
+    flat[2] = [2.0, 0.0, 0.0]  # on the line through vertices 0 and 1: face (0, 2, 1) has zero area
+    r = check_mesh(flat, f)
+    assert r.degenerate_faces == 1
+    with pytest.raises(DegenerateMeshError):
+        check_mesh(flat, f, closed_genus0=True)
+
+
+def test_unreferenced_vertex():
+    v, f = tetrahedron()
+    r = check_mesh(np.vstack([v, [[3.0, 3.0, 3.0]]]), f)
+    assert r.unreferenced_vertices == 1 and r.euler_characteristic == 2 and r.components == 1
+    with pytest.raises(DegenerateMeshError, match="used by no face"):
+        check_mesh(np.vstack([v, [[3.0, 3.0, 3.0]]]), f, closed_genus0=True)
+
+
+def test_non_manifold_edge():
+    v, f = tetrahedron()
+    v = np.vstack([v, [[0.5, -1.0, 0.5]]])
+    f = np.vstack([f, [0, 1, 4]])  # a third face on edge (0, 1)
+    r = check_mesh(v, f)
+    assert r.non_manifold_edges == 1 and r.genus is None
+    with pytest.raises(NonManifoldError, match="1 non-manifold edge"):
+        check_mesh(v, f, closed_genus0=True)
+
+
+def test_non_manifold_vertex():
+    v, f = tetrahedron()
+    w = np.vstack([v, -v[1:]])  # a second tetrahedron through vertex 0, mirrored
+    g = np.vstack([f, np.where(f == 0, 0, f + 3)[:, ::-1]])
+    r = check_mesh(w, g)
+    assert r.non_manifold_vertices == 1 and r.non_manifold_edges == 0
+    assert r.components == 1
+    with pytest.raises(NonManifoldError, match="1 non-manifold vertex"):
+        check_mesh(w, g, closed_genus0=True)
+
+
+def test_duplicate_faces_are_counted():
+    v, f = tetrahedron()
+    r = check_mesh(v, np.vstack([f, f[:1]]))
+    assert r.duplicate_faces == 1 and r.non_manifold_edges == 3
+
+
+def test_errors_belong_to_the_hierarchy_and_list_other_problems():
+    errors = (OpenMeshError, GenusError, NonManifoldError, DegenerateMeshError, DisconnectedMeshError, WindingError)
+    for cls in errors:
+        assert issubclass(cls, MeshError) and issubclass(cls, InputError)
+    v, f = tetrahedron()
+    v2 = np.vstack([v, v + 5.0])
+    f2 = np.vstack([f[1:], f + 4])  # two components, one of them open
+    with pytest.raises(DisconnectedMeshError, match="also: mesh has 1 boundary loop"):
+        check_mesh(v2, f2, closed_genus0=True, purpose="the conformal parameterisation")
+
+
+def test_builtin_genus0_shapes_pass():
+    for v, f in (sphere(3), blob(3)):
+        assert check_mesh(v, f, closed_genus0=True).genus == 0
+
+
+@pytest.mark.parametrize("name", CLOSED_GENUS0)
+def test_shared_closed_meshes_pass(name):
+    v, f = load_mesh(shared(name))
+    r = check_mesh(v, f, closed_genus0=True)
+    assert r.euler_characteristic == 2 and r.genus == 0 and r.volume_sign == 1
+
+
+def test_bob_is_rejected_for_its_genus():
+    v, f = load_mesh(shared("bob.obj"))
+    with pytest.raises(GenusError, match=r"genus 1 \(Euler characteristic 0\).*radial"):
+        check_mesh(v, f, closed_genus0=True, purpose="the conformal parameterisation")
+
+
+def test_bunny_with_holes_is_rejected_as_open_and_fast():
+    v, f = load_mesh(shared("bunny_holes.ply"))
+    start = time.perf_counter()
+    r = check_mesh(v, f)
+    elapsed = time.perf_counter() - start
+    assert (r.boundary_loops, r.boundary_edges, r.euler_characteristic, r.genus) == (5, 223, -3, 0)
+    assert elapsed < 2.0, f"check_mesh took {elapsed:.2f} s on {len(v)} vertices"
+    with pytest.raises(OpenMeshError, match="5 boundary loop.*fill the holes.*radial"):
+        check_mesh(v, f, closed_genus0=True)
+
+
+def test_bunny_with_holes_unprocessed_reports_unreferenced_vertices():
+    trimesh = pytest.importorskip("trimesh")
+    mesh = trimesh.load(shared("bunny_holes.ply"), process=False)
+    r = check_mesh(mesh.vertices, mesh.faces)
+    assert r.unreferenced_vertices == 1113 and r.boundary_loops == 5
+    with pytest.raises(DegenerateMeshError, match="1113 vertex/vertices used by no face.*also: .*5 boundary loop"):
+        check_mesh(mesh.vertices, mesh.faces, closed_genus0=True)
