@@ -9,8 +9,6 @@ the shared meshes when present, else the built-in blob at 40 962 vertices. Run:
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from common import MESH_DIR, best_of, dgemm_peak
@@ -36,24 +34,18 @@ def main(steps: int = 100) -> None:
         return sim.run(v, f, steps=steps, seed=0).vertices
 
     total = best_of(full, repeat=5)
-    stages = {}
-    start = time.perf_counter()
     smap = sim.parameterisation.fit(v, f)
-    stages["map (radial)"] = time.perf_counter() - start
-    start = time.perf_counter()
-    E = sim.basis.evaluate(smap.points)
-    stages["basis evaluation"] = time.perf_counter() - start
-    start = time.perf_counter()
-    x0, smap, Et = sim.encode(v, f)
-    stages["map + evaluation + encoding"] = time.perf_counter() - start
+    x0, _, Et = sim.encode(v, f)
     t = np.linspace(0, 1, steps + 1)
-    start = time.perf_counter()
-    sim.process.simulate_paths(x0, t, sim.eigenvalues, path_generators(0, 1))
-    stages["process"] = time.perf_counter() - start
     traj = sim.run(v, f, steps=steps, seed=0)
-    synth = best_of(lambda: traj.frames(0, steps + 1), repeat=5)
-    stages["synthesis (frames)"] = synth
-
+    stages = {
+        "map (radial)": best_of(lambda: sim.parameterisation.fit(v, f)),
+        "basis evaluation": best_of(lambda: sim.basis.evaluate(smap.points)),
+        "map + evaluation + encoding": best_of(lambda: sim.encode(v, f)),
+        "process": best_of(lambda: sim.process.simulate_paths(x0, t, sim.eigenvalues, path_generators(0, 1))),
+        "synthesis (frames)": best_of(lambda: traj.frames(0, steps + 1)),
+    }
+    synth = stages["synthesis (frames)"]
     K, V = Et.shape
     flops = 2.0 * K * V * 3 * (steps + 1)
     peak = dgemm_peak()
@@ -66,7 +58,6 @@ def main(steps: int = 100) -> None:
         f"synthesis throughput: {flops / synth / 1e9:.1f} GFLOP/s = {flops / synth / 1e9 / peak:.0%} "
         f"of this machine's DGEMM peak ({peak:.1f} GFLOP/s)"
     )
-    del E
 
 
 if __name__ == "__main__":

@@ -91,3 +91,26 @@ def test_debug_shows_the_traceback(tmp_path):
         text=True,
     )
     assert proc.returncode != 0 and "Traceback" in proc.stderr
+
+
+@pytest.mark.parametrize(
+    "name", ["spot.obj", "blub.obj", "bunny_closed.obj", "armadillo.obj", "hand_closed.obj", "goathead.obj"]
+)
+def test_simulate_conformal_on_each_closed_shared_mesh(tmp_path, mesh_dir, name, capsys):
+    out = tmp_path / "run"
+    args = ["simulate", str(mesh_dir / name), "--parameterisation", "conformal", "--steps", "2", "--no-render"]
+    assert main([*args, "--out", str(out)]) == 0
+    assert "0/" in capsys.readouterr().out  # the quality line: no flipped triangle
+    quality = json.loads((out / "quality.json").read_text())
+    assert quality["n_flipped"] == 0 and quality["bijective"]
+
+
+def test_simulate_rejects_meshes_the_map_cannot_handle(tmp_path, mesh_dir):
+    for name, message in [("bob.obj", "genus 1"), ("bunny_holes.ply", "5 boundary loop")]:
+        proc = subprocess.run(
+            [sys.executable, "-m", "stochshape.cli", "simulate", str(mesh_dir / name), "--parameterisation",
+             "conformal", "--no-render", "--out", str(tmp_path / "x")],
+            capture_output=True,
+            text=True,
+        )
+        assert proc.returncode == 1 and message in proc.stderr and "Traceback" not in proc.stderr

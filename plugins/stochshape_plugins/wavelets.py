@@ -227,7 +227,7 @@ class FaceWaveletBasis(Basis):
         ``(K, m)`` values.
         """
         c = self._coefficients(coefficients)
-        Q, n = self.size, self.nside
+        Q = self.size
         cols = c.reshape(Q, -1)
         local = cols[self._local_to_global]  # (12, 4**L, m)
         images = self._waverec(local) / math.sqrt(self.pixel_area)

@@ -7,10 +7,9 @@ import math
 from typing import ClassVar
 
 import numpy as np
-import scipy.linalg
 
 from .component import Component
-from .errors import InputError, NumericalError
+from .errors import InputError
 from .validation import as_array, as_unit_points
 
 __all__ = ["Basis"]
@@ -128,7 +127,7 @@ class Basis(Component, abc.ABC):
         """Weighted least-squares coefficients from values at scattered points.
 
         Minimises ``sum_i w_i |sum_k c_k e_k(x_i) - v_i|^2 + ridge * |c|^2`` through the
-        Gram matrix and a Cholesky factorisation.
+        Gram matrix (:func:`stochshape.encoding.encode`, which also takes a Gaussian prior).
 
         Parameters
         ----------
@@ -144,31 +143,11 @@ class Basis(Component, abc.ABC):
         NumericalError
             If the normal equations are singular; the message gives the fix.
         """
+        from .encoding import encode  # encoding builds on this module
+
         pts = self._points(points)
-        v = as_array(values, "values")
-        if v.ndim not in (1, 2) or v.shape[0] != pts.shape[0]:
-            raise InputError(f"values must have one row per point ({pts.shape[0]}), got shape {v.shape}")
-        E = self.evaluate(pts)
-        if weights is None:
-            w = np.ones(pts.shape[0])
-        else:
-            w = as_array(weights, "weights", shape=(pts.shape[0],))
-            if np.any(w < 0):
-                raise InputError("weights must be non-negative")
-        Ew = E * w[:, None]
-        gram = E.T @ Ew
-        if ridge:
-            gram[np.diag_indices_from(gram)] += ridge
-        rhs = Ew.T @ v
-        try:
-            factor = scipy.linalg.cho_factor(gram, lower=False, check_finite=False)
-            coef = scipy.linalg.cho_solve(factor, rhs, check_finite=False)
-        except np.linalg.LinAlgError:
-            raise NumericalError(
-                f"{pts.shape[0]} points do not determine the {self.size} coefficients of {self.describe()}: "
-                "use fewer coefficients, more points, or ridge > 0"
-            ) from None
-        return coef
+        w = np.ones(pts.shape[0]) if weights is None else weights
+        return encode(self, pts, values, w, ridge=ridge)
 
     # -- helpers for implementations ----------------------------------------------------
 

@@ -22,8 +22,16 @@ Errors:
 * ``encode_s`` and ``decode_s``: seconds spent encoding (once per input, map and basis)
   and rebuilding at that budget.
 
-A mesh with ``V`` vertices determines at most about ``V`` coefficients, so for a mesh only
-the budgets up to ``V / 2`` are used. Plugins installed later take part without any
+For a mesh the basis is not orthonormal at the scattered vertices, so each budget's
+elements (the first ``K``, or the ``K`` of largest energy in the fit with every element)
+are fitted on their own by the same weighted least squares, rather than truncated from
+the full fit (which, where a map leaves parts of the sphere without vertices, can be far
+worse than either).
+
+A mesh with ``V`` vertices determines at most about ``V`` coefficients, so for a mesh each
+basis is used at the budgets whose basis has at most ``V / 2`` elements, and the
+encoding carries a tiny ridge (:data:`MESH_RIDGE`): a map that squeezes thin parts of a
+mesh leaves regions of the sphere without vertices, where no coefficient is determined. Plugins installed later take part without any
 change here, as long as their basis implements ``with_size``.
 """
 
@@ -41,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from .basis import Basis
-from .encoding import encode_mesh, reconstruction_error, vertex_weights
+from .encoding import reconstruction_error, vertex_weights
 from .errors import InvalidParameterError, MeshError, NumericalError
 from .meshio import atomic_path
 from .registry import Registry
@@ -60,6 +68,11 @@ __all__ = [
 BUDGETS: tuple[int, ...] = (16, 64, 256, 1024, 4096)
 #: How ``K`` coefficients are chosen.
 MODES: tuple[str, ...] = ("linear", "best")
+#: Tikhonov weight of the mesh encodings (the Gram matrix has a unit diagonal on average):
+#: elements that no mapped vertex constrains, such as the cells of a piecewise-constant
+#: basis where a map leaves the sphere empty, get zero coefficients instead of making
+#: the normal equations singular.
+MESH_RIDGE = 1e-8
 #: Reference grid points evaluated at a time (bounds the memory of the basis values).
 REFERENCE_BLOCK = 2**24
 
@@ -114,6 +127,21 @@ def comparison_bases(registry: Registry, size: int) -> dict[str, Basis]:
             out[name] = registry.get("basis", name).with_size(size)
         except NotImplementedError:
             continue
+    return out
+
+
+def _mesh_bases(registry: Registry, budgets: Sequence[int], limit: int) -> list[tuple[str, Basis, list[int]]]:
+    """``(name, basis, budgets)`` per basis for a mesh: the budgets whose basis has at most ``limit`` elements."""
+    out = []
+    for name in registry.names("basis"):
+        cls = registry.get("basis", name)
+        try:
+            sizes = {k: cls.with_size(k).size for k in budgets}
+        except NotImplementedError:
+            continue
+        usable = [k for k in budgets if sizes[k] <= limit]
+        if usable:
+            out.append((name, cls.with_size(usable[-1]), usable))
     return out
 
 
@@ -204,18 +232,23 @@ def _compare_mesh(
     basis: Basis,
     budgets: Sequence[int],
 ) -> list[ComparisonRow]:
+    """Rows for a mesh in one basis and map; each budget's elements refitted (module docstring)."""
     start = time.perf_counter()
     smap = parameterisation.fit(vertices, faces)
     E = np.asarray(basis.evaluate(smap.points))
     w = vertex_weights(smap.points, faces)
-    coef = encode_mesh(basis, vertices, faces, smap.points, weights=w, basis_values=E)
+    root = E * np.sqrt(w)[:, None]
+    gram = root.T @ root + MESH_RIDGE * np.eye(basis.size)
+    rhs = E.T @ (w[:, None] * vertices)
+    coef = _solve(gram, rhs, basis, len(vertices))
     encode_s = time.perf_counter() - start
     centred = vertices - (w @ vertices) / w.sum()
     norm = float(w @ (centred**2).sum(axis=1))
     rows = []
     for K, mode, keep in _masks(coef, budgets, per_column=False):
         start = time.perf_counter()
-        rebuilt = E @ np.where(keep, coef, 0.0)
+        idx = np.flatnonzero(keep[:, 0])
+        rebuilt = E[:, idx] @ _solve(gram[np.ix_(idx, idx)], rhs[idx], basis, len(vertices))
         decode_s = time.perf_counter() - start
         err = reconstruction_error(vertices, faces, rebuilt)
         rel = math.sqrt(float(w @ ((vertices - rebuilt) ** 2).sum(axis=1)) / norm)
@@ -224,6 +257,14 @@ def _compare_mesh(
                           rel, err.rms, err.chamfer, encode_s, decode_s)
         )
     return rows
+
+
+def _solve(gram: np.ndarray, rhs: np.ndarray, basis: Basis, n: int) -> np.ndarray:
+    try:
+        np.linalg.cholesky(gram)
+    except np.linalg.LinAlgError:
+        raise NumericalError(f"{n} mapped vertices do not determine the coefficients of {basis.describe()}") from None
+    return np.linalg.solve(gram, rhs)
 
 
 def compare_reconstruction(
@@ -266,10 +307,7 @@ def compare_reconstruction(
         for bname, basis in comparison_bases(reg, budgets[-1]).items():
             tasks.append((f"functions / {bname}", lambda b=basis: _compare_functions(funcs, b, budgets, reference_degree)))
     for mname, (v, f) in meshes.items():
-        mesh_budgets = [k for k in budgets if k <= len(v) // 2]
-        if not mesh_budgets:
-            continue
-        for bname, basis in comparison_bases(reg, mesh_budgets[-1]).items():
+        for bname, basis, mesh_budgets in _mesh_bases(reg, budgets, len(v) // 2):
             for p in params:
                 tasks.append(
                     (f"{mname} / {p.name} / {bname}",

@@ -40,7 +40,6 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import scipy.linalg
 
 from .basis import Basis
 from .errors import InputError, NumericalError
@@ -185,12 +184,12 @@ def encode(
     elif noise is not None:
         raise InputError("noise only has a meaning with prior (the prior variances)")
 
-    Ea = E[:, active]
-    resid = V - E @ mean
-    Ew = Ea * w[:, None]
-    gram = Ea.T @ Ew
+    Ea = E if active.all() else E[:, active]
+    resid = V if prior_mean is None else V - E @ mean
+    root = Ea * np.sqrt(w)[:, None]
+    gram = root.T @ root  # a symmetric rank-n update
     gram[np.diag_indices_from(gram)] += penalty[active]
-    rhs = Ew.T @ resid
+    rhs = Ea.T @ (w[:, None] * resid)
     coef = mean.copy()
     if Ea.shape[1]:
         coef[active] += _cholesky_solve(gram, rhs, basis, n)
@@ -395,15 +394,22 @@ def _int_input(value, name: str, low: int, high: int | None) -> int:
 
 
 def _cholesky_solve(gram: np.ndarray, rhs: np.ndarray, basis: Basis, n: int) -> np.ndarray:
+    """Solve the normal equations, raising :class:`NumericalError` with the fixes if singular.
+
+    The Cholesky factor (numpy's) decides whether the Gram matrix is positive definite
+    and well conditioned; the solve is numpy's too. scipy's LAPACK runs on a second
+    OpenBLAS whose threads, right after a product in numpy's, can stall for tens of
+    milliseconds on a machine with few cores.
+    """
     fix = (
         f"{n} points do not determine the {gram.shape[0]} coefficients of {basis.describe()}: use fewer "
         "coefficients, a finer mesh, a prior (prior=eigenvalues, noise=sigma^2), or ridge > 0"
     )
     try:
-        factor = scipy.linalg.cho_factor(gram, lower=False, check_finite=False)
+        factor = np.linalg.cholesky(gram)
     except np.linalg.LinAlgError:
         raise NumericalError(f"the Gram matrix is singular; {fix}") from None
-    d = np.abs(np.diag(factor[0]))
+    d = np.abs(np.diag(factor))
     if not np.all(np.isfinite(d)) or (d.min() / d.max()) ** 2 < GRAM_RCOND:
         raise NumericalError(f"the Gram matrix is numerically singular; {fix}")
-    return scipy.linalg.cho_solve(factor, rhs, check_finite=False)
+    return np.linalg.solve(gram, rhs)

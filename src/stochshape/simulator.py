@@ -105,9 +105,12 @@ class Trajectory:
             ids = np.arange(first, min(first + FRAME_BLOCK, flat.shape[0]))
             lhs[: ids.size] = (flat[ids] - self.start_coefficients).transpose(0, 2, 1)
             lhs[ids.size :] = 0.0
-            result = (lhs.reshape(-1, K) @ self.basis_values).reshape(FRAME_BLOCK, 3, V)
             lo, hi = np.searchsorted(wanted, [first, first + FRAME_BLOCK])
-            buf[lo:hi] = result[wanted[lo:hi] - first]
+            if hi - lo == FRAME_BLOCK:  # the whole block is wanted: write it in place
+                np.matmul(lhs.reshape(-1, K), self.basis_values, out=buf[lo:hi].reshape(-1, V))
+            else:
+                result = (lhs.reshape(-1, K) @ self.basis_values).reshape(FRAME_BLOCK, 3, V)
+                buf[lo:hi] = result[wanted[lo:hi] - first]
         gains = self.map.gains(self.start)
         if gains is not None:
             buf *= gains
