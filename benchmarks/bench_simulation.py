@@ -1,8 +1,9 @@
 """A simulation of 100 frames at degree 15 on a ~35 000-vertex mesh, step by step.
 
-Reports the time of each stage (map, basis evaluation, encoding, process, synthesis),
-the synthesis product's share of the total and its throughput as a fraction of this
-machine's float64 matrix-multiply peak. Uses ``bunny_holes.ply`` (34 834 vertices) from
+Reports the time of each stage (map, basis evaluation, process, synthesis, and the
+least-squares encoding of the start shape, which a run with Brownian motion skips: its
+increments do not depend on the start), the synthesis product's share of the total and
+its throughput as a fraction of this machine's float64 matrix-multiply peak. Uses ``bunny_holes.ply`` (34 834 vertices) from
 the shared meshes when present, else the built-in blob at 40 962 vertices. Run:
 ``python benchmarks/bench_simulation.py``.
 """
@@ -41,7 +42,7 @@ def main(steps: int = 100) -> None:
     stages = {
         "map (radial)": best_of(lambda: sim.parameterisation.fit(v, f)),
         "basis evaluation": best_of(lambda: sim.basis.evaluate(smap.points)),
-        "map + evaluation + encoding": best_of(lambda: sim.encode(v, f)),
+        "start-shape encoding (least squares)": best_of(lambda: sim.encode(v, f)) - best_of(lambda: sim._map(v, f)),
         "process": best_of(lambda: sim.process.simulate_paths(x0, t, sim.eigenvalues, path_generators(0, 1))),
         "synthesis (frames)": best_of(lambda: traj.frames(0, steps + 1)),
     }
@@ -52,7 +53,7 @@ def main(steps: int = 100) -> None:
     print(f"mesh: {path.name if path.is_file() else 'builtin blob'}, {V} vertices; K = {K}; {steps + 1} frames")
     print(f"total run + vertices: {total:.3f} s")
     for name, secs in stages.items():
-        print(f"  {name:30s} {secs:.3f} s")
+        print(f"  {name:38s} {secs:.3f} s")
     print(f"synthesis share of the total: {synth / total:.0%}")
     print(
         f"synthesis throughput: {flops / synth / 1e9:.1f} GFLOP/s = {flops / synth / 1e9 / peak:.0%} "

@@ -94,6 +94,19 @@ def test_encoding_reproduces_the_mesh(mesh):
     assert err < 0.05 * np.abs(v).max()  # the blob is smooth but not band-limited at degree 10
 
 
+def test_state_independent_process_encodes_the_start_on_demand(sim, mesh):
+    """Brownian motion moves the mesh without the start coefficients; they are computed when asked for."""
+    v, f = mesh
+    traj = sim.run(v, f, steps=3, seed=2)
+    vertices = traj.vertices
+    assert "start_coefficients" not in vars(traj)  # not computed yet
+    x0 = sim.encode(v, f)[0]
+    np.testing.assert_array_equal(traj.start_coefficients, x0)
+    np.testing.assert_array_equal(traj.coefficients[0], x0)
+    np.testing.assert_allclose(traj.coefficients - x0, traj.increments, atol=1e-12)
+    np.testing.assert_array_equal(traj.vertices, vertices)
+
+
 def test_sphere_coefficients_are_degree_one(sim):
     c = sim.sphere_coefficients()
     expected = np.zeros_like(c)

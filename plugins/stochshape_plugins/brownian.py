@@ -20,6 +20,7 @@ class BrownianMotion(Process):
     """
 
     name = "brownian"
+    state_independent = True
 
     def drive(self, x0, times, eigenvalues, noise):
         scale = np.sqrt(np.diff(times))[:, None, None] * np.sqrt(eigenvalues)[None, :, None]  # (T, K, 1)

@@ -197,6 +197,7 @@ class FractionalBrownianMotion(Process):
     """
 
     name = "fbm"
+    state_independent = True
     check_params = tuple({"hurst": h} for h in (0.1, 0.3, 0.5, 0.7, 0.95)) + (
         {"hurst": 0.7, "method": "cholesky"},
     )

@@ -5,6 +5,7 @@ from __future__ import annotations
 import abc
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import ClassVar
 
 import numpy as np
@@ -16,7 +17,6 @@ from .validation import as_coefficients, as_eigenvalues, as_times
 __all__ = ["Process", "GaussianLaw", "Reference"]
 
 
-@dataclass(frozen=True)
 class Reference:
     """What a process may know of shapes in the basis of a run, without seeing the basis.
 
@@ -25,15 +25,27 @@ class Reference:
 
     Attributes
     ----------
-    start : (K, 3) coefficients of the start shape.
+    start : (K, 3) coefficients of the start shape (given, or computed on first access
+        from a callable: encoding a mesh costs a least-squares fit).
     sphere : (K, 3) coefficients of the unit sphere (the identity map ``omega -> omega``).
     encode : ``encode(vertices, faces) -> (K, 3)``, the coefficients of another mesh, mapped
         by the run's parameterisation and encoded like the start shape.
     """
 
-    start: np.ndarray
-    sphere: np.ndarray
-    encode: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    def __init__(
+        self,
+        *,
+        start: np.ndarray | Callable[[], np.ndarray],
+        sphere: np.ndarray,
+        encode: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    ) -> None:
+        self._start = start
+        self.sphere = sphere
+        self.encode = encode
+
+    @cached_property
+    def start(self) -> np.ndarray:
+        return self._start() if callable(self._start) else self._start
 
 
 @dataclass(frozen=True)
@@ -75,6 +87,10 @@ class Process(Component, abc.ABC):
     """
 
     kind: ClassVar[str] = "process"
+    #: ``True`` when a path minus its start, ``drive(x0, ...) - x0``, does not depend on
+    #: ``x0`` (Brownian motion, fractional Brownian motion). The simulator then moves a
+    #: mesh without encoding its start shape, which it computes only when asked for.
+    state_independent: ClassVar[bool] = False
 
     def noise_shape(self, times: np.ndarray, size: int) -> tuple[int, ...]:
         """Shape of the standard normal draws one path needs; default ``(T, K, 3)``."""

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import functools
 import os
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -13,8 +14,8 @@ from .basis import Basis
 from .component import KINDS, Component
 from .config import load_config
 from .covariance import Covariance
-from .errors import IncompatibleComponentsError, InputError, InvalidParameterError, StochShapeError
 from .encoding import encode_mesh
+from .errors import IncompatibleComponentsError, InputError, InvalidParameterError, StochShapeError
 from .meshio import load_shape, save_npz
 from .parameterisation import Parameterisation, SphericalMap
 from .process import Process, Reference
@@ -39,17 +40,20 @@ NOISE_BLOCK = 2**25
 ENCODING_RIDGE = 1e-9
 
 
-@dataclass
 class Trajectory:
     """Coefficient paths and the mesh they move.
 
     Attributes
     ----------
     times : (T+1,) time grid.
-    coefficients : (T+1, K, 3) coefficient path, or (P, T+1, K, 3) for ``P`` paths.
-    start_coefficients : (K, 3) coefficients of the start shape: vertices move by
-        ``coefficients - start_coefficients`` (a process with a random start, such as a
-        stationary Ornstein–Uhlenbeck process, moves the mesh at ``times[0]`` already).
+    increments : (T+1, K, 3) coefficient path minus the start coefficients (or
+        (P, T+1, K, 3) for ``P`` paths): what moves the vertices. A process with a random
+        start, such as a stationary Ornstein–Uhlenbeck process, moves the mesh at
+        ``times[0]`` already.
+    coefficients : the coefficient paths themselves, ``start_coefficients + increments``.
+    start_coefficients : (K, 3) coefficients of the start shape; for a
+        :attr:`~stochshape.Process.state_independent` process the mesh's encoding is
+        computed on first access (the vertices do not need it).
     faces : (F, 3) triangles, the same at every frame.
     start : (V, 3) the mesh's vertices at ``times[0]``.
     map : the :class:`~stochshape.parameterisation.SphericalMap` of the mesh.
@@ -60,27 +64,48 @@ class Trajectory:
     :meth:`frames` computes a range of frames alone, with bit-identical values.
     """
 
-    times: np.ndarray
-    coefficients: np.ndarray
-    start_coefficients: np.ndarray
-    faces: np.ndarray
-    start: np.ndarray
-    map: SphericalMap
-    basis_values: np.ndarray
-    config: dict[str, Any]
-    _vertices: np.ndarray | None = field(default=None, repr=False)
+    def __init__(
+        self,
+        *,
+        times: np.ndarray,
+        increments: np.ndarray,
+        start_coefficients: np.ndarray | Callable[[], np.ndarray],
+        faces: np.ndarray,
+        start: np.ndarray,
+        map: SphericalMap,
+        basis_values: np.ndarray,
+        config: dict[str, Any],
+        coefficients: np.ndarray | None = None,
+    ) -> None:
+        self.times = times
+        self.increments = increments
+        self._start_coefficients = start_coefficients
+        self.faces = faces
+        self.start = start
+        self.map = map
+        self.basis_values = basis_values
+        self.config = config
+        if coefficients is not None:
+            self.coefficients = coefficients
+
+    @cached_property
+    def start_coefficients(self) -> np.ndarray:
+        s = self._start_coefficients
+        return s() if callable(s) else s
+
+    @cached_property
+    def coefficients(self) -> np.ndarray:
+        return self.start_coefficients + self.increments
 
     @property
     def n_paths(self) -> int | None:
         """Number of paths, or ``None`` for a single-path trajectory."""
-        return None if self.coefficients.ndim == 3 else self.coefficients.shape[0]
+        return None if self.increments.ndim == 3 else self.increments.shape[0]
 
-    @property
+    @cached_property
     def vertices(self) -> np.ndarray:
         """Vertex positions at every time, ``(T+1, V, 3)`` or ``(P, T+1, V, 3)``."""
-        if self._vertices is None:
-            self._vertices = self.frames(0, len(self.times))
-        return self._vertices
+        return self.frames(0, len(self.times))
 
     def frames(self, start: int, stop: int) -> np.ndarray:
         """Vertices of frames ``start <= i < stop``: ``(n, V, 3)`` (or ``(P, n, V, 3)``).
@@ -93,7 +118,7 @@ class Trajectory:
         n_frames = len(self.times)
         if not (0 <= start <= stop <= n_frames):
             raise InputError(f"frame range [{start}, {stop}) is outside [0, {n_frames})")
-        coef = self.coefficients if self.coefficients.ndim == 4 else self.coefficients[None]
+        coef = self.increments if self.increments.ndim == 4 else self.increments[None]
         P, _, K, _ = coef.shape
         V = self.start.shape[0]
         flat = coef.reshape(P * n_frames, K, 3)
@@ -103,7 +128,7 @@ class Trajectory:
         for block in np.unique(wanted // FRAME_BLOCK):
             first = block * FRAME_BLOCK
             ids = np.arange(first, min(first + FRAME_BLOCK, flat.shape[0]))
-            lhs[: ids.size] = (flat[ids] - self.start_coefficients).transpose(0, 2, 1)
+            lhs[: ids.size] = flat[ids].transpose(0, 2, 1)
             lhs[ids.size :] = 0.0
             lo, hi = np.searchsorted(wanted, [first, first + FRAME_BLOCK])
             if hi - lo == FRAME_BLOCK:  # the whole block is wanted: write it in place
@@ -116,7 +141,7 @@ class Trajectory:
             buf *= gains
         buf += self.start.T
         result = buf.reshape(P, stop - start, 3, V).transpose(0, 1, 3, 2)
-        return result if self.coefficients.ndim == 4 else result[0]
+        return result if self.increments.ndim == 4 else result[0]
 
     def save(self, path: str | os.PathLike) -> None:
         """Write ``vertices``, ``faces``, ``times`` and ``coefficients`` to an ``.npz`` file atomically."""
@@ -205,12 +230,17 @@ class Simulator:
         """
         v = as_vertices(vertices)
         f = as_faces(faces, len(v))
+        smap, Et = self._map(v, f)
+        return self._start_coefficients(v, f, smap, Et), smap, Et
+
+    def _map(self, v: np.ndarray, f: np.ndarray) -> tuple[SphericalMap, np.ndarray]:
         smap = self.parameterisation.fit(v, f)
-        Et = np.ascontiguousarray(self.basis.evaluate(smap.points).T)
+        return smap, np.ascontiguousarray(self.basis.evaluate(smap.points).T)
+
+    def _start_coefficients(self, v: np.ndarray, f: np.ndarray, smap: SphericalMap, Et: np.ndarray) -> np.ndarray:
         if smap.update == "radial":
-            return self.sphere_coefficients(), smap, Et
-        coef = encode_mesh(self.basis, v, f, smap.points, ridge=ENCODING_RIDGE, basis_values=Et.T)
-        return coef, smap, Et
+            return self.sphere_coefficients()
+        return encode_mesh(self.basis, v, f, smap.points, ridge=ENCODING_RIDGE, basis_values=Et.T)
 
     def sphere_coefficients(self) -> np.ndarray:
         """Coefficients ``(K, 3)`` of the unit sphere, the identity map ``omega -> omega``."""
@@ -243,9 +273,12 @@ class Simulator:
         f = as_faces(faces, len(v))
         t = self._grid(steps, t_end, times)
         P = 1 if n_paths is None else int_parameter(n_paths, "n_paths", low=1)
-        x0, smap, Et = self.encode(v, f)
-        reference = Reference(start=x0, sphere=self.sphere_coefficients(), encode=lambda vv, ff: self.encode(vv, ff)[0])
+        smap, Et = self._map(v, f)
+        lazy = self.process.state_independent and smap.update == "additive"
+        start = functools.cache(lambda: self._start_coefficients(v, f, smap, Et))
+        reference = Reference(start=start, sphere=self.sphere_coefficients(), encode=lambda vv, ff: self.encode(vv, ff)[0])
         process = self.process.bind(reference)
+        x0 = np.zeros((self.basis.size, 3)) if lazy else start()
         coef = np.empty((P, len(t), self.basis.size, 3))
         per_path = int(np.prod(process.noise_shape(t, self.basis.size)))
         block = max(1, min(PATH_BLOCK, NOISE_BLOCK // max(per_path, 1)))
@@ -257,10 +290,13 @@ class Simulator:
             "run": {"steps": len(t) - 1, "t_end": float(t[-1]), "seed": seed}
             | ({} if n_paths is None else {"n_paths": P}),
         }
+        if n_paths is None:
+            coef = coef[0]
         return Trajectory(
             times=t,
-            coefficients=coef[0] if n_paths is None else coef,
-            start_coefficients=x0,
+            increments=coef if lazy else coef - x0,
+            start_coefficients=start,
+            coefficients=None if lazy else coef,
             faces=f,
             start=v,
             map=smap,

@@ -109,6 +109,19 @@ def check_exact_law(cls, params) -> None:
         assert np.all(np.abs(samples[k][:, fixed]) < 1e-9), "a time the law says is deterministic varies"
 
 
+def check_state_independence(cls, params) -> None:
+    """A process declared ``state_independent`` moves by the same amounts from any start."""
+    proc = cls(**params)
+    if not proc.state_independent:
+        return
+    t = _grid(proc)
+    x0 = _x0()
+    a = proc.simulate(x0, t, EIGENVALUES, 3)
+    b = proc.simulate(3.0 * x0 - 1.0, t, EIGENVALUES, 3)
+    err = np.abs((a - a[0]) - (b - b[0])).max()
+    assert err < 1e-12, f"state_independent, but the increments depend on the start (by {err:.3g})"
+
+
 def check_bad_input(cls, params) -> None:
     """NaN start, non-increasing times and wrong eigenvalues raise InputError."""
     proc = cls(**params)
@@ -133,4 +146,4 @@ def check_bad_input(cls, params) -> None:
             raise AssertionError(f"simulate() with {what} did not raise InputError")
 
 
-CHECKS = (check_paths_shape_and_start, check_reproducible, check_exact_law, check_bad_input)
+CHECKS = (check_paths_shape_and_start, check_reproducible, check_exact_law, check_state_independence, check_bad_input)
