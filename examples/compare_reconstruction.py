@@ -14,12 +14,13 @@ and ``errors.png`` (error against K, one panel per input). This is the same func
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from stochshape.compare import BUDGETS, compare_reconstruction, write_results
 from stochshape.meshio import load_mesh
 
-MESH_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"
+MESH_DIR = Path(os.environ.get("STOCHSHAPE_MESHES", Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"))
 CLOSED_GENUS0 = ("spot.obj", "blub.obj", "bunny_closed.obj", "armadillo.obj", "hand_closed.obj", "goathead.obj")
 
 

@@ -29,6 +29,7 @@ project) unless ``--mesh`` names another; the head selection below fits Spot onl
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +39,10 @@ from stochshape.meshio import load_mesh
 from stochshape.render import render_grid, render_strip
 from stochshape_plugins.local_covariances import region_from_vertices, region_weight
 
-DEFAULT_MESH = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes" / "spot.obj"
+DEFAULT_MESH = (
+    Path(os.environ.get("STOCHSHAPE_MESHES", Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"))
+    / "spot.obj"
+)
 
 #: The base law of both runs; for harmonics its scale is recomputed (see calibrated_scale).
 BASE = {"name": "level-decay", "alpha": 2.0, "scale": 0.004, "min_level": 1}

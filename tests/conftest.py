@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 from stochshape import Registry
 
-#: The shared real meshes (``../shared/data/meshes`` beside the project).
-MESH_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"
+#: The real test meshes: the folder named by ``STOCHSHAPE_MESHES``, by default the shared set
+#: beside the project (``../shared/data/meshes``). Tests that need them skip without them.
+MESH_DIR = Path(os.environ.get("STOCHSHAPE_MESHES", Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"))
 
 
 @pytest.fixture(scope="session")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import igl
 import numpy as np
@@ -21,7 +20,7 @@ from stochshape_plugins.conformal.beltrami import beltrami_coefficient, beltrami
 from stochshape_plugins.conformal.laplacian import stiffness
 from stochshape_plugins.conformal.mobius import boost
 
-MESH_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"
+from conftest import MESH_DIR  # noqa: E402
 
 #: Upper bounds on the mean |angle error| (degrees) of the default map; measured values
 #: are 3.17, 1.86, 2.53, 2.78, 2.79, 3.13.

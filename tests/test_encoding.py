@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,7 +21,7 @@ from stochshape.meshio import load_mesh
 from stochshape.shapes import blob, sphere
 from stochshape_plugins.conformal import conformal_map
 
-MESH_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"
+from conftest import MESH_DIR  # noqa: E402
 
 
 @pytest.fixture(scope="module")

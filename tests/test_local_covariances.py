@@ -30,7 +30,7 @@ from stochshape_plugins.local_covariances import (
 )
 from stochshape_plugins.wavelets import HealpixHaar, HealpixWavelet
 
-MESHES = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"
+from conftest import MESH_DIR as MESHES  # noqa: E402
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "localised_noise.py"
 
 

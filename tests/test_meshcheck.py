@@ -25,7 +25,7 @@ from stochshape.meshcheck import (
 from stochshape.meshio import load_mesh
 from stochshape.shapes import blob, sphere, torus
 
-MESH_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"
+from conftest import MESH_DIR  # noqa: E402
 CLOSED_GENUS0 = ["spot.obj", "blub.obj", "bunny_closed.obj", "armadillo.obj", "hand_closed.obj", "goathead.obj"]
 
 

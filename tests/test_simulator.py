@@ -199,3 +199,34 @@ def test_every_registered_combination_runs(registry):
         assert np.all(np.isfinite(traj.vertices)), label
         ran += 1
     assert ran >= 4
+
+
+def test_explicit_times_are_written_to_the_config_and_rerun(tmp_path):
+    from stochshape.config import write_config
+
+    conf = {**SMALL, "run": {"shape": "builtin:sphere", "times": [0.5, 0.6, 1.0, 2.5], "seed": 1}}
+    traj = run_config(conf)
+    np.testing.assert_array_equal(traj.times, [0.5, 0.6, 1.0, 2.5])
+    assert traj.config["run"]["times"] == [0.5, 0.6, 1.0, 2.5] and "steps" not in traj.config["run"]
+    path = tmp_path / "again.toml"
+    write_config(path, traj.config)
+    np.testing.assert_array_equal(run_config(path).vertices, traj.vertices)
+
+
+def test_mesh_paths_in_a_config_file_are_relative_to_it(tmp_path, mesh_dir):
+    import shutil
+
+    from stochshape.config import write_config
+
+    (tmp_path / "meshes").mkdir()
+    shutil.copy(mesh_dir / "goathead.obj", tmp_path / "meshes" / "goat.obj")
+    (tmp_path / "configs").mkdir()
+    write_config(tmp_path / "configs" / "run.toml", {**SMALL, "run": {"shape": "../meshes/goat.obj", "steps": 2}})
+    traj = run_config(tmp_path / "configs" / "run.toml")
+    assert traj.vertices.shape == (3, 2763, 3)
+    assert traj.config["run"]["shape"] == str((tmp_path / "meshes" / "goat.obj").resolve())
+
+
+def test_missing_required_parameter_is_named(registry):
+    with pytest.raises(InvalidParameterError, match="needs the parameter.*'target'.*--set process.target"):
+        registry.create("process", "bridge")

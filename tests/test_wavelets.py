@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,7 +20,7 @@ from stochshape_plugins.wavelets import (
     filter_error,
 )
 
-MESHES = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"
+from conftest import MESH_DIR as MESHES  # noqa: E402
 
 #: (basis, label) pairs checked for orthonormality and reconstruction.
 BASES = [

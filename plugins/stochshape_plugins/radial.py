@@ -1,8 +1,8 @@
 """Radial projection: each vertex goes to its direction from a centre.
 
 The map is defined for any mesh (any genus, open or closed) but is injective only on
-meshes that are star-shaped about the centre; none of the real meshes in the shared test
-set is, so the quality report's flipped-triangle count matters. It is the map the paper
+meshes that are star-shaped about the centre. Scanned and modelled shapes with limbs, ears
+or fins rarely are, so the quality report's flipped-triangle count matters. It is the map the paper
 uses (its section 4.2), and its ``"radial"`` update rule reproduces the paper's figures.
 """
 

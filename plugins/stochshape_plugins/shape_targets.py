@@ -28,10 +28,7 @@ from stochshape.meshio import BUILTIN_PREFIX, load_shape
 from stochshape.process import Reference
 from stochshape.shapes import BUILTIN_SHAPES
 
-__all__ = ["check_shape", "bind_shape", "shape_coefficients", "KEYWORDS"]
-
-#: Shape names that are not mesh specifications.
-KEYWORDS: tuple[str, ...] = ("start", "sphere")
+__all__ = ["check_shape", "bind_shape", "shape_coefficients"]
 
 
 def check_shape(value: Any, name: str) -> None:
@@ -70,8 +67,8 @@ def bind_shape(value: Any, name: str, reference: Reference) -> np.ndarray | str:
     """Resolve a shape parameter with the run's shapes.
 
     Returns ``"start"`` unchanged (it is the path's own ``x0``), or ``(K, 3)``
-    coefficients. A mesh that cannot be read raises the loader's error with the
-    parameter's name added.
+    coefficients. A mesh that cannot be read or encoded raises the loader's or the
+    parameterisation's error with the parameter's name added.
     """
     if isinstance(value, str):
         if value == "start":
@@ -80,9 +77,9 @@ def bind_shape(value: Any, name: str, reference: Reference) -> np.ndarray | str:
             return np.array(reference.sphere, dtype=np.float64)
         try:
             vertices, faces = load_shape(value)
+            return np.asarray(reference.encode(vertices, faces), dtype=np.float64)
         except (InputError, InvalidParameterError) as exc:
             raise type(exc)(f"{name}={value!r}: {exc}") from None
-        return np.asarray(reference.encode(vertices, faces), dtype=np.float64)
     return np.asarray(value, dtype=np.float64)
 
 

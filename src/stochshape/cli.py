@@ -173,7 +173,12 @@ def _compare(args: argparse.Namespace) -> int:
     except ValueError:
         raise ConfigError(f"--budgets must be comma-separated integers, got {args.budgets!r}") from None
     specs = args.inputs or [f"{BUILTIN_PREFIX}{name}" for name in ("ellipsoid", "blob", "torus")]
-    meshes = {Path(s).stem if not s.startswith(BUILTIN_PREFIX) else s[len(BUILTIN_PREFIX) :]: load_shape(s) for s in specs}
+    meshes = {}
+    for spec in specs:
+        name = spec[len(BUILTIN_PREFIX) :] if spec.startswith(BUILTIN_PREFIX) else Path(spec).stem
+        while name in meshes:  # two files of the same name in different folders
+            name += "'"
+        meshes[name] = load_shape(spec)
     rows = compare_reconstruction(
         meshes,
         {} if args.no_functions else None,

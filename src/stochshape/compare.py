@@ -38,6 +38,7 @@ change here, as long as their basis implements ``with_size``.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
 import os
@@ -53,6 +54,7 @@ from .encoding import reconstruction_error, vertex_weights
 from .errors import InvalidParameterError, MeshError, NumericalError
 from .meshio import atomic_path
 from .registry import Registry
+from .validation import int_parameter
 
 __all__ = [
     "BUDGETS",
@@ -125,7 +127,7 @@ def comparison_bases(registry: Registry, size: int) -> dict[str, Basis]:
     for name in registry.names("basis"):
         try:
             out[name] = registry.get("basis", name).with_size(size)
-        except NotImplementedError:
+        except (NotImplementedError, InvalidParameterError):  # no size parameter, or too large
             continue
     return out
 
@@ -135,11 +137,13 @@ def _mesh_bases(registry: Registry, budgets: Sequence[int], limit: int) -> list[
     out = []
     for name in registry.names("basis"):
         cls = registry.get("basis", name)
-        try:
-            sizes = {k: cls.with_size(k).size for k in budgets}
-        except NotImplementedError:
-            continue
-        usable = [k for k in budgets if sizes[k] <= limit]
+        sizes = {}
+        for k in budgets:
+            try:
+                sizes[k] = cls.with_size(k).size
+            except (NotImplementedError, InvalidParameterError):
+                break
+        usable = [k for k in sizes if sizes[k] <= limit]
         if usable:
             out.append((name, cls.with_size(usable[-1]), usable))
     return out
@@ -228,15 +232,15 @@ def _compare_mesh(
     name: str,
     vertices: np.ndarray,
     faces: np.ndarray,
-    parameterisation,
+    mapping: Callable[[], tuple[str, np.ndarray]],
     basis: Basis,
     budgets: Sequence[int],
 ) -> list[ComparisonRow]:
     """Rows for a mesh in one basis and map; each budget's elements refitted (module docstring)."""
     start = time.perf_counter()
-    smap = parameterisation.fit(vertices, faces)
-    E = np.asarray(basis.evaluate(smap.points))
-    w = vertex_weights(smap.points, faces)
+    param_name, points = mapping()
+    E = np.asarray(basis.evaluate(points))
+    w = vertex_weights(points, faces)
     root = E * np.sqrt(w)[:, None]
     gram = root.T @ root + MESH_RIDGE * np.eye(basis.size)
     rhs = E.T @ (w[:, None] * vertices)
@@ -253,7 +257,7 @@ def _compare_mesh(
         err = reconstruction_error(vertices, faces, rebuilt)
         rel = math.sqrt(float(w @ ((vertices - rebuilt) ** 2).sum(axis=1)) / norm)
         rows.append(
-            ComparisonRow(name, "mesh", parameterisation.name, basis.name, basis.size, K, mode,
+            ComparisonRow(name, "mesh", param_name, basis.name, basis.size, K, mode,
                           rel, err.rms, err.chamfer, encode_s, decode_s)
         )
     return rows
@@ -298,6 +302,7 @@ def compare_reconstruction(
     budgets = sorted({int(k) for k in budgets})
     if not budgets or budgets[0] < 1:
         raise InvalidParameterError(f"budgets must be positive integers, got {budgets!r}")
+    int_parameter(reference_degree, "reference_degree", low=1, high=2000)
     reg = registry if registry is not None else Registry()
     funcs = sphere_functions() if functions is None else dict(functions)
     meshes = dict(meshes or {})
@@ -307,11 +312,12 @@ def compare_reconstruction(
         for bname, basis in comparison_bases(reg, budgets[-1]).items():
             tasks.append((f"functions / {bname}", lambda b=basis: _compare_functions(funcs, b, budgets, reference_degree)))
     for mname, (v, f) in meshes.items():
-        for bname, basis, mesh_budgets in _mesh_bases(reg, budgets, len(v) // 2):
-            for p in params:
+        for p in params:
+            mapping = functools.cache(lambda p=p, v=v, f=f: (p.name, p.fit(v, f).points))  # once per mesh and map
+            for bname, basis, mesh_budgets in _mesh_bases(reg, budgets, len(v) // 2):
                 tasks.append(
                     (f"{mname} / {p.name} / {bname}",
-                     lambda v=v, f=f, p=p, b=basis, n=mname, kb=mesh_budgets: _compare_mesh(n, v, f, p, b, kb))
+                     lambda v=v, f=f, m=mapping, b=basis, n=mname, kb=mesh_budgets: _compare_mesh(n, v, f, m, b, kb))
                 )
     rows: list[ComparisonRow] = []
     bar = _progress(len(tasks)) if progress else None

@@ -42,6 +42,16 @@ class Component:
         sig = inspect.signature(cls.__init__)
         return tuple(p.name for p in sig.parameters.values() if p.kind is inspect.Parameter.KEYWORD_ONLY)
 
+    @classmethod
+    def required_parameters(cls) -> tuple[str, ...]:
+        """Names of the keyword-only constructor parameters without a default."""
+        sig = inspect.signature(cls.__init__)
+        return tuple(
+            p.name
+            for p in sig.parameters.values()
+            if p.kind is inspect.Parameter.KEYWORD_ONLY and p.default is inspect.Parameter.empty
+        )
+
     def get_params(self) -> dict[str, Any]:
         """The constructor parameters of this component, as given."""
         return {p: getattr(self, p) for p in self.parameter_names()}

@@ -35,7 +35,7 @@ import tomli_w
 
 from .component import KINDS
 from .errors import ConfigError
-from .meshio import atomic_path
+from .meshio import BUILTIN_PREFIX, atomic_path
 
 __all__ = ["DEFAULT_CONFIG", "RUN_KEYS", "load_config", "merge_config", "write_config"]
 
@@ -49,14 +49,17 @@ DEFAULT_CONFIG: dict[str, dict[str, Any]] = {
     "run": {"shape": "builtin:blob", "steps": 100, "t_end": 1.0, "seed": 0},
 }
 
-#: Keys the ``[run]`` table accepts.
-RUN_KEYS: tuple[str, ...] = ("shape", "steps", "t_end", "seed", "n_paths")
+#: Keys the ``[run]`` table accepts; ``times`` (an explicit increasing grid), when present,
+#: replaces ``steps`` and ``t_end``.
+RUN_KEYS: tuple[str, ...] = ("shape", "steps", "t_end", "times", "seed", "n_paths")
 
 SECTIONS: tuple[str, ...] = (*KINDS, "run")
 
 
 def load_config(source: str | os.PathLike | Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     """Read a config from a TOML file or a mapping and fill it with the defaults.
+
+    A relative mesh path in a file's ``[run] shape`` is relative to the file's folder.
 
     Raises :class:`~stochshape.errors.ConfigError` for unreadable TOML, unknown tables or
     unknown ``[run]`` keys.
@@ -72,6 +75,9 @@ def load_config(source: str | os.PathLike | Mapping[str, Any]) -> dict[str, dict
             raise ConfigError(f"config file {str(path)!r} does not exist") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
+        shape = raw.get("run", {}).get("shape") if isinstance(raw.get("run"), Mapping) else None
+        if isinstance(shape, str) and not shape.startswith(BUILTIN_PREFIX) and not Path(shape).is_absolute():
+            raw["run"]["shape"] = str(path.parent / shape)  # relative to the config file
     return merge_config(DEFAULT_CONFIG, raw)
 
 

@@ -6,7 +6,8 @@ function ``s`` with ``s(omega_i) = v_i``. Its coefficients in an orthonormal bas
 
     c = argmin_c sum_i w_i |sum_k E[i, k] c_k - v_i|^2,   E[i, k] = e_k(omega_i),
 
-solved through the ``K x K`` Gram matrix ``E^T W E`` and its Cholesky factor.
+solved through the ``K x K`` Gram matrix ``E^T W E``, whose Cholesky factor first checks
+that it is positive definite and well conditioned.
 
 Weights. The ``w_i`` are the lumped (diagonal) mass matrix: a third of the area of the
 triangles around each vertex. The inner product of ``L^2(S^2)`` integrates over the
@@ -120,7 +121,7 @@ def encode(
     """Coefficients of a function on the sphere from its values at scattered points.
 
     Weighted least squares, or the Gaussian posterior mean when ``prior`` is given (see
-    the module docstring), solved by a Cholesky factorisation of the Gram matrix.
+    the module docstring), solved through the Gram matrix (checked by its Cholesky factor).
 
     Parameters
     ----------
@@ -133,7 +134,8 @@ def encode(
     noise : residual variance ``sigma^2`` per unit spherical area; required with ``prior``.
         The prior adds ``sigma^2 / lambda_k`` to the Gram matrix's (near-unit) diagonal.
     prior_mean : (K,) or (K, m) prior mean ``m`` (zero when omitted).
-    ridge : non-negative Tikhonov weight added to the Gram diagonal (without a prior).
+    ridge : non-negative Tikhonov weight added to the Gram diagonal (on top of the prior's
+        terms when there is one).
     basis_values : (n, K) precomputed ``basis.evaluate(points)``.
 
     Returns

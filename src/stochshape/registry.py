@@ -69,15 +69,15 @@ class Registry:
         self.blocked: tuple[str, ...] = tuple(blocked)
         for name in self.blocked:
             self._pm.set_blocked(name)
-        for plugin in plugins:
-            name = getattr(plugin, "__name__", None) or repr(plugin)
-            if not self._pm.is_blocked(name):
-                self._pm.register(plugin, name=name)
         if entry_points:
             try:
                 self._pm.load_setuptools_entrypoints(hookspecs.PROJECT)
             except Exception as exc:  # a broken third-party plugin
                 raise PluginError(f"could not load a stochshape plugin: {type(exc).__name__}: {exc}") from exc
+        for plugin in plugins:
+            name = getattr(plugin, "__name__", None) or repr(plugin)
+            if not self._pm.is_blocked(name) and not self._pm.is_registered(plugin):  # installed ones load once
+                self._pm.register(plugin, name=name)
         self._classes: dict[str, dict[str, type[Component]]] = {k: {} for k in KINDS}
         self._providers: dict[tuple[str, str], str] = {}
         for kind in KINDS:
@@ -147,6 +147,12 @@ class Registry:
             raise InvalidParameterError(
                 f"{kind} {name!r} has no parameter {', '.join(map(repr, unknown))}; "
                 f"its parameters are: {', '.join(accepted) or 'none'}"
+            )
+        required = [p for p in cls.required_parameters() if p not in params]
+        if required:
+            raise InvalidParameterError(
+                f"{kind} {name!r} needs the parameter(s) {', '.join(map(repr, required))}: give them in the "
+                f"[{kind}] table of the config, or on the command line as --set {kind}.{required[0]}=VALUE"
             )
         return cls(**params)
 

@@ -14,12 +14,9 @@ import trimesh.creation
 from .errors import InvalidParameterError
 from .validation import int_parameter, real_parameter
 
-__all__ = ["sphere", "ellipsoid", "torus", "blob", "builtin", "BUILTIN_SHAPES", "DEFAULT_SHAPE"]
+__all__ = ["sphere", "ellipsoid", "torus", "blob", "builtin", "BUILTIN_SHAPES"]
 
 Mesh = tuple[np.ndarray, np.ndarray]
-
-#: The shape the command line simulates when given none.
-DEFAULT_SHAPE = "blob"
 
 
 def sphere(subdivisions: int = 4) -> Mesh:

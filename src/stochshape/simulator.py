@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import os
+from pathlib import Path
 from collections.abc import Callable, Mapping
 from functools import cached_property
 from typing import Any
@@ -16,7 +17,7 @@ from .config import load_config
 from .covariance import Covariance
 from .encoding import encode_mesh
 from .errors import IncompatibleComponentsError, InputError, InvalidParameterError, StochShapeError
-from .meshio import load_shape, save_npz
+from .meshio import BUILTIN_PREFIX, load_shape, save_npz
 from .parameterisation import Parameterisation, SphericalMap
 from .process import Process, Reference
 from .random import path_generators
@@ -285,11 +286,8 @@ class Simulator:
         for a in range(0, P, block):
             b = min(a + block, P)
             coef[a:b] = process.simulate_paths(x0, t, self.eigenvalues, path_generators(seed, b - a, start=a))
-        config = {
-            **self.to_config(),
-            "run": {"steps": len(t) - 1, "t_end": float(t[-1]), "seed": seed}
-            | ({} if n_paths is None else {"n_paths": P}),
-        }
+        grid = {"steps": len(t) - 1, "t_end": float(t[-1])} if times is None else {"times": t.tolist()}
+        config = {**self.to_config(), "run": grid | {"seed": seed} | ({} if n_paths is None else {"n_paths": P})}
         if n_paths is None:
             coef = coef[0]
         return Trajectory(
@@ -320,14 +318,11 @@ def run_config(config: Mapping[str, Any] | str | os.PathLike, registry: Registry
     conf = load_config(config)
     sim = Simulator.from_config(conf, registry)
     run = conf["run"]
-    vertices, faces = load_shape(str(run["shape"]))
-    traj = sim.run(
-        vertices,
-        faces,
-        steps=run.get("steps"),
-        t_end=run.get("t_end", 1.0),
-        seed=run.get("seed", 0),
-        n_paths=run.get("n_paths"),
-    )
-    traj.config["run"] = {"shape": str(run["shape"]), **traj.config["run"]}
+    spec = str(run["shape"])
+    vertices, faces = load_shape(spec)
+    grid = {"times": run["times"]} if "times" in run else {"steps": run.get("steps"), "t_end": run.get("t_end", 1.0)}
+    traj = sim.run(vertices, faces, seed=run.get("seed", 0), n_paths=run.get("n_paths"), **grid)
+    if not spec.startswith(BUILTIN_PREFIX):
+        spec = str(Path(spec).resolve())  # the written config reruns from any folder
+    traj.config["run"] = {"shape": spec, **traj.config["run"]}
     return traj
