@@ -161,7 +161,7 @@ def test_localised_config_round_trip():
 def test_localised_rejects_bad_weights():
     with pytest.raises(InvalidParameterError, match="either weight"):
         Localised(weight=northern_cap, centres=[[0, 0, 1]])
-    with pytest.raises(InvalidParameterError, match="no function"):
+    with pytest.raises(InvalidParameterError, match="has no attribute .nothing_here."):
         Localised(weight="stochshape_plugins.local_covariances:nothing_here")
     with pytest.raises(InvalidParameterError, match="no covariance named"):
         Localised(base={"name": "no-such"})

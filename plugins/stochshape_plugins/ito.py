@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 from numbers import Real
 from typing import Any
@@ -11,7 +10,7 @@ import numpy as np
 
 from stochshape import Process, hookimpl
 from stochshape.errors import InvalidParameterError, NumericalError
-from stochshape.validation import int_parameter
+from stochshape.validation import function_parameter, int_parameter
 
 __all__ = ["ItoDiffusion", "resolve_callable", "ou_drift", "ou_diffusion", "OU_THETA", "OU_SIGMA"]
 
@@ -35,41 +34,14 @@ def ou_diffusion(t: float, x: np.ndarray) -> float:
 def resolve_callable(value: Any, name: str) -> Field | float:
     """A drift or diffusion from a callable, a ``"module:function"`` reference or a number.
 
-    ``"module:function"`` is imported with :mod:`importlib`; the part after the colon
-    may be dotted (``"pkg.mod:Class.method"``). A finite number is returned as a float
-    (a constant field). Raises :class:`InvalidParameterError` saying what could not be
-    found.
+    A finite number is returned as a float (a constant field); anything else goes through
+    :func:`stochshape.validation.function_parameter`. Raises :class:`InvalidParameterError`.
     """
-    if callable(value):
-        return value
     if isinstance(value, Real) and not isinstance(value, bool):
         if not np.isfinite(float(value)):
             raise InvalidParameterError(f"{name} must be finite, got {value!r}")
         return float(value)
-    if not isinstance(value, str) or value.count(":") != 1 or value.startswith(":") or value.endswith(":"):
-        raise InvalidParameterError(
-            f"{name} must be a callable {name}(t, x) or a 'module:function' reference to one, got {value!r}"
-        )
-    module_name, attr = value.split(":")
-    if not all(part.isidentifier() for part in (*module_name.split("."), *attr.split("."))):
-        raise InvalidParameterError(
-            f"{name}={value!r} is not a 'module:function' reference (dotted Python names on both sides of the colon)"
-        )
-    try:
-        obj: Any = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise InvalidParameterError(
-            f"{name}={value!r}: cannot import module {module_name!r} ({exc}); check the name and that the "
-            "module is installed or on sys.path"
-        ) from None
-    for part in attr.split("."):
-        try:
-            obj = getattr(obj, part)
-        except AttributeError:
-            raise InvalidParameterError(f"{name}={value!r}: module {module_name!r} has no attribute {attr!r}") from None
-    if not callable(obj):
-        raise InvalidParameterError(f"{name}={value!r} is not callable (it is a {type(obj).__name__})")
-    return obj
+    return function_parameter(value, name)
 
 
 class ItoDiffusion(Process):

@@ -25,9 +25,7 @@ indices and the mesh's spherical map to centres and a radius) and
 
 from __future__ import annotations
 
-import importlib
 import math
-import re
 from types import MappingProxyType
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -41,7 +39,7 @@ from stochshape.errors import (
     InvalidParameterError,
     StochShapeError,
 )
-from stochshape.validation import as_array, as_unit_points, int_parameter, real_parameter
+from stochshape.validation import as_array, as_unit_points, function_parameter, int_parameter, real_parameter
 
 __all__ = [
     "DEFAULT_BASE",
@@ -51,7 +49,6 @@ __all__ = [
     "region_weight",
     "region_from_vertices",
     "VertexFieldWeight",
-    "resolve_function",
     "northern_cap",
 ]
 
@@ -59,7 +56,6 @@ __all__ = [
 DEFAULT_BASE: Mapping[str, Any] = MappingProxyType({"name": "level-decay"})
 
 #: A ``"package.module:function"`` reference.
-_REFERENCE = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 
 
 class LevelDecay(Covariance):
@@ -273,26 +269,9 @@ def _build_base(base: Mapping[str, Any] | Covariance) -> Covariance:
         raise InvalidParameterError(f"base {dict(base)!r}: {exc}") from None
 
 
-def resolve_function(reference: str) -> Callable:
-    """The callable named by ``"package.module:function"``; raises :class:`InvalidParameterError`."""
-    if not isinstance(reference, str) or not _REFERENCE.match(reference):
-        raise InvalidParameterError(
-            f"a function reference must look like 'package.module:function', got {reference!r}"
-        )
-    module_name, func_name = reference.split(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise InvalidParameterError(f"cannot import module {module_name!r} of {reference!r}: {exc}") from None
-    func = getattr(module, func_name, None)
-    if not callable(func):
-        raise InvalidParameterError(f"module {module_name!r} has no function {func_name!r} (from {reference!r})")
-    return func
-
-
 def _check_weight(weight: object) -> Callable:
     if isinstance(weight, str):
-        return resolve_function(weight)
+        return function_parameter(weight, "weight")
     if callable(weight):
         return weight
     raise InvalidParameterError(

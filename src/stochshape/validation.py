@@ -8,7 +8,9 @@ what was expected and what was given.
 
 from __future__ import annotations
 
+import importlib
 import math
+from collections.abc import Callable
 from numbers import Integral, Real
 from typing import Any
 
@@ -28,6 +30,7 @@ __all__ = [
     "real_parameter",
     "int_parameter",
     "choice_parameter",
+    "function_parameter",
 ]
 
 
@@ -177,3 +180,38 @@ def choice_parameter(value: Any, name: str, choices: tuple[str, ...]) -> str:
     if value not in choices:
         raise InvalidParameterError(f"{name} must be one of {', '.join(map(repr, choices))}; got {value!r}")
     return value
+
+
+def function_parameter(value: Any, name: str) -> Callable:
+    """A callable given as itself or as a ``"module:function"`` reference (configs hold strings).
+
+    The module is imported with :mod:`importlib`; the part after the colon may be dotted
+    (``"package.module:Class.method"``). Raises :class:`InvalidParameterError` saying what
+    could not be found.
+    """
+    if callable(value):
+        return value
+    if not isinstance(value, str) or value.count(":") != 1:
+        raise InvalidParameterError(
+            f"{name} must be a callable or a 'module:function' reference to one, got {value!r}"
+        )
+    module_name, attr = value.split(":")
+    if not all(part.isidentifier() for part in (*module_name.split("."), *attr.split("."))):
+        raise InvalidParameterError(
+            f"{name}={value!r} is not a 'module:function' reference (dotted Python names on both sides of the colon)"
+        )
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise InvalidParameterError(
+            f"{name}={value!r}: cannot import module {module_name!r} ({exc}); check the name and that the "
+            "module is installed or on sys.path"
+        ) from None
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise InvalidParameterError(f"{name}={value!r}: module {module_name!r} has no attribute {attr!r}") from None
+    if not callable(obj):
+        raise InvalidParameterError(f"{name}={value!r} is not callable (it is a {type(obj).__name__})")
+    return obj
