@@ -8,9 +8,8 @@ from typing import Any
 import numpy as np
 
 from stochshape import GaussianLaw, Process, hookimpl
-from stochshape.errors import InvalidParameterError
 from stochshape.process import Reference
-from stochshape.validation import real_parameter
+from stochshape.validation import bool_parameter, real_parameter
 
 from .shape_targets import bind_shape, check_shape, shape_coefficients
 
@@ -98,8 +97,7 @@ class OrnsteinUhlenbeck(Process):
         real_parameter(theta, "theta", low=0.0, low_open=True)
         real_parameter(sigma, "sigma", low=0.0)
         check_shape(mean, "mean")
-        if not isinstance(stationary, (bool, np.bool_)):
-            raise InvalidParameterError(f"stationary must be true or false, got {stationary!r}")
+        bool_parameter(stationary, "stationary")
         self.theta = theta
         self.sigma = sigma
         self.mean = mean

@@ -9,6 +9,7 @@ __all__ = [
     "face_areas",
     "vertex_areas",
     "corner_angles",
+    "local_frames",
     "solid_angles",
     "signed_volume",
     "to_angles",
@@ -43,6 +44,26 @@ def corner_angles(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
         cross = np.linalg.norm(np.cross(u, v), axis=1)
         out[:, i] = np.arctan2(cross, np.einsum("ij,ij->i", u, v))
     return out
+
+
+def local_frames(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Each triangle in an isometric chart of its own plane: ``(F, 2, 2)``, columns ``b - a``, ``c - a``.
+
+    The chart's x axis runs along ``b - a`` and its y axis is ``n x x`` for the face normal
+    ``n``, so every non-degenerate triangle is counter-clockwise in it.
+    """
+    a, b, c = (vertices[faces[:, i]] for i in range(3))
+    e1, e2 = b - a, c - a
+    n = face_normals(vertices, faces)
+    x = e1 / np.maximum(np.linalg.norm(e1, axis=1, keepdims=True), 1e-300)
+    y = np.cross(n, x)
+    y /= np.maximum(np.linalg.norm(y, axis=1, keepdims=True), 1e-300)
+    m = np.empty((len(faces), 2, 2))
+    m[:, 0, 0] = np.einsum("ij,ij->i", e1, x)
+    m[:, 1, 0] = np.einsum("ij,ij->i", e1, y)
+    m[:, 0, 1] = np.einsum("ij,ij->i", e2, x)
+    m[:, 1, 1] = np.einsum("ij,ij->i", e2, y)
+    return m
 
 
 def solid_angles(points: np.ndarray, faces: np.ndarray) -> np.ndarray:

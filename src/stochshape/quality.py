@@ -7,7 +7,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .geometry import corner_angles, face_areas, face_normals, signed_volume, solid_angles
+from .geometry import corner_angles, face_areas, local_frames, signed_volume, solid_angles
 
 __all__ = ["MapQuality", "map_quality"]
 
@@ -105,22 +105,6 @@ def map_quality(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> 
     )
 
 
-def _local_frames(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """2-D coordinates of each triangle's edges in its own plane: ``(F, 2, 2)`` columns ``b - a``, ``c - a``."""
-    a, b, c = (vertices[faces[:, i]] for i in range(3))
-    e1, e2 = b - a, c - a
-    n = face_normals(vertices, faces)
-    x = e1 / np.maximum(np.linalg.norm(e1, axis=1, keepdims=True), 1e-300)
-    y = np.cross(n, x)
-    y /= np.maximum(np.linalg.norm(y, axis=1, keepdims=True), 1e-300)
-    m = np.empty((len(faces), 2, 2))
-    m[:, 0, 0] = np.einsum("ij,ij->i", e1, x)
-    m[:, 1, 0] = np.einsum("ij,ij->i", e1, y)
-    m[:, 0, 1] = np.einsum("ij,ij->i", e2, x)
-    m[:, 1, 1] = np.einsum("ij,ij->i", e2, y)
-    return m
-
-
 def _beltrami(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
     """``|mu|`` of the affine map between each mesh triangle and its chord triangle, ``(F,)``.
 
@@ -128,8 +112,8 @@ def _beltrami(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np
     ``R = 2 |f_zbar|`` (its conformal and anti-conformal parts), the singular values are
     ``(Q + R) / 2`` and ``|Q - R| / 2``, so ``|mu| = (s1 - s2) / (s1 + s2) = min(Q, R) / max(Q, R)``.
     """
-    src = _local_frames(vertices, faces)
-    dst = _local_frames(points, faces)
+    src = local_frames(vertices, faces)
+    dst = local_frames(points, faces)
     a, b, c, d = src[:, 0, 0], src[:, 0, 1], src[:, 1, 0], src[:, 1, 1]
     det = a * d - b * c
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -30,6 +30,7 @@ __all__ = [
     "real_parameter",
     "int_parameter",
     "choice_parameter",
+    "bool_parameter",
     "function_parameter",
 ]
 
@@ -180,6 +181,13 @@ def choice_parameter(value: Any, name: str, choices: tuple[str, ...]) -> str:
     if value not in choices:
         raise InvalidParameterError(f"{name} must be one of {', '.join(map(repr, choices))}; got {value!r}")
     return value
+
+
+def bool_parameter(value: Any, name: str) -> bool:
+    """Check that a parameter is ``True`` or ``False`` (not a string or a number); return it."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise InvalidParameterError(f"{name} must be true or false, got {value!r}")
+    return bool(value)
 
 
 def function_parameter(value: Any, name: str) -> Callable:

@@ -22,18 +22,11 @@ from typing import ClassVar
 import numpy as np
 
 from stochshape import Parameterisation, SphericalMap, hookimpl
-from stochshape.errors import InvalidParameterError
-from stochshape.validation import choice_parameter, int_parameter, real_parameter
+from stochshape.validation import bool_parameter, choice_parameter, int_parameter, real_parameter
 
 from .pipeline import LAPLACIAN_CHOICES, METHODS, conformal_map
 
 __all__ = ["Conformal", "conformal_map", "register_parameterisations"]
-
-
-def _bool_parameter(value: object, name: str) -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise InvalidParameterError(f"{name} must be True or False, got {value!r}")
-    return bool(value)
 
 
 class Conformal(Parameterisation):
@@ -91,8 +84,8 @@ class Conformal(Parameterisation):
     ) -> None:
         choice_parameter(method, "method", METHODS)
         choice_parameter(laplacian, "laplacian", LAPLACIAN_CHOICES)
-        _bool_parameter(balance, "balance")
-        _bool_parameter(align, "align")
+        bool_parameter(balance, "balance")
+        bool_parameter(align, "align")
         real_parameter(south_fraction, "south_fraction", low=0.0, high=0.5, low_open=True)
         real_parameter(cmcf_step, "cmcf_step", low=0.0, low_open=True)
         int_parameter(cmcf_iterations, "cmcf_iterations", low=1, high=10000)

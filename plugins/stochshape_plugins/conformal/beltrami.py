@@ -28,6 +28,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from stochshape.geometry import local_frames
+
 __all__ = ["local_coordinates", "beltrami_coefficient", "beltrami_stiffness"]
 
 
@@ -38,20 +40,10 @@ def local_coordinates(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     ``n = (b - a) x (c - a)``, so every non-degenerate triangle is counter-clockwise in it.
     2-D input ``(V, 2)`` is used as it is.
     """
-    a, b, c = (vertices[faces[:, i]] for i in range(3))
-    e1, e2 = b - a, c - a
     if vertices.shape[1] == 2:
-        return np.stack([e1, e2], axis=2)
-    n = np.cross(e1, e2)
-    x = e1 / np.linalg.norm(e1, axis=1, keepdims=True)
-    y = np.cross(n, x)
-    y /= np.linalg.norm(y, axis=1, keepdims=True)
-    out = np.empty((len(faces), 2, 2))
-    out[:, 0, 0] = np.einsum("ij,ij->i", e1, x)
-    out[:, 1, 0] = np.einsum("ij,ij->i", e1, y)
-    out[:, 0, 1] = np.einsum("ij,ij->i", e2, x)
-    out[:, 1, 1] = np.einsum("ij,ij->i", e2, y)
-    return out
+        a, b, c = (vertices[faces[:, i]] for i in range(3))
+        return np.stack([b - a, c - a], axis=2)
+    return local_frames(vertices, faces)
 
 
 def beltrami_coefficient(domain: np.ndarray, faces: np.ndarray, target: np.ndarray) -> np.ndarray:
