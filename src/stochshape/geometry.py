@@ -11,6 +11,7 @@ __all__ = [
     "corner_angles",
     "local_frames",
     "solid_angles",
+    "count_folded",
     "signed_volume",
     "to_angles",
     "from_angles",
@@ -76,6 +77,11 @@ def solid_angles(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
     det = np.einsum("ij,ij->i", a, np.cross(b, c))
     den = 1.0 + np.einsum("ij,ij->i", a, b) + np.einsum("ij,ij->i", b, c) + np.einsum("ij,ij->i", c, a)
     return 2.0 * np.arctan2(det, den)
+
+
+def count_folded(points: np.ndarray, faces: np.ndarray) -> int:
+    """How many spherical triangles ``points[faces]`` are reversed or degenerate (solid angle <= 0)."""
+    return int(np.count_nonzero(solid_angles(points, faces) <= 0))
 
 
 def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:

@@ -40,8 +40,9 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from .errors import MeshError
+from .errors import InputError, MeshError
 from .geometry import signed_volume
+from .validation import as_faces
 
 __all__ = [
     "MeshReport",
@@ -306,21 +307,10 @@ def _vertices(vertices: np.ndarray) -> np.ndarray:
 
 
 def _faces(faces: np.ndarray, n_vertices: int) -> np.ndarray:
-    f = np.asarray(faces)
-    if f.ndim != 2 or f.shape[1] != 3 or f.shape[0] == 0:
-        raise FaceIndexError(f"faces must be a non-empty (F, 3) array of vertex indices, got shape {f.shape}")
-    if not np.issubdtype(f.dtype, np.integer):
-        if not np.issubdtype(f.dtype, np.floating) or not np.all(np.isfinite(f)) or np.any(f != np.round(f)):
-            raise FaceIndexError(f"faces must hold integer vertex indices, got dtype {f.dtype}")
-    f = f.astype(np.int64)
-    lo, hi = int(f.min()), int(f.max())
-    if lo < 0 or hi >= n_vertices:
-        bad = int(np.count_nonzero((f < 0).any(axis=1) | (f >= n_vertices).any(axis=1)))
-        raise FaceIndexError(
-            f"{bad} face(s) index vertices out of range: indices span [{lo}, {hi}] but there are "
-            f"{n_vertices} vertices; drop those faces or fix the indexing (0-based)"
-        )
-    return f
+    try:
+        return as_faces(faces, n_vertices)
+    except InputError as exc:
+        raise FaceIndexError(f"{exc}; drop those faces or fix the indexing (0-based)") from None
 
 
 # -- measurement ------------------------------------------------------------------------------

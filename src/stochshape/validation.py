@@ -132,8 +132,10 @@ def as_faces(faces: Any, n_vertices: int, name: str = "faces") -> np.ndarray:
     f = f.astype(np.int64)
     lo, hi = int(f.min()), int(f.max())
     if lo < 0 or hi >= n_vertices:
+        bad = int(np.count_nonzero((f < 0).any(axis=1) | (f >= n_vertices).any(axis=1)))
         raise InputError(
-            f"{name} index vertices out of range: indices span [{lo}, {hi}] but there are {n_vertices} vertices"
+            f"{bad} of the {name} index vertices out of range: indices span [{lo}, {hi}] but there are "
+            f"{n_vertices} vertices"
         )
     return f
 

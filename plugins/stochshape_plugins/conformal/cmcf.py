@@ -24,7 +24,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from stochshape.errors import NumericalError
-from stochshape.geometry import corner_angles, face_areas, solid_angles, vertex_areas
+from stochshape.geometry import corner_angles, count_folded, face_areas, solid_angles, vertex_areas
 
 from .laplacian import factorise, mesh_order, stiffness
 
@@ -91,5 +91,5 @@ def cmcf_map(
         previous = angles
     info["iterations"] = it
     info["converged"] = converged
-    info["folded"] = int(np.count_nonzero(solid_angles(points, faces) <= 0))
+    info["folded"] = count_folded(points, faces)
     return points

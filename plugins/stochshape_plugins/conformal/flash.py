@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from stochshape.errors import NumericalError
-from stochshape.geometry import solid_angles
+from stochshape.geometry import count_folded
 
 from .laplacian import dirichlet_solve, mesh_order, stiffness
 
@@ -75,10 +75,6 @@ def from_south_chart(p: np.ndarray) -> np.ndarray:
     """Inverse of :func:`south_chart`: ``(2 Re P, 2 Im P, 1 - |P|^2) / (1 + |P|^2)``."""
     r2 = np.abs(p) ** 2
     return np.stack([2 * p.real, 2 * p.imag, 1.0 - r2], axis=1) / (1.0 + r2)[:, None]
-
-
-def _folded(points: np.ndarray, faces: np.ndarray) -> int:
-    return int(np.count_nonzero(solid_angles(points, faces) <= 0))
 
 
 def _planar_triangle(vertices: np.ndarray, face: np.ndarray) -> np.ndarray:
@@ -157,7 +153,7 @@ def choi_map(
     if np.isfinite(south) and south > 0 and north > 0:
         z *= np.sqrt(south / north)
     sphere = north_projection(z)
-    folded = _folded(sphere, faces)
+    folded = count_folded(sphere, faces)
 
     # South-pole correction.
     by_height = np.argsort(sphere[:, 2], kind="stable")
@@ -174,7 +170,7 @@ def choi_map(
             q = None
         if q is not None:
             corrected = from_south_chart(q[:, 0] + 1j * q[:, 1])
-            now = _folded(corrected, faces)
+            now = count_folded(corrected, faces)
             if np.all(np.isfinite(corrected)) and now <= folded:
                 info["fixed"] = int(len(fixed))
                 info["folded"] = now

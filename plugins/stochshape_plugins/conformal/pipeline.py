@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from stochshape.geometry import face_areas, solid_angles
+from stochshape.geometry import count_folded, face_areas, solid_angles
 from stochshape.meshcheck import check_mesh
 
 from .cmcf import cmcf_map
@@ -26,10 +26,6 @@ LAPLACIAN_CHOICES: tuple[str, ...] = ("auto", "cotan", "intrinsic-delaunay", "un
 
 #: What ``laplacian="auto"`` tries, in order, until no triangle folds (Choi's method).
 AUTO_CHAIN: tuple[str, ...] = ("cotan", "intrinsic-delaunay", "uniform")
-
-
-def _folded(points: np.ndarray, faces: np.ndarray) -> int:
-    return int(np.count_nonzero(solid_angles(points, faces) <= 0))
 
 
 def conformal_map(
@@ -114,7 +110,7 @@ def conformal_map(
         # Folds are counted on the balanced map: before balancing, the triangles near the
         # pole of the big triangle can span so much of the sphere that their chords fold.
         balanced, iterations = mobius_balance(p, outward, areas)
-        return (balanced if balance else p), (iterations if balance else 0), _folded(balanced, outward)
+        return (balanced if balance else p), (iterations if balance else 0), count_folded(balanced, outward)
 
     if laplacian == "auto":
         chain = list(AUTO_CHAIN) if method == "choi" else ["cotan"]
@@ -140,7 +136,7 @@ def conformal_map(
     if align:
         points = align_rotation(points, x, w)
     points = points / np.linalg.norm(points, axis=1, keepdims=True)
-    info["folded"] = _folded(points, outward)
+    info["folded"] = count_folded(points, outward)
     if method == "cmcf" and not info.get("converged", True):
         warnings.warn(
             f"conformalized mean-curvature flow did not converge in {cmcf_iterations} steps "
