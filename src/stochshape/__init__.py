@@ -13,6 +13,7 @@ from .covariance import Covariance
 from .errors import (
     ConfigError,
     DuplicateComponentError,
+    FoldedMapError,
     IncompatibleComponentsError,
     InputError,
     InvalidParameterError,
@@ -37,6 +38,7 @@ __all__ = [
     "ConfigError",
     "Covariance",
     "DuplicateComponentError",
+    "FoldedMapError",
     "GaussianLaw",
     "IncompatibleComponentsError",
     "InputError",

@@ -18,6 +18,7 @@ __all__ = [
     "IncompatibleComponentsError",
     "InputError",
     "MeshError",
+    "FoldedMapError",
     "NumericalError",
 ]
 
@@ -59,6 +60,15 @@ class InputError(StochShapeError, ValueError):
 
 class MeshError(InputError):
     """A mesh cannot be handled (degenerate, non-manifold, open, wrong genus, ...)."""
+
+
+class FoldedMapError(MeshError):
+    """A map of a mesh to the sphere folds triangles (it is not a bijection) where one is needed.
+
+    Raised by a parameterisation that cannot map a mesh bijectively, and by anything that
+    inverts a map (encoding a mesh's shape) when the map it is given folds. The message
+    gives the number of folded triangles and the parameterisation to use instead.
+    """
 
 
 class NumericalError(StochShapeError, ArithmeticError):
