@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from common import MESH_DIR, best_of, dgemm_peak
-from stochshape import Simulator
+from stochshape import Mesh, Simulator
 from stochshape.meshio import load_mesh
 from stochshape.random import path_generators
 from stochshape.shapes import blob
@@ -28,7 +28,7 @@ CONFIG = {
 
 def main(steps: int = 100) -> None:
     path = MESH_DIR / "bunny_holes.ply"
-    v, f = load_mesh(path) if path.is_file() else blob(subdivisions=6)
+    v, f = load_mesh(path, repair=True) if path.is_file() else blob(subdivisions=6)
     sim = Simulator.from_config(CONFIG)
 
     def full():
@@ -36,13 +36,13 @@ def main(steps: int = 100) -> None:
 
     total = best_of(full, repeat=5)
     smap = sim.parameterisation.fit(v, f)
-    x0, _, Et = sim.encode(v, f)
+    x0, _, Et = sim.encode(v, f, allow_folds=True)
     t = np.linspace(0, 1, steps + 1)
     traj = sim.run(v, f, steps=steps, seed=0)
     stages = {
         "map (radial)": best_of(lambda: sim.parameterisation.fit(v, f)),
         "basis evaluation": best_of(lambda: sim.basis.evaluate(smap.points)),
-        "start-shape encoding (least squares)": best_of(lambda: sim.encode(v, f)) - best_of(lambda: sim._map(v, f)),
+        "start-shape encoding (least squares)": best_of(lambda: sim.encode(v, f, allow_folds=True)) - best_of(lambda: sim.map(Mesh(v, f))),
         "process": best_of(lambda: sim.process.simulate_paths(x0, t, sim.eigenvalues, path_generators(0, 1))),
         "synthesis (frames)": best_of(lambda: traj.frames(0, steps + 1)),
     }

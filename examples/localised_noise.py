@@ -29,20 +29,17 @@ project) unless ``--mesh`` names another; the head selection below fits Spot onl
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 
 import numpy as np
 
-from stochshape import IncompatibleComponentsError, Registry, Simulator
+from stochshape import IncompatibleComponentsError, Mesh, Registry, Simulator
 from stochshape.meshio import load_mesh
 from stochshape.render import render_grid, render_strip
 from stochshape_plugins.local_covariances import region_from_vertices, region_weight
 
-DEFAULT_MESH = (
-    Path(os.environ.get("STOCHSHAPE_MESHES", Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"))
-    / "spot.obj"
-)
+#: Spot the cow, shipped with the repository's tests (public domain).
+DEFAULT_MESH = Path(__file__).resolve().parents[1] / "tests" / "data" / "spot.obj"
 
 #: The base law of both runs; for harmonics its scale is recomputed (see calibrated_scale).
 BASE = {"name": "level-decay", "alpha": 2.0, "scale": 0.004, "min_level": 1}
@@ -58,15 +55,15 @@ def head_vertices(vertices: np.ndarray) -> np.ndarray:
     return np.flatnonzero((vertices[:, 2] < -0.2) & (vertices[:, 1] > 0.1))
 
 
-def exact_variance(sim: Simulator, basis_values: np.ndarray) -> np.ndarray:
-    """Per-vertex variance of one coordinate at ``t = 1``: ``sum_k lambda_k E_ik^2``, shape ``(V,)``."""
-    return (basis_values**2 * sim.eigenvalues[:, None]).sum(axis=0)
+def exact_variance(sim: Simulator, basis_rows: np.ndarray) -> np.ndarray:
+    """Per-vertex variance of one coordinate at ``t = 1`` in the shape's units: ``sum_k lambda_k E_ki^2``, ``(V,)``."""
+    return (basis_rows**2 * sim.eigenvalues[:, None]).sum(axis=0)
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Localised noise on Spot's head, wavelets next to harmonics.")
     parser.add_argument("out", nargs="?", default="out/localised", help="output folder (default out/localised)")
-    parser.add_argument("--mesh", default=str(DEFAULT_MESH), help="mesh file (default: the shared spot.obj)")
+    parser.add_argument("--mesh", default=str(DEFAULT_MESH), help="mesh file (default: Spot the cow)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--steps", type=int, default=40, help="time steps on [0, 1] (default 40)")
     parser.add_argument("--level", type=int, default=4, help="finest Haar level, K = 12 * 4**level (default 4)")
@@ -93,7 +90,7 @@ def main(argv: list[str] | None = None) -> None:
     }
     sim_local = Simulator.from_config(local, registry)
     traj_local = sim_local.run(vertices, faces, steps=args.steps, seed=args.seed)
-    var_local = exact_variance(sim_local, traj_local.basis_values)
+    var_local = exact_variance(sim_local, traj_local.basis_rows)
 
     try:
         Simulator.from_config({**local, "basis": HARMONIC_BASIS}, registry)
@@ -103,11 +100,11 @@ def main(argv: list[str] | None = None) -> None:
     # the same base law in harmonics, scaled to the wavelet run's variance on the head
     unit = {**local, "basis": HARMONIC_BASIS, "covariance": BASE}
     sim_probe = Simulator.from_config(unit, registry)
-    _, _, et = sim_probe.encode(vertices, faces)
-    scale = BASE["scale"] * var_local[head].mean() / exact_variance(sim_probe, et)[head].mean()
+    _, rows = sim_probe.map(Mesh(vertices, faces))
+    scale = BASE["scale"] * var_local[head].mean() / exact_variance(sim_probe, rows)[head].mean()
     sim_global = Simulator.from_config({**unit, "covariance": {**BASE, "scale": scale}}, registry)
     traj_global = sim_global.run(vertices, faces, steps=args.steps, seed=args.seed)
-    var_global = exact_variance(sim_global, traj_global.basis_values)
+    var_global = exact_variance(sim_global, traj_global.basis_rows)
 
     for label, var in (("healpix-haar + localised", var_local), ("spherical harmonics", var_global)):
         print(f"{label}: variance on the head / away from it = {var[head].mean() / var[away].mean():.1f}")

@@ -9,6 +9,13 @@ import numpy as np
 import pytest
 
 from stochshape.cli import main
+from stochshape.testing.data import holed_sphere
+
+
+def write_obj(path, vertices, faces):
+    """An OBJ file of a mesh."""
+    lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in vertices.tolist()] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
+    path.write_text("\n".join(lines) + "\n")
 
 
 def test_plugins_json(capsys):
@@ -32,7 +39,9 @@ def test_simulate_defaults_writes_everything(tmp_path, capsys):
     assert data["vertices"].shape == (13, 2562, 3)
     assert data["faces"].shape == (5120, 3) and data["times"].shape == (13,)
     config = tomllib.loads((out / "config.toml").read_text())
-    assert config["run"] == {"shape": "builtin:blob", "steps": 12, "t_end": 1.0, "seed": 0}
+    assert config["run"] == {
+        "shape": "builtin:blob", "steps": 12, "t_end": 1.0, "seed": 0, "scale": "rms-radius", "precision": "float64"
+    }
     assert config["basis"] == {"name": "spherical-harmonics", "max_degree": 15}
     assert json.loads((out / "quality.json").read_text())["n_flipped"] == 0
     for name in ("trajectory.png", "trajectory.gif"):
@@ -105,10 +114,12 @@ def test_simulate_conformal_on_each_closed_shared_mesh(tmp_path, mesh_dir, name,
     assert quality["n_flipped"] == 0 and quality["bijective"]
 
 
-def test_simulate_rejects_meshes_the_map_cannot_handle(tmp_path, mesh_dir):
-    for name, message in [("bob.obj", "genus 1"), ("bunny_holes.ply", "5 boundary loop")]:
+def test_simulate_rejects_meshes_the_map_cannot_handle(tmp_path, mesh_file):
+    holed = tmp_path / "holed.obj"
+    write_obj(holed, *holed_sphere(holes=5))
+    for path, message in [(mesh_file("bob.obj"), "genus 1"), (holed, "5 boundary loop")]:
         proc = subprocess.run(
-            [sys.executable, "-m", "stochshape.cli", "simulate", str(mesh_dir / name), "--parameterisation",
+            [sys.executable, "-m", "stochshape.cli", "simulate", str(path), "--parameterisation",
              "conformal", "--no-render", "--out", str(tmp_path / "x")],
             capture_output=True,
             text=True,

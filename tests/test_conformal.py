@@ -14,7 +14,7 @@ from stochshape.meshcheck import GenusError, OpenMeshError
 from stochshape.meshio import load_mesh
 from stochshape.quality import map_quality
 from stochshape.shapes import blob, ellipsoid, sphere, torus
-from stochshape.testing.data import rigid_motion
+from stochshape.testing.data import holed_sphere, rigid_motion
 from stochshape_plugins.conformal import Conformal, conformal_map
 from stochshape_plugins.conformal.beltrami import beltrami_coefficient, beltrami_stiffness
 from stochshape_plugins.conformal.laplacian import stiffness
@@ -158,7 +158,7 @@ def test_genus_one_and_open_meshes_are_rejected():
     v, f = shared("bob.obj")
     with pytest.raises(GenusError, match="genus 1"):
         Conformal().fit(v, f)
-    v, f = shared("bunny_holes.ply")
+    v, f = holed_sphere(holes=5)
     with pytest.raises(OpenMeshError, match="5 boundary loop.*fill the holes.*radial"):
         Conformal(method="cmcf").fit(v, f)
 

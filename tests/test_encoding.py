@@ -7,26 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from stochshape import InputError, NumericalError, Registry
-from stochshape.encoding import (
-    decode,
-    encode,
-    encode_mesh,
-    reconstruction_error,
-    sample_surface,
-    vertex_weights,
-)
+from stochshape import InputError, NumericalError
+from stochshape.encoding import decode, encode_mesh, vertex_weights
 from stochshape.geometry import solid_angles
-from stochshape.meshio import load_mesh
+from stochshape.leastsquares import fit_coefficients
+from stochshape.metrics import reconstruction_error, sample_surface
 from stochshape.shapes import blob, sphere
 from stochshape_plugins.conformal import conformal_map
-
-from conftest import MESH_DIR  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def registry():
-    return Registry()
 
 
 def harmonics(registry, degree: int):
@@ -34,11 +21,8 @@ def harmonics(registry, degree: int):
 
 
 @pytest.fixture(scope="module")
-def spot_map():
-    path = MESH_DIR / "spot.obj"
-    if not path.is_file():
-        pytest.skip(f"shared mesh spot.obj not found in {MESH_DIR}")
-    v, f = load_mesh(path)
+def spot_map(mesh):
+    v, f = mesh("spot.obj")
     return v, f, conformal_map(v, f)
 
 
@@ -68,7 +52,7 @@ def test_exact_recovery_of_a_band_limited_function(registry, spot_map, kind):
     basis = harmonics(registry, 8)
     truth = np.random.default_rng(0).standard_normal((basis.size, 3))
     values = basis.synthesise(truth, x)
-    coef = encode(basis, x, values, vertex_weights(x, f, kind, v))
+    coef = fit_coefficients(basis, x, values, vertex_weights(x, f, kind, v))
     assert np.abs(coef - truth).max() < 1e-9
 
 
@@ -85,7 +69,7 @@ def test_sphere_weights_approximate_the_l2_projection_better(registry, spot_map)
     exact = fine.project(fun)[: basis.size]
     err = {}
     for kind in ("sphere", "mesh"):
-        c = encode(basis, x, fun(x), vertex_weights(x, f, kind, v))
+        c = fit_coefficients(basis, x, fun(x), vertex_weights(x, f, kind, v))
         err[kind] = np.linalg.norm(c - exact) / np.linalg.norm(exact)
     assert err["sphere"] < 1e-5
     assert err["sphere"] < err["mesh"] / 5
@@ -154,7 +138,7 @@ def test_gaussian_prior_posterior_mean(registry, blob_map):
     sigma2 = 1e-3
     mean = np.zeros((basis.size, 3))
     mean[0] = 0.7
-    c = encode(basis, x, v, w, prior=lam, noise=sigma2, prior_mean=mean)
+    c = fit_coefficients(basis, x, v, w, prior=lam, noise=sigma2, prior_mean=mean)
     # Closed form over the coefficients with a positive prior variance.
     act = lam > 0
     Ea = E[:, act]
@@ -164,12 +148,12 @@ def test_gaussian_prior_posterior_mean(registry, blob_map):
     assert np.abs(c - ref).max() < 1e-10
     assert np.array_equal(c[5], mean[5])  # lambda = 0: the coefficient stays at the prior mean
     # Little noise: the least-squares fit; much noise: the prior mean.
-    ls = encode(basis, x, v, w)
-    near = encode(basis, x, v, w, prior=np.ones(basis.size), noise=1e-12)
+    ls = fit_coefficients(basis, x, v, w)
+    near = fit_coefficients(basis, x, v, w, prior=np.ones(basis.size), noise=1e-12)
     assert np.abs(near - ls).max() < 1e-9
-    far = encode(basis, x, v, w, prior=np.ones(basis.size), noise=1e9, prior_mean=mean)
+    far = fit_coefficients(basis, x, v, w, prior=np.ones(basis.size), noise=1e9, prior_mean=mean)
     assert np.abs(far - mean).max() < 1e-6
-    shrink = [np.linalg.norm(encode(basis, x, v, w, prior=lam + 0.01, noise=s)) for s in (1e-4, 1e-2, 1.0)]
+    shrink = [np.linalg.norm(fit_coefficients(basis, x, v, w, prior=lam + 0.01, noise=s)) for s in (1e-4, 1e-2, 1.0)]
     assert shrink[0] > shrink[1] > shrink[2]
 
 
@@ -178,8 +162,8 @@ def test_prior_makes_an_underdetermined_fit_possible(registry):
     v, f = sphere(1)  # 42 vertices
     w = vertex_weights(v, f)
     with pytest.raises(NumericalError, match="do not determine the 81 coefficients"):
-        encode(basis, v, v, w)
-    c = encode(basis, v, v, w, prior=(1.0 + basis.levels) ** -4.0, noise=1e-6)
+        fit_coefficients(basis, v, v, w)
+    c = fit_coefficients(basis, v, v, w, prior=(1.0 + basis.levels) ** -4.0, noise=1e-6)
     assert np.isfinite(c).all()
     assert np.abs(decode(basis, v, c) - v).max() < 1e-3
 
@@ -189,27 +173,27 @@ def test_bad_inputs(registry, blob_map):
     basis = harmonics(registry, 2)
     w = vertex_weights(x, f)
     with pytest.raises(InputError, match="one row per point"):
-        encode(basis, x, v[:-1], w)
+        fit_coefficients(basis, x, v[:-1], w)
     with pytest.raises(InputError, match="non-negative"):
-        encode(basis, x, v, -w)
+        fit_coefficients(basis, x, v, -w)
     with pytest.raises(InputError, match="unit vectors"):
-        encode(basis, 2 * x, v, w)
+        fit_coefficients(basis, 2 * x, v, w)
     with pytest.raises(InputError, match="together with prior"):
-        encode(basis, x, v, w, prior=np.ones(basis.size))
+        fit_coefficients(basis, x, v, w, prior=np.ones(basis.size))
     with pytest.raises(InputError, match="only has a meaning with prior"):
-        encode(basis, x, v, w, noise=0.1)
+        fit_coefficients(basis, x, v, w, noise=0.1)
     with pytest.raises(InputError):
-        encode(basis, x, v, w, prior=np.ones(basis.size + 1), noise=0.1)
+        fit_coefficients(basis, x, v, w, prior=np.ones(basis.size + 1), noise=0.1)
     with pytest.raises(InputError, match="non-negative"):
-        encode(basis, x, v, w, prior=-np.ones(basis.size), noise=0.1)
+        fit_coefficients(basis, x, v, w, prior=-np.ones(basis.size), noise=0.1)
     with pytest.raises(InputError, match="prior_mean"):
-        encode(basis, x, v, w, prior=np.ones(basis.size), noise=0.1, prior_mean=np.zeros((2, 3)))
+        fit_coefficients(basis, x, v, w, prior=np.ones(basis.size), noise=0.1, prior_mean=np.zeros((2, 3)))
     with pytest.raises(InputError, match="one unit vector per vertex"):
         encode_mesh(basis, v, f, x[:-1])
     bad = v.copy()
     bad[0, 0] = np.nan
     with pytest.raises(InputError, match="NaN"):
-        encode(basis, x, bad, w)
+        fit_coefficients(basis, x, bad, w)
 
 
 def test_reconstruction_error_of_known_displacements(blob_map):

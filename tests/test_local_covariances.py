@@ -201,19 +201,14 @@ def test_region_from_vertices_covers_the_selected_points():
 # -- localised noise on a real mesh -----------------------------------------------------------
 
 
-def test_localised_noise_stays_on_the_cows_head():
+def test_localised_noise_stays_on_the_cows_head(mesh, registry):
     """Spot the cow, its head as the region: pointwise variance >= 10x larger inside than outside.
 
     Measured over P = 300 paths of the simulator with a fixed seed. Each vertex's sample
     variance (three coordinates) has relative s.d. at most sqrt(2 / P) = 0.082, and so has a
     mean of them; five of those bound the distance to the exact value.
     """
-    if not MESHES.is_dir():
-        pytest.skip(f"the shared meshes are not at {MESHES}")
-    registry = Registry()
-    if "radial" not in registry.names("parameterisation"):
-        pytest.skip("no 'radial' parameterisation is registered")
-    v, f = load_mesh(MESHES / "spot.obj")
+    v, f = mesh("spot.obj")
     head = np.flatnonzero((v[:, 2] < -0.2) & (v[:, 1] > 0.1))  # the head: in front (-z) and above the body
     smap = registry.create("parameterisation", "radial").fit(v, f)
     region = region_from_vertices(smap, head, cover=0.15, inside=1.0, outside=0.1)
@@ -226,14 +221,15 @@ def test_localised_noise_stays_on_the_cows_head():
     sim = Simulator.from_config(config, registry)
     P = 300
     traj = sim.run(v, f, steps=1, seed=7, n_paths=P)
-    # the additive rule, v_i(1) - v_i = sum_k E[i, k] (c_k(1) - c_k(0)), as one product over all
-    # paths (traj.vertices computes the same path by path); path 0 is the single run of the seed
-    delta = traj.coefficients[:, -1] - traj.coefficients[:, 0]  # (P, K, 3)
-    K, V = traj.basis_values.shape
-    moved = (delta.transpose(0, 2, 1).reshape(-1, K) @ traj.basis_values).reshape(P, 3, V).transpose(0, 2, 1)
+    # the additive rule, v_i(1) - v_i = s sum_k E[i, k] (c_k(1) - c_k(0)) with s the shape's scale, as
+    # one product over all paths (traj.vertices computes the same path by path); path 0 is the
+    # single run of the seed
+    delta = traj.frame.scale * (traj.increments[:, -1] - traj.increments[:, 0])  # (P, K, 3)
+    K, V = traj.basis_rows.shape
+    moved = (delta.transpose(0, 2, 1).reshape(-1, K) @ traj.basis_rows).reshape(P, 3, V).transpose(0, 2, 1)
     np.testing.assert_allclose(moved[0], sim.run(v, f, steps=1, seed=7).vertices[-1] - v, atol=1e-12)
     sample = moved.var(axis=0, ddof=1).sum(axis=1)
-    exact = 3 * (traj.basis_values**2 * sim.eigenvalues[:, None]).sum(axis=0)
+    exact = 3 * traj.frame.scale**2 * (traj.basis_rows**2 * sim.eigenvalues[:, None]).sum(axis=0)
     weight = region_weight(smap.points, np.array(region["centres"]), radius=region["radius"],
                            falloff=region["falloff"], inside=1.0, outside=0.1)
     outside = np.flatnonzero(weight == 0.1)  # beyond radius + falloff of every centre
@@ -246,8 +242,6 @@ def test_localised_noise_stays_on_the_cows_head():
 
 
 def test_localised_noise_example_writes_its_pictures(tmp_path, capsys):
-    if not (MESHES / "spot.obj").is_file():
-        pytest.skip(f"the shared mesh spot.obj is not in {MESHES}")
     from PIL import Image
 
     spec = importlib.util.spec_from_file_location("localised_noise", EXAMPLE)

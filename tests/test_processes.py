@@ -14,7 +14,7 @@ import pytest
 import scipy.linalg
 import scipy.stats
 
-from stochshape import InputError, InvalidParameterError, NumericalError, Simulator
+from stochshape import InputError, InvalidParameterError, Mesh, NumericalError, Simulator
 from stochshape.process import Reference
 from stochshape.random import path_generators
 from stochshape.shapes import blob, ellipsoid
@@ -438,7 +438,7 @@ def test_simulator_ou_relaxes_a_mesh_to_the_sphere_and_bridges_reach_their_targe
 
     bridge = Simulator.from_config({**SIM, "process": {"name": "bridge", "target": "builtin:blob"}})
     paths = bridge.run(v, f, steps=8, n_paths=3, seed=4)
-    goal = bridge.encode(*blob())[0]
+    goal = bridge.encode(*blob(), frame=bridge.measure(Mesh(v, f)))[0]  # in the start's units
     assert np.array_equal(paths.coefficients[:, -1], np.broadcast_to(goal, (3, *goal.shape)))
 
 

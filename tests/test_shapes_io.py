@@ -5,7 +5,8 @@ import pytest
 
 from stochshape import InputError, InvalidParameterError, MeshError
 from stochshape.geometry import signed_volume
-from stochshape.meshio import atomic_path, load_mesh, load_shape, save_npz
+from stochshape.atomic import atomic_path, save_npz
+from stochshape.meshio import load_mesh, load_shape
 from stochshape.shapes import BUILTIN_SHAPES, builtin, ellipsoid
 
 
@@ -33,10 +34,10 @@ def test_bad_shape_parameters():
         ellipsoid(axes=(1.0, -1.0, 1.0))
 
 
-def test_load_mesh(mesh_dir, tmp_path):
-    v, f = load_mesh(mesh_dir / "spot.obj")
+def test_load_mesh(mesh_file, tmp_path):
+    v, f = load_mesh(mesh_file("spot.obj"))
     assert v.shape == (2930, 3) and f.shape == (5856, 3)
-    assert load_shape("builtin:sphere")[0].shape == (2562, 3)
+    assert load_shape("builtin:sphere").vertices.shape == (2562, 3)
     with pytest.raises(InputError, match="does not exist"):
         load_mesh(tmp_path / "nothing.obj")
     junk = tmp_path / "junk.obj"

@@ -7,6 +7,7 @@ import pytest
 
 from stochshape import (
     Covariance,
+    Mesh,
     IncompatibleComponentsError,
     InputError,
     InvalidParameterError,
@@ -41,7 +42,7 @@ def test_run_shapes_and_start(sim, mesh):
     np.testing.assert_array_equal(traj.times, np.linspace(0, 2, 11))
     np.testing.assert_array_equal(traj.vertices[0], v)
     np.testing.assert_array_equal(traj.faces, f)
-    assert traj.config["run"] == {"steps": 10, "t_end": 2.0, "seed": 3}
+    assert traj.config["run"] == {"steps": 10, "t_end": 2.0, "seed": 3, "scale": "rms-radius", "precision": "float64"}
     assert traj.config["basis"] == {"name": "spherical-harmonics", "max_degree": 6}
 
 
@@ -71,13 +72,13 @@ def test_path_is_the_same_in_any_batch(sim, mesh):
 
 @pytest.mark.parametrize("update", ["additive", "radial"])
 def test_vertex_variance_matches_the_q_wiener_law(update):
-    """Var v_i(t) = g_i^2 t sum_k lambda_k E_ik^2 per coordinate (g_i = 1, or r_i for the radial rule)."""
+    """Var v_i(t) = g_i^2 t sum_k lambda_k E_ik^2 per coordinate (g_i the scale, or r_i for the radial rule)."""
     sim = Simulator.from_config({**SMALL, "parameterisation": {"name": "radial", "update": update}})
     v, f = blob(subdivisions=2)
     n = 4000
     traj = sim.run(v, f, times=[0.0, 0.5, 2.0], seed=5, n_paths=n)
-    E = traj.basis_values.T  # (V, K)
-    gain = np.ones(len(v)) if update == "additive" else np.linalg.norm(v - traj.map.centre, axis=1)
+    E = traj.basis_rows.T  # (V, K)
+    gain = np.full(len(v), traj.frame.scale) if update == "additive" else np.linalg.norm(v - traj.map.centre, axis=1)
     theory = gain[:, None] ** 2 * (E**2 @ sim.eigenvalues)[:, None] * np.array([0.5, 2.0])  # (V, 2)
     disp = traj.vertices[:, 1:] - v  # (n, 2, V, 3)
     emp = (disp**2).mean(axis=(0, 3)).T  # (V, 2); mean zero, 3n samples
@@ -88,9 +89,10 @@ def test_vertex_variance_matches_the_q_wiener_law(update):
 def test_encoding_reproduces_the_mesh(mesh):
     sim = Simulator.from_config({**SMALL, "basis": {"name": "spherical-harmonics", "max_degree": 10}})
     v, f = mesh
-    x0, smap, Et = sim.encode(v, f)
+    x0, smap, rows = sim.encode(v, f)
     assert x0.shape == (121, 3)
-    err = np.abs(Et.T @ x0 - v).max()
+    frame = sim.measure(Mesh(v, f))
+    err = np.abs(frame.centre + frame.scale * (rows.T @ x0) - v).max()
     assert err < 0.05 * np.abs(v).max()  # the blob is smooth but not band-limited at degree 10
 
 

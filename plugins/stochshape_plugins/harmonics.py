@@ -30,6 +30,7 @@ from functools import cached_property
 import numpy as np
 
 from stochshape import Basis, hookimpl
+from stochshape.geometry import gauss_legendre_grid
 from stochshape.validation import int_parameter
 
 #: Points are processed in blocks of this many so the recurrence's working set stays in cache.
@@ -132,15 +133,7 @@ class SphericalHarmonics(Basis):
 
     @cached_property
     def _grid(self) -> tuple[np.ndarray, np.ndarray]:
-        L = self.max_degree
-        z, wz = np.polynomial.legendre.leggauss(L + 1)
-        n_phi = 2 * L + 2
-        phi = 2.0 * np.pi * np.arange(n_phi) / n_phi
-        s = np.sqrt(1.0 - z * z)
-        pts = np.stack(
-            [np.outer(s, np.cos(phi)), np.outer(s, np.sin(phi)), np.repeat(z[:, None], n_phi, axis=1)], axis=-1
-        ).reshape(-1, 3)
-        w = np.repeat(wz * (2.0 * np.pi / n_phi), n_phi)
+        pts, w = gauss_legendre_grid(self.max_degree)
         pts.setflags(write=False)
         w.setflags(write=False)
         return pts, w

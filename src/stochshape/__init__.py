@@ -14,6 +14,7 @@ from .errors import (
     ConfigError,
     DuplicateComponentError,
     FoldedMapError,
+    FoldWarning,
     IncompatibleComponentsError,
     InputError,
     InvalidParameterError,
@@ -21,14 +22,17 @@ from .errors import (
     NumericalError,
     PluginError,
     StochShapeError,
+    StochShapeWarning,
+    TruncationWarning,
     UnknownComponentError,
 )
 from .hookspecs import hookimpl
+from .mesh import Mesh
 from .parameterisation import Parameterisation, SphericalMap
 from .process import GaussianLaw, Process
 from .quality import MapQuality
 from .registry import Registry
-from .simulator import Simulator, Trajectory, run_config
+from .simulator import PreparedRun, Simulator, Trajectory, run_config
 
 __version__ = "0.1.0"
 
@@ -39,22 +43,27 @@ __all__ = [
     "Covariance",
     "DuplicateComponentError",
     "FoldedMapError",
+    "FoldWarning",
     "GaussianLaw",
     "IncompatibleComponentsError",
     "InputError",
     "InvalidParameterError",
     "KINDS",
     "MapQuality",
+    "Mesh",
     "MeshError",
     "NumericalError",
     "Parameterisation",
     "PluginError",
+    "PreparedRun",
     "Process",
     "Registry",
     "Simulator",
     "SphericalMap",
     "StochShapeError",
+    "StochShapeWarning",
     "Trajectory",
+    "TruncationWarning",
     "UnknownComponentError",
     "hookimpl",
     "run_config",

@@ -10,6 +10,7 @@ import numpy as np
 
 from .component import Component
 from .errors import InputError
+from .leastsquares import fit_coefficients
 from .validation import as_array, as_unit_points
 
 __all__ = ["Basis"]
@@ -127,7 +128,8 @@ class Basis(Component, abc.ABC):
         """Weighted least-squares coefficients from values at scattered points.
 
         Minimises ``sum_i w_i |sum_k c_k e_k(x_i) - v_i|^2 + ridge * |c|^2`` through the
-        Gram matrix (:func:`stochshape.encoding.encode`, which also takes a Gaussian prior).
+        Gram matrix (:func:`stochshape.leastsquares.fit_coefficients`, which also takes a
+        Gaussian prior).
 
         Parameters
         ----------
@@ -143,11 +145,9 @@ class Basis(Component, abc.ABC):
         NumericalError
             If the normal equations are singular; the message gives the fix.
         """
-        from .encoding import encode  # encoding builds on this module
-
         pts = self._points(points)
         w = np.ones(pts.shape[0]) if weights is None else weights
-        return encode(self, pts, values, w, ridge=ridge)
+        return fit_coefficients(self, pts, values, w, ridge=ridge)
 
     # -- helpers for implementations ----------------------------------------------------
 

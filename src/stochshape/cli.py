@@ -5,7 +5,10 @@
 ``DIR/trajectory.npz``, ``DIR/config.toml``, ``DIR/quality.json`` and rendered images;
 ``stochshape compare [INPUTS] --out DIR`` compares the reconstruction error of every basis
 (:mod:`stochshape.compare`).
-Errors print one line and exit with status 1 (``--debug`` shows the traceback).
+
+Errors print one line and exit with status 1 (``--debug`` shows the traceback); warnings
+print one line each, ``stochshape: warning: ...``; an interrupt (Ctrl-C) prints one line
+and exits with status 130.
 """
 
 from __future__ import annotations
@@ -15,33 +18,59 @@ import json
 import sys
 import time
 import tomllib
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .compare import BUDGETS, compare_reconstruction, write_results
+from .atomic import atomic_path
 from .component import KINDS
 from .config import DEFAULT_CONFIG, load_config, merge_config, write_config
-from .errors import ConfigError, StochShapeError
-from .meshio import BUILTIN_PREFIX, atomic_path, load_shape
+from .errors import ConfigError, StochShapeError, StochShapeWarning
+from .meshio import BUILTIN_PREFIX, load_shape
 from .registry import Registry
 from .simulator import run_config
 
 __all__ = ["main", "build_parser"]
 
 DEFAULT_OUT = "stochshape-out"
+#: Exit status after an interrupt (128 + SIGINT), as shells report it.
+INTERRUPTED = 130
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="stochshape", description="Stochastic evolutions of 3-D shapes.")
-    parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    from . import __version__
+
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks of errors")
+    parser = argparse.ArgumentParser(
+        prog="stochshape", description="Stochastic evolutions of 3-D shapes.", parents=[common]
+    )
+    parser.add_argument("--version", action="version", version=f"stochshape {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    plugins = sub.add_parser("plugins", help="list the registered components")
+    plugins = sub.add_parser(
+        "plugins",
+        parents=[common],
+        help="list the registered components",
+        description="List the registered components (bases, parameterisations, covariances, processes) and the "
+        "plugin and package that provide each.",
+    )
     plugins.add_argument("--json", action="store_true", help="print {kind: [names]} as JSON")
 
     sim = sub.add_parser(
         "simulate",
+        parents=[common],
         help="simulate a shape's stochastic evolution",
         description=(
             "Simulate a shape's stochastic evolution. With no shape and no options: a Q-Wiener process "
@@ -62,16 +91,23 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="TABLE.KEY=VALUE",
         help="set a parameter, e.g. basis.max_degree=20 or covariance.scale=0.1 (VALUE in TOML syntax)",
     )
-    sim.add_argument("--steps", type=int, help="number of time steps")
-    sim.add_argument("--t-end", type=float, help="end time")
+    sim.add_argument("--steps", type=_positive_int, help="number of time steps (replaces a config's times)")
+    sim.add_argument("--t-end", type=float, help="end time (replaces a config's times)")
     sim.add_argument("--seed", type=int, help="random seed (non-negative)")
-    sim.add_argument("--n-paths", type=int, help="number of independent paths")
+    sim.add_argument("--n-paths", type=_positive_int, help="number of independent paths")
+    sim.add_argument("--repair", action="store_true", help="repair the mesh file's defects, saying what changed")
+    sim.add_argument(
+        "--allow-folds", action="store_true", help="accept a map that folds triangles where the run inverts it"
+    )
     sim.add_argument("--out", type=Path, default=Path(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT})")
     sim.add_argument("--no-render", action="store_true", help="write no images")
-    sim.add_argument("--frames", type=int, default=6, help="frames in the rendered strip (default 6)")
+    sim.add_argument("--frames", type=_positive_int, default=6, help="frames in the rendered strip (default 6)")
+
+    from .compare import BUDGETS
 
     cmp = sub.add_parser(
         "compare",
+        parents=[common],
         help="reconstruction error of every basis at equal coefficient budgets",
         description=(
             "Encode each input in every registered basis (meshes: with every parameterisation that accepts "
@@ -84,6 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--budgets", default=",".join(map(str, BUDGETS)), help="comma-separated K values")
     cmp.add_argument("--reference-degree", type=int, default=191, help="degree of the reference grid for functions")
     cmp.add_argument("--no-functions", action="store_true", help="leave out the analytic test functions")
+    cmp.add_argument("--repair", action="store_true", help="repair the mesh files' defects, saying what changed")
+    cmp.add_argument("--allow-folds", action="store_true", help="also encode meshes through maps that fold")
     return parser
 
 
@@ -112,6 +150,8 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         "t_end": args.t_end,
         "seed": args.seed,
         "n_paths": args.n_paths,
+        "repair": args.repair or None,
+        "allow_folds": args.allow_folds or None,
     }
     run = {k: v for k, v in run.items() if v is not None}
     if run:
@@ -137,6 +177,8 @@ def _simulate(args: argparse.Namespace) -> int:
     config = merge_config(base, _overrides(args))
     start = time.perf_counter()
     traj = run_config(config)
+    for change in traj.mesh.repairs:
+        print(f"repaired {traj.mesh.source}: {change}", file=sys.stderr)
     vertices = traj.vertices
     elapsed = time.perf_counter() - start
     out: Path = args.out
@@ -151,12 +193,12 @@ def _simulate(args: argparse.Namespace) -> int:
 
         first = vertices if traj.n_paths is None else vertices[0]
         labels = [f"t = {t:.2f}" for t in traj.times]
-        render_strip(first, traj.faces, out / "trajectory.png", n=args.frames, labels=labels)
+        render_strip(first, traj.faces, out / "trajectory.png", n=min(args.frames, len(traj.times)), labels=labels)
         render_gif(first, traj.faces, out / "trajectory.gif", n=min(len(traj.times), 60))
         written += ["trajectory.png", "trajectory.gif"]
     c = traj.config
     print(
-        f"simulated {c['run']['shape']}: {traj.start.shape[0]} vertices, {traj.basis_values.shape[0]} coefficients "
+        f"simulated {c['run']['shape']}: {traj.start.shape[0]} vertices, {traj.basis_rows.shape[0]} coefficients "
         f"({c['basis']['name']}), {c['process']['name']} with {c['covariance']['name']} covariance, "
         f"{len(traj.times) - 1} steps to t = {traj.times[-1]:g}"
         + ("" if traj.n_paths is None else f", {traj.n_paths} paths")
@@ -168,6 +210,8 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
+    from .compare import compare_reconstruction, write_results
+
     try:
         budgets = [int(k) for k in args.budgets.split(",") if k.strip()]
     except ValueError:
@@ -178,12 +222,15 @@ def _compare(args: argparse.Namespace) -> int:
         name = spec[len(BUILTIN_PREFIX) :] if spec.startswith(BUILTIN_PREFIX) else Path(spec).stem
         while name in meshes:  # two files of the same name in different folders
             name += "'"
-        meshes[name] = load_shape(spec)
+        meshes[name] = load_shape(spec, repair=args.repair)
+        for change in meshes[name].repairs:
+            print(f"repaired {spec}: {change}", file=sys.stderr)
     rows = compare_reconstruction(
         meshes,
         {} if args.no_functions else None,
         budgets=budgets,
         reference_degree=args.reference_degree,
+        allow_folds=args.allow_folds,
         progress=True,
     )
     paths = write_results(rows, args.out)
@@ -194,20 +241,36 @@ def _compare(args: argparse.Namespace) -> int:
 COMMANDS = {"plugins": _plugins, "simulate": _simulate, "compare": _compare}
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Print a warning as one line, without Python's echo of the source line."""
+    label = "" if issubclass(category, StochShapeWarning) else f"{category.__name__}: "
+    print(f"stochshape: warning: {label}{message}", file=sys.stderr if file is None else file)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    debug = getattr(args, "debug", False)
+    shown = warnings.showwarning
+    warnings.showwarning = _show_warning
     try:
         return COMMANDS[args.command](args)
     except BrokenPipeError:  # output piped into a program that stopped reading
         sys.stderr.close()
         return 0
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print("stochshape: interrupted", file=sys.stderr)
+        return INTERRUPTED
     except (StochShapeError, OSError) as exc:
-        if args.debug:
+        if debug:
             raise
         print(f"stochshape: error: {exc}", file=sys.stderr)
         return 1
+    finally:
+        warnings.showwarning = shown
 
 
 if __name__ == "__main__":  # pragma: no cover

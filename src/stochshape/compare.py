@@ -17,7 +17,7 @@ Errors:
   the vertices' spherical areas as weights (:func:`~stochshape.encoding.vertex_weights`),
   of the shape centred at its weighted mean, so translations do not count.
 * ``rms`` and ``chamfer`` (meshes only): the RMS vertex distance and the symmetric
-  surface distance of :func:`~stochshape.encoding.reconstruction_error`, relative to the
+  surface distance of :func:`~stochshape.metrics.reconstruction_error`, relative to the
   mesh's bounding-box diagonal.
 * ``encode_s`` and ``decode_s``: seconds spent encoding (once per input, map and basis)
   and rebuilding at that budget.
@@ -30,7 +30,7 @@ worse than either).
 
 A mesh with ``V`` vertices determines at most about ``V`` coefficients, so for a mesh each
 basis is used at the budgets whose basis has at most ``V / 2`` elements, and the
-encoding carries a tiny ridge (:data:`MESH_RIDGE`): a map that squeezes thin parts of a
+encoding carries the tiny ridge of every mesh encoding (:data:`~stochshape.leastsquares.RIDGE`): a map that squeezes thin parts of a
 mesh leaves regions of the sphere without vertices, where no coefficient is determined. Plugins installed later take part without any
 change here, as long as their basis implements ``with_size``.
 """
@@ -49,10 +49,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_path
 from .basis import Basis
-from .encoding import reconstruction_error, vertex_weights
-from .errors import InvalidParameterError, MeshError, NumericalError
-from .meshio import atomic_path
+from .encoding import vertex_weights
+from .errors import FoldedMapError, InvalidParameterError, MeshError, NumericalError
+from .geometry import gauss_legendre_grid
+from .leastsquares import RIDGE, normal_equations, solve_normal_equations
+from .metrics import reconstruction_error
 from .registry import Registry
 from .validation import int_parameter
 
@@ -70,11 +73,6 @@ __all__ = [
 BUDGETS: tuple[int, ...] = (16, 64, 256, 1024, 4096)
 #: How ``K`` coefficients are chosen.
 MODES: tuple[str, ...] = ("linear", "best")
-#: Tikhonov weight of the mesh encodings (the Gram matrix has a unit diagonal on average):
-#: elements that no mapped vertex constrains, such as the cells of a piecewise-constant
-#: basis where a map leaves the sphere empty, get zero coefficients instead of making
-#: the normal equations singular.
-MESH_RIDGE = 1e-8
 #: Reference grid points evaluated at a time (bounds the memory of the basis values).
 REFERENCE_BLOCK = 2**24
 
@@ -149,15 +147,6 @@ def _mesh_bases(registry: Registry, budgets: Sequence[int], limit: int) -> list[
     return out
 
 
-def _reference_grid(degree: int) -> tuple[np.ndarray, np.ndarray]:
-    z, wz = np.polynomial.legendre.leggauss(degree + 1)
-    n_phi = 2 * degree + 2
-    phi = 2 * np.pi * np.arange(n_phi) / n_phi
-    s = np.sqrt(1 - z * z)
-    pts = np.stack([np.outer(s, np.cos(phi)), np.outer(s, np.sin(phi)), np.repeat(z[:, None], n_phi, 1)], -1)
-    return pts.reshape(-1, 3), np.repeat(wz * (2 * np.pi / n_phi), n_phi)
-
-
 def _masks(coef: np.ndarray, budgets: Sequence[int], per_column: bool) -> list[tuple[int, str, np.ndarray]]:
     """``(K, mode, keep)`` for each budget and mode; ``keep`` is a boolean ``(K_total, m)`` mask.
 
@@ -201,7 +190,7 @@ def _compare_functions(
     lies beyond their band). For each function the estimate that reconstructs it better
     on the reference grid, with every coefficient kept, is used.
     """
-    pts, w = _reference_grid(degree)
+    pts, w = gauss_legendre_grid(degree)
     values = np.stack([f(pts) for f in functions.values()], axis=1)  # (Q, m)
     m = values.shape[1]
     start = time.perf_counter()
@@ -241,10 +230,10 @@ def _compare_mesh(
     param_name, points = mapping()
     E = np.asarray(basis.evaluate(points))
     w = vertex_weights(points, faces)
-    root = E * np.sqrt(w)[:, None]
-    gram = root.T @ root + MESH_RIDGE * np.eye(basis.size)
-    rhs = E.T @ (w[:, None] * vertices)
-    coef = _solve(gram, rhs, basis, len(vertices))
+    gram, rhs = normal_equations(E, w, vertices)
+    gram[np.diag_indices_from(gram)] += RIDGE
+    what = f"{len(vertices)} mapped vertices do not determine the {{}} coefficients of {basis.describe()}"
+    coef = solve_normal_equations(gram, rhs, what=what.format(basis.size))
     encode_s = time.perf_counter() - start
     centred = vertices - (w @ vertices) / w.sum()
     norm = float(w @ (centred**2).sum(axis=1))
@@ -252,7 +241,7 @@ def _compare_mesh(
     for K, mode, keep in _masks(coef, budgets, per_column=False):
         start = time.perf_counter()
         idx = np.flatnonzero(keep[:, 0])
-        rebuilt = E[:, idx] @ _solve(gram[np.ix_(idx, idx)], rhs[idx], basis, len(vertices))
+        rebuilt = E[:, idx] @ solve_normal_equations(gram[np.ix_(idx, idx)], rhs[idx], what=what.format(idx.size))
         decode_s = time.perf_counter() - start
         err = reconstruction_error(vertices, faces, rebuilt)
         rel = math.sqrt(float(w @ ((vertices - rebuilt) ** 2).sum(axis=1)) / norm)
@@ -263,14 +252,6 @@ def _compare_mesh(
     return rows
 
 
-def _solve(gram: np.ndarray, rhs: np.ndarray, basis: Basis, n: int) -> np.ndarray:
-    try:
-        np.linalg.cholesky(gram)
-    except np.linalg.LinAlgError:
-        raise NumericalError(f"{n} mapped vertices do not determine the coefficients of {basis.describe()}") from None
-    return np.linalg.solve(gram, rhs)
-
-
 def compare_reconstruction(
     meshes: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
     functions: Mapping[str, SphereFunction] | None = None,
@@ -278,6 +259,7 @@ def compare_reconstruction(
     budgets: Sequence[int] = BUDGETS,
     registry: Registry | None = None,
     reference_degree: int = 191,
+    allow_folds: bool = False,
     progress: bool = False,
 ) -> list[ComparisonRow]:
     """Compare every registered basis (and parameterisation, for meshes) at each budget.
@@ -291,13 +273,17 @@ def compare_reconstruction(
     registry : where the bases and parameterisations come from (the installed plugins
         by default).
     reference_degree : degree of the Gauss–Legendre reference grid for functions.
+    allow_folds : also encode meshes through maps that fold triangles (by default such a
+        mesh and map are left out, with the fold count in the progress output).
     progress : show a progress bar (tqdm) on standard error.
 
     Returns
     -------
     One :class:`ComparisonRow` per input x parameterisation x basis x K x mode. A
     parameterisation that rejects a mesh (a :class:`~stochshape.errors.MeshError`, such as
-    a conformal map of a genus-1 mesh) is left out for that mesh.
+    a conformal map of a genus-1 mesh), or whose map folds (a
+    :class:`~stochshape.errors.FoldedMapError`, unless ``allow_folds``), is left out for
+    that mesh.
     """
     budgets = sorted({int(k) for k in budgets})
     if not budgets or budgets[0] < 1:
@@ -313,7 +299,7 @@ def compare_reconstruction(
             tasks.append((f"functions / {bname}", lambda b=basis: _compare_functions(funcs, b, budgets, reference_degree)))
     for mname, (v, f) in meshes.items():
         for p in params:
-            mapping = functools.cache(lambda p=p, v=v, f=f: (p.name, p.fit(v, f).points))  # once per mesh and map
+            mapping = functools.cache(lambda p=p, v=v, f=f: _map_points(p, v, f, allow_folds))  # once per mesh and map
             for bname, basis, mesh_budgets in _mesh_bases(reg, budgets, len(v) // 2):
                 tasks.append(
                     (f"{mname} / {p.name} / {bname}",
@@ -334,6 +320,17 @@ def compare_reconstruction(
     if bar is not None:
         bar.close()
     return rows
+
+
+def _map_points(param, vertices: np.ndarray, faces: np.ndarray, allow_folds: bool) -> tuple[str, np.ndarray]:
+    """``(name, points)`` of a mesh's map; a map that folds raises unless ``allow_folds``."""
+    smap = param.fit(vertices, faces)
+    if not (allow_folds or smap.bijective):
+        raise FoldedMapError(
+            f"the {param.name!r} map folds {smap.folds} of {len(faces)} triangles, so the shape cannot be encoded "
+            "through it (allow it with --allow-folds)"
+        )
+    return param.name, smap.points
 
 
 def _progress(total: int):

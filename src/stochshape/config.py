@@ -2,8 +2,7 @@
 
 A config has the tables ``[basis]``, ``[parameterisation]``, ``[covariance]`` and
 ``[process]``, each with the component's ``name`` and its parameters, and ``[run]`` with
-the shape (``"builtin:NAME"`` or a mesh file), ``steps``, ``t_end``, ``seed`` and,
-optionally, ``n_paths``::
+the shape (``"builtin:NAME"`` or a mesh file) and the run's settings (:data:`RUN_KEYS`)::
 
     [basis]
     name = "spherical-harmonics"
@@ -35,7 +34,8 @@ import tomli_w
 
 from .component import KINDS
 from .errors import ConfigError
-from .meshio import BUILTIN_PREFIX, atomic_path
+from .atomic import atomic_path
+from .meshio import BUILTIN_PREFIX
 
 __all__ = ["DEFAULT_CONFIG", "RUN_KEYS", "load_config", "merge_config", "write_config"]
 
@@ -49,9 +49,23 @@ DEFAULT_CONFIG: dict[str, dict[str, Any]] = {
     "run": {"shape": "builtin:blob", "steps": 100, "t_end": 1.0, "seed": 0},
 }
 
-#: Keys the ``[run]`` table accepts; ``times`` (an explicit increasing grid), when present,
-#: replaces ``steps`` and ``t_end``.
-RUN_KEYS: tuple[str, ...] = ("shape", "steps", "t_end", "times", "seed", "n_paths")
+#: Keys the ``[run]`` table accepts, with what they mean:
+#:
+#: * ``shape``: ``"builtin:NAME"`` or a mesh file path (relative to the config file);
+#: * ``steps`` and ``t_end``: the even time grid; or ``times``: an explicit increasing
+#:   grid (a table holds one or the other; a later override of one removes the other);
+#: * ``seed``, ``n_paths``, ``first_path``: the randomness and the paths
+#:   (:mod:`stochshape.random`);
+#: * ``scale``: the unit of length, ``"rms-radius"`` or a length (:mod:`stochshape.simulator`);
+#: * ``repair``: repair the mesh file's defects on loading (:func:`stochshape.meshio.load_mesh`);
+#: * ``allow_folds``: accept a map that folds where the run inverts it;
+#: * ``precision``: ``"float64"`` or ``"float32"`` synthesis (:mod:`stochshape.synthesis`).
+RUN_KEYS: tuple[str, ...] = (
+    "shape", "steps", "t_end", "times", "seed", "n_paths", "first_path", "scale", "repair", "allow_folds", "precision",
+)
+
+#: Keys of ``[run]`` that set the time grid, and which of them replace which.
+GRID_KEYS: dict[str, tuple[str, ...]] = {"times": ("steps", "t_end"), "steps": ("times",), "t_end": ("times",)}
 
 SECTIONS: tuple[str, ...] = (*KINDS, "run")
 
@@ -66,18 +80,31 @@ def load_config(source: str | os.PathLike | Mapping[str, Any]) -> dict[str, dict
     """
     if isinstance(source, Mapping):
         raw = copy.deepcopy(dict(source))
-    else:
+    elif isinstance(source, (str, os.PathLike)):
         path = Path(source)
         try:
             with open(path, "rb") as fh:
                 raw = tomllib.load(fh)
         except FileNotFoundError:
             raise ConfigError(f"config file {str(path)!r} does not exist") from None
+        except IsADirectoryError:
+            raise ConfigError(f"config path {str(path)!r} is a folder; give a TOML file") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(
+                f"config file {str(path)!r} is not UTF-8 text (byte {exc.start}); save it as UTF-8 TOML"
+            ) from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
+        except OSError as exc:
+            raise ConfigError(f"cannot read config file {str(path)!r}: {exc.strerror or exc}") from None
         shape = raw.get("run", {}).get("shape") if isinstance(raw.get("run"), Mapping) else None
-        if isinstance(shape, str) and not shape.startswith(BUILTIN_PREFIX) and not Path(shape).is_absolute():
+        if isinstance(shape, str) and shape and not shape.startswith(BUILTIN_PREFIX) and not Path(shape).is_absolute():
             raw["run"]["shape"] = str(path.parent / shape)  # relative to the config file
+    else:
+        raise ConfigError(
+            f"a config must be a mapping of tables ({{'basis': {{...}}, ...}}) or the path of a TOML file, "
+            f"got {type(source).__name__}"
+        )
     return merge_config(DEFAULT_CONFIG, raw)
 
 
@@ -85,8 +112,12 @@ def merge_config(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[s
     """``base`` updated table by table with ``override``.
 
     A component table in ``override`` whose ``name`` differs from ``base``'s replaces it
-    whole; otherwise keys are updated one by one.
+    whole; otherwise keys are updated one by one. In ``[run]``, a time grid replaces the
+    other kind (``times`` removes ``steps`` and ``t_end``, and either of those removes
+    ``times``).
     """
+    if not isinstance(override, Mapping):
+        raise ConfigError(f"a config must be a mapping of tables, got {type(override).__name__}")
     unknown = sorted(set(override) - set(SECTIONS))
     if unknown:
         raise ConfigError(
@@ -98,6 +129,12 @@ def merge_config(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[s
             raise ConfigError(f"config table [{section}] must be a table of keys, got {table!r}")
         table = dict(table)
         current = out.get(section, {})
+        if section == "run":
+            both = [k for k in GRID_KEYS["times"] if k in table]
+            if "times" in table and both:
+                raise ConfigError(f"[run] holds both times and {both[0]}; give an explicit times grid or steps and t_end")
+            replaced = {k for key in table for k in GRID_KEYS.get(key, ())}
+            current = {k: v for k, v in current.items() if k not in replaced}
         if section != "run" and "name" in table and table["name"] != current.get("name"):
             out[section] = table
         else:

@@ -1,4 +1,4 @@
-"""The exception hierarchy of stochshape.
+"""The exception and warning hierarchy of stochshape.
 
 Every error the framework raises on purpose derives from :class:`StochShapeError`, so a
 caller can catch them all at once; each message names the problem and, where one exists,
@@ -20,6 +20,9 @@ __all__ = [
     "MeshError",
     "FoldedMapError",
     "NumericalError",
+    "StochShapeWarning",
+    "FoldWarning",
+    "TruncationWarning",
 ]
 
 
@@ -73,3 +76,15 @@ class FoldedMapError(MeshError):
 
 class NumericalError(StochShapeError, ArithmeticError):
     """A numerical step failed (singular system, non-convergence, ...)."""
+
+
+class StochShapeWarning(UserWarning):
+    """Base class of the warnings stochshape gives; the command line prints each as one line."""
+
+
+class FoldWarning(StochShapeWarning):
+    """A map of a mesh to the sphere folds triangles, in a run that does not need to invert it."""
+
+
+class TruncationWarning(StochShapeWarning):
+    """A covariance is not trace class untruncated: the noise depends on where the basis stops."""

@@ -8,6 +8,7 @@ __all__ = [
     "face_normals",
     "face_areas",
     "vertex_areas",
+    "spread_to_vertices",
     "corner_angles",
     "local_frames",
     "solid_angles",
@@ -15,6 +16,7 @@ __all__ = [
     "signed_volume",
     "to_angles",
     "from_angles",
+    "gauss_legendre_grid",
 ]
 
 
@@ -31,8 +33,16 @@ def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Lumped (barycentric) mass: a third of the area of the triangles around each vertex, ``(V,)``."""
-    share = np.repeat(face_areas(vertices, faces) / 3.0, 3)
-    return np.bincount(faces.ravel(), weights=share, minlength=len(vertices))
+    return spread_to_vertices(faces, face_areas(vertices, faces), len(vertices))
+
+
+def spread_to_vertices(faces: np.ndarray, face_values: np.ndarray, n_vertices: int) -> np.ndarray:
+    """A third of each face's value added to each of its corners: ``(n_vertices,)``.
+
+    With face areas this is the lumped mass matrix; with solid angles, the spherical area
+    each vertex of a spherical map stands for.
+    """
+    return np.bincount(faces.ravel(), weights=np.repeat(face_values / 3.0, 3), minlength=n_vertices)
 
 
 def corner_angles(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -103,3 +113,20 @@ def from_angles(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
     """Unit vectors ``(n, 3)`` from polar angle ``theta`` and azimuth ``phi``."""
     st = np.sin(theta)
     return np.stack([st * np.cos(phi), st * np.sin(phi), np.cos(theta)], axis=-1)
+
+
+def gauss_legendre_grid(degree: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points ``(Q, 3)`` and weights ``(Q,)`` exact for polynomials of degree ``2 degree + 1`` on the sphere.
+
+    ``degree + 1`` Gauss–Legendre nodes in ``z = cos theta`` times ``2 degree + 2``
+    equispaced azimuths; the weights sum to ``4 pi``. Products of two spherical harmonics
+    of degree at most ``degree`` integrate exactly.
+    """
+    z, wz = np.polynomial.legendre.leggauss(degree + 1)
+    n_phi = 2 * degree + 2
+    phi = 2.0 * np.pi * np.arange(n_phi) / n_phi
+    s = np.sqrt(1.0 - z * z)
+    pts = np.stack(
+        [np.outer(s, np.cos(phi)), np.outer(s, np.sin(phi)), np.repeat(z[:, None], n_phi, axis=1)], axis=-1
+    ).reshape(-1, 3)
+    return pts, np.repeat(wz * (2.0 * np.pi / n_phi), n_phi)

@@ -47,6 +47,8 @@ from .validation import as_faces
 __all__ = [
     "MeshReport",
     "check_mesh",
+    "describe_defects",
+    "repair_mesh",
     "NonFiniteVertexError",
     "FaceIndexError",
     "DegenerateMeshError",
@@ -318,11 +320,8 @@ def _faces(faces: np.ndarray, n_vertices: int) -> np.ndarray:
 
 def _measure(v: np.ndarray, f: np.ndarray, duplicate_tolerance: float) -> MeshReport:
     n_v, n_f = len(v), len(f)
-    repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    double_area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
-    longest2 = np.maximum.reduce([np.einsum("ij,ij->i", d, d) for d in (b - a, c - b, a - c)])
-    degenerate = repeated | (double_area <= 1e-12 * longest2)
+    repeated = _repeated_index(f)
+    degenerate = _degenerate(v, f)
 
     good = f[~repeated]
     referenced = np.zeros(n_v, dtype=bool)
@@ -433,19 +432,163 @@ def _measure(v: np.ndarray, f: np.ndarray, duplicate_tolerance: float) -> MeshRe
 
 def _count_duplicates(points: np.ndarray, tolerance: float) -> int:
     """How many points a merge within ``tolerance`` times the bounding-box diagonal would remove."""
+    return int(np.count_nonzero(_duplicate_representatives(points, tolerance) != np.arange(len(points))))
+
+def _repeated_index(f: np.ndarray) -> np.ndarray:
+    """``(F,)`` faces that use one vertex twice."""
+    return (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])
+
+
+def _degenerate(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """``(F,)`` faces with a repeated vertex, or twice the area at most ``1e-12`` times the squared longest edge."""
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    double_area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    longest2 = np.maximum.reduce([np.einsum("ij,ij->i", d, d) for d in (b - a, c - b, a - c)])
+    return _repeated_index(f) | (double_area <= 1e-12 * longest2)
+
+
+def _duplicate_face_mask(f: np.ndarray) -> np.ndarray:
+    """``(F,)`` faces over the same three vertices as an earlier face."""
+    s = np.sort(f, axis=1)
+    _, first = np.unique(s, axis=0, return_index=True)
+    mask = np.ones(len(f), dtype=bool)
+    mask[first] = False
+    return mask
+
+
+def _duplicate_representatives(points: np.ndarray, tolerance: float) -> np.ndarray:
+    """``(n,)`` for each point the smallest index within ``tolerance`` times the bounding-box diagonal (chained)."""
+    rep = np.arange(len(points))
     if len(points) < 2:
-        return 0
+        return rep
     diag = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
     tree = cKDTree(points, balanced_tree=False, compact_nodes=False)  # 2x faster to build, as fast to query
     pairs = tree.query_pairs(max(tolerance, 0.0) * diag, output_type="ndarray")
     if len(pairs) == 0:
-        return 0
-    involved = np.unique(pairs)
-    remap = np.full(len(points), -1, dtype=np.int64)
-    remap[involved] = np.arange(len(involved))
-    graph = sp.coo_matrix(
-        (np.ones(len(pairs), dtype=np.int8), (remap[pairs[:, 0]], remap[pairs[:, 1]])),
-        shape=(len(involved), len(involved)),
-    )
-    groups = int(connected_components(graph, directed=False)[0])
-    return int(len(involved) - groups)
+        return rep
+    graph = sp.coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(len(points),) * 2)
+    _, label = connected_components(graph, directed=False)
+    smallest = np.full(label.max() + 1, len(points))
+    np.minimum.at(smallest, label, rep)
+    return smallest[label]
+
+
+def describe_defects(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    *,
+    source: str = "the mesh",
+    fix: str = "repair it with stochshape.meshcheck.repair_mesh",
+    duplicate_tolerance: float = 1e-12,
+) -> MeshReport:
+    """Check a mesh for defects that no method should silently accept; raise on the first.
+
+    The defects, in the order checked: NaN or infinite coordinates
+    (:class:`NonFiniteVertexError`), faces that index missing vertices
+    (:class:`FaceIndexError`), degenerate faces and duplicate faces
+    (:class:`DegenerateMeshError`), vertices used by no face (:class:`DegenerateMeshError`)
+    and distinct vertices within ``duplicate_tolerance`` times the bounding-box diagonal
+    of each other (:class:`DuplicateVertexError`). Each message names ``source``, how
+    many there are, the first one, and ``fix``. Topology (holes, genus, manifoldness) is
+    measured but not judged: that is for the method that needs it.
+
+    Returns
+    -------
+    MeshReport of the mesh when it has none of the defects.
+    """
+    v = np.asarray(vertices)
+    if np.iscomplexobj(v):
+        raise InputError(f"{source}: vertex coordinates must be real numbers, got a complex array")
+    f = _faces(faces, len(v) if v.ndim == 2 else 0)
+    finite = np.isfinite(v).all(axis=1) if v.ndim == 2 and v.shape[1] == 3 else None
+    if finite is not None and not finite.all():
+        bad = np.flatnonzero(~finite)
+        raise NonFiniteVertexError(
+            f"{source}: {bad.size} vertex/vertices have NaN or infinite coordinates (first: vertex {int(bad[0])}, "
+            f"{v[bad[0]].tolist()}); {fix}, which drops them with their faces"
+        )
+    v = _vertices(v)
+    report = _measure(v, f, duplicate_tolerance)
+    if report.degenerate_faces:
+        bad = np.flatnonzero(_degenerate(v, f))
+        raise DegenerateMeshError(
+            f"{source}: {bad.size} degenerate face(s), with a repeated vertex or zero area (first: face {int(bad[0])}, "
+            f"vertices {f[bad[0]].tolist()}); {fix}, which drops them"
+        )
+    if report.duplicate_faces:
+        bad = np.flatnonzero(_duplicate_face_mask(f))
+        raise DegenerateMeshError(
+            f"{source}: {bad.size} face(s) repeat the three vertices of an earlier face (first: face {int(bad[0])}, "
+            f"vertices {f[bad[0]].tolist()}); {fix}, which drops them"
+        )
+    if report.unreferenced_vertices:
+        used = np.zeros(len(v), dtype=bool)
+        used[f.ravel()] = True
+        bad = np.flatnonzero(~used)
+        raise DegenerateMeshError(
+            f"{source}: {bad.size} vertex/vertices are used by no face (first: vertex {int(bad[0])}); {fix}, "
+            "which drops them"
+        )
+    if report.duplicate_vertices:
+        rep = _duplicate_representatives(v, duplicate_tolerance)
+        bad = np.flatnonzero(rep != np.arange(len(v)))
+        raise DuplicateVertexError(
+            f"{source}: {bad.size} vertex/vertices lie at the position of another, within {duplicate_tolerance:g} of "
+            f"the bounding-box diagonal (first: vertex {int(bad[0])} at vertex {int(rep[bad[0]])}); {fix}, which "
+            "merges them"
+        )
+    return report
+
+
+def repair_mesh(
+    vertices: np.ndarray, faces: np.ndarray, *, duplicate_tolerance: float = 1e-12
+) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Fix the defects :func:`describe_defects` refuses, and say what changed.
+
+    In order: drop vertices with NaN or infinite coordinates and the faces that use them;
+    merge vertices within ``duplicate_tolerance`` times the bounding-box diagonal of each
+    other (onto the one of smallest index); drop degenerate faces, then faces repeating
+    an earlier face's vertices; drop vertices no face uses. The remaining vertices keep
+    their order.
+
+    Returns
+    -------
+    vertices : (V', 3); faces : (F', 3), renumbered.
+    changes : one line per step that changed something.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = _faces(faces, len(v))
+    changes: list[str] = []
+    finite = np.isfinite(v).all(axis=1)
+    if not finite.all():
+        keep = finite[f].all(axis=1)
+        changes.append(
+            f"dropped {int((~finite).sum())} vertex/vertices with NaN or infinite coordinates and the "
+            f"{int((~keep).sum())} face(s) using them"
+        )
+        f = f[keep]
+    rep = np.arange(len(v))
+    rep[finite] = np.flatnonzero(finite)[_duplicate_representatives(v[finite], duplicate_tolerance)]
+    merged = int(np.count_nonzero(rep != np.arange(len(v))))
+    if merged:
+        changes.append(f"merged {merged} duplicate vertex/vertices (within {duplicate_tolerance:g} of the bounding-box diagonal)")
+        f = rep[f]
+    degenerate = _degenerate(v, f)
+    if degenerate.any():
+        changes.append(f"dropped {int(degenerate.sum())} degenerate face(s) (a repeated vertex or zero area)")
+        f = f[~degenerate]
+    duplicate = _duplicate_face_mask(f)
+    if duplicate.any():
+        changes.append(f"dropped {int(duplicate.sum())} face(s) repeating an earlier face's vertices")
+        f = f[~duplicate]
+    used = np.zeros(len(v), dtype=bool)
+    used[f.ravel()] = True
+    dropped = int(np.count_nonzero(~used & finite & (rep == np.arange(len(v)))))
+    if dropped:
+        changes.append(f"dropped {dropped} vertex/vertices used by no face")
+    if not used.all():
+        renumber = np.cumsum(used) - 1
+        v, f = v[used], renumber[f]
+    if len(f) == 0:
+        raise MeshError("nothing is left of the mesh after the repairs: every face was degenerate or duplicated")
+    return np.ascontiguousarray(v), f, changes

@@ -9,7 +9,7 @@ from typing import ClassVar, Literal
 import numpy as np
 
 from .component import Component
-from .quality import MapQuality, map_quality
+from .quality import MapQuality, map_quality, orientation_report
 
 __all__ = ["Parameterisation", "SphericalMap", "UPDATE_RULES"]
 
@@ -24,7 +24,8 @@ class SphericalMap:
     ----------
     points : (V, 3) unit vectors, the image ``omega_i`` of each vertex.
     quality : the map's :class:`~stochshape.quality.MapQuality` report, measured on first
-        access (a simulation does not need it).
+        access (a simulation does not need it); :attr:`folds` and :attr:`bijective` are
+        its flip count and bijectivity, measured alone.
     update : how a change ``D = c(t) - c(0)`` of the coefficients moves vertex ``i``:
 
         * ``"additive"``: ``v_i(t) = v_i + sum_k E[i, k] D_k``; the shape function is the
@@ -54,6 +55,23 @@ class SphericalMap:
     @cached_property
     def quality(self) -> MapQuality:
         return map_quality(self.vertices, self.faces, self.points)
+
+    @property
+    def folds(self) -> int:
+        """Triangles whose spherical image is flipped or degenerate (the quality report's ``n_flipped``).
+
+        Measured alone, more cheaply than the full :attr:`quality` report.
+        """
+        return self._orientation[0]
+
+    @property
+    def bijective(self) -> bool:
+        """No flipped triangle and a total solid angle of ``4 pi``: the map is a bijection."""
+        return self._orientation[2]
+
+    @cached_property
+    def _orientation(self) -> tuple[int, float, bool]:
+        return orientation_report(self.vertices, self.faces, self.points)
 
     def gains(self, vertices: np.ndarray) -> np.ndarray | None:
         """Per-vertex factor ``r_i`` of the radial rule, ``(V,)``; ``None`` for the additive rule."""

@@ -9,7 +9,7 @@ import numpy as np
 
 from .geometry import corner_angles, face_areas, local_frames, signed_volume, solid_angles
 
-__all__ = ["MapQuality", "map_quality"]
+__all__ = ["MapQuality", "map_quality", "orientation_report"]
 
 
 @dataclass(frozen=True)
@@ -75,11 +75,7 @@ def map_quality(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> 
     so inward-wound meshes are measured against their own orientation. Every quantity is
     invariant under rigid motions and uniform scaling of the mesh.
     """
-    orientation = 1.0 if signed_volume(vertices, faces) >= 0 else -1.0
-    omega = orientation * solid_angles(points, faces)
-    n_flipped = int(np.count_nonzero(omega <= 0))
-    total = float(omega.sum())
-    bijective = n_flipped == 0 and abs(total - 4 * math.pi) < 1e-6 * 4 * math.pi
+    n_flipped, total, bijective = orientation_report(vertices, faces, points)
 
     d = np.degrees(np.abs(corner_angles(points, faces) - corner_angles(vertices, faces))).ravel()
 
@@ -103,6 +99,20 @@ def map_quality(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> 
         area_log_mean=float(log_ratio[finite].mean()) if finite.any() else math.inf,
         area_ratio_min=float(np.nanmin(ratio)),
     )
+
+
+def orientation_report(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> tuple[int, float, bool]:
+    """Flipped triangles, total solid angle and bijectivity of a spherical map (cheap).
+
+    The mesh's orientation is the sign of its signed volume; a spherical triangle whose
+    solid angle, taken with that orientation, is at most 0 is flipped (or degenerate). The
+    map is bijective when none is flipped and the total is ``4 pi`` to ``1e-6`` relative.
+    """
+    orientation = 1.0 if signed_volume(vertices, faces) >= 0 else -1.0
+    omega = orientation * solid_angles(points, faces)
+    n_flipped = int(np.count_nonzero(omega <= 0))
+    total = float(omega.sum())
+    return n_flipped, total, n_flipped == 0 and abs(total - 4 * math.pi) < 1e-6 * 4 * math.pi
 
 
 def _beltrami(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ and gives the sphere of radius ``radius`` around it a diameter of :data:`FRAME_F
 times the shorter side of the picture. The functions that draw a trajectory compute one
 framing for all its frames (see :func:`frame_bounds`), so the pictures share a camera
 and motion and growth show. Every file is written atomically
-(:func:`stochshape.meshio.atomic_path`).
+(:func:`stochshape.atomic.atomic_path`).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from .errors import InputError
-from .meshio import atomic_path
+from .atomic import atomic_path
 from .validation import as_array, as_faces, as_points, int_parameter, real_parameter
 
 __all__ = [

@@ -1,11 +1,34 @@
-"""The :class:`Simulator`: a basis, a parameterisation, a covariance and a process composed."""
+"""The :class:`Simulator`: a basis, a parameterisation, a covariance and a process composed.
+
+A run goes through five named steps (:meth:`Simulator.prepare` does the first four,
+:meth:`PreparedRun.paths` the fifth, and :class:`Trajectory` synthesises frames):
+
+1. **measure** the mesh: its area-weighted centroid and RMS radius (:class:`ShapeFrame`);
+2. **map** it to the sphere (the parameterisation) and evaluate the basis at the mapped
+   vertices, stored as ``basis_rows (K, V)``;
+3. **check** the map: a map that folds triangles is reported, and refused where the run
+   must invert it (encoding the start shape), unless folds are allowed;
+4. **bind** the process to the run's shapes (the start's and the sphere's coefficients);
+5. **simulate** each path from its own generator, in blocks of paths.
+
+**Units.** The process runs on the shape measured in units of its own size: the
+coefficients describe ``u = (v - centre) / scale``, with ``centre`` the mesh's
+area-weighted centroid and ``scale`` its area-weighted RMS radius about it
+(:attr:`~stochshape.mesh.Mesh.rms_radius`), so one config moves a 1-unit cow and a
+658-unit scan by the same fraction, and scaling a mesh by ``c`` scales its trajectory by
+``c``. ``[run] scale`` may instead give a fixed length in the mesh's units. With the
+radial update rule the shape function is the unit sphere and each vertex moves by its
+own distance to the centre, so the rule is unit-free already and ``scale`` does not enter.
+"""
 
 from __future__ import annotations
 
 import functools
+import math
 import os
-from pathlib import Path
+import warnings
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
@@ -15,30 +38,53 @@ from .basis import Basis
 from .component import KINDS, Component
 from .config import load_config
 from .covariance import Covariance
-from .encoding import encode_mesh
-from .errors import IncompatibleComponentsError, InputError, InvalidParameterError, StochShapeError
-from .meshio import BUILTIN_PREFIX, load_shape, save_npz
+from .encoding import vertex_weights
+from .errors import (
+    FoldedMapError,
+    FoldWarning,
+    IncompatibleComponentsError,
+    InputError,
+    InvalidParameterError,
+    StochShapeError,
+    TruncationWarning,
+)
+from .leastsquares import RIDGE, fit_coefficients
+from .mesh import Mesh
+from .meshio import BUILTIN_PREFIX, load_shape
 from .parameterisation import Parameterisation, SphericalMap
 from .process import Process, Reference
 from .random import path_generators
 from .registry import INTERFACES, Registry
-from .validation import as_faces, as_times, as_vertices, int_parameter, real_parameter
+from .synthesis import BlockLayout, Synthesis
+from .validation import as_times, bool_parameter, int_parameter, real_parameter
 
-__all__ = ["Simulator", "Trajectory", "FRAME_BLOCK", "run_config"]
-
-#: Frames are synthesised in aligned, zero-padded blocks of this many, so that any
-#: chunking of a trajectory gives bit-identical vertices (a BLAS product's rounding may
-#: depend on the shape of the block it is computed in).
-FRAME_BLOCK = 16
+__all__ = ["Simulator", "PreparedRun", "Trajectory", "ShapeFrame", "run_config", "PATH_BLOCK", "NOISE_BLOCK"]
 
 #: Paths are simulated in blocks of at most this many, and of at most
 #: :data:`NOISE_BLOCK` normal draws, to bound the memory of the noise.
 PATH_BLOCK = 256
 NOISE_BLOCK = 2**25
 
-#: Tikhonov weight of the least-squares encoding of a mesh, relative to a spherical
-#: area of 4 pi (a Gram matrix with unit diagonal).
-ENCODING_RIDGE = 1e-9
+#: The ways of choosing the length unit of a run (besides a number).
+SCALE_RULES: tuple[str, ...] = ("rms-radius",)
+
+
+@dataclass(frozen=True)
+class ShapeFrame:
+    """Where a shape sits and how large it is: the frame in which its coefficients are taken.
+
+    Attributes
+    ----------
+    centre : (3,) the origin of the shape function (the mesh's area-weighted centroid).
+    scale : the unit of length (the mesh's RMS radius, or a length given in ``[run] scale``).
+    """
+
+    centre: np.ndarray
+    scale: float
+
+    def to_shape(self, vertices: np.ndarray) -> np.ndarray:
+        """Positions ``(V, 3)`` in the frame's units: ``(vertices - centre) / scale``."""
+        return (vertices - self.centre) / self.scale
 
 
 class Trajectory:
@@ -47,61 +93,87 @@ class Trajectory:
     Attributes
     ----------
     times : (T+1,) time grid.
-    increments : (T+1, K, 3) coefficient path minus the start coefficients (or
-        (P, T+1, K, 3) for ``P`` paths): what moves the vertices. A process with a random
+    paths : (T+1, K, 3) the process' coefficient path (or (P, T+1, K, 3) for ``P`` paths),
+        started from :attr:`origin`, in units of :attr:`frame`'s scale. It is the one
+        record of the randomness; the other arrays derive from it.
+    origin : (K, 3) the coefficients the process started from: the start shape's, or zeros
+        for a :attr:`~stochshape.Process.state_independent` process under the additive
+        rule, which moves the mesh by its increments alone.
+    increments : ``paths - origin``, what moves the vertices. A process with a random
         start, such as a stationary Ornstein–Uhlenbeck process, moves the mesh at
         ``times[0]`` already.
-    coefficients : the coefficient paths themselves, ``start_coefficients + increments``.
-    start_coefficients : (K, 3) coefficients of the start shape; for a
-        :attr:`~stochshape.Process.state_independent` process the mesh's encoding is
-        computed on first access (the vertices do not need it).
-    faces : (F, 3) triangles, the same at every frame.
-    start : (V, 3) the mesh's vertices at ``times[0]``.
+    start_coefficients : (K, 3) coefficients of the start shape in the frame's units (for a
+        state-independent process the mesh's encoding is computed on first access; the
+        vertices do not need it). Reading it through a map that folds raises
+        :class:`~stochshape.errors.FoldedMapError` unless folds were allowed.
+    coefficients : the coefficient paths of the shape, ``paths`` when the process started
+        from the start shape, else ``start_coefficients + paths``.
+    mesh : the start :class:`~stochshape.mesh.Mesh`; :attr:`start` and :attr:`faces` are
+        its vertices ``(V, 3)`` and triangles ``(F, 3)``, the same at every frame.
     map : the :class:`~stochshape.parameterisation.SphericalMap` of the mesh.
-    basis_values : (K, V) basis values at the mapped vertices (row ``k`` is ``e_k``).
+    basis_rows : (K, V) basis values at the mapped vertices (row ``k`` is ``e_k``).
+    frame : the :class:`ShapeFrame` of the coefficients.
+    first_path : the index of the first path (its seed's child), 0 unless a run was split.
     config : the full configuration of the run.
 
     :attr:`vertices` is ``(T+1, V, 3)`` (or ``(P, T+1, V, 3)``), computed on first access;
-    :meth:`frames` computes a range of frames alone, with bit-identical values.
+    :meth:`frames` computes a range of frames alone, with bit-identical values
+    (:mod:`stochshape.synthesis`).
     """
 
     def __init__(
         self,
         *,
         times: np.ndarray,
-        increments: np.ndarray,
-        start_coefficients: np.ndarray | Callable[[], np.ndarray],
-        faces: np.ndarray,
-        start: np.ndarray,
+        paths: np.ndarray,
+        origin: np.ndarray,
+        start_coefficients: Callable[[], np.ndarray],
+        mesh: Mesh,
         map: SphericalMap,
-        basis_values: np.ndarray,
+        basis_rows: np.ndarray,
+        frame: ShapeFrame,
+        synthesis: Synthesis,
         config: dict[str, Any],
-        coefficients: np.ndarray | None = None,
+        first_path: int = 0,
     ) -> None:
         self.times = times
-        self.increments = increments
+        self.paths = paths
+        self.origin = origin
         self._start_coefficients = start_coefficients
-        self.faces = faces
-        self.start = start
+        self.mesh = mesh
         self.map = map
-        self.basis_values = basis_values
+        self.basis_rows = basis_rows
+        self.frame = frame
+        self.synthesis = synthesis
         self.config = config
-        if coefficients is not None:
-            self.coefficients = coefficients
+        self.first_path = first_path
+
+    @property
+    def start(self) -> np.ndarray:
+        """(V, 3) the vertices at the start."""
+        return self.mesh.vertices
+
+    @property
+    def faces(self) -> np.ndarray:
+        """(F, 3) the triangles."""
+        return self.mesh.faces
 
     @cached_property
     def start_coefficients(self) -> np.ndarray:
-        s = self._start_coefficients
-        return s() if callable(s) else s
+        return self._start_coefficients()
+
+    @cached_property
+    def increments(self) -> np.ndarray:
+        return self.paths - self.origin
 
     @cached_property
     def coefficients(self) -> np.ndarray:
-        return self.start_coefficients + self.increments
+        return self.paths + (self.start_coefficients - self.origin)  # exactly ``paths`` when they start there
 
     @property
     def n_paths(self) -> int | None:
         """Number of paths, or ``None`` for a single-path trajectory."""
-        return None if self.increments.ndim == 3 else self.increments.shape[0]
+        return None if self.paths.ndim == 3 else self.paths.shape[0]
 
     @cached_property
     def vertices(self) -> np.ndarray:
@@ -111,42 +183,104 @@ class Trajectory:
     def frames(self, start: int, stop: int) -> np.ndarray:
         """Vertices of frames ``start <= i < stop``: ``(n, V, 3)`` (or ``(P, n, V, 3)``).
 
-        The frames of all paths form one sequence (path by path), synthesised in blocks of
-        :data:`FRAME_BLOCK` frames aligned to its start and zero-padded to that size, so
-        every product has the same shape and a frame's values do not depend on the range
-        asked for, nor on the number of paths.
+        The values do not depend on the range asked for, nor on the number of paths.
         """
         n_frames = len(self.times)
         if not (0 <= start <= stop <= n_frames):
             raise InputError(f"frame range [{start}, {stop}) is outside [0, {n_frames})")
-        coef = self.increments if self.increments.ndim == 4 else self.increments[None]
-        P, _, K, _ = coef.shape
-        V = self.start.shape[0]
-        flat = coef.reshape(P * n_frames, K, 3)
-        wanted = (np.arange(P)[:, None] * n_frames + np.arange(start, stop)[None]).ravel()  # increasing
-        buf = np.empty((wanted.size, 3, self.start.shape[0]))  # (frame, coordinate, vertex): the GEMM's layout
-        lhs = np.zeros((FRAME_BLOCK, 3, K))
-        for block in np.unique(wanted // FRAME_BLOCK):
-            first = block * FRAME_BLOCK
-            ids = np.arange(first, min(first + FRAME_BLOCK, flat.shape[0]))
-            lhs[: ids.size] = flat[ids].transpose(0, 2, 1)
-            lhs[ids.size :] = 0.0
-            lo, hi = np.searchsorted(wanted, [first, first + FRAME_BLOCK])
-            if hi - lo == FRAME_BLOCK:  # the whole block is wanted: write it in place
-                np.matmul(lhs.reshape(-1, K), self.basis_values, out=buf[lo:hi].reshape(-1, V))
-            else:
-                result = (lhs.reshape(-1, K) @ self.basis_values).reshape(FRAME_BLOCK, 3, V)
-                buf[lo:hi] = result[wanted[lo:hi] - first]
-        gains = self.map.gains(self.start)
-        if gains is not None:
-            buf *= gains
-        buf += self.start.T
-        result = buf.reshape(P, stop - start, 3, V).transpose(0, 1, 3, 2)
-        return result if self.increments.ndim == 4 else result[0]
+        paths = self.paths if self.paths.ndim == 4 else self.paths[None]
+        out = self.synthesis.frames(paths, self.origin, (start, stop)).transpose(0, 1, 3, 2)
+        return out if self.paths.ndim == 4 else out[0]
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write ``vertices``, ``faces``, ``times`` and ``coefficients`` to an ``.npz`` file atomically."""
-        save_npz(path, vertices=self.vertices, faces=self.faces, times=self.times, coefficients=self.coefficients)
+        """Write ``vertices``, ``faces``, ``times``, ``increments`` (and ``coefficients`` when
+        the start's encoding is available) to an ``.npz`` file atomically."""
+        from .atomic import save_npz
+
+        arrays = {"vertices": self.vertices, "faces": self.faces, "times": self.times, "increments": self.increments}
+        try:
+            arrays["coefficients"] = self.coefficients
+        except FoldedMapError:
+            pass
+        save_npz(path, **arrays)
+
+
+class PreparedRun:
+    """A run with its mesh mapped, its basis evaluated and its process bound: ready for paths.
+
+    Made by :meth:`Simulator.prepare`. :meth:`paths` simulates any range of paths
+    (path ``i`` from its own generator, so ranges computed apart, on other workers or in
+    other jobs, equal the same paths of one run), and :meth:`trajectory` wraps them.
+
+    Attributes
+    ----------
+    simulator, mesh, times, map, basis_rows, frame, process (bound), x0 (the start
+    coefficients the process starts from: zeros for a state-independent process under
+    the additive rule, which moves the mesh by its increments alone), seed, layout,
+    config.
+    """
+
+    def __init__(
+        self,
+        *,
+        simulator: Simulator,
+        mesh: Mesh,
+        times: np.ndarray,
+        smap: SphericalMap,
+        basis_rows: np.ndarray,
+        frame: ShapeFrame,
+        process: Process,
+        x0: np.ndarray,
+        start_coefficients: Callable[[], np.ndarray],
+        seed: int,
+        config: dict[str, Any],
+        precision: str = "float64",
+    ) -> None:
+        self.simulator = simulator
+        self.mesh = mesh
+        self.times = times
+        self.map = smap
+        self.basis_rows = basis_rows
+        self.frame = frame
+        self.process = process
+        self.x0 = x0
+        self.start_coefficients = start_coefficients
+        self.seed = seed
+        self.config = config
+        self.layout = BlockLayout.for_run(len(times), mesh.n_vertices, simulator.basis.size)
+        gains = smap.gains(mesh.vertices)
+        self.synthesis = Synthesis(
+            basis_rows, mesh.vertices, frame.scale if gains is None else gains, self.layout, precision=precision
+        )
+
+    def paths(self, first: int, count: int) -> np.ndarray:
+        """Coefficient paths ``(count, T+1, K, 3)`` number ``first, ..., first + count - 1``, from :attr:`x0`."""
+        sim = self.simulator
+        K = sim.basis.size
+        out = np.empty((count, len(self.times), K, 3))
+        per_path = int(np.prod(self.process.noise_shape(self.times, K)))
+        block = max(1, min(PATH_BLOCK, NOISE_BLOCK // max(per_path, 1)))
+        for a in range(0, count, block):
+            b = min(a + block, count)
+            rngs = path_generators(self.seed, b - a, start=first + a)
+            out[a:b] = self.process.simulate_paths(self.x0, self.times, sim.eigenvalues, rngs)
+        return out
+
+    def trajectory(self, paths: np.ndarray, *, first_path: int = 0) -> Trajectory:
+        """The :class:`Trajectory` of coefficient paths ``(T+1, K, 3)`` or ``(P, T+1, K, 3)`` of this run."""
+        return Trajectory(
+            times=self.times,
+            paths=paths,
+            origin=self.x0,
+            start_coefficients=self.start_coefficients,
+            mesh=self.mesh,
+            map=self.map,
+            basis_rows=self.basis_rows,
+            frame=self.frame,
+            synthesis=self.synthesis,
+            config=self.config,
+            first_path=first_path,
+        )
 
 
 class Simulator:
@@ -155,7 +289,9 @@ class Simulator:
     Construction checks that the four fit together: each is a component of its kind,
     the covariance accepts the basis and gives it ``K`` finite non-negative eigenvalues.
     A mismatch raises :class:`~stochshape.errors.IncompatibleComponentsError` naming both
-    components.
+    components. A covariance whose untruncated series is not trace class (regularity at
+    most 0) gives a :class:`~stochshape.errors.TruncationWarning`: the noise then depends
+    on the truncation.
 
     Parameters
     ----------
@@ -193,6 +329,15 @@ class Simulator:
                 f"(need ({basis.size},), finite and non-negative)"
             )
         self.eigenvalues = lam
+        nu = covariance.regularity(basis)
+        if nu <= 0:
+            warnings.warn(
+                f"{covariance.describe()} is not trace class untruncated (regularity {nu:g} <= 0): the noise is "
+                f"finite only because {basis.describe()} stops at {basis.size} elements, and grows with more; "
+                "use a faster decay (e.g. bessel with s > 1) for shapes that stay smooth as K grows",
+                TruncationWarning,
+                stacklevel=2,
+            )
 
     @classmethod
     def from_config(
@@ -212,95 +357,188 @@ class Simulator:
         """The four component tables of a config that rebuilds this simulator."""
         return {kind: comp.to_config() for kind, comp in self.components().items()}
 
-    # -- running ----------------------------------------------------------------------------
+    # -- the steps of a run -------------------------------------------------------------------
 
-    def encode(self, vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, SphericalMap, np.ndarray]:
-        """Map a mesh to the sphere and encode the shape function the process starts from.
+    @staticmethod
+    def measure(mesh: Mesh, scale: str | float = "rms-radius") -> ShapeFrame:
+        """Step 1: the :class:`ShapeFrame` of a mesh (see the module docstring)."""
+        if isinstance(scale, str):
+            if scale not in SCALE_RULES:
+                raise InvalidParameterError(
+                    f"scale must be {' or '.join(map(repr, SCALE_RULES))} or a positive length, got {scale!r}"
+                )
+            length = mesh.rms_radius
+        else:
+            length = real_parameter(scale, "scale", low=0.0, low_open=True)
+        return ShapeFrame(mesh.centroid, length)
 
-        For the additive rule the shape function is the mesh itself, encoded by least
-        squares weighted with the spherical area around each mapped vertex
-        (:func:`~stochshape.encoding.encode_mesh`, with a tiny ridge,
-        :data:`ENCODING_RIDGE`, so that meshes with fewer vertices than coefficients still
-        encode); for the radial rule it is the unit sphere, by quadrature.
+    def map(self, mesh: Mesh) -> tuple[SphericalMap, np.ndarray]:
+        """Step 2: the mesh's spherical map and the basis at its points, ``basis_rows (K, V)``."""
+        smap = self.parameterisation.fit(mesh.vertices, mesh.faces)
+        return smap, np.ascontiguousarray(self.basis.evaluate(smap.points).T)
+
+    def check_map(self, smap: SphericalMap, *, inverted: bool, allow_folds: bool) -> None:
+        """Step 3: report a map that folds; refuse it where the run inverts it (``inverted``).
+
+        Raises :class:`~stochshape.errors.FoldedMapError`, or warns with a
+        :class:`~stochshape.errors.FoldWarning`; both name the count and the remedy.
+        """
+        if smap.bijective:
+            return
+        name = self.parameterisation.name
+        what = (
+            f"the {name!r} map folds {smap.folds} of {len(smap.faces)} triangles, so it is not a bijection of the "
+            "mesh onto the sphere"
+        )
+        remedy = "map the mesh with --parameterisation area-preserving (bijective on closed genus-0 meshes)"
+        if inverted and not allow_folds:
+            raise FoldedMapError(
+                f"{what}, and this run encodes the mesh's shape through it; {remedy}, or accept the folds with "
+                "--allow-folds (allow_folds=True)"
+            )
+        if not allow_folds:
+            warnings.warn(f"{what}: folded parts move with the noise of other parts; {remedy}", FoldWarning, stacklevel=3)
+
+    def encode(
+        self, vertices: Any, faces: Any = None, *, frame: ShapeFrame | None = None, allow_folds: bool = False
+    ) -> tuple[np.ndarray, SphericalMap, np.ndarray]:
+        """Map a mesh to the sphere and encode the shape function a process starts from.
+
+        For the additive rule the shape function is the mesh in the units of ``frame``
+        (by default its own, :meth:`measure`), encoded by least squares weighted with the
+        spherical area around each mapped vertex
+        (:func:`~stochshape.leastsquares.fit_coefficients`, with the ridge
+        :data:`~stochshape.leastsquares.RIDGE`); for the radial rule it is the unit
+        sphere, by quadrature. A map that folds is refused unless ``allow_folds``.
 
         Returns
         -------
         coefficients : (K, 3).
         map : the :class:`~stochshape.parameterisation.SphericalMap`.
-        basis_values : (K, V) values of the basis at the mapped vertices.
+        basis_rows : (K, V) values of the basis at the mapped vertices.
         """
-        v = as_vertices(vertices)
-        f = as_faces(faces, len(v))
-        smap, Et = self._map(v, f)
-        return self._start_coefficients(v, f, smap, Et), smap, Et
+        mesh = Mesh.of(vertices, faces)
+        smap, rows = self.map(mesh)
+        self.check_map(smap, inverted=smap.update == "additive", allow_folds=allow_folds)
+        frame = self.measure(mesh) if frame is None else frame
+        return self._shape_coefficients(mesh, frame, smap, rows), smap, rows
 
-    def _map(self, v: np.ndarray, f: np.ndarray) -> tuple[SphericalMap, np.ndarray]:
-        smap = self.parameterisation.fit(v, f)
-        return smap, np.ascontiguousarray(self.basis.evaluate(smap.points).T)
-
-    def _start_coefficients(self, v: np.ndarray, f: np.ndarray, smap: SphericalMap, Et: np.ndarray) -> np.ndarray:
+    def _shape_coefficients(self, mesh: Mesh, frame: ShapeFrame, smap: SphericalMap, rows: np.ndarray) -> np.ndarray:
+        """Coefficients ``(K, 3)`` of a mesh mapped by ``smap``, in the units of ``frame``."""
         if smap.update == "radial":
             return self.sphere_coefficients()
-        return encode_mesh(self.basis, v, f, smap.points, ridge=ENCODING_RIDGE, basis_values=Et.T)
+        weights = vertex_weights(smap.points, mesh.faces)
+        return fit_coefficients(
+            self.basis, smap.points, frame.to_shape(mesh.vertices), weights, ridge=RIDGE, basis_values=rows.T
+        )
 
     def sphere_coefficients(self) -> np.ndarray:
         """Coefficients ``(K, 3)`` of the unit sphere, the identity map ``omega -> omega``."""
-        return self.basis.project(lambda p: p)
+        if not hasattr(self, "_sphere"):
+            self._sphere = self.basis.project(lambda p: p)
+        return self._sphere
+
+    def prepare(
+        self,
+        vertices: Any,
+        faces: Any = None,
+        *,
+        steps: int | None = None,
+        t_end: float = 1.0,
+        times: np.ndarray | None = None,
+        seed: int = 0,
+        scale: str | float = "rms-radius",
+        allow_folds: bool = False,
+        precision: str = "float64",
+        n_paths: int | None = None,
+    ) -> PreparedRun:
+        """Steps 1 to 4 of a run (see the module docstring); the arguments are those of :meth:`run`."""
+        mesh = Mesh.of(vertices, faces)
+        t = self._grid(steps, t_end, times)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            path_generators(seed, 0)  # raises the seed's error
+        allow = bool_parameter(allow_folds, "allow_folds")
+        frame = self.measure(mesh, scale)
+        smap, rows = self.map(mesh)
+        additive = smap.update == "additive"  # the radial rule's shape function is the sphere: no inversion
+        lazy = self.process.state_independent and additive
+        self.check_map(smap, inverted=additive and not lazy, allow_folds=allow)
+
+        @functools.cache
+        def start() -> np.ndarray:
+            self.check_map(smap, inverted=additive, allow_folds=allow)
+            return self._shape_coefficients(mesh, frame, smap, rows)
+
+        def encode_other(vv: np.ndarray, ff: np.ndarray) -> np.ndarray:  # in the start's frame
+            return self.encode(vv, ff, frame=frame, allow_folds=allow)[0]
+
+        reference = Reference(start=start, sphere=self.sphere_coefficients(), encode=encode_other)
+        process = self.process.bind(reference)
+        x0 = np.zeros((self.basis.size, 3)) if lazy else start()
+        grid = {"steps": len(t) - 1, "t_end": float(t[-1])} if times is None else {"times": t.tolist()}
+        run = grid | {"seed": seed, "scale": scale, "precision": precision}
+        if n_paths is not None:
+            run["n_paths"] = n_paths
+        if allow:
+            run["allow_folds"] = True
+        return PreparedRun(
+            simulator=self,
+            mesh=mesh,
+            times=t,
+            smap=smap,
+            basis_rows=rows,
+            frame=frame,
+            process=process,
+            x0=x0,
+            start_coefficients=start,
+            seed=seed,
+            config={**self.to_config(), "run": run},
+            precision=precision,
+        )
 
     def run(
         self,
-        vertices: np.ndarray,
-        faces: np.ndarray,
+        vertices: Any,
+        faces: Any = None,
         *,
         steps: int | None = None,
         t_end: float = 1.0,
         times: np.ndarray | None = None,
         seed: int = 0,
         n_paths: int | None = None,
+        first_path: int = 0,
+        scale: str | float = "rms-radius",
+        allow_folds: bool = False,
+        precision: str = "float64",
     ) -> Trajectory:
         """Simulate the mesh's stochastic evolution.
 
         Parameters
         ----------
-        vertices : (V, 3) mesh vertices; faces : (F, 3) triangles.
+        vertices : (V, 3) mesh vertices, or a :class:`~stochshape.mesh.Mesh`.
+        faces : (F, 3) triangles (not with a :class:`~stochshape.mesh.Mesh`).
         steps : number of time steps on the even grid ``[0, t_end]`` (default 100).
         t_end : end time of the even grid.
         times : an explicit increasing grid ``(T+1,)`` instead of ``steps`` and ``t_end``.
         seed : non-negative integer; path ``i`` uses its own child seed, so it is the same
             in any batch (see :mod:`stochshape.random`).
         n_paths : number of independent paths; ``None`` for one path without the leading axis.
+        first_path : index of the first path (to split one ensemble across jobs).
+        scale : the unit of length: ``"rms-radius"`` (the mesh's own, the default) or a
+            length in the mesh's units (see the module docstring).
+        allow_folds : accept a map that folds triangles even where the run inverts it.
+        precision : ``"float64"`` or ``"float32"`` synthesis (:mod:`stochshape.synthesis`).
         """
-        v = as_vertices(vertices)
-        f = as_faces(faces, len(v))
-        t = self._grid(steps, t_end, times)
         P = 1 if n_paths is None else int_parameter(n_paths, "n_paths", low=1)
-        smap, Et = self._map(v, f)
-        lazy = self.process.state_independent and smap.update == "additive"
-        start = functools.cache(lambda: self._start_coefficients(v, f, smap, Et))
-        reference = Reference(start=start, sphere=self.sphere_coefficients(), encode=lambda vv, ff: self.encode(vv, ff)[0])
-        process = self.process.bind(reference)
-        x0 = np.zeros((self.basis.size, 3)) if lazy else start()
-        coef = np.empty((P, len(t), self.basis.size, 3))
-        per_path = int(np.prod(process.noise_shape(t, self.basis.size)))
-        block = max(1, min(PATH_BLOCK, NOISE_BLOCK // max(per_path, 1)))
-        for a in range(0, P, block):
-            b = min(a + block, P)
-            coef[a:b] = process.simulate_paths(x0, t, self.eigenvalues, path_generators(seed, b - a, start=a))
-        grid = {"steps": len(t) - 1, "t_end": float(t[-1])} if times is None else {"times": t.tolist()}
-        config = {**self.to_config(), "run": grid | {"seed": seed} | ({} if n_paths is None else {"n_paths": P})}
-        if n_paths is None:
-            coef = coef[0]
-        return Trajectory(
-            times=t,
-            increments=coef if lazy else coef - x0,
-            start_coefficients=start,
-            coefficients=None if lazy else coef,
-            faces=f,
-            start=v,
-            map=smap,
-            basis_values=Et,
-            config=config,
+        first = int_parameter(first_path, "first_path", low=0)
+        prepared = self.prepare(
+            vertices, faces, steps=steps, t_end=t_end, times=times, seed=seed, scale=scale,
+            allow_folds=allow_folds, precision=precision, n_paths=n_paths,
         )
+        if first:
+            prepared.config["run"]["first_path"] = first
+        paths = prepared.paths(first, P)
+        return prepared.trajectory(paths if n_paths is not None else paths[0], first_path=first)
 
     @staticmethod
     def _grid(steps: int | None, t_end: float, times: np.ndarray | None) -> np.ndarray:
@@ -310,6 +548,8 @@ class Simulator:
             return as_times(times)
         n = int_parameter(100 if steps is None else steps, "steps", low=1)
         end = real_parameter(t_end, "t_end", low=0.0, low_open=True)
+        if not math.isfinite(end / n):
+            raise InvalidParameterError(f"t_end / steps must be a finite step, got {end!r} / {n}")
         return np.linspace(0.0, end, n + 1)
 
 
@@ -318,11 +558,21 @@ def run_config(config: Mapping[str, Any] | str | os.PathLike, registry: Registry
     conf = load_config(config)
     sim = Simulator.from_config(conf, registry)
     run = conf["run"]
-    spec = str(run["shape"])
-    vertices, faces = load_shape(spec)
-    grid = {"times": run["times"]} if "times" in run else {"steps": run.get("steps"), "t_end": run.get("t_end", 1.0)}
-    traj = sim.run(vertices, faces, seed=run.get("seed", 0), n_paths=run.get("n_paths"), **grid)
-    if not spec.startswith(BUILTIN_PREFIX):
-        spec = str(Path(spec).resolve())  # the written config reruns from any folder
-    traj.config["run"] = {"shape": spec, **traj.config["run"]}
+    mesh = load_shape(run["shape"], repair=run.get("repair", False))
+    traj = sim.run(mesh, **run_arguments(run))
+    traj.config["run"] = {"shape": _shape_record(run["shape"]), **traj.config["run"]}
     return traj
+
+
+def run_arguments(run: Mapping[str, Any]) -> dict[str, Any]:
+    """The keyword arguments of :meth:`Simulator.run` from a config's ``[run]`` table."""
+    grid = {"times": run["times"]} if "times" in run else {"steps": run.get("steps"), "t_end": run.get("t_end", 1.0)}
+    keys = ("seed", "n_paths", "first_path", "scale", "allow_folds", "precision")
+    return grid | {k: run[k] for k in keys if k in run}
+
+
+def _shape_record(spec: str) -> str:
+    """The shape as a written config holds it: built-ins as given, files as absolute paths."""
+    from pathlib import Path
+
+    return spec if spec.startswith(BUILTIN_PREFIX) else str(Path(spec).resolve())

@@ -26,3 +26,24 @@ def rigid_motion(vertices: np.ndarray, scale: float = 2.5, seed: int = 1) -> np.
     if np.linalg.det(q) < 0:
         q[:, 0] = -q[:, 0]
     return scale * vertices @ q.T + rng.standard_normal(3)
+
+
+def holed_sphere(holes: int = 1, subdivisions: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """The icosphere with ``holes`` round holes cut in it (an open genus-0 surface), made in code.
+
+    The holes are caps of angular radius 0.3 around the first ``holes`` of the six
+    directions ``+-x, +-y, +-z``; their faces are removed and the vertices only they used
+    are dropped, so the mesh has ``holes`` boundary loops and no unreferenced vertex.
+    """
+    if not 1 <= holes <= 6:
+        raise ValueError(f"holes must lie in [1, 6], got {holes}")
+    v, f = sphere(subdivisions)
+    axes = np.vstack([np.eye(3), -np.eye(3)])[[2, 5, 0, 3, 1, 4]][:holes]
+    centres = v[f].mean(axis=1)
+    centres /= np.linalg.norm(centres, axis=1, keepdims=True)
+    cut = (centres @ axes.T > np.cos(0.3)).any(axis=1)
+    f = f[~cut]
+    used = np.zeros(len(v), dtype=bool)
+    used[f.ravel()] = True
+    renumber = np.cumsum(used) - 1
+    return v[used], renumber[f]

@@ -1,0 +1,158 @@
+"""The :class:`Mesh` value: a triangle mesh checked once, at the boundary, then passed through.
+
+Arrays given by a user or read from a file are checked when a :class:`Mesh` is made
+(finite float64 vertices ``(V, 3)``, integer faces ``(F, 3)`` indexing them); inside the
+package the mesh travels as this value, whose arrays are read-only, so no layer needs to
+check them again. Derived quantities (face areas, the lumped vertex masses, the
+area-weighted centroid, the RMS radius, the bounding-box diagonal) are computed once, on
+first use.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from .errors import MeshError
+from .geometry import face_areas, spread_to_vertices
+from .validation import as_faces, as_vertices
+
+__all__ = ["Mesh"]
+
+
+class Mesh:
+    """A triangle mesh: vertex positions and the triangles over them.
+
+    Parameters
+    ----------
+    vertices : (V, 3) finite real coordinates, in any unit (at least four vertices).
+    faces : (F, 3) vertex indices (0-based) of each triangle.
+    source : where the mesh came from (a file path or ``"builtin:NAME"``), for records.
+    sha256 : the checksum of the file it was read from, if any.
+    repairs : the changes made to the file's mesh when it was loaded with repairs.
+
+    A mesh unpacks as ``vertices, faces = mesh``. Its arrays are read-only float64 and
+    int64 copies, so the value cannot change after it was checked.
+
+    Raises
+    ------
+    InputError
+        If the arrays have the wrong shape or type, or hold NaN, infinite or complex values,
+        or a face indexes a missing vertex.
+    """
+
+    def __init__(
+        self,
+        vertices: Any,
+        faces: Any,
+        *,
+        source: str | None = None,
+        sha256: str | None = None,
+        repairs: tuple[str, ...] = (),
+    ) -> None:
+        v = np.array(as_vertices(vertices), dtype=np.float64, order="C")
+        f = np.array(as_faces(faces, len(v)), dtype=np.int64, order="C")
+        v.setflags(write=False)
+        f.setflags(write=False)
+        self.vertices = v
+        self.faces = f
+        self.source = source
+        self.sha256 = sha256
+        self.repairs = tuple(repairs)
+
+    @classmethod
+    def of(cls, vertices: Any, faces: Any = None) -> Mesh:
+        """``vertices`` itself if it is a :class:`Mesh`, else a new mesh from the two arrays."""
+        if isinstance(vertices, Mesh):
+            if faces is not None:
+                raise MeshError("give a Mesh alone, or vertices and faces arrays, not a Mesh and faces")
+            return vertices
+        if faces is None:
+            raise MeshError("give the faces (F, 3) with the vertices (V, 3), or a Mesh")
+        return cls(vertices, faces)
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        yield self.vertices
+        yield self.faces
+
+    def __len__(self) -> int:
+        return 2
+
+    @property
+    def n_vertices(self) -> int:
+        """``V``."""
+        return len(self.vertices)
+
+    @property
+    def n_faces(self) -> int:
+        """``F``."""
+        return len(self.faces)
+
+    @cached_property
+    def face_areas(self) -> np.ndarray:
+        """``(F,)`` area of each triangle."""
+        return _frozen(face_areas(self.vertices, self.faces))
+
+    @cached_property
+    def vertex_areas(self) -> np.ndarray:
+        """``(V,)`` lumped mass: a third of the area of the triangles around each vertex."""
+        return _frozen(spread_to_vertices(self.faces, self.face_areas, self.n_vertices))
+
+    @cached_property
+    def area(self) -> float:
+        """Total surface area."""
+        return float(self.face_areas.sum())
+
+    @cached_property
+    def centroid(self) -> np.ndarray:
+        """``(3,)`` area-weighted centroid of the surface (the mean of the vertices if it has no area)."""
+        return _frozen(self._moments[0])
+
+    @cached_property
+    def rms_radius(self) -> float:
+        """Root-mean-square distance of the surface from its :attr:`centroid`, area-weighted.
+
+        The length unit in which covariances act (see :mod:`stochshape.simulator`): it
+        scales with the mesh and does not depend on its resolution. Raises
+        :class:`~stochshape.errors.MeshError` for a mesh of zero size.
+        """
+        r = self._moments[1]
+        if not (r > 0 and math.isfinite(r)):
+            raise MeshError(
+                f"the mesh has no extent (RMS radius {r!r}): its vertices coincide or its coordinates overflow; "
+                "check the file's units and contents"
+            )
+        return r
+
+    @cached_property
+    def _moments(self) -> tuple[np.ndarray, float]:
+        """Centroid and RMS radius, computed in coordinates scaled to a unit bounding box (no overflow)."""
+        lo, hi = self.vertices.min(axis=0), self.vertices.max(axis=0)
+        mid = lo + 0.5 * (hi - lo)
+        size = float(np.max(hi - lo))
+        if not (size > 0 and math.isfinite(size)):
+            return mid, 0.0 if size == 0 else math.inf
+        u = (self.vertices - mid) / size
+        w = spread_to_vertices(self.faces, face_areas(u, self.faces), self.n_vertices)
+        w = w / w.sum() if w.sum() > 0 else np.full(self.n_vertices, 1.0 / self.n_vertices)
+        c = w @ u
+        r = math.sqrt(float(w @ ((u - c) ** 2).sum(axis=1)))
+        return mid + size * c, size * r
+
+    @cached_property
+    def diagonal(self) -> float:
+        """Length of the bounding box's diagonal."""
+        return float(np.linalg.norm(np.ptp(self.vertices, axis=0)))
+
+    def __repr__(self) -> str:
+        where = f", source={self.source!r}" if self.source else ""
+        return f"Mesh({self.n_vertices} vertices, {self.n_faces} faces{where})"
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a

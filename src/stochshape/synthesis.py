@@ -1,0 +1,240 @@
+"""From coefficient increments to vertex positions: the synthesis product, in fixed blocks.
+
+Vertex ``i`` of a mesh at frame ``t`` is ``v_i(t) = v_i + g_i sum_k E[k, i] D_k(t)``, with
+``D = c(t) - c(0)`` the increments of the coefficient path, ``E`` the basis at the mapped vertices and
+``g_i`` the gain of the update rule (the shape's scale for the additive rule, the
+vertex's distance to the centre for the radial one). Both terms come out of one matrix
+product per block: the *operator* of a block of vertices is ``(K + 3, n)``, the basis
+rows times the gains with the three coordinates of the start below them, and the
+left-hand side of a block of frames holds, for each frame and coordinate, the
+increments followed by a one-hot column that picks that coordinate of the start.
+
+**Blocks.** The frames of a path and the vertices of the mesh are cut into blocks that
+depend only on the run (its frame count, vertex count and basis size), never on which
+frames or vertices are asked for: :class:`BlockLayout`. Every product therefore has the
+same shapes whether a run is computed at once, frame by frame, streamed to disk, or on
+another worker, and BLAS (whose rounding may depend on a product's shape and on its
+thread count) gives the same bits. Products run on one BLAS thread each, several at a
+time in a thread pool, so the result does not depend on the number of threads either.
+
+**Precision.** ``"float64"`` (the default) or ``"float32"``: the operator, the increments
+and the output in single precision, faster for large bases, with relative errors of about
+``1e-7`` of the shape's size (``docs/benchmarks.md`` gives the measurements).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from .validation import choice_parameter
+
+__all__ = ["FRAME_BLOCK", "OPERATOR_BYTES", "PRECISIONS", "BlockLayout", "Synthesis", "default_threads"]
+
+#: The most frames of one path in one product (``3 * FRAME_BLOCK`` rows).
+FRAME_BLOCK = 64
+#: The size aimed at for one vertex block of the operator, in bytes (float64).
+OPERATOR_BYTES = 2**26
+#: Numeric precisions of the synthesis.
+PRECISIONS: tuple[str, ...] = ("float64", "float32")
+
+
+def default_threads() -> int:
+    """Threads used for synthesis by default: the CPUs this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _balanced(n: int, most: int) -> int:
+    """The block length that cuts ``n`` items into ``ceil(n / most)`` blocks as even as possible."""
+    count = max(1, math.ceil(n / most))
+    return math.ceil(n / count)
+
+
+@dataclass(frozen=True)
+class BlockLayout:
+    """How the frames of a path and the vertices of a mesh are cut into product blocks.
+
+    Attributes
+    ----------
+    n_frames, n_vertices, size : the run's frame count ``T + 1``, vertex count ``V`` and
+        basis size ``K``.
+    frame_block : frames per block (the last block may be shorter); at most
+        :data:`FRAME_BLOCK`, chosen so the blocks are as even as possible.
+    vertex_block : vertices per block (the last may be shorter), about
+        :data:`OPERATOR_BYTES` of operator each.
+    """
+
+    n_frames: int
+    n_vertices: int
+    size: int
+    frame_block: int
+    vertex_block: int
+
+    @classmethod
+    def for_run(cls, n_frames: int, n_vertices: int, size: int) -> BlockLayout:
+        """The layout of a run; a function of the three sizes alone."""
+        most_vertices = max(1024, OPERATOR_BYTES // (8 * (size + 3)))
+        return cls(
+            n_frames, n_vertices, size, _balanced(n_frames, FRAME_BLOCK), _balanced(n_vertices, most_vertices)
+        )
+
+    def frame_ranges(self, start: int = 0, stop: int | None = None) -> list[tuple[int, int]]:
+        """The frame blocks ``(first, end)`` that meet ``[start, stop)``."""
+        return _ranges(self.n_frames, self.frame_block, start, self.n_frames if stop is None else stop)
+
+    def vertex_ranges(self, start: int = 0, stop: int | None = None) -> list[tuple[int, int]]:
+        """The vertex blocks ``(first, end)`` that meet ``[start, stop)``."""
+        return _ranges(self.n_vertices, self.vertex_block, start, self.n_vertices if stop is None else stop)
+
+
+def _ranges(n: int, block: int, start: int, stop: int) -> list[tuple[int, int]]:
+    if stop <= start:
+        return []
+    first, last = start // block, (stop - 1) // block
+    return [(b * block, min((b + 1) * block, n)) for b in range(first, last + 1)]
+
+
+class Synthesis:
+    """Vertex positions of the frames of coefficient paths, computed block by block.
+
+    Parameters
+    ----------
+    basis_rows : ``(K, V)`` basis values at the mapped vertices (row ``k`` is ``e_k``), or
+        a callable ``(first, end) -> (K, end - first)`` giving a block of them (so the
+        whole matrix need not be held in memory).
+    start : (V, 3) the vertices at the start.
+    gains : the factor ``g_i`` of the update rule: a number, or ``(V,)``.
+    layout : the run's :class:`BlockLayout`.
+    precision : ``"float64"`` or ``"float32"``.
+    threads : products computed at a time (default :func:`default_threads`); the result
+        does not depend on it.
+    """
+
+    def __init__(
+        self,
+        basis_rows: np.ndarray | Callable[[int, int], np.ndarray],
+        start: np.ndarray,
+        gains: float | np.ndarray,
+        layout: BlockLayout,
+        *,
+        precision: str = "float64",
+        threads: int | None = None,
+    ) -> None:
+        self._rows = basis_rows
+        self.start = start
+        self.gains = gains
+        self.layout = layout
+        self.precision = choice_parameter(precision, "precision", PRECISIONS)
+        self.dtype = np.dtype(precision)
+        self.threads = default_threads() if threads is None else max(1, int(threads))
+
+    def operator(self, first: int, end: int) -> np.ndarray:
+        """The ``(K + 3, end - first)`` operator of one vertex block (see the module docstring)."""
+        K = self.layout.size
+        rows = self._rows(first, end) if callable(self._rows) else self._rows[:, first:end]
+        op = np.empty((K + 3, end - first), dtype=self.dtype)
+        g = self.gains if np.isscalar(self.gains) else np.asarray(self.gains)[first:end]
+        np.multiply(rows, g, out=op[:K], casting="same_kind")
+        op[K:] = self.start[first:end].T
+        return op
+
+    def left_hand_side(self, path: np.ndarray, origin: np.ndarray) -> np.ndarray:
+        """``(T+1, 3, K + 3)`` rows of the products for one coefficient path ``(T+1, K, 3)`` from ``origin (K, 3)``."""
+        n, K, _ = path.shape
+        lhs = np.zeros((n, 3, K + 3), dtype=self.dtype)
+        lhs[:, :, :K] = (path - origin).transpose(0, 2, 1)
+        for c in range(3):
+            lhs[:, c, K + c] = 1.0
+        return lhs
+
+    def frames(
+        self,
+        paths: np.ndarray,
+        origin: np.ndarray,
+        frames: tuple[int, int] | None = None,
+        vertices: tuple[int, int] | None = None,
+    ) -> np.ndarray:
+        """Positions of a range of frames and vertices of several paths.
+
+        Parameters
+        ----------
+        paths : (P, T+1, K, 3) coefficient paths of ``P`` paths; they move the mesh by
+            their increments from ``origin``.
+        origin : (K, 3) the coefficients the paths started from (the start shape's, or
+            zeros for a process whose increments do not depend on it).
+        frames : ``(start, stop)``, all frames by default.
+        vertices : ``(start, stop)``, all vertices by default.
+
+        Returns
+        -------
+        (P, stop - start, 3, n) array in the precision of the synthesis, laid out
+        ``(path, frame, coordinate, vertex)``: ``.transpose(0, 1, 3, 2)`` views it as
+        vertex coordinates.
+        """
+        f0, f1 = (0, self.layout.n_frames) if frames is None else frames
+        v0, v1 = (0, self.layout.n_vertices) if vertices is None else vertices
+        P = paths.shape[0]
+        out = np.empty((P, f1 - f0, 3, v1 - v0), dtype=self.dtype)
+        lhs = [self.left_hand_side(paths[p], origin) for p in range(P)]
+        vblocks = self.layout.vertex_ranges(v0, v1)
+        fblocks = self.layout.frame_ranges(f0, f1)
+
+        def product(op: np.ndarray, a: int, b: int, p: int, fa: int, fb: int) -> None:
+            rows = lhs[p][fa:fb].reshape(-1, op.shape[0])
+            lo, hi = max(fa, f0), min(fb, f1)  # the wanted part of this block
+            ca, cb = max(a, v0), min(b, v1)
+            dest = out[p, lo - f0 : hi - f0, :, ca - v0 : cb - v0]
+            if (lo, hi, ca, cb) == (fa, fb, a, b) and dest.flags.c_contiguous:
+                np.matmul(rows, op, out=dest.reshape(rows.shape[0], -1))
+            else:
+                full = (rows @ op).reshape(fb - fa, 3, b - a)
+                dest[...] = full[lo - fa : hi - fa, :, ca - a : cb - a]
+
+        def vertex_task(a: int, b: int) -> None:
+            op = self.operator(a, b)
+            for p in range(P):
+                for fa, fb in fblocks:
+                    product(op, a, b, p, fa, fb)
+
+        with _one_blas_thread():
+            if len(vblocks) >= self.threads or self.threads == 1:
+                _run(self.threads, [functools.partial(vertex_task, a, b) for a, b in vblocks])
+            else:
+                for a, b in vblocks:
+                    op = self.operator(a, b)
+                    tasks = [functools.partial(product, op, a, b, p, fa, fb) for p in range(P) for fa, fb in fblocks]
+                    _run(self.threads, tasks)
+        return out
+
+
+def _run(threads: int, tasks: list[Callable[[], None]]) -> None:
+    """Run the tasks, ``threads`` at a time; re-raise the first failure."""
+    if threads == 1:
+        for task in tasks:
+            task()
+        return
+    with ThreadPoolExecutor(threads) as pool:
+        for future in [pool.submit(task) for task in tasks]:
+            future.result()
+
+
+@functools.cache
+def _blas_controller():
+    """The process' BLAS libraries, found once (threadpoolctl scans the loaded libraries)."""
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def _one_blas_thread():
+    """A context in which every BLAS call runs on one thread."""
+    return _blas_controller().limit(limits=1, user_api="blas")
