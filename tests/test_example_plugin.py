@@ -33,9 +33,9 @@ def installed(tmp_path_factory):
 
 def test_installed_plugin_is_registered_and_passes_the_kit(installed):
     reg = Registry()
-    assert "exponential" in reg.names("covariance")
-    assert "stochshape-example-plugin" in reg.provider("covariance", "exponential")
-    check_component(reg.get("covariance", "exponential"))
+    assert "example-exponential" in reg.names("covariance")
+    assert "stochshape-example-plugin" in reg.provider("covariance", "example-exponential")
+    check_component(reg.get("covariance", "example-exponential"))
 
 
 def test_installed_plugin_is_listed_by_the_cli(installed):
@@ -43,7 +43,7 @@ def test_installed_plugin_is_listed_by_the_cli(installed):
     out = subprocess.run(
         [sys.executable, "-m", "stochshape.cli", "plugins", "--json"], env=env, capture_output=True, text=True, check=True
     )
-    assert "exponential" in json.loads(out.stdout)["covariance"]
+    assert "example-exponential" in json.loads(out.stdout)["covariance"]
 
 
 def test_kit_reports_a_broken_plugin():

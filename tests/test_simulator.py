@@ -146,6 +146,9 @@ class WrongSize(Covariance):
     def eigenvalues(self, basis):
         return np.ones(basis.size - 1)
 
+    def regularity(self, basis=None):
+        return 1.0
+
 
 def test_incompatible_components_are_named(registry):
     parts = [registry.create(k, n) for k, n in [("basis", "spherical-harmonics"), ("parameterisation", "radial")]]

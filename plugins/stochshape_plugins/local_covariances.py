@@ -258,11 +258,11 @@ def _build_base(base: Mapping[str, Any] | Covariance) -> Covariance:
             f"base must be a covariance config table such as {{'name': 'level-decay', 'alpha': 2.0}} "
             f"(or a Covariance instance), got {base!r}"
         )
-    from stochshape import Registry
     from stochshape.errors import UnknownComponentError
+    from stochshape.registry import active_registry
 
     try:
-        return Registry().from_config("covariance", base)  # type: ignore[return-value]
+        return active_registry().from_config("covariance", base)  # type: ignore[return-value]
     except UnknownComponentError as exc:
         raise InvalidParameterError(f"base: {exc}") from None
     except InvalidParameterError as exc:

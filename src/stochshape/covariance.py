@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import abc
-import math
 from typing import ClassVar
 
 import numpy as np
@@ -39,9 +38,14 @@ class Covariance(Component, abc.ABC):
     def eigenvalues(self, basis: Basis) -> np.ndarray:
         """``(K,)`` non-negative eigenvalues in ``basis``."""
 
+    @abc.abstractmethod
     def regularity(self, basis: Basis | None = None) -> float:
-        """Supremum Sobolev order of samples (see the class docstring); ``nan`` if unknown."""
-        return math.nan
+        """Supremum Sobolev order ``nu`` of the untruncated series (see the class docstring).
+
+        A float: ``inf`` for a decay faster than any power, at most 0 when the untruncated
+        series is not trace class (the simulator then warns that the noise depends on the
+        truncation). With ``basis``, capped by its :attr:`~stochshape.basis.Basis.smoothness`.
+        """
 
     def check_compatible(self, basis: Basis) -> None:
         """Raise :class:`~stochshape.errors.IncompatibleComponentsError` if ``basis`` cannot be used."""

@@ -23,6 +23,7 @@ __all__ = [
     "StochShapeWarning",
     "FoldWarning",
     "TruncationWarning",
+    "PluginWarning",
 ]
 
 
@@ -88,3 +89,7 @@ class FoldWarning(StochShapeWarning):
 
 class TruncationWarning(StochShapeWarning):
     """A covariance is not trace class untruncated: the noise depends on where the basis stops."""
+
+
+class PluginWarning(StochShapeWarning):
+    """An installed plugin could not be loaded; the others still work."""

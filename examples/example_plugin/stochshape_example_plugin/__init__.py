@@ -1,6 +1,6 @@
 """An example third-party stochshape plugin.
 
-It adds one covariance, ``exponential``: ``lambda_k = scale * exp(-rate * (f_k - 1))``,
+It adds one covariance, ``example-exponential``: ``lambda_k = scale * exp(-rate * (f_k - 1))``,
 a law that decays faster than any power, so its samples are smooth (regularity infinite).
 
 Install it (``pip install examples/example_plugin``) and it appears in ``stochshape
@@ -20,7 +20,7 @@ from stochshape.validation import real_parameter
 class Exponential(Covariance):
     """``lambda_k = scale * exp(-rate * (f_k - 1))`` with ``f_k`` the basis' frequencies."""
 
-    name = "exponential"
+    name = "example-exponential"
     check_params = ({}, {"rate": 0.1, "scale": 2.0})
     invalid_params = ({"rate": 0.0}, {"scale": -1.0})
 

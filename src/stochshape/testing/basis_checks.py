@@ -6,6 +6,7 @@ import numpy as np
 
 from ..errors import InputError
 from .data import random_unit_points
+from .skips import CheckSkipped, applies_when
 
 #: Largest allowed ``max |G - I|`` of the Gram matrix on the basis' own quadrature.
 ORTHONORMALITY_TOL = 1e-12
@@ -99,14 +100,40 @@ def check_basis_bad_input(cls, params) -> None:
     _raises_input_error(b.analyse, np.zeros(3), what="analyse() with the wrong number of values")
 
 
-def check_basis_with_size(cls, params) -> None:
-    """``with_size(n)``, where implemented, gives the smallest member with at least ``n`` elements."""
+def _no_with_size(cls, params=None) -> str | None:
     try:
-        b = cls.with_size(10)
+        cls.with_size(1)
     except NotImplementedError:
-        return
-    assert isinstance(b, cls) and b.size >= 10, f"with_size(10) gave {b!r} of size {b.size}"
-    assert cls.with_size(b.size).size == b.size, "with_size(size) of a member's own size must give that size"
+        return f"basis {cls.name!r} does not implement with_size"
+    return None
+
+
+#: Sizes at which ``with_size`` is checked.
+WITH_SIZE_PROBES = range(1, 301)
+
+
+@applies_when(_no_with_size)
+def check_basis_with_size(cls, params) -> None:
+    """``with_size(n)`` gives the smallest member with at least ``n`` elements.
+
+    Over ``n = 1..300``: each ``with_size(n)`` is a member of at least ``n`` elements, a
+    member's own size gives it back, and no size seen for another ``n`` lies in
+    ``[n, with_size(n).size)`` (a smaller member would have been enough).
+    """
+    reason = _no_with_size(cls)
+    if reason:
+        raise CheckSkipped(reason)
+    sizes = {}
+    for n in WITH_SIZE_PROBES:
+        b = cls.with_size(n)
+        assert isinstance(b, cls) and b.size >= n, f"with_size({n}) gave {b!r} of size {b.size}"
+        sizes[n] = b.size
+    members = sorted(set(sizes.values()))
+    for size in members:
+        assert cls.with_size(size).size == size, f"with_size({size}) of a member's own size gave another size"
+    for n, size in sizes.items():
+        smaller = [m for m in members if n <= m < size]
+        assert not smaller, f"with_size({n}) has {size} elements, but a member of {smaller[0]} elements exists"
 
 
 CHECKS = (

@@ -1,7 +1,9 @@
 """Contract checks of :class:`~stochshape.covariance.Covariance` implementations.
 
-A covariance is checked against every registered basis it accepts (its
-``check_compatible`` decides), each built with its first ``check_params`` set.
+A covariance is checked against every basis of the active registry
+(:func:`stochshape.registry.active_registry`: the one given to
+:func:`~stochshape.testing.check_component`, else the installed plugins) that it
+accepts (its ``check_compatible`` decides), each built with its first ``check_params`` set.
 """
 
 from __future__ import annotations
@@ -14,10 +16,10 @@ from ..errors import IncompatibleComponentsError
 
 
 def _compatible_bases(cov) -> list:
-    from ..registry import Registry
+    from ..registry import active_registry
 
     bases = []
-    registry = Registry()
+    registry = active_registry()
     for name in registry.names("basis"):
         cls = registry.get("basis", name)
         basis = cls(**dict(cls.check_params[0]))
@@ -42,19 +44,22 @@ def check_eigenvalues(cls, params) -> None:
 
 
 def check_regularity(cls, params) -> None:
-    """The reported regularity is capped by the basis and matches the eigenvalues' decay.
+    """The reported regularity is a number, capped by the basis, that matches the eigenvalues' decay.
 
-    The decay exponent ``p`` of ``lambda ~ f^(-p)`` is fitted (log-log least squares over
-    the upper half of the frequencies) and ``p/2 - 1`` must agree with the reported value
-    to within 0.3 (or both exceed the basis' smoothness); an infinite regularity (faster
-    than any power) is only checked against the cap.
+    ``regularity(basis)`` must be a float, not NaN (``inf`` for a decay faster than any
+    power). The decay exponent ``p`` of ``lambda ~ f^(-p)`` is fitted (log-log least
+    squares over the upper half of the frequencies) and ``p/2 - 1`` must agree with the
+    reported value to within 0.3 (or both exceed the basis' smoothness); an infinite
+    regularity is only checked against the cap.
     """
     cov = cls(**params)
     for basis in _compatible_bases(cov):
         nu = cov.regularity(basis)
         assert isinstance(nu, float), f"regularity() must return a float, got {nu!r}"
-        if math.isnan(nu):
-            continue
+        assert not math.isnan(nu), (
+            f"{basis.name}: regularity() returned nan; it must return the supremum Sobolev order of the "
+            "untruncated series (inf for a decay faster than any power, a negative number if not trace class)"
+        )
         assert nu <= basis.smoothness, f"{basis.name}: regularity {nu} exceeds the basis' smoothness {basis.smoothness}"
         f = np.asarray(basis.frequencies, dtype=float)
         lam = np.asarray(cov.eigenvalues(basis), dtype=float)

@@ -21,7 +21,8 @@ def check_map_points(cls, params) -> None:
         assert m.points.shape == v.shape, f"{name}: {m.points.shape[0]} points for {len(v)} vertices"
         err = np.abs(np.linalg.norm(m.points, axis=1) - 1).max()
         assert err < 1e-12, f"{name}: points are off the unit sphere by {err:.3g}"
-        assert isinstance(m.quality, MapQuality) and 0 <= m.quality.n_flipped <= len(f)
+        assert isinstance(m.quality, MapQuality), f"quality must be a MapQuality, got {type(m.quality).__name__}"
+        assert m.quality.n_faces == len(f), f"{name}: the quality report counts {m.quality.n_faces} faces of {len(f)}"
         assert m.update in UPDATE_RULES, f"unknown update rule {m.update!r}"
         if m.update == "radial":
             assert m.centre is not None and m.centre.shape == (3,), "the radial rule needs a (3,) centre"

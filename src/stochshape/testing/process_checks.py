@@ -13,6 +13,7 @@ import scipy.stats
 
 from ..errors import InputError
 from ..random import path_generators
+from .skips import CheckSkipped, applies_when
 
 #: Eigenvalues and grids the process checks run on.
 EIGENVALUES = np.array([1.0, 0.3, 0.05])
@@ -72,14 +73,23 @@ def check_reproducible(cls, params) -> None:
     assert np.array_equal(batch[0], a), "simulate(seed) differs from path 0 of simulate_paths(seed)"
 
 
+def _no_law(cls, params) -> str | None:
+    proc = cls(**params)
+    if proc.law(_x0(), _grid(proc), EIGENVALUES) is None:
+        return f"process {cls.name!r} declares no exact law (law() returns None)"
+    return None
+
+
+@applies_when(_no_law)
 def check_exact_law(cls, params) -> None:
     """Samples agree with the declared Gaussian law (moments within 5 standard errors; KS)."""
+    reason = _no_law(cls, params)
+    if reason:
+        raise CheckSkipped(reason)
     proc = cls(**params)
     t = _grid(proc)
     x0 = _x0()
     law = proc.law(x0, t, EIGENVALUES)
-    if law is None:
-        return
     T1, K = len(t), EIGENVALUES.size
     assert law.mean.shape == (T1, K, 3) and law.covariance.shape == (K, T1, T1), "law() shapes"
     paths = proc.simulate_paths(x0, t, EIGENVALUES, path_generators(2024, LAW_PATHS))
@@ -109,11 +119,19 @@ def check_exact_law(cls, params) -> None:
         assert np.all(np.abs(samples[k][:, fixed]) < 1e-9), "a time the law says is deterministic varies"
 
 
+def _state_dependent(cls, params=None) -> str | None:
+    if not cls.state_independent:
+        return f"process {cls.name!r} is not declared state_independent"
+    return None
+
+
+@applies_when(_state_dependent)
 def check_state_independence(cls, params) -> None:
     """A process declared ``state_independent`` moves by the same amounts from any start."""
+    reason = _state_dependent(cls)
+    if reason:
+        raise CheckSkipped(reason)
     proc = cls(**params)
-    if not proc.state_independent:
-        return
     t = _grid(proc)
     x0 = _x0()
     a = proc.simulate(x0, t, EIGENVALUES, 3)
