@@ -225,7 +225,8 @@ class FractionalBrownianMotion(Process):
         steps = np.diff(times)
         h = (times[-1] - times[0]) / len(steps)
         worst = float(np.max(np.abs(steps - h)))
-        if worst > GRID_RTOL * h:
+        rounding = 8.0 * np.finfo(np.float64).eps * float(np.max(np.abs(times)))  # of the times themselves
+        if worst > GRID_RTOL * h + rounding:
             i = int(np.argmax(np.abs(steps - h)))
             raise InputError(
                 "fractional Brownian motion is sampled on an even time grid only (circulant embedding of "

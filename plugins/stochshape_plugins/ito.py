@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from numbers import Real
 from typing import Any
@@ -41,7 +42,19 @@ def resolve_callable(value: Any, name: str) -> Field | float:
         if not np.isfinite(float(value)):
             raise InvalidParameterError(f"{name} must be finite, got {value!r}")
         return float(value)
-    return function_parameter(value, name)
+    func = function_parameter(value, name)
+    try:
+        signature = inspect.signature(func)
+    except (TypeError, ValueError):  # builtins and ufuncs without a signature
+        return func
+    try:
+        signature.bind(0.0, np.zeros((1, 1, 3)))
+    except TypeError:
+        raise InvalidParameterError(
+            f"{name}={value!r} must be a function {name}(t, x) of the time and the state (P, K, 3), "
+            f"but its signature is {func.__name__ if hasattr(func, '__name__') else 'it'}{signature}"
+        ) from None
+    return func
 
 
 class ItoDiffusion(Process):

@@ -13,7 +13,10 @@ from .errors import InputError
 from .leastsquares import fit_coefficients
 from .validation import as_array, as_unit_points
 
-__all__ = ["Basis"]
+__all__ = ["Basis", "ANALYSIS_BLOCK"]
+
+#: Basis values (points x elements) evaluated at a time by :meth:`Basis.analyse`.
+ANALYSIS_BLOCK = 2**24
 
 
 class Basis(Component, abc.ABC):
@@ -111,7 +114,8 @@ class Basis(Component, abc.ABC):
                 f"got shape {v.shape}"
             )
         wv = v * w if v.ndim == 1 else v * w[:, None]
-        return self.evaluate(pts).T @ wv
+        step = max(1, ANALYSIS_BLOCK // self.size)  # bounds the memory of the basis values
+        return sum(self.evaluate(pts[a : a + step]).T @ wv[a : a + step] for a in range(0, len(pts), step))
 
     def project(self, function) -> np.ndarray:
         """Coefficients of ``function`` (a callable of ``(Q, 3)`` unit vectors) by quadrature."""

@@ -38,6 +38,13 @@ DEFAULT_OUT = "stochshape-out"
 INTERRUPTED = 130
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (exit status 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"stochshape: error: {message} (see {self.prog} --help)\n")
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -51,11 +58,9 @@ def _positive_int(text: str) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
-    common = argparse.ArgumentParser(add_help=False)
+    common = _Parser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks of errors")
-    parser = argparse.ArgumentParser(
-        prog="stochshape", description="Stochastic evolutions of 3-D shapes.", parents=[common]
-    )
+    parser = _Parser(prog="stochshape", description="Stochastic evolutions of 3-D shapes.", parents=[common])
     parser.add_argument("--version", action="version", version=f"stochshape {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 

@@ -20,6 +20,7 @@ __all__ = [
     "MeshError",
     "FoldedMapError",
     "NumericalError",
+    "ResourceError",
     "StochShapeWarning",
     "FoldWarning",
     "TruncationWarning",
@@ -77,6 +78,10 @@ class FoldedMapError(MeshError):
 
 class NumericalError(StochShapeError, ArithmeticError):
     """A numerical step failed (singular system, non-convergence, ...)."""
+
+
+class ResourceError(StochShapeError, MemoryError):
+    """A job needs more memory or disk than the machine has; raised before any work is done."""
 
 
 class StochShapeWarning(UserWarning):

@@ -23,7 +23,6 @@ import numpy as np
 
 from .errors import InputError, MeshError
 from .mesh import Mesh
-from .meshcheck import FaceIndexError, describe_defects, repair_mesh
 
 __all__ = ["BUILTIN_PREFIX", "read_mesh", "load_mesh", "load_shape"]
 
@@ -115,6 +114,8 @@ def load_mesh(path: str | os.PathLike, *, repair: bool = False) -> Mesh:
     MeshError
         The subclass naming the first defect, where it is, and the fix (``--repair``).
     """
+    from .meshcheck import FaceIndexError, describe_defects, repair_mesh  # scipy, loaded when a file is
+
     p = Path(path)
     repairs: list[str] = []
     try:
@@ -188,6 +189,8 @@ def _read_obj(data: bytes, name: str, zero_based: bool) -> tuple[np.ndarray, np.
     f = np.array(faces, dtype=np.int64)
     bad = np.flatnonzero((f < 0).any(axis=1) | (f >= len(v)).any(axis=1))
     if bad.size:
+        from .meshcheck import FaceIndexError
+
         i = int(bad[0])
         raise FaceIndexError(
             f"{name!r} line {face_lines[i]}: face {i} indexes vertex {int(f[i].max()) + (0 if zero_based else 1)} "
@@ -206,6 +209,8 @@ def _obj_index(token: str, n_defined: int, name: str, line: int, zero_based: boo
     if i < 0:  # relative to the vertices defined so far
         return n_defined + i
     if i == 0 and not zero_based:
+        from .meshcheck import FaceIndexError
+
         raise FaceIndexError(
             f"{name!r} line {line}: a face uses vertex index 0, but OBJ indices start at 1, so the file looks "
             "0-based; load it with --repair to read its indices as 0-based, or add 1 to every index"

@@ -27,7 +27,8 @@ class Reference:
     ----------
     start : (K, 3) coefficients of the start shape (given, or computed on first access
         from a callable: encoding a mesh costs a least-squares fit).
-    sphere : (K, 3) coefficients of the unit sphere (the identity map ``omega -> omega``).
+    sphere : (K, 3) coefficients of the unit sphere (the identity map ``omega -> omega``),
+        likewise given or computed on first access.
     encode : ``encode(vertices, faces) -> (K, 3)``, the coefficients of another mesh, mapped
         by the run's parameterisation and encoded like the start shape.
     """
@@ -36,16 +37,20 @@ class Reference:
         self,
         *,
         start: np.ndarray | Callable[[], np.ndarray],
-        sphere: np.ndarray,
+        sphere: np.ndarray | Callable[[], np.ndarray],
         encode: Callable[[np.ndarray, np.ndarray], np.ndarray],
     ) -> None:
         self._start = start
-        self.sphere = sphere
+        self._sphere = sphere
         self.encode = encode
 
     @cached_property
     def start(self) -> np.ndarray:
         return self._start() if callable(self._start) else self._start
+
+    @cached_property
+    def sphere(self) -> np.ndarray:
+        return self._sphere() if callable(self._sphere) else self._sphere
 
 
 @dataclass(frozen=True)

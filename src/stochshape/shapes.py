@@ -9,7 +9,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-import trimesh.creation
 
 from .errors import InvalidParameterError
 from .validation import int_parameter, real_parameter
@@ -19,11 +18,40 @@ __all__ = ["sphere", "ellipsoid", "torus", "blob", "builtin", "BUILTIN_SHAPES"]
 Mesh = tuple[np.ndarray, np.ndarray]
 
 
+#: The regular icosahedron: 12 vertices on the axes' golden rectangles, 20 outward faces.
+_PHI = (1.0 + 5.0**0.5) / 2.0
+_ICOSAHEDRON_VERTICES = np.array(
+    [[-1, _PHI, 0], [1, _PHI, 0], [-1, -_PHI, 0], [1, -_PHI, 0], [0, -1, _PHI], [0, 1, _PHI],
+     [0, -1, -_PHI], [0, 1, -_PHI], [_PHI, 0, -1], [_PHI, 0, 1], [-_PHI, 0, -1], [-_PHI, 0, 1]]
+)
+_ICOSAHEDRON_FACES = np.array(
+    [[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6],
+     [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
+     [8, 6, 7], [9, 8, 1]]
+)
+
+
+def _subdivide(vertices: np.ndarray, faces: np.ndarray) -> Mesh:
+    """Split each triangle into four at its edge midpoints, pushed onto the unit sphere."""
+    F = len(faces)
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    unique, inverse = np.unique(edges, axis=0, return_inverse=True)
+    mid = vertices[unique].sum(axis=1)
+    mid /= np.linalg.norm(mid, axis=1, keepdims=True)
+    m01, m12, m20 = (len(vertices) + inverse.reshape(3, F)).reshape(3, F)
+    a, b, c = faces.T
+    new = np.concatenate([np.stack(t, axis=1) for t in ((a, m01, m20), (b, m12, m01), (c, m20, m12), (m01, m12, m20))])
+    return np.vstack([vertices, mid]), new
+
+
 def sphere(subdivisions: int = 4) -> Mesh:
-    """The unit icosphere: ``10 * 4**subdivisions + 2`` vertices (2562 for 4)."""
+    """The unit icosphere: ``10 * 4**subdivisions + 2`` vertices (2562 for 4), outward faces."""
     subdivisions = int_parameter(subdivisions, "subdivisions", low=0, high=7)
-    mesh = trimesh.creation.icosphere(subdivisions=subdivisions)
-    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+    v = _ICOSAHEDRON_VERTICES / np.linalg.norm(_ICOSAHEDRON_VERTICES, axis=1, keepdims=True)
+    f = _ICOSAHEDRON_FACES.astype(np.int64)
+    for _ in range(subdivisions):
+        v, f = _subdivide(v, f)
+    return np.ascontiguousarray(v, dtype=np.float64), f.astype(np.int64)
 
 
 def ellipsoid(axes: tuple[float, float, float] = (1.2, 0.9, 0.6), subdivisions: int = 4) -> Mesh:
@@ -40,8 +68,18 @@ def torus(major_radius: float = 1.0, minor_radius: float = 0.4, sections: int = 
     R = real_parameter(major_radius, "major_radius", low=0.0, low_open=True)
     r = real_parameter(minor_radius, "minor_radius", low=0.0, high=R, low_open=True, high_open=True)
     n = int_parameter(sections, "sections", low=3)
-    mesh = trimesh.creation.torus(R, r, major_sections=n, minor_sections=max(n // 2, 3))
-    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+    m = max(n // 2, 3)
+    u = 2.0 * np.pi * np.arange(n) / n  # around the z axis
+    w = 2.0 * np.pi * np.arange(m) / m  # around the tube
+    ring = R + r * np.cos(w)
+    v = np.stack(
+        [np.outer(np.cos(u), ring), np.outer(np.sin(u), ring), np.broadcast_to(r * np.sin(w), (n, m))], axis=-1
+    ).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(n), np.arange(m), indexing="ij")
+    a, b = i * m + j, ((i + 1) % n) * m + j  # a quad (a, b, c, d), counter-clockwise seen from outside
+    c, d = ((i + 1) % n) * m + (j + 1) % m, i * m + (j + 1) % m
+    f = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return np.ascontiguousarray(v), f.astype(np.int64)
 
 
 def blob(subdivisions: int = 4, amplitude: float = 0.15) -> Mesh:

@@ -55,6 +55,7 @@ from .parameterisation import Parameterisation, SphericalMap
 from .process import Process, Reference
 from .random import path_generators
 from .registry import INTERFACES, Registry
+from .resources import require_memory
 from .synthesis import BlockLayout, Synthesis
 from .validation import as_times, bool_parameter, int_parameter, real_parameter
 
@@ -189,6 +190,12 @@ class Trajectory:
         if not (0 <= start <= stop <= n_frames):
             raise InputError(f"frame range [{start}, {stop}) is outside [0, {n_frames})")
         paths = self.paths if self.paths.ndim == 4 else self.paths[None]
+        V = self.mesh.n_vertices
+        require_memory(
+            paths.shape[0] * (stop - start) * V * 3 * self.synthesis.dtype.itemsize,
+            f"the vertices of {paths.shape[0]} path(s) x {stop - start} frames x {V} vertices",
+            "ask for fewer frames at a time (Trajectory.frames), or stream the run to disk (stochshape simulate)",
+        )
         out = self.synthesis.frames(paths, self.origin, (start, stop)).transpose(0, 1, 3, 2)
         return out if self.paths.ndim == 4 else out[0]
 
@@ -374,6 +381,11 @@ class Simulator:
 
     def map(self, mesh: Mesh) -> tuple[SphericalMap, np.ndarray]:
         """Step 2: the mesh's spherical map and the basis at its points, ``basis_rows (K, V)``."""
+        require_memory(
+            8.0 * self.basis.size * mesh.n_vertices,
+            f"the {self.basis.size} elements of {self.basis.describe()} at {mesh.n_vertices} vertices",
+            "use fewer coefficients or a coarser mesh",
+        )
         smap = self.parameterisation.fit(mesh.vertices, mesh.faces)
         return smap, np.ascontiguousarray(self.basis.evaluate(smap.points).T)
 
@@ -472,7 +484,7 @@ class Simulator:
         def encode_other(vv: np.ndarray, ff: np.ndarray) -> np.ndarray:  # in the start's frame
             return self.encode(vv, ff, frame=frame, allow_folds=allow)[0]
 
-        reference = Reference(start=start, sphere=self.sphere_coefficients(), encode=encode_other)
+        reference = Reference(start=start, sphere=self.sphere_coefficients, encode=encode_other)
         process = self.process.bind(reference)
         x0 = np.zeros((self.basis.size, 3)) if lazy else start()
         grid = {"steps": len(t) - 1, "t_end": float(t[-1])} if times is None else {"times": t.tolist()}
@@ -531,6 +543,12 @@ class Simulator:
         """
         P = 1 if n_paths is None else int_parameter(n_paths, "n_paths", low=1)
         first = int_parameter(first_path, "first_path", low=0)
+        n_frames = len(times) if times is not None else int_parameter(100 if steps is None else steps, "steps", low=1) + 1
+        require_memory(
+            8.0 * P * n_frames * self.basis.size * 3,
+            f"the coefficients of {P} path(s) of {n_frames} frames in {self.basis.size} coefficients",
+            "take fewer steps, paths or coefficients",
+        )
         prepared = self.prepare(
             vertices, faces, steps=steps, t_end=t_end, times=times, seed=seed, scale=scale,
             allow_folds=allow_folds, precision=precision, n_paths=n_paths,
