@@ -125,3 +125,53 @@ def test_simulate_rejects_meshes_the_map_cannot_handle(tmp_path, mesh_file):
             text=True,
         )
         assert proc.returncode == 1 and message in proc.stderr and "Traceback" not in proc.stderr
+
+
+def expected_rms_displacement(sim, mesh) -> float:
+    """Root-mean-square over the vertices of the exact standard deviation of |v_i(1) - v_i| (Brownian motion)."""
+    smap, rows = sim.map(mesh)
+    gain2 = mesh.rms_radius**2 if smap.update == "additive" else np.linalg.norm(mesh.vertices - smap.centre, axis=1) ** 2
+    return float(np.sqrt((3 * gain2 * (rows**2 * sim.eigenvalues[:, None]).sum(axis=0)).mean()))
+
+
+def test_the_default_run_moves_every_mesh_visibly(mesh, closed_mesh_name):
+    """With no options, the RMS displacement at t = 1 is 1-10 % of the bounding-box diagonal, whatever the units."""
+    from stochshape import Simulator
+
+    sim = Simulator.from_config({})
+    for name in (closed_mesh_name, "bob.obj"):
+        m = mesh(name)
+        rms = expected_rms_displacement(sim, m)
+        assert 0.01 < rms / m.diagonal < 0.10, (name, rms / m.diagonal)
+
+
+def test_the_default_command_moves_a_mesh_in_any_units(mesh, tmp_path, capsys):
+    m = mesh("spot.obj")
+    big = tmp_path / "big.obj"
+    write_obj(big, 658.0 * m.vertices, m.faces)
+    assert main(["simulate", str(big), "--no-render", "--out", str(tmp_path / "run")]) == 0
+    assert "folds 678 of 5856 triangles" in capsys.readouterr().err  # radial projection folds Spot: said on stderr
+    moved = np.load(tmp_path / "run" / "trajectory.npz")["vertices"]
+    rms = np.sqrt(((moved[-1] - moved[0]) ** 2).sum(axis=1).mean())
+    assert 0.005 < rms / (658.0 * m.diagonal) < 0.2
+
+
+def test_a_run_that_inverts_a_folded_map_is_refused_unless_allowed(mesh_file, tmp_path, capsys):
+    args = ["simulate", str(mesh_file("spot.obj")), "--process", "ou", "--steps", "2", "--no-render"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 1
+    err = capsys.readouterr().err
+    assert one_line_error(err) == (
+        "stochshape: error: the 'radial' map folds 678 of 5856 triangles, so it is not a bijection of the mesh onto "
+        "the sphere, and this run encodes the mesh's shape through it; map the mesh with --parameterisation "
+        "area-preserving (bijective on closed genus-0 meshes), or accept the folds with --allow-folds "
+        "(allow_folds=True)"
+    )
+    assert not (tmp_path / "a").exists()
+    assert main([*args, "--allow-folds", "--out", str(tmp_path / "b")]) == 0
+    assert "stochshape: warning: the 'radial' map folds 678 of 5856 triangles" in capsys.readouterr().err
+
+
+def one_line_error(err: str) -> str:
+    lines = [line for line in err.strip().splitlines() if line]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]

@@ -1,6 +1,7 @@
 """The simulator: composition checks, configs, reproducibility, chunking and the law of vertices."""
 
 import itertools
+import warnings
 
 import numpy as np
 import pytest
@@ -235,3 +236,48 @@ def test_mesh_paths_in_a_config_file_are_relative_to_it(tmp_path, mesh_dir):
 def test_missing_required_parameter_is_named(registry):
     with pytest.raises(InvalidParameterError, match="needs the parameter.*'target'.*--set process.target"):
         registry.create("process", "bridge")
+
+
+@pytest.mark.parametrize("factor", [658.0, 2.0**-20])
+def test_scaling_the_mesh_scales_the_trajectory(mesh, factor):
+    """The noise acts on the shape in its own units: a mesh c times larger moves c times as far."""
+    v, f = mesh
+    sim = Simulator.from_config({**SMALL, "process": {"name": "ou", "theta": 2.0, "mean": "sphere"}})
+    a = sim.run(v, f, steps=6, seed=4).vertices
+    b = sim.run(factor * v, f, steps=6, seed=4).vertices
+    np.testing.assert_allclose(b, factor * a, rtol=1e-12, atol=1e-12 * factor * np.abs(a).max())
+    exact = sim.run(v * 2.0**5, f, steps=6, seed=4).vertices  # a power of two scales every float exactly
+    np.testing.assert_array_equal(exact, a * 2.0**5)
+
+
+def test_an_absolute_scale_makes_the_noise_absolute(mesh):
+    v, f = mesh
+    sim = Simulator.from_config(SMALL)
+    unit = sim.run(v, f, steps=3, seed=1, scale=1.0)
+    own = sim.run(v, f, steps=3, seed=1)
+    assert unit.frame.scale == 1.0 and own.frame.scale == pytest.approx(Mesh(v, f).rms_radius)
+    np.testing.assert_allclose(unit.vertices - v, (own.vertices - v) / own.frame.scale, rtol=1e-10, atol=1e-14)
+    with pytest.raises(InvalidParameterError, match="scale must be 'rms-radius' or a positive length"):
+        sim.run(v, f, steps=3, scale="diagonal")
+
+
+def test_folds_are_refused_where_the_map_is_inverted_and_reported_elsewhere():
+    from stochshape import FoldedMapError, FoldWarning
+    from stochshape.testing.data import holed_sphere
+
+    v, f = sphere(3)
+    v = v.copy()
+    v[: len(v) // 2] *= -0.2  # push half the sphere through the centre: radial projection folds it
+    ou = Simulator.from_config({**SMALL, "process": {"name": "ou"}})
+    with pytest.raises(FoldedMapError, match=r"the 'radial' map folds \d+ of 1280 triangles.*--allow-folds"):
+        ou.run(v, f, steps=2)
+    with pytest.warns(FoldWarning, match="encoded through it as allowed"):
+        ou.run(v, f, steps=2, allow_folds=True)
+    bm = Simulator.from_config(SMALL)
+    with pytest.warns(FoldWarning, match="folded parts move with the noise of other parts"):
+        traj = bm.run(v, f, steps=2)
+    with pytest.raises(FoldedMapError):
+        traj.coefficients  # the start's encoding inverts the map
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FoldWarning)
+        bm.run(*holed_sphere(2), steps=2)  # an open mesh that radial projection maps bijectively onto its image

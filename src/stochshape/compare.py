@@ -325,10 +325,10 @@ def compare_reconstruction(
 def _map_points(param, vertices: np.ndarray, faces: np.ndarray, allow_folds: bool) -> tuple[str, np.ndarray]:
     """``(name, points)`` of a mesh's map; a map that folds raises unless ``allow_folds``."""
     smap = param.fit(vertices, faces)
-    if not (allow_folds or smap.bijective):
+    if smap.folding is not None and not allow_folds:
         raise FoldedMapError(
-            f"the {param.name!r} map folds {smap.folds} of {len(faces)} triangles, so the shape cannot be encoded "
-            "through it (allow it with --allow-folds)"
+            f"{smap.folding.replace('the map', f'the {param.name!r} map', 1)}, so the shape cannot be encoded "
+            "through it (include it with --allow-folds)"
         )
     return param.name, smap.points
 

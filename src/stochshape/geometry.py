@@ -17,6 +17,7 @@ __all__ = [
     "to_angles",
     "from_angles",
     "gauss_legendre_grid",
+    "is_closed",
 ]
 
 
@@ -130,3 +131,10 @@ def gauss_legendre_grid(degree: int) -> tuple[np.ndarray, np.ndarray]:
         [np.outer(s, np.cos(phi)), np.outer(s, np.sin(phi)), np.repeat(z[:, None], n_phi, axis=1)], axis=-1
     ).reshape(-1, 3)
     return pts, np.repeat(wz * (2.0 * np.pi / n_phi), n_phi)
+
+
+def is_closed(faces: np.ndarray, n_vertices: int) -> bool:
+    """Every edge of the triangles is shared by exactly two of them (a surface without boundary)."""
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(edges[:, 0] * n_vertices + edges[:, 1], return_counts=True)
+    return bool(np.all(counts == 2))

@@ -9,6 +9,7 @@ from typing import ClassVar, Literal
 import numpy as np
 
 from .component import Component
+from .geometry import is_closed
 from .quality import MapQuality, map_quality, orientation_report
 
 __all__ = ["Parameterisation", "SphericalMap", "UPDATE_RULES"]
@@ -72,6 +73,20 @@ class SphericalMap:
     @cached_property
     def _orientation(self) -> tuple[int, float, bool]:
         return orientation_report(self.vertices, self.faces, self.points)
+
+    @cached_property
+    def folding(self) -> str | None:
+        """Why the map is not one-to-one, as the start of a sentence, or ``None`` if it is.
+
+        A map folds when a spherical triangle is flipped or degenerate, or, for a closed
+        mesh, when it does not cover the sphere exactly once (an open mesh covers part of it).
+        """
+        n, total, bijective = self._orientation
+        if n:
+            return f"the map folds {n} of {len(self.faces)} triangles"
+        if not bijective and is_closed(self.faces, len(self.points)):
+            return f"the map covers the sphere {total / (4 * np.pi):.3g} times"
+        return None
 
     def gains(self, vertices: np.ndarray) -> np.ndarray | None:
         """Per-vertex factor ``r_i`` of the radial rule, ``(V,)``; ``None`` for the additive rule."""

@@ -392,24 +392,23 @@ class Simulator:
     def check_map(self, smap: SphericalMap, *, inverted: bool, allow_folds: bool) -> None:
         """Step 3: report a map that folds; refuse it where the run inverts it (``inverted``).
 
-        Raises :class:`~stochshape.errors.FoldedMapError`, or warns with a
-        :class:`~stochshape.errors.FoldWarning`; both name the count and the remedy.
+        A map folds as :attr:`SphericalMap.folding` says. Raises
+        :class:`~stochshape.errors.FoldedMapError` when the run inverts the map and folds
+        are not allowed; otherwise warns with a :class:`~stochshape.errors.FoldWarning`.
+        Both name the count and the remedy.
         """
-        if smap.bijective:
+        if smap.folding is None:
             return
-        name = self.parameterisation.name
-        what = (
-            f"the {name!r} map folds {smap.folds} of {len(smap.faces)} triangles, so it is not a bijection of the "
-            "mesh onto the sphere"
-        )
+        what = smap.folding.replace("the map", f"the {self.parameterisation.name!r} map", 1)
+        what += ", so it is not a bijection of the mesh onto the sphere"
         remedy = "map the mesh with --parameterisation area-preserving (bijective on closed genus-0 meshes)"
         if inverted and not allow_folds:
             raise FoldedMapError(
                 f"{what}, and this run encodes the mesh's shape through it; {remedy}, or accept the folds with "
                 "--allow-folds (allow_folds=True)"
             )
-        if not allow_folds:
-            warnings.warn(f"{what}: folded parts move with the noise of other parts; {remedy}", FoldWarning, stacklevel=3)
+        effect = "the shape is encoded through it as allowed" if inverted else "folded parts move with the noise of other parts"
+        warnings.warn(f"{what}: {effect}; {remedy}", FoldWarning, stacklevel=3)
 
     def encode(
         self, vertices: Any, faces: Any = None, *, frame: ShapeFrame | None = None, allow_folds: bool = False
