@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -146,6 +147,35 @@ def test_degenerate_faces():
     assert r.degenerate_faces == 1
     with pytest.raises(DegenerateMeshError):
         check_mesh(flat, f, closed_genus0=True)
+
+
+@pytest.mark.parametrize("scale", [1e150, 1e-150, 1e300, 1e-300])
+def test_huge_and_tiny_coordinates_are_measured_like_unit_ones(mesh_dir, scale):
+    """Tolerances are relative to the mesh's size and it is measured at an exact power-of-two scale."""
+    path = mesh_dir / "spot.obj"
+    if not path.is_file():
+        pytest.skip(f"shared mesh spot.obj not found in {mesh_dir}")
+    v, f = load_mesh(path)
+    reference = check_mesh(v, f, closed_genus0=True).as_dict()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        assert check_mesh(v * scale, f, closed_genus0=True).as_dict() == reference
+
+
+@pytest.mark.parametrize("scale", [1e200, 1e-200])
+def test_defects_are_found_at_any_scale(scale):
+    v, f = tetrahedron()
+    assert check_mesh(v * scale, f, closed_genus0=True).is_closed_genus0
+    flat = v.copy()
+    flat[2] = [2.0, 0.0, 0.0]  # face (0, 2, 1) has zero area
+    with pytest.raises(DegenerateMeshError, match="1 degenerate face"):
+        check_mesh(flat * scale, f, closed_genus0=True)
+    doubled = np.vstack([v, v[:1] * (1 + 1e-14)])  # a copy of vertex 0, within the relative tolerance
+    split = f.copy()
+    split[1] = [4, 1, 3]
+    with pytest.raises(DuplicateVertexError, match="1 duplicate vertex"):
+        check_mesh(doubled * scale, split, closed_genus0=True)
+    assert check_mesh(v * scale, f[:, ::-1]).volume_sign == -1
 
 
 def test_unreferenced_vertex():

@@ -33,6 +33,7 @@ orientable manifold with ``C`` components, ``b`` boundary loops and Euler charac
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -275,10 +276,15 @@ def check_mesh(
 
     Notes
     -----
+    The mesh is measured at an exact power-of-two scale (largest coordinate in ``[0.5, 1)``)
+    and every tolerance is relative to its size, so the report is the same for the mesh
+    scaled by any power of two, and coordinates anywhere in double range (``1e-150`` or
+    ``1e150``) are measured without overflow or underflow.
+
     Cost is ``O(F log F)`` (sorting the half-edges) plus a k-d tree over the vertices;
     about 0.15 s for 35 000 vertices on a 2-core machine.
     """
-    v = _vertices(vertices)
+    v = _unit_scale(_vertices(vertices))
     f = _faces(faces, len(v))
     report = _measure(v, f, duplicate_tolerance)
     if closed_genus0:
@@ -304,6 +310,21 @@ def _vertices(vertices: np.ndarray) -> np.ndarray:
             "repair or remove them before mapping the mesh"
         )
     return v
+
+
+def _unit_scale(v: np.ndarray) -> np.ndarray:
+    """``v`` scaled by the power of two that brings its largest coordinate into ``[0.5, 1)``.
+
+    Every test is relative to the mesh's size (areas against squared edge lengths,
+    distances against the bounding-box diagonal) and a power-of-two scaling is exact, so
+    the report is that of the mesh as given; measured on these coordinates, squared
+    lengths and cross products neither overflow (coordinates near ``1e150``) nor underflow
+    (near ``1e-150``).
+    """
+    largest = float(np.abs(v).max()) if v.size else 0.0
+    if largest == 0.0:
+        return v
+    return np.ldexp(v, -math.frexp(largest)[1])
 
 
 def _faces(faces: np.ndarray, n_vertices: int) -> np.ndarray:
