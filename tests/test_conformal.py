@@ -1,14 +1,16 @@
-"""The conformal parameterisation: bijectivity, invariance, distortion bounds and error paths."""
+"""The conformal parameterisation: bijectivity or a clear refusal, invariance, distortion bounds, error paths."""
 
 from __future__ import annotations
 
 import math
+import re
+import warnings
 
 import igl
 import numpy as np
 import pytest
 
-from stochshape import InvalidParameterError, Registry, SphericalMap
+from stochshape import FoldedMapError, InvalidParameterError, Registry, SphericalMap
 from stochshape.geometry import face_areas, solid_angles
 from stochshape.meshcheck import GenusError, OpenMeshError
 from stochshape.meshio import load_mesh
@@ -17,13 +19,14 @@ from stochshape.shapes import blob, ellipsoid, sphere, torus
 from stochshape.testing.data import rigid_motion
 from stochshape_plugins.conformal import Conformal, conformal_map
 from stochshape_plugins.conformal.beltrami import beltrami_coefficient, beltrami_stiffness
-from stochshape_plugins.conformal.laplacian import stiffness
+from stochshape_plugins.conformal.folds import ORIENTATION_FLOOR, count_folds
+from stochshape_plugins.conformal.laplacian import positive_stiffness, stiffness
 from stochshape_plugins.conformal.mobius import boost
+from stochshape_plugins.conformal.untangle import untangle
 
-from conftest import MESH_DIR  # noqa: E402
-
-#: Upper bounds on the mean |angle error| (degrees) of the default map; measured values
-#: are 3.17, 1.86, 2.53, 2.78, 2.79, 3.13.
+#: Upper bounds on the mean |angle error| (degrees) of the default map on the closed genus-0
+#: shared meshes it maps; measured values are 3.17, 1.86, 2.53, 2.78, 2.79, 3.13 and, after
+#: the local repair of 4 folded triangles, 3.00 (stuffedtoy).
 ANGLE_BOUND = {
     "spot.obj": 3.5,
     "blub.obj": 2.2,
@@ -31,19 +34,33 @@ ANGLE_BOUND = {
     "armadillo.obj": 3.1,
     "hand_closed.obj": 3.1,
     "goathead.obj": 3.5,
+    "stuffedtoy.obj": 3.3,
 }
 
+#: The closed genus-0 shared meshes whose thin parts crowd the conformal map below what double
+#: precision can orient: the map refuses them (FoldedMapError naming 'area-preserving').
+REFUSED = ("human_man.obj", "scorpion.obj")
 
-def shared(name: str) -> tuple[np.ndarray, np.ndarray]:
-    path = MESH_DIR / name
+CLOSED_GENUS0 = sorted(ANGLE_BOUND) + list(REFUSED)
+
+
+def shared(mesh_dir, name: str) -> tuple[np.ndarray, np.ndarray]:
+    path = mesh_dir / name
     if not path.is_file():
-        pytest.skip(f"shared mesh {name} not found in {MESH_DIR}")
+        pytest.skip(f"shared mesh {name} not found in {mesh_dir}")
     return load_mesh(path)
 
 
 @pytest.fixture(scope="module")
-def spot():
-    return shared("spot.obj")
+def spot(mesh_dir):
+    return shared(mesh_dir, "spot.obj")
+
+
+def tetrahedron() -> tuple[np.ndarray, np.ndarray]:
+    """A regular tetrahedron with outward faces."""
+    v = np.array([[1.0, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]])
+    f = np.array([[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]])
+    return v, f
 
 
 def assert_valid_map(smap: SphericalMap, v: np.ndarray, label: str) -> None:
@@ -55,12 +72,44 @@ def assert_valid_map(smap: SphericalMap, v: np.ndarray, label: str) -> None:
     assert smap.update == "additive"
 
 
-@pytest.mark.parametrize("name", sorted(ANGLE_BOUND))
-def test_bijective_on_every_closed_shared_mesh(name):
-    v, f = shared(name)
-    smap = Conformal().fit(v, f)
-    assert_valid_map(smap, v, name)
-    assert smap.quality.angle_mean < ANGLE_BOUND[name], smap.quality.summary()
+@pytest.mark.parametrize("name", CLOSED_GENUS0)
+def test_every_closed_genus0_shared_mesh_maps_bijectively_or_refuses(mesh_dir, name):
+    """No folded map is ever returned: a bijection of conformal quality, or FoldedMapError naming the remedy."""
+    v, f = shared(mesh_dir, name)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        if name in REFUSED:
+            with pytest.raises(FoldedMapError, match="crowd.*'area-preserving' parameterisation") as err:
+                Conformal().fit(v, f)
+        else:
+            smap = Conformal().fit(v, f)
+    # Neither numpy's warnings nor a fallback's claim of bijectivity reach the caller.
+    assert not caught, [str(w.message) for w in caught]
+    if name in REFUSED:
+        message = str(err.value)
+        folded, total = map(int, re.search(r"(\d+) of (\d+) triangles fold", message).groups())
+        assert total == len(f) and folded > 100, message
+        assert float(re.search(r"smallest area ratio ([0-9.]+(?:e[-+]?\d+)?)", message).group(1)) < 1e-15, message
+    else:
+        assert_valid_map(smap, v, name)
+        assert smap.quality.angle_mean < ANGLE_BOUND[name], smap.quality.summary()
+
+
+def test_crowded_meshes_refuse_with_cmcf_too(mesh_dir):
+    v, f = shared(mesh_dir, "scorpion.obj")
+    with pytest.raises(FoldedMapError, match="crowd.*'area-preserving'"):
+        conformal_map(v, f, method="cmcf", cmcf_iterations=20)
+
+
+def test_stuffed_toy_is_repaired_not_tutte(mesh_dir):
+    """Its few folds (near-degenerate triangles) are untangled locally: conformal quality, not Tutte's 15 degrees."""
+    v, f = shared(mesh_dir, "stuffedtoy.obj")
+    points, info = conformal_map(v, f, return_info=True)
+    q = map_quality(v, f, points)
+    assert q.n_flipped == 0 and q.bijective
+    assert info["laplacian"] != "uniform" and info["repaired"] is not None
+    assert info["repaired"][0] > 0 and info["folded"] == 0
+    assert q.angle_mean < ANGLE_BOUND["stuffedtoy.obj"]
 
 
 @pytest.mark.parametrize("shape, bound", [(sphere, 0.1), (ellipsoid, 0.8), (blob, 0.5)])
@@ -137,8 +186,8 @@ def test_cmcf_method_on_a_smooth_mesh(spot):
     assert q.angle_mean < Conformal().fit(v, f).quality.angle_mean + 0.1
 
 
-def test_intrinsic_delaunay_laplacian_option():
-    v, f = shared("blub.obj")  # the most uneven triangles of the set (smallest angle 4.5 degrees)
+def test_intrinsic_delaunay_laplacian_option(mesh_dir):
+    v, f = shared(mesh_dir, "blub.obj")  # the most uneven triangles of the set (smallest angle 4.5 degrees)
     smap = Conformal(laplacian="intrinsic-delaunay").fit(v, f)
     assert_valid_map(smap, v, "blub, intrinsic Delaunay")
     assert smap.quality.angle_mean < ANGLE_BOUND["blub.obj"]
@@ -150,15 +199,16 @@ def test_info_reports_the_steps(spot):
     assert info["method"] == "choi" and info["laplacian"] == "cotan"
     assert info["fixed"] == round(0.1 * len(v)) and info["folded"] == 0
     assert info["fallbacks"] == [] and 1 <= info["balance_iterations"] <= 20
+    assert info["repaired"] is None
 
 
-def test_genus_one_and_open_meshes_are_rejected():
+def test_genus_one_and_open_meshes_are_rejected(mesh_dir):
     with pytest.raises(GenusError, match="conformal parameterisation.*genus-0"):
         Conformal().fit(*torus())
-    v, f = shared("bob.obj")
+    v, f = shared(mesh_dir, "bob.obj")
     with pytest.raises(GenusError, match="genus 1"):
         Conformal().fit(v, f)
-    v, f = shared("bunny_holes.ply")
+    v, f = shared(mesh_dir, "bunny_holes.ply")
     with pytest.raises(OpenMeshError, match="5 boundary loop.*fill the holes.*radial"):
         Conformal(method="cmcf").fit(v, f)
 
@@ -176,10 +226,14 @@ def test_deterministic_and_no_work_in_init():
     assert np.array_equal(Conformal().fit(v, f).points, Conformal().fit(v.copy(), f.copy()).points)
 
 
-def test_unconverged_flow_warns():
-    v, f = shared("spot.obj")
+def test_unconverged_flow_warns_or_refuses(spot):
+    """A flow stopped early warns when its map does not fold, and raises (naming the fix) when it does."""
+    v, f = spot
     with pytest.warns(RuntimeWarning, match="did not converge in 2 steps"):
-        conformal_map(v, f, method="cmcf", cmcf_iterations=2)
+        points = conformal_map(v, f, method="cmcf", cmcf_iterations=2)
+    assert map_quality(v, f, points).bijective
+    with pytest.raises(FoldedMapError, match="did not converge in 1 steps.*folds.*raise cmcf_iterations"):
+        conformal_map(v, f, method="cmcf", cmcf_iterations=1)
 
 
 # -- the building blocks --------------------------------------------------------------------
@@ -225,13 +279,100 @@ def test_boost_maps_the_sphere_to_itself():
     assert np.abs(boost(x, np.zeros(3)) - x).max() < 1e-15
 
 
-def test_fallbacks_on_nearly_degenerate_triangles():
-    """A flat ellipsoid with angles up to 176.6 degrees: cotangent weights fold, the fallbacks do not."""
+def test_near_degenerate_triangles_are_repaired_or_refused():
+    """A flat ellipsoid with angles up to 176.6 degrees: cotangent weights fold it, the fallbacks do not."""
     v, f = ellipsoid((6.0, 1.0, 0.1), subdivisions=4)
-    folds = {lap: Conformal(laplacian=lap).fit(v, f).quality.n_flipped for lap in ("cotan", "intrinsic-delaunay")}
-    # Measured 2306 and 1: the intrinsic Delaunay weights are all non-negative.
-    assert folds["cotan"] > 1000 and folds["intrinsic-delaunay"] < folds["cotan"] / 100
-    with pytest.warns(RuntimeWarning, match="Tutte's embedding: bijective but not conformal"):
+    # Measured 2403 folds with the cotangent Laplacian, beyond the local repair.
+    with pytest.raises(FoldedMapError, match=r"folds \d+ of 5120 .*near-degenerate.*176\.6 degrees.*'area-preserving'"):
+        Conformal(laplacian="cotan").fit(v, f)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no fallback to Tutte's embedding here: no warning at all
         points, info = conformal_map(v, f, return_info=True)
-    assert info["laplacian"] == "uniform" and len(info["fallbacks"]) >= 2
+    q = map_quality(v, f, points)
+    assert info["laplacian"] == "intrinsic-delaunay" and q.bijective
+    assert q.angle_mean < 6.0  # measured 4.98
+
+
+def test_tutte_fallback_warning_agrees_with_the_quality_report():
+    """When only Tutte's embedding is fold-free, the warning's claims are those of the map's report."""
+    v, f = ellipsoid((8.0, 1.0, 0.02), subdivisions=3)  # angles up to 178.5 degrees, 642 vertices
+    with pytest.warns(RuntimeWarning, match="Tutte's embedding: bijective") as caught:
+        smap = Conformal().fit(v, f)
+    message = str(caught[0].message)
+    q = smap.quality
+    assert q.bijective and q.n_flipped == 0 and "no folded triangle" in message
+    claimed = float(re.search(r"mean angle error ([0-9.]+) degrees", message).group(1))
+    assert claimed == pytest.approx(q.angle_mean, abs=0.01)
+    assert "178.5 degrees" in message
+
+
+@pytest.mark.parametrize("method", ["choi", "cmcf"])
+def test_no_numpy_warning_on_a_tetrahedron(method):
+    v, f = tetrahedron()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        points = conformal_map(v, f, method=method)
+        q = map_quality(v, f, points)
+    assert q.bijective
+    # The regular tetrahedron's balanced map is the regular spherical tetrahedron.
+    assert q.angle_mean < 1e-6
+
+
+@pytest.mark.parametrize("scale", [1e150, 1e-150, 1e300, 1e-300])
+def test_huge_and_tiny_coordinates(spot, scale):
+    """The map is scale-invariant and is computed on a normalised copy: no overflow, no underflow."""
+    v, f = spot
+    reference = conformal_map(v, f)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        points = conformal_map(v * scale, f)
+    assert np.abs(points - reference).max() < 1e-9
     assert map_quality(v, f, points).bijective
+
+
+def test_fold_count_is_the_quality_reports(spot):
+    """count_folds uses map_quality's definition, inward-wound meshes and tiny triangles included."""
+    v, f = spot
+    radial = (v - v.mean(axis=0)) / np.linalg.norm(v - v.mean(axis=0), axis=1, keepdims=True)
+    for faces, orientation in ((f, 1.0), (f[:, ::-1], -1.0)):
+        count = count_folds(radial, faces, face_areas(v, faces), orientation)
+        q = map_quality(v, faces, radial)
+        assert count.folded == q.n_flipped > 600  # radial projection folds 678 triangles of spot
+        assert count.area_ratio_min == pytest.approx(q.area_ratio_min, rel=1e-12)
+        assert count.solid_angle == pytest.approx(q.solid_angle, rel=1e-12)
+    shrunk = radial.copy()
+    shrunk[f[0]] = radial[f[0, 0]] + 1e-9 * (radial[f[0]] - radial[f[0, 0]])  # one triangle of area ~1e-20
+    count = count_folds(shrunk / np.linalg.norm(shrunk, axis=1, keepdims=True), f, face_areas(v, f))
+    assert count.tiny >= 1 and face_areas(shrunk, f)[0] < ORIENTATION_FLOOR
+
+
+def test_untangle_repairs_a_local_fold_and_moves_nothing_else():
+    v, f = sphere(3)
+    points = v / np.linalg.norm(v, axis=1, keepdims=True)
+    # Push one vertex across its neighbours: the triangles around it fold.
+    i = 100
+    ring = np.unique(f[np.any(f == i, axis=1)])
+    far = ring[ring != i][0]
+    points[i] = points[i] + 2.5 * (points[far] - points[i])
+    points[i] /= np.linalg.norm(points[i])
+    assert np.count_nonzero(solid_angles(points, f) <= 0) > 0
+    result = untangle(points, f, positive_stiffness(v, f))
+    assert result is not None
+    repaired, rings = result
+    assert np.count_nonzero(solid_angles(repaired, f) <= 0) == 0 and rings >= 1
+    moved = np.flatnonzero(np.abs(repaired - points).max(axis=1) > 0)
+    assert i in moved and len(moved) < 0.1 * len(v)  # a local patch, not the whole map
+    assert np.abs(np.linalg.norm(repaired, axis=1) - 1).max() < 1e-12
+
+
+def test_positive_stiffness_has_positive_weights_and_matches_cotan_elsewhere(mesh_dir):
+    v, f = shared(mesh_dir, "stuffedtoy.obj")  # 1284 edges with negative cotangent weights
+    K = stiffness(v, f, "cotan").tocoo()
+    P = positive_stiffness(v, f, floor=1e-3).tocsr()
+    edge = K.row != K.col
+    cot, pos = -K.data[edge], -np.asarray(P[K.row[edge], K.col[edge]]).ravel()
+    floor = 1e-3 * np.abs(cot).mean()
+    assert (cot < 0).sum() > 1000 and pos.min() == pytest.approx(floor)
+    keep = cot >= floor
+    assert np.array_equal(pos[keep], cot[keep])  # weights above the floor are the cotangent weights
+    assert np.abs(np.asarray(P.sum(axis=1))).max() < 1e-9

@@ -13,6 +13,13 @@ both followed by Möbius balancing (Baden, Crane & Kazhdan 2018, :mod:`.mobius`)
 mesh is checked first (:func:`stochshape.meshcheck.check_mesh`): an open, non-manifold,
 disconnected, inconsistently wound or higher-genus mesh raises a
 :class:`~stochshape.errors.MeshError` subclass that says what to do.
+
+The map returned never folds a triangle (by the test of
+:func:`stochshape.quality.map_quality`): a few folds from near-degenerate triangles are
+untangled locally and verified (:mod:`.untangle`); a mesh whose thin parts crowd the
+conformal map below what double precision can orient (:mod:`.folds`) raises
+:class:`~stochshape.errors.FoldedMapError`, which names the ``area-preserving``
+parameterisation as the remedy.
 """
 
 from __future__ import annotations
@@ -35,9 +42,9 @@ class Conformal(Parameterisation):
     Parameters
     ----------
     method : ``"choi"`` (Choi, Lam & Lui 2015) or ``"cmcf"`` (Kazhdan, Solomon & Ben-Chen 2012).
-    laplacian : ``"auto"`` (cotangent; then intrinsic Delaunay, then Tutte's graph
-        Laplacian while a triangle folds), ``"cotan"``, ``"intrinsic-delaunay"`` or
-        ``"uniform"`` (Tutte: bijective but not conformal).
+    laplacian : ``"auto"`` (cotangent; then intrinsic Delaunay, a verified local repair,
+        and Tutte's graph Laplacian while a triangle folds), ``"cotan"``,
+        ``"intrinsic-delaunay"`` or ``"uniform"`` (Tutte: not conformal).
     balance : Möbius balancing (Baden, Crane & Kazhdan 2018), on by default.
     align : rotate the sphere to line up with the mesh, so the map rotates with it.
     south_fraction : fraction of vertices fixed in Choi's south-pole correction, in (0, 0.5].
@@ -108,7 +115,14 @@ class Conformal(Parameterisation):
 
         Returns
         -------
-        SphericalMap with ``points`` (V, 3) and its quality report, additive update rule.
+        SphericalMap with ``points`` (V, 3) and its quality report, additive update rule;
+        no triangle folds.
+
+        Raises
+        ------
+        stochshape.errors.FoldedMapError
+            When no map tried is free of folds (a mesh with long thin parts: use the
+            ``area-preserving`` parameterisation); see :func:`.pipeline.conformal_map`.
         """
         points = conformal_map(vertices, faces, **self.get_params())
         v = np.asarray(vertices, dtype=np.float64)

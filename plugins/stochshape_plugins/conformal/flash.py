@@ -23,8 +23,11 @@ Steps, for a closed genus-0 mesh with outward-facing triangles:
 
 Fallbacks (Choi et al., section 4): a singular or non-finite step-2 solve retries with
 the graph Laplacian (Tutte's embedding, which cannot fold a triangle into the convex big
-triangle); a step-5 solve that fails or folds more triangles than it started with
-retries with five times as many fixed vertices, and then keeps the map of step 4.
+triangle in exact arithmetic); step 5 can be retried with five times as many fixed
+vertices, or skipped. :func:`choi_maps` yields those maps in that order and the caller
+keeps the first that does not fold, judged on the balanced map (:mod:`.pipeline`):
+before balancing, triangles next to the poles can span so much of the sphere that a fold
+count there means little.
 
 Reference: P. T. Choi, K. C. Lam, L. M. Lui, "FLASH: Fast landmark aligned spherical
 harmonic parameterization for genus-0 closed brain surfaces", SIAM J. Imaging Sci. 8(1)
@@ -33,10 +36,11 @@ harmonic parameterization for genus-0 closed brain surfaces", SIAM J. Imaging Sc
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 
 from stochshape.errors import NumericalError
-from stochshape.geometry import count_folded
 
 from .laplacian import dirichlet_solve, mesh_order, stiffness
 
@@ -44,7 +48,7 @@ from .laplacian import dirichlet_solve, mesh_order, stiffness
 #: :mod:`.ordering` (measured break-even against SuperLU's COLAMD order: about 4000).
 ORDER_MIN_VERTICES = 4000
 
-__all__ = ["choi_map", "most_regular_face", "north_projection", "south_chart", "from_south_chart"]
+__all__ = ["choi_map", "choi_maps", "most_regular_face", "north_projection", "south_chart", "from_south_chart"]
 
 
 def most_regular_face(vertices: np.ndarray, faces: np.ndarray) -> int:
@@ -86,27 +90,31 @@ def _planar_triangle(vertices: np.ndarray, face: np.ndarray) -> np.ndarray:
     return np.array([0.0, 1.0, r * cos_a + 1j * r * np.sqrt(max(1.0 - cos_a**2, 0.0))])
 
 
-def choi_map(
+def choi_maps(
     vertices: np.ndarray,
     faces: np.ndarray,
     *,
     laplacian: str = "cotan",
     south_fraction: float = 0.1,
     info: dict | None = None,
-) -> np.ndarray:
-    """Map a closed genus-0 mesh with outward-facing triangles conformally onto the sphere.
+) -> Iterator[tuple[np.ndarray, int]]:
+    """The maps of Choi's method, most conformal first: with the south-pole correction, then without.
 
     Parameters
     ----------
     vertices : (V, 3) positions (any position and scale); faces : (F, 3), outward-facing.
     laplacian : stiffness of the two Laplace solves (see :func:`.laplacian.stiffness`).
     south_fraction : fraction of the vertices held fixed in the south-pole correction.
-    info : if given, filled with what was done (``"laplacian"``, ``"fixed"``, ``"folded"``,
-        ``"fallbacks"``).
+    info : if given, filled with ``"laplacian"`` and ``"fallbacks"``.
 
-    Returns
-    -------
-    (V, 3) unit vectors, positively oriented for the given winding when no triangle folds.
+    Yields
+    ------
+    (points, fixed) : (V, 3) unit vectors and the number of vertices the correction held
+        (0 for the uncorrected map). In order: the correction with ``south_fraction`` of the
+        vertices fixed, with five times as many (Choi et al.'s fallback; it helps on very
+        coarse meshes), and the map of step 4 without correction; a correction whose solve is
+        singular or not finite is left out. The caller stops at the first map it accepts, so
+        only the maps it asks for are computed.
 
     Raises
     ------
@@ -117,7 +125,7 @@ def choi_map(
     info.setdefault("fallbacks", [])
     n = len(vertices)
     K = stiffness(vertices, faces, laplacian)
-    # One elimination order for both solves; below ORDER_MIN_VERTICES SuperLU's own is as fast.
+    # One elimination order for all solves; below ORDER_MIN_VERTICES SuperLU's own is as fast.
     order = mesh_order(vertices, faces) if n >= ORDER_MIN_VERTICES else None
     info["laplacian"] = laplacian
 
@@ -142,41 +150,60 @@ def choi_map(
     if signed.sum() < 0:
         z = np.conj(z)
 
-    # Balance the resolution of the two poles.
+    # Balance the resolution of the two poles. A vertex can sit exactly at z = 0 (on a
+    # tiny mesh, the centroid of T*'s opposite vertex): its chart value 1 / conj(z) is then
+    # infinite, which the finiteness checks handle, so the division is not warned about.
     zs = z[corners]
     north = np.mean(np.abs(zs - zs[[1, 2, 0]]))
     near = np.abs(z[faces]).sum(axis=1)
     near[star] = np.inf
     inner = faces[int(np.argmin(near))]
-    w = 1.0 / np.conj(z[inner])
-    south = np.mean(np.abs(w - w[[1, 2, 0]]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = 1.0 / np.conj(z[inner])
+        south = np.mean(np.abs(w - w[[1, 2, 0]]))
     if np.isfinite(south) and south > 0 and north > 0:
         z *= np.sqrt(south / north)
     sphere = north_projection(z)
-    folded = count_folded(sphere, faces)
 
-    # South-pole correction.
+    # South-pole correction. P = south_chart(sphere) = 1 / conj(z), computed from z to
+    # avoid the cancellation in 1 + z_3 near the south pole, where the fixed vertices are.
     by_height = np.argsort(sphere[:, 2], kind="stable")
-    count = max(int(round(south_fraction * n)), 3)
-    # P = south_chart(sphere) = 1 / conj(z), computed from z to avoid the cancellation in
-    # 1 + z_3 near the south pole, where the fixed vertices are.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        p = 1.0 / np.conj(z)
-    for _ in range(2):
-        fixed = by_height[: min(count, n - 3)]
-        try:
-            q = dirichlet_solve(K, fixed, np.c_[p[fixed].real, p[fixed].imag], order)
-        except NumericalError:
-            q = None
-        if q is not None:
-            corrected = from_south_chart(q[:, 0] + 1j * q[:, 1])
-            now = count_folded(corrected, faces)
-            if np.all(np.isfinite(corrected)) and now <= folded:
-                info["fixed"] = int(len(fixed))
-                info["folded"] = now
-                return corrected
-        info["fallbacks"].append(f"south-pole correction with {len(fixed)} fixed vertices failed")
-        count *= 5
-    info["fixed"] = 0
-    info["folded"] = folded
-    return sphere
+    counts = dict.fromkeys(min(max(int(round(c * south_fraction * n)), 3), n - 3) for c in (1, 5))
+    for count in counts:
+        fixed = by_height[:count]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            p = 1.0 / np.conj(z[fixed])
+        corrected = None
+        if np.all(np.isfinite(p)):
+            try:
+                q = dirichlet_solve(K, fixed, np.c_[p.real, p.imag], order)
+                corrected = from_south_chart(q[:, 0] + 1j * q[:, 1])
+            except NumericalError:
+                pass
+        if corrected is not None and np.all(np.isfinite(corrected)):
+            yield corrected, count
+        else:
+            info["fallbacks"].append(
+                f"south-pole correction with {count} fixed vertices failed (singular or not finite)"
+            )
+    yield sphere, 0
+
+
+def choi_map(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    *,
+    laplacian: str = "cotan",
+    south_fraction: float = 0.1,
+    info: dict | None = None,
+) -> np.ndarray:
+    """Map a closed genus-0 mesh with outward-facing triangles conformally onto the sphere.
+
+    The first, most conformal map of :func:`choi_maps` (the south-pole correction when its
+    solve succeeds); whether it folds is for the caller to check (:mod:`.pipeline` does,
+    after balancing). ``info`` also gets ``"fixed"``, the vertices the correction held.
+    """
+    info = {} if info is None else info
+    maps = choi_maps(vertices, faces, laplacian=laplacian, south_fraction=south_fraction, info=info)
+    points, info["fixed"] = next(maps)
+    return points

@@ -17,7 +17,15 @@ from stochshape.errors import NumericalError
 
 from .ordering import nested_dissection
 
-__all__ = ["LAPLACIANS", "stiffness", "mesh_order", "factorise", "restrict_order", "dirichlet_solve"]
+__all__ = [
+    "LAPLACIANS",
+    "stiffness",
+    "positive_stiffness",
+    "mesh_order",
+    "factorise",
+    "restrict_order",
+    "dirichlet_solve",
+]
 
 #: Stiffness matrices :func:`stiffness` builds.
 LAPLACIANS: tuple[str, ...] = ("cotan", "intrinsic-delaunay", "uniform")
@@ -55,6 +63,33 @@ def stiffness(vertices: np.ndarray, faces: np.ndarray, kind: str = "cotan") -> s
     else:
         raise ValueError(f"unknown Laplacian {kind!r}; use one of {', '.join(LAPLACIANS)}")
     return sp.csc_matrix(-L)
+
+
+def positive_stiffness(vertices: np.ndarray, faces: np.ndarray, *, floor: float = 1e-3) -> sp.csr_matrix:
+    """The cotangent stiffness matrix with every edge weight raised to at least ``floor`` times the mean.
+
+    With all edge weights positive, the discrete harmonic map of a disc whose boundary is
+    fixed on a convex polygon is an embedding: no triangle folds (Tutte 1963; Floater 2003,
+    "One-to-one piecewise linear mappings over triangulations", Math. Comp. 72, 685-696).
+    Edges whose cotangent weight is above the floor keep it (negative weights come from two
+    opposite angles summing past 180 degrees), so maps built with it stay close to conformal
+    away from near-degenerate triangles.
+
+    Parameters
+    ----------
+    vertices : (V, 3); faces : (F, 3).
+    floor : the smallest edge weight, relative to the mean absolute cotangent weight.
+
+    Returns
+    -------
+    csr_matrix, positive semi-definite, rows summing to zero.
+    """
+    L = sp.coo_matrix(-stiffness(vertices, faces, "cotan"))
+    off = L.row != L.col
+    rows, cols, weights = L.row[off], L.col[off], L.data[off]
+    weights = np.maximum(weights, floor * np.abs(weights).mean())
+    W = sp.csr_matrix((weights, (rows, cols)), shape=L.shape)
+    return sp.csr_matrix(sp.diags(np.asarray(W.sum(axis=1)).ravel()) - W)
 
 
 def mesh_order(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
