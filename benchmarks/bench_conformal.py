@@ -1,23 +1,32 @@
 """The conformal parameterisation against lapy's ``spherical_conformal_map``, and radial projection.
 
-For each closed genus-0 mesh of the shared set, runs side by side:
+For each closed genus-0 mesh of the shared set (the six friendly ones and the three with
+long thin parts: human_man, scorpion, stuffedtoy), runs side by side:
 
 * **ours**: ``conformal_map(v, f)`` (Choi, Lam & Lui 2015 + Möbius balancing), the whole
-  pipeline: mesh checks, the map, balancing, alignment; and its core alone
-  (:func:`stochshape_plugins.conformal.flash.choi_map`, the same steps lapy takes);
+  pipeline: mesh checks, the map, balancing, the fold checks and repair, alignment; and its
+  core alone (:func:`stochshape_plugins.conformal.flash.choi_map`, the same steps lapy takes);
+  a mesh it refuses (:class:`~stochshape.errors.FoldedMapError`) is reported as such;
 * **cmcf**: ``conformal_map(v, f, method="cmcf")`` (Kazhdan, Solomon & Ben-Chen 2012);
 * **lapy**: ``lapy.conformal.spherical_conformal_map`` (if installed: ``pip install
   lapy``, or the project's ``bench`` extra), which stops on several of these meshes;
 * **radial**: the normalised direction from the area-weighted centroid (quality only);
 
-and reports seconds (best of ``--repeats``), the mean angle distortion (degrees),
-flipped triangles and bijectivity from :func:`stochshape.quality.map_quality`, and the
-ratios ours / lapy. Then seconds against vertex count on spot, loop-subdivided 0, 1 and
-2 times (2.9k, 11.7k, 46.9k vertices).
+and reports seconds (best of ``--repeats``), the mean angle distortion (degrees), the mean
+|log area ratio|, flipped triangles and bijectivity from
+:func:`stochshape.quality.map_quality`, and the ratios ours / lapy. Then seconds against
+vertex count on spot, loop-subdivided 0, 1 and 2 times (2.9k, 11.7k, 46.9k vertices).
+
+``--crowding`` adds the measurements behind the refusals (see :mod:`.folds` of the
+plugin): for the balanced cotangent map of each mesh, how many spherical triangles are
+smaller than the orientation test can resolve and how many of the folds are among them,
+how many separate clusters they form, and the best a Möbius boost can do (a random search
+over 2400 boosts); and how often :func:`stochshape.geometry.solid_angles` gets the sign of a
+tiny, positively oriented triangle wrong.
 
 Run on demand, not part of the test suite::
 
-    .venv/bin/python benchmarks/bench_conformal.py [--repeats 3] [--no-cmcf] [--json out.json]
+    .venv/bin/python benchmarks/bench_conformal.py [--repeats 3] [--no-cmcf] [--crowding] [--json out.json]
 
 Timings are wall-clock on whatever machine runs it; on a shared 2-core machine they
 are indicative only, so compare the ratios.
@@ -36,14 +45,17 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from stochshape.geometry import face_areas
+from stochshape.errors import FoldedMapError
+from stochshape.geometry import face_areas, solid_angles
 from stochshape.meshio import load_mesh
 from stochshape.quality import map_quality
 from stochshape_plugins.conformal import conformal_map
 from stochshape_plugins.conformal.flash import choi_map
 
 MESH_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"
-CLOSED_GENUS0 = ["spot", "blub", "bunny_closed", "armadillo", "hand_closed", "goathead"]
+CLOSED_GENUS0 = [
+    "spot", "blub", "bunny_closed", "armadillo", "hand_closed", "goathead", "human_man", "scorpion", "stuffedtoy",
+]
 
 
 def best_of(fn: Callable[[], np.ndarray], repeats: int) -> tuple[float, np.ndarray]:
@@ -86,7 +98,16 @@ def lapy_map():
 def measure(v, f, fn, repeats):
     """``{"seconds", "angle", "flips", "bijective", "area", "error"}`` of one method on one mesh."""
     try:
-        seconds, x = best_of(lambda: fn(v, f), repeats)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the Tutte fallback's warning, if any, is in the numbers
+            seconds, x = best_of(lambda: fn(v, f), repeats)
+    except FoldedMapError as exc:  # the conformal map refuses crowded meshes; time the refusal
+        start = time.perf_counter()
+        try:
+            fn(v, f)
+        except FoldedMapError:
+            pass
+        return {"seconds": time.perf_counter() - start, "error": f"refuses: {exc}", "refused": True}
     except Exception as exc:  # lapy stops on several meshes; record why
         return {"seconds": None, "error": f"{type(exc).__name__}: {exc}"}
     q = map_quality(v, f, x)
@@ -103,6 +124,8 @@ def measure(v, f, fn, repeats):
 
 
 def fmt(r: dict, key: str, spec: str) -> str:
+    if r.get("refused"):
+        return format(r["seconds"], spec) if key == "seconds" else "refuses"
     if r.get("error"):
         return "fails"
     value = r[key]
@@ -115,10 +138,76 @@ def ratio(a: dict, b: dict, key: str) -> str:
     return f"{a[key] / b[key]:.2f}"
 
 
+def orientation_noise(seed: int = 1, n: int = 20000) -> dict[float, float]:
+    """Fraction of tiny positively oriented equilateral triangles that ``solid_angles`` calls folded, by area."""
+    rng = np.random.default_rng(seed)
+    c = rng.standard_normal((n, 3))
+    c /= np.linalg.norm(c, axis=1, keepdims=True)
+    t1 = np.cross(c, rng.standard_normal((n, 3)))
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(c, t1)
+    out = {}
+    for h in (1e-7, 1e-8, 3e-9, 1e-9, 1e-10):
+        corners = [c + h * (np.cos(a) * t1 + np.sin(a) * t2) for a in (0.0, 2 * np.pi / 3, 4 * np.pi / 3)]
+        pts = np.concatenate([p / np.linalg.norm(p, axis=1, keepdims=True) for p in corners])
+        faces = np.arange(3 * n).reshape(3, n).T
+        out[float(np.sqrt(3) / 4 * h * h)] = float(np.mean(solid_angles(pts, faces) <= 0))
+    return out
+
+
+def crowding(results: dict, boosts: int = 2400) -> None:
+    """Print the measurements behind the refusals (see the module docstring)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    from stochshape_plugins.conformal.folds import ORIENTATION_FLOOR, count_folds
+    from stochshape_plugins.conformal.mobius import balance
+    from stochshape_plugins.conformal.pipeline import normalised_copy
+
+    print("\n## Orientation test on tiny triangles (solid_angles <= 0 on positively oriented ones)\n")
+    print("| spherical area | wrong sign |")
+    print("|---:|---:|")
+    for area, wrong in orientation_noise().items():
+        print(f"| {area:.1e} | {100 * wrong:.1f} % |")
+    print(f"\n## Crowding of the balanced cotangent map (floor: spherical area {ORIENTATION_FLOOR:.0e})\n")
+    print("| mesh | folds | tiny triangles | folds among them | clusters of tiny triangles "
+          "| fewest tiny after any boost |")
+    print("|---|---:|---:|---:|---:|---:|")
+    rng = np.random.default_rng(0)
+    for name in CLOSED_GENUS0:
+        v, f = load_mesh(MESH_DIR / f"{name}.obj")
+        x, areas, _ = normalised_copy(v, f)
+        p, _ = balance(choi_map(x, f), f, areas)
+        count = count_folds(p, f, areas)
+        a = face_areas(p, f)
+        tiny = np.flatnonzero(a < ORIENTATION_FLOOR)
+        clusters = 0
+        if len(tiny):
+            rows = np.repeat(np.arange(len(tiny)), 3)
+            incidence = sp.coo_matrix((np.ones(len(rows)), (rows, f[tiny].ravel())), shape=(len(tiny), len(v))).tocsr()
+            clusters = connected_components(incidence @ incidence.T, directed=False)[0]
+        # A boost x -> c + (1 - |c|^2)(x + c) / |x + c|^2 scales areas by ((1 - |c|^2) / |x + c|^2)^2.
+        log_area = np.log(np.maximum(a, 1e-300))
+        centres = p[f].mean(axis=1)
+        centres /= np.linalg.norm(centres, axis=1, keepdims=True)
+        best = len(tiny)
+        for radius in np.repeat([0.3, 0.6, 0.9, 0.99, 0.999, 0.9999], boosts // 6):
+            c = rng.standard_normal(3)
+            c *= radius / np.linalg.norm(c)
+            moved = log_area + 2 * np.log((1 - c @ c) / np.einsum("ij,ij->i", centres + c, centres + c))
+            best = min(best, int(np.count_nonzero(moved < np.log(ORIENTATION_FLOOR))))
+        results.setdefault("crowding", {})[name] = {
+            "folds": count.folded, "tiny": count.tiny, "tiny_folded": count.tiny_folded,
+            "clusters": int(clusters), "best_boost": best,
+        }
+        print(f"| {name} | {count.folded} | {count.tiny} | {count.tiny_folded} | {clusters} | {best} |", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--no-cmcf", action="store_true", help="skip conformalized mean-curvature flow")
+    parser.add_argument("--crowding", action="store_true", help="also measure the crowding behind the refusals")
     parser.add_argument("--json", type=Path, help="also write the numbers to this file")
     args = parser.parse_args()
     if not MESH_DIR.is_dir():
@@ -159,15 +248,25 @@ def main() -> None:
         print(f"\nlapy on {name}: {err}")
 
     print("\n## Quality report, radial and conformal (ours)\n")
-    print("| mesh | map | flips | bijective | angle mean | angle p95 | mean abs mu | area mean abs log |")
-    print("|---|---|---:|---|---:|---:|---:|---:|")
+    print("| mesh | map | flips | bijective | angle mean | angle p95 | mean abs mu | area mean abs log | seconds |")
+    print("|---|---|---:|---|---:|---:|---:|---:|---:|")
     for name, r in results["meshes"].items():
         for m in ("radial", "ours"):
             q = r[m]
+            label = "conformal" if m == "ours" else m
+            if q.get("error"):
+                print(f"| {name} | {label} | {fmt(q, 'flips', 'd')} | - | - | - | - | - | {fmt(q, 'seconds', '.3f')} |")
+                continue
             print(
-                f"| {name} | {'conformal' if m == 'ours' else m} | {q['flips']} | {fmt(q, 'bijective', '')} "
-                f"| {q['angle']:.2f} | {q['angle_p95']:.2f} | {q['beltrami']:.3f} | {q['area']:.2f} |"
+                f"| {name} | {label} | {q['flips']} | {fmt(q, 'bijective', '')} "
+                f"| {q['angle']:.2f} | {q['angle_p95']:.2f} | {q['beltrami']:.3f} | {q['area']:.2f} "
+                f"| {q['seconds']:.3f} |"
             )
+    for name, r in results["meshes"].items():
+        if r["ours"].get("refused"):
+            print(f"\nconformal on {name}: {r['ours']['error']}")
+    if args.crowding:
+        crowding(results)
 
     print("\n## Seconds against vertex count (spot, loop-subdivided)\n")
     print(

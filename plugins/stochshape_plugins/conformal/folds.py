@@ -13,7 +13,7 @@ A conformal map cannot avoid such triangles on a mesh with long thin parts: a tu
 length ``L`` and girth ``C`` is conformally an annulus whose radii differ by the factor
 ``exp(2 pi L / C)``, so the map shrinks the tube's far end by that factor, and the factors
 multiply along a limb and its fingers. That is the *crowding* of conformal maps (Driscoll &
-Trefethen 2002, section 2.6). A Möbius map enlarges one part of the sphere only by shrinking
+Trefethen 2002). A Möbius map enlarges one part of the sphere only by shrinking
 the rest, so when several parts crowd no normalisation lifts them all. Folds among
 triangles of ordinary size come from the discretisation instead (near-degenerate
 triangles, negative cotangent weights) and can be repaired (:mod:`.untangle`).

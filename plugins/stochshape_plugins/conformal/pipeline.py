@@ -97,8 +97,9 @@ def conformal_map(
     laplacian : ``"cotan"``, ``"intrinsic-delaunay"``, ``"uniform"`` (Tutte's graph
         Laplacian: bijective, not conformal), or ``"auto"``: for Choi's method the
         cotangent Laplacian, then the intrinsic Delaunay one if a triangle folds, then a
-        local repair of the map with the fewest folds (:mod:`.untangle`), then Tutte's
-        embedding (with a warning); for cMCF the cotangent Laplacian and the repair.
+        local repair of the least folded of those maps (:mod:`.untangle`), then Tutte's
+        embedding (with a warning); for cMCF the cotangent Laplacian and the repair. Every
+        choice is followed by the repair when its map folds.
     balance : apply Möbius balancing (Baden, Crane & Kazhdan 2018, :mod:`.mobius`) with
         the mesh's face areas as weights, which leaves only a rotation free.
     align : rotate the sphere to line up with the mesh (:func:`.mobius.align`), which makes
@@ -126,8 +127,9 @@ def conformal_map(
     stochshape.errors.FoldedMapError
         When every map tried still folds a triangle. Its message says why: the mesh's thin
         parts crowd the conformal map into regions too small for double precision
-        (:mod:`.folds`), or the mesh has near-degenerate triangles; and what to use instead
-        (the ``area-preserving`` parameterisation, or a remesh).
+        (:mod:`.folds`), the mean-curvature flow did not converge, or the mesh has
+        near-degenerate triangles; and what to do instead (the ``area-preserving``
+        parameterisation, more flow steps, or a remesh).
     stochshape.errors.NumericalError
         If the linear solves fail even after the fallbacks.
 
@@ -267,16 +269,18 @@ def _warn_tutte(best: _Candidate, points: np.ndarray, x: np.ndarray, faces: np.n
     """Warn that the map is Tutte's embedding: bijective (it was just verified) but not conformal."""
     error = float(np.degrees(np.abs(corner_angles(points, faces) - corner_angles(x, faces))).mean())
     if best.count.crowded:
-        cause = "this mesh's thin parts crowd the conformal map into regions too small for double precision"
-        advice = "The 'area-preserving' parameterisation maps such meshes bijectively with less distortion"
+        cause = ("its thin parts crowd the conformal map into regions too small for double precision, "
+                 "which no local repair fixes")
+        advice = "The 'area-preserving' parameterisation maps such meshes bijectively"
     else:
         largest = float(np.degrees(corner_angles(x, faces).max()))
-        cause = f"the mesh has near-degenerate triangles, largest corner angle {largest:.1f} degrees"
+        cause = (f"near-degenerate triangles, largest corner angle {largest:.1f} degrees, which the local "
+                 "repair could not untangle")
         advice = "Remesh to remove the near-degenerate triangles for a conformal map"
     warnings.warn(
-        f"the conformal Laplacians fold {best.count.folded} triangles of this mesh even after a local repair "
-        f"({cause}), so the map fell back to Tutte's embedding: bijective (no folded triangle) but not "
-        f"conformal (mean angle error {error:.2f} degrees). {advice}",
+        f"the conformal Laplacians fold {best.count.folded} triangles of this mesh ({cause}), so the map "
+        f"fell back to Tutte's embedding: bijective (no folded triangle) but not conformal (mean angle "
+        f"error {error:.2f} degrees). {advice}",
         RuntimeWarning,
         stacklevel=3,
     )

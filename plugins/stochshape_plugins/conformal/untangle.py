@@ -40,11 +40,11 @@ __all__ = ["untangle", "vertex_adjacency"]
 
 
 def vertex_adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
-    """The symmetric ``(V, V)`` 0/1 adjacency matrix of the mesh's edges."""
+    """The symmetric ``(V, V)`` 0/1 adjacency matrix of the mesh's edges (int32, so products count)."""
     i = faces.ravel()
     j = faces[:, [1, 2, 0]].ravel()
-    A = sp.coo_matrix((np.ones(len(i), dtype=np.int8), (i, j)), shape=(n_vertices, n_vertices)).tocsr()
-    return ((A + A.T) > 0).astype(np.int8).tocsr()
+    A = sp.coo_matrix((np.ones(len(i), dtype=np.int32), (i, j)), shape=(n_vertices, n_vertices)).tocsr()
+    return ((A + A.T) > 0).astype(np.int32).tocsr()
 
 
 def _tangent_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -112,7 +112,7 @@ def untangle(
     rings, grown = 1, 0
     while rings <= max_rings:
         for _ in range(rings - grown):
-            region = region | (adjacency @ region.astype(np.int8) > 0)
+            region = region | (adjacency @ region.astype(np.int32) > 0)
         grown = rings
         if region.sum() > max_fraction * n_vertices:
             return None
