@@ -92,13 +92,3 @@ def mesh_file():
 
     return find
 
-
-# Transitional names, until every test module uses the fixtures above.
-MESH_DIR = SHARED_DIR
-
-
-@pytest.fixture(scope="session")
-def mesh_dir() -> Path:
-    if not SHARED_DIR.is_dir():
-        pytest.skip(f"shared meshes not found at {SHARED_DIR}")
-    return SHARED_DIR

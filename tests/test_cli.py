@@ -65,10 +65,10 @@ def test_simulate_with_config_file_and_options(tmp_path):
     np.testing.assert_array_equal(np.load(out / "trajectory.npz")["vertices"], np.load(again / "trajectory.npz")["vertices"])
 
 
-def test_simulate_mesh_file(tmp_path, mesh_dir):
-    out = tmp_path / "goat"
-    assert main(["simulate", str(mesh_dir / "goathead.obj"), "--steps", "2", "--no-render", "--out", str(out)]) == 0
-    assert np.load(out / "trajectory.npz")["vertices"].shape == (3, 2763, 3)
+def test_simulate_mesh_file(tmp_path, mesh_file):
+    out = tmp_path / "cow"
+    assert main(["simulate", str(mesh_file("spot.obj")), "--steps", "2", "--no-render", "--out", str(out)]) == 0
+    assert np.load(out / "trajectory.npz")["vertices"].shape == (3, 2930, 3)
 
 
 @pytest.mark.parametrize(
@@ -102,14 +102,21 @@ def test_debug_shows_the_traceback(tmp_path):
     assert proc.returncode != 0 and "Traceback" in proc.stderr
 
 
-@pytest.mark.parametrize(
-    "name", ["spot.obj", "blub.obj", "bunny_closed.obj", "armadillo.obj", "hand_closed.obj", "goathead.obj"]
-)
-def test_simulate_conformal_on_each_closed_shared_mesh(tmp_path, mesh_dir, name, capsys):
+#: The closed genus-0 test meshes whose thin parts crowd the conformal map beyond double precision.
+CONFORMAL_REFUSES = ("human_man.obj", "scorpion.obj")
+
+
+def test_simulate_conformal_on_each_closed_mesh(tmp_path, mesh_file, closed_mesh_name, capsys):
     out = tmp_path / "run"
-    args = ["simulate", str(mesh_dir / name), "--parameterisation", "conformal", "--steps", "2", "--no-render"]
-    assert main([*args, "--out", str(out)]) == 0
-    assert "0/" in capsys.readouterr().out  # the quality line: no flipped triangle
+    args = ["simulate", str(mesh_file(closed_mesh_name)), "--parameterisation", "conformal", "--steps", "2"]
+    status = main([*args, "--no-render", "--out", str(out)])
+    captured = capsys.readouterr()
+    if closed_mesh_name in CONFORMAL_REFUSES:
+        assert status == 1 and "'area-preserving' parameterisation" in captured.err and not out.exists()
+        return
+    assert status == 0
+    faces = len(np.load(out / "trajectory.npz")["faces"])
+    assert f"map (conformal): 0/{faces} flipped triangles, bijective" in captured.out
     quality = json.loads((out / "quality.json").read_text())
     assert quality["n_flipped"] == 0 and quality["bijective"]
 

@@ -18,7 +18,6 @@ from stochshape import (
     Registry,
     Simulator,
 )
-from stochshape.meshio import load_mesh
 from stochshape_plugins.local_covariances import (
     LevelDecay,
     Localised,
@@ -30,7 +29,6 @@ from stochshape_plugins.local_covariances import (
 )
 from stochshape_plugins.wavelets import HealpixHaar, HealpixWavelet
 
-from conftest import MESH_DIR as MESHES  # noqa: E402
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "localised_noise.py"
 
 
@@ -61,10 +59,7 @@ def test_level_decay_on_wavelets_is_a_power_of_two_per_level():
         LevelDecay(min_level=4).check_compatible(basis)
 
 
-def test_level_decay_on_harmonics_is_the_sobolev_law():
-    registry = Registry()
-    if not {"spherical-harmonics", "sobolev"} <= set(registry.names("basis") + registry.names("covariance")):
-        pytest.skip("needs the 'spherical-harmonics' basis and the 'sobolev' covariance")
+def test_level_decay_on_harmonics_is_the_sobolev_law(registry):
     harmonics = registry.create("basis", "spherical-harmonics", max_degree=10)
     sobolev = registry.create("covariance", "sobolev", nu=2.5, scale=0.7)
     cov = LevelDecay(alpha=2.5, scale=0.7)
@@ -170,10 +165,7 @@ def test_localised_rejects_bad_weights():
         bad.eigenvalues(HealpixHaar(level=1))
 
 
-def test_localised_needs_element_locations():
-    registry = Registry()
-    if "spherical-harmonics" not in registry.names("basis"):
-        pytest.skip("no 'spherical-harmonics' basis is registered")
+def test_localised_needs_element_locations(registry):
     harmonics = registry.create("basis", "spherical-harmonics", max_degree=8)
     cov = Localised(centres=[[0, 0, 1]])
     with pytest.raises(IncompatibleComponentsError) as info:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+import warnings
 
 import numpy as np
 import pytest
@@ -21,18 +21,8 @@ from stochshape.meshcheck import (
     WindingError,
     check_mesh,
 )
-from stochshape.meshio import load_mesh
 from stochshape.shapes import blob, sphere, torus
-
-from conftest import MESH_DIR  # noqa: E402
-CLOSED_GENUS0 = ["spot.obj", "blub.obj", "bunny_closed.obj", "armadillo.obj", "hand_closed.obj", "goathead.obj"]
-
-
-def shared(name: str) -> Path:
-    path = MESH_DIR / name
-    if not path.is_file():
-        pytest.skip(f"shared mesh {name} not found in {MESH_DIR}")
-    return path
+from stochshape.testing.data import holed_sphere
 
 
 def tetrahedron() -> tuple[np.ndarray, np.ndarray]:
@@ -147,6 +137,32 @@ def test_degenerate_faces():
         check_mesh(flat, f, closed_genus0=True)
 
 
+@pytest.mark.parametrize("scale", [1e150, 1e-150, 1e300, 1e-300])
+def test_huge_and_tiny_coordinates_are_measured_like_unit_ones(mesh, scale):
+    """Tolerances are relative to the mesh's size and it is measured at an exact power-of-two scale."""
+    v, f = mesh("spot.obj")
+    reference = check_mesh(v, f, closed_genus0=True).as_dict()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        assert check_mesh(v * scale, f, closed_genus0=True).as_dict() == reference
+
+
+@pytest.mark.parametrize("scale", [1e200, 1e-200])
+def test_defects_are_found_at_any_scale(scale):
+    v, f = tetrahedron()
+    assert check_mesh(v * scale, f, closed_genus0=True).is_closed_genus0
+    flat = v.copy()
+    flat[2] = [2.0, 0.0, 0.0]  # face (0, 2, 1) has zero area
+    with pytest.raises(DegenerateMeshError, match="1 degenerate face"):
+        check_mesh(flat * scale, f, closed_genus0=True)
+    doubled = np.vstack([v, v[:1] * (1 + 1e-14)])  # a copy of vertex 0, within the relative tolerance
+    split = f.copy()
+    split[1] = [4, 1, 3]
+    with pytest.raises(DuplicateVertexError, match="1 duplicate vertex"):
+        check_mesh(doubled * scale, split, closed_genus0=True)
+    assert check_mesh(v * scale, f[:, ::-1]).volume_sign == -1
+
+
 def test_unreferenced_vertex():
     v, f = tetrahedron()
     r = check_mesh(np.vstack([v, [[3.0, 3.0, 3.0]]]), f)
@@ -198,31 +214,30 @@ def test_builtin_genus0_shapes_pass():
         assert check_mesh(v, f, closed_genus0=True).genus == 0
 
 
-@pytest.mark.parametrize("name", CLOSED_GENUS0)
-def test_shared_closed_meshes_pass(name):
-    v, f = load_mesh(shared(name))
+def test_shared_closed_meshes_pass(mesh, closed_mesh_name):
+    v, f = mesh(closed_mesh_name)
     r = check_mesh(v, f, closed_genus0=True)
     assert r.euler_characteristic == 2 and r.genus == 0 and r.volume_sign == 1
 
 
-def test_bob_is_rejected_for_its_genus():
-    v, f = load_mesh(shared("bob.obj"))
+def test_bob_is_rejected_for_its_genus(mesh):
+    v, f = mesh("bob.obj")
     with pytest.raises(GenusError, match=r"genus 1 \(Euler characteristic 0\).*radial"):
         check_mesh(v, f, closed_genus0=True, purpose="the conformal parameterisation")
 
 
-def test_bunny_with_holes_is_rejected_as_open():
-    v, f = load_mesh(shared("bunny_holes.ply"), repair=True)
+def test_a_mesh_with_holes_is_rejected_as_open():
+    v, f = holed_sphere(holes=5)
     r = check_mesh(v, f)
-    assert (r.boundary_loops, r.boundary_edges, r.euler_characteristic, r.genus) == (5, 223, -3, 0)
+    assert (r.boundary_loops, r.euler_characteristic, r.genus) == (5, -3, 0)
     with pytest.raises(OpenMeshError, match="5 boundary loop.*fill the holes.*radial"):
         check_mesh(v, f, closed_genus0=True)
 
 
-def test_bunny_with_holes_unprocessed_reports_unreferenced_vertices():
-    trimesh = pytest.importorskip("trimesh")
-    mesh = trimesh.load(shared("bunny_holes.ply"), process=False)
-    r = check_mesh(mesh.vertices, mesh.faces)
-    assert r.unreferenced_vertices == 1113 and r.boundary_loops == 5
-    with pytest.raises(DegenerateMeshError, match="1113 vertex/vertices used by no face.*also: .*5 boundary loop"):
-        check_mesh(mesh.vertices, mesh.faces, closed_genus0=True)
+def test_unreferenced_vertices_are_reported_before_the_holes():
+    v, f = holed_sphere(holes=5)
+    v = np.vstack([v, np.full((3, 3), 2.0) + np.arange(3)[:, None]])
+    r = check_mesh(v, f)
+    assert r.unreferenced_vertices == 3 and r.boundary_loops == 5
+    with pytest.raises(DegenerateMeshError, match="3 vertex/vertices used by no face.*also: .*5 boundary loop"):
+        check_mesh(v, f, closed_genus0=True)

@@ -219,17 +219,17 @@ def test_explicit_times_are_written_to_the_config_and_rerun(tmp_path):
     np.testing.assert_array_equal(run_config(path).vertices, traj.vertices)
 
 
-def test_mesh_paths_in_a_config_file_are_relative_to_it(tmp_path, mesh_dir):
+def test_mesh_paths_in_a_config_file_are_relative_to_it(tmp_path, mesh_file):
     import shutil
 
     from stochshape.config import write_config
 
     (tmp_path / "meshes").mkdir()
-    shutil.copy(mesh_dir / "goathead.obj", tmp_path / "meshes" / "goat.obj")
+    shutil.copy(mesh_file("spot.obj"), tmp_path / "meshes" / "goat.obj")
     (tmp_path / "configs").mkdir()
     write_config(tmp_path / "configs" / "run.toml", {**SMALL, "run": {"shape": "../meshes/goat.obj", "steps": 2}})
     traj = run_config(tmp_path / "configs" / "run.toml")
-    assert traj.vertices.shape == (3, 2763, 3)
+    assert traj.vertices.shape == (3, 2930, 3)
     assert traj.config["run"]["shape"] == str((tmp_path / "meshes" / "goat.obj").resolve())
 
 

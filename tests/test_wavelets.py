@@ -9,7 +9,6 @@ import pytest
 import pywt
 
 from stochshape import InputError, InvalidParameterError, Registry, Simulator
-from stochshape.meshio import load_mesh
 from stochshape.shapes import blob
 from stochshape_plugins import healpix
 from stochshape_plugins.wavelets import (
@@ -20,7 +19,6 @@ from stochshape_plugins.wavelets import (
     filter_error,
 )
 
-from conftest import MESH_DIR as MESHES  # noqa: E402
 
 #: (basis, label) pairs checked for orthonormality and reconstruction.
 BASES = [
@@ -294,13 +292,8 @@ def test_smooth_wavelet_locations_are_where_the_energy_is():
 # -- fitting at mesh vertices -------------------------------------------------------------
 
 
-def test_fit_at_mapped_mesh_vertices():
-    if not MESHES.is_dir():
-        pytest.skip(f"the shared meshes are not at {MESHES}")
-    registry = Registry()
-    if "radial" not in registry.names("parameterisation"):
-        pytest.skip("no 'radial' parameterisation is registered")
-    v, f = load_mesh(MESHES / "spot.obj")
+def test_fit_at_mapped_mesh_vertices(mesh, registry):
+    v, f = mesh("spot.obj")
     points = registry.create("parameterisation", "radial").fit(v, f).points
     basis = HealpixHaar(level=2)  # 192 elements for 2930 vertices
     c = np.random.default_rng(8).standard_normal((basis.size, 3))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = [
@@ -18,6 +20,7 @@ __all__ = [
     "from_angles",
     "gauss_legendre_grid",
     "is_closed",
+    "unit_scale",
 ]
 
 
@@ -138,3 +141,17 @@ def is_closed(faces: np.ndarray, n_vertices: int) -> bool:
     edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
     _, counts = np.unique(edges[:, 0] * n_vertices + edges[:, 1], return_counts=True)
     return bool(np.all(counts == 2))
+
+
+def unit_scale(vertices: np.ndarray) -> np.ndarray:
+    """``vertices`` scaled by the power of two that brings the largest coordinate into ``[0.5, 1)``.
+
+    A power-of-two scaling is exact (it changes no bit of a coordinate's mantissa), so any
+    measure relative to the mesh's size is the same on the copy, and there squared lengths
+    and cross products neither overflow (coordinates near ``1e150``) nor underflow (near
+    ``1e-150``).
+    """
+    largest = float(np.abs(vertices).max()) if vertices.size else 0.0
+    if largest == 0.0 or not math.isfinite(largest):
+        return vertices
+    return np.ldexp(vertices, -math.frexp(largest)[1])

@@ -41,7 +41,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from .errors import InputError, MeshError
-from .geometry import signed_volume
+from .geometry import signed_volume, unit_scale
 from .validation import as_faces
 
 __all__ = [
@@ -277,10 +277,15 @@ def check_mesh(
 
     Notes
     -----
+    The mesh is measured at an exact power-of-two scale (largest coordinate in ``[0.5, 1)``)
+    and every tolerance is relative to its size, so the report is the same for the mesh
+    scaled by any power of two, and coordinates anywhere in double range (``1e-150`` or
+    ``1e150``) are measured without overflow or underflow.
+
     Cost is ``O(F log F)`` (sorting the half-edges) plus a k-d tree over the vertices;
     about 0.15 s for 35 000 vertices on a 2-core machine.
     """
-    v = _vertices(vertices)
+    v = unit_scale(_vertices(vertices))
     f = _faces(faces, len(v))
     report = _measure(v, f, duplicate_tolerance)
     if closed_genus0:

@@ -7,7 +7,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .geometry import corner_angles, face_areas, local_frames, signed_volume, solid_angles
+from .geometry import corner_angles, face_areas, local_frames, signed_volume, solid_angles, unit_scale
 
 __all__ = ["MapQuality", "map_quality", "orientation_report"]
 
@@ -75,6 +75,7 @@ def map_quality(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> 
     so inward-wound meshes are measured against their own orientation. Every quantity is
     invariant under rigid motions and uniform scaling of the mesh.
     """
+    vertices = unit_scale(np.asarray(vertices, dtype=np.float64))  # exact: nothing measured depends on the scale
     n_flipped, total, bijective = orientation_report(vertices, faces, points)
 
     d = np.degrees(np.abs(corner_angles(points, faces) - corner_angles(vertices, faces))).ravel()
