@@ -32,6 +32,17 @@ from .simulator import Simulator, Trajectory, run_config
 
 __version__ = "0.1.0"
 
+
+def __getattr__(name: str):
+    # The fitting subpackage loads on first use (``stochshape.inference``), so that
+    # ``import stochshape`` does not import scipy.optimize or matplotlib.
+    if name == "inference":
+        import importlib
+
+        return importlib.import_module(".inference", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = [
     "Basis",
     "Component",
@@ -57,5 +68,6 @@ __all__ = [
     "Trajectory",
     "UnknownComponentError",
     "hookimpl",
+    "inference",
     "run_config",
 ]

@@ -1,0 +1,170 @@
+"""A sequence of meshes of one connectivity, encoded as coefficient paths through one map.
+
+The fit sees coefficients, so a sequence of frames ``v(t_0), ..., v(t_T)`` (the same
+vertices and triangles, moving) becomes ``(T+1, K, 3)`` coefficients:
+
+1. the **first** frame is mapped to the sphere by the parameterisation, ``omega_i``;
+2. every frame is encoded through **that same map** and basis: weighted least squares
+   with the spherical areas of the first frame's map (:func:`stochshape.encoding.encode_mesh`,
+   one Gram matrix and one Cholesky factor for all frames).
+
+Mapping each frame anew would not do: a map is defined up to a rotation and changes
+with the mesh, so the coefficients would jump with the reparameterisation, a motion that
+is not the shape's. With one map, the encoding is the linear map
+``c(t) = G^{-1} E^T W v(t)`` (``G = E^T W E``), so frames made by the model itself through
+that map, ``v(t) = v(t_0) + E D(t)``, give back ``c(t) - c(t_0) = D(t)`` exactly (up to the
+tiny ridge), and the part of the mesh the truncated basis cannot represent cancels in the
+increments.
+
+**A non-bijective map** (one that folds triangles, such as radial projection of a shape
+that is not star-shaped) sends several sheets of the surface to the same region of the
+sphere: the shape function ``s(omega_i) = v_i`` is then multi-valued there, and least
+squares returns a blend of the overlapping sheets. Motion of one sheet leaks into the
+coefficients that describe the other, the residual grows, and coefficient increments of
+real (not model-made) motion are no longer independent across coefficients, which the
+likelihood assumes. :attr:`EncodedSequence.quality` reports the folds; use a bijective
+parameterisation (``conformal``) for fitting.
+
+**The radial update rule** (``radial`` parameterisation with ``update="radial"``) models a
+deformation of the unit sphere: there the coefficients are the sphere's plus the least
+squares fit of ``(v_i(t) - v_i(t_0)) / r_i``, so that the simulator's radial rule reproduces
+the frames.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..basis import Basis
+from ..encoding import encode, vertex_weights
+from ..errors import InputError
+from ..parameterisation import Parameterisation, SphericalMap
+from ..quality import MapQuality
+from ..registry import Registry
+from ..validation import as_array, as_faces, as_times
+from .likelihood import component_config
+
+__all__ = ["EncodedSequence", "encode_sequence", "ENCODING_RIDGE"]
+
+#: Tikhonov weight of the encoding (the simulator's; a Gram matrix with unit diagonal).
+ENCODING_RIDGE = 1e-9
+
+
+@dataclass(frozen=True)
+class EncodedSequence:
+    """Coefficient paths of a mesh sequence.
+
+    Attributes
+    ----------
+    coefficients : (T+1, K, 3) coefficients of each frame, ready for
+        :func:`~stochshape.inference.fit` with :attr:`times`.
+    times : (T+1,) the frames' times.
+    map : the :class:`~stochshape.parameterisation.SphericalMap` of the first frame, used
+        for every frame.
+    basis_values : (K, V) basis values at the mapped vertices.
+    residual : (T+1,) RMS distance between each frame and its reconstruction from the
+        coefficients, relative to the bounding-box diagonal of the first frame (what the
+        truncated basis cannot represent; constant in time when the motion lies in the span).
+    """
+
+    coefficients: np.ndarray
+    times: np.ndarray
+    map: SphericalMap
+    basis_values: np.ndarray
+    residual: np.ndarray
+
+    @property
+    def quality(self) -> MapQuality:
+        """The map's quality report (folded triangles, bijectivity, distortion)."""
+        return self.map.quality
+
+
+def encode_sequence(
+    frames: np.ndarray | Sequence[np.ndarray],
+    faces: np.ndarray,
+    times: np.ndarray,
+    *,
+    basis: Basis | Mapping[str, Any] | None = None,
+    parameterisation: Parameterisation | Mapping[str, Any] | None = None,
+    simulator: Any = None,
+    weights: str = "sphere",
+    ridge: float = ENCODING_RIDGE,
+    registry: Registry | None = None,
+) -> EncodedSequence:
+    """Encode frames of one mesh connectivity through one map into coefficient paths.
+
+    Parameters
+    ----------
+    frames : (T+1, V, 3) vertex positions of each frame (or a sequence of ``(V, 3)`` arrays),
+        in the units of the shape.
+    faces : (F, 3) the triangles shared by every frame.
+    times : (T+1,) strictly increasing times of the frames.
+    basis, parameterisation : the components (instances or config tables), or give
+        ``simulator`` (a :class:`~stochshape.Simulator`) to use its two.
+    weights : quadrature weights of the encoding (:func:`stochshape.encoding.vertex_weights`),
+        computed once from the first frame's map.
+    ridge : Tikhonov weight added to the Gram matrix (the simulator's by default).
+    registry : where components given as config tables are looked up.
+
+    Returns
+    -------
+    EncodedSequence
+
+    Raises
+    ------
+    InputError
+        Frames that do not share one vertex count, NaN values, times that do not match the
+        frames or do not increase.
+    MeshError
+        From the parameterisation, for a first frame it cannot map.
+    """
+    if simulator is not None:
+        if basis is not None or parameterisation is not None:
+            raise InputError("give either simulator or basis and parameterisation, not both")
+        basis, parameterisation = simulator.basis, simulator.parameterisation
+    if basis is None or parameterisation is None:
+        raise InputError("encode_sequence needs a basis and a parameterisation (or a simulator)")
+    reg = registry
+    if not isinstance(basis, Basis):
+        reg = reg if reg is not None else Registry()
+        basis = reg.from_config("basis", component_config(basis, "basis"))
+    if not isinstance(parameterisation, Parameterisation):
+        reg = reg if reg is not None else Registry()
+        parameterisation = reg.from_config("parameterisation", component_config(parameterisation, "parameterisation"))
+    try:
+        v = as_array(np.stack([np.asarray(f, dtype=np.float64) for f in frames]) if not isinstance(frames, np.ndarray) else frames, "frames")
+    except ValueError as exc:
+        raise InputError(f"frames must all have the same number of vertices (one connectivity): {exc}") from None
+    if v.ndim != 3 or v.shape[2] != 3 or v.shape[0] < 1:
+        raise InputError(f"frames must have shape (T+1, V, 3), got {v.shape}")
+    t = as_times(times)
+    if t.size != v.shape[0]:
+        raise InputError(f"{v.shape[0]} frames but {t.size} times: give one time per frame")
+    f = as_faces(faces, v.shape[1])
+    smap = parameterisation.fit(v[0], f)
+    E = basis.evaluate(smap.points)  # (V, K)
+    w = vertex_weights(smap.points, f, weights, v[0])
+    n, V, _ = v.shape
+    gains = smap.gains(v[0])
+    if gains is None:
+        target = v  # the shape function of each frame
+    else:
+        target = (v - v[0]) / gains[None, :, None]  # the sphere's displacement under the radial rule
+    values = target.transpose(1, 0, 2).reshape(V, n * 3)
+    coef = encode(basis, smap.points, values, w, ridge=ridge, basis_values=E)  # (K, n 3)
+    coef = coef.reshape(basis.size, n, 3).transpose(1, 0, 2)
+    recon = np.einsum("vk,tkc->tvc", E, coef)
+    if gains is None:
+        err = recon - v
+    else:
+        err = v[0] + gains[None, :, None] * recon - v
+        coef = coef + basis.project(lambda p: p)[None]  # c(t_0) = the unit sphere, as in a run
+    diag = float(np.linalg.norm(v[0].max(axis=0) - v[0].min(axis=0)))
+    residual = np.sqrt(np.mean(np.sum(err * err, axis=2), axis=1)) / max(diag, np.finfo(float).tiny)
+    return EncodedSequence(
+        coefficients=coef, times=t, map=smap, basis_values=np.ascontiguousarray(E.T), residual=residual
+    )
