@@ -81,7 +81,7 @@ __all__ = ["FitResult", "ModelComparison", "fit", "compare_models", "DEFAULT_PRO
 DEFAULT_PROCESSES: tuple[str, ...] = tuple(LIKELIHOODS)
 
 #: Grid points of the first search over a process parameter.
-GRID_POINTS = 17
+GRID_POINTS = 11
 
 
 @dataclass(frozen=True)
@@ -329,39 +329,67 @@ class _Objective:
 # -- numerical helpers -----------------------------------------------------------------------
 
 
-def _hessian(f, u: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Central finite-difference gradient and Hessian of ``f`` at ``u``; also ``f(u)``."""
+def _hessian(f, u: np.ndarray, steps: np.ndarray, diagonal_only: bool = False) -> tuple[np.ndarray, np.ndarray, float]:
+    """Central finite-difference gradient and Hessian of ``f`` at ``u``; also ``f(u)``.
+
+    ``diagonal_only`` leaves the off-diagonal entries zero (``2 p + 1`` evaluations instead of
+    ``2 p^2 + 1``).
+    """
     p = u.size
     f0 = f(u)
     grad = np.zeros(p)
     hess = np.zeros((p, p))
-    plus = np.zeros(p)
-    minus = np.zeros(p)
     for i in range(p):
         e = np.zeros(p)
         e[i] = steps[i]
-        plus[i], minus[i] = f(u + e), f(u - e)
-        grad[i] = (plus[i] - minus[i]) / (2 * steps[i])
-        hess[i, i] = (plus[i] - 2 * f0 + minus[i]) / steps[i] ** 2
-    for i in range(p):
-        for j in range(i):
-            ei = np.zeros(p)
-            ej = np.zeros(p)
-            ei[i], ej[j] = steps[i], steps[j]
-            val = (f(u + ei + ej) - f(u + ei - ej) - f(u - ei + ej) + f(u - ei - ej)) / (4 * steps[i] * steps[j])
-            hess[i, j] = hess[j, i] = val
+        plus, minus = f(u + e), f(u - e)
+        grad[i] = (plus - minus) / (2 * steps[i])
+        hess[i, i] = (plus - 2 * f0 + minus) / steps[i] ** 2
+    if not diagonal_only:
+        for i in range(p):
+            for j in range(i):
+                ei = np.zeros(p)
+                ej = np.zeros(p)
+                ei[i], ej[j] = steps[i], steps[j]
+                val = (f(u + ei + ej) - f(u + ei - ej) - f(u - ei + ej) + f(u - ei - ej)) / (4 * steps[i] * steps[j])
+                hess[i, j] = hess[j, i] = val
     return grad, hess, f0
 
 
 def _information(f, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Gradient and Hessian with steps of a tenth of a standard error (two passes)."""
+    """Gradient and Hessian by central differences with steps of a tenth of a standard error.
+
+    A first, diagonal pass with steps ``1e-4 (1 + |u|)`` estimates the curvature of each
+    coordinate; the steps are then set to ``0.1 / sqrt(H_ii)`` (a tenth of the marginal
+    standard error on the transformed scale), where the truncation error of the
+    differences is about ``1e-3`` relative and rounding is negligible.
+    """
     steps = 1e-4 * (1.0 + np.abs(u))
-    grad, hess, f0 = _hessian(f, u, steps)
+    _, hess, _ = _hessian(f, u, steps, diagonal_only=True)
     diag = np.diag(hess)
     if np.all(np.isfinite(diag)) and np.all(diag > 0):
         steps = np.clip(0.1 / np.sqrt(diag), 1e-7 * (1.0 + np.abs(u)), 0.1)
-        grad, hess, f0 = _hessian(f, u, steps)
-    return grad, hess, f0
+    return _hessian(f, u, steps)
+
+
+def _polish(f, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Newton steps on ``f`` from ``w`` while they help; the point, its gradient and Hessian."""
+    grad, hess, f0 = _information(f, w)
+    for _ in range(3):
+        if not np.all(np.isfinite(hess)):
+            break
+        try:
+            step = -np.linalg.solve(hess, grad)
+        except np.linalg.LinAlgError:
+            break
+        if not np.all(np.isfinite(step)) or not float(grad @ -step) > 1e-6:
+            break  # within a thousandth of a standard error of the maximum
+        trial = w + step
+        if not f(trial) < f0:
+            break
+        w = trial
+        grad, hess, f0 = _information(f, w)
+    return w, grad, hess
 
 
 def _optimise(obj: _Objective, v0: np.ndarray, bounds: list[tuple[float | None, float | None]]) -> tuple[np.ndarray, bool]:
@@ -588,30 +616,32 @@ def fit(
                     "; for theta this means the data look like Brownian motion" if p.key == "process.theta" else ""
                 )
             )
-    inner = np.flatnonzero(~on_boundary)
-
-    # polish and observed information on the interior parameters
-    def f_inner(w: np.ndarray) -> float:
-        u = u_hat.copy()
-        u[inner] = w
-        return obj.full(u)
-
     cov_u = np.full((u_hat.size, u_hat.size), np.nan)
-    if inner.size:
-        w = u_hat[inner]
-        grad, hess, f0 = _information(f_inner, w)
-        for _ in range(3):  # Newton polish of the Nelder-Mead estimate
-            try:
-                step = -np.linalg.solve(hess, grad)
-            except np.linalg.LinAlgError:
-                break
-            if not np.all(np.isfinite(step)) or not float(grad @ -step) > 1e-10:
-                break
-            trial = w + step
-            if not f_inner(trial) < f0:
-                break
-            w = trial
-            grad, hess, f0 = _information(f_inner, w)
+    while True:
+        inner = np.flatnonzero(~on_boundary)
+        if not inner.size:
+            break
+
+        def f_inner(w: np.ndarray, _inner=inner) -> float:
+            u = u_hat.copy()
+            u[_inner] = w
+            return obj.full(u)
+
+        w, grad, hess = _polish(f_inner, u_hat[inner])
+        bad = ~np.isfinite(np.diag(hess))  # the parameter whose own steps leave the valid region
+        if not bad.any():
+            bad = ~np.all(np.isfinite(hess), axis=1)
+        if bad.any():
+            # a finite-difference step left the valid region: the estimate sits at its edge
+            for i in inner[bad]:
+                on_boundary[i] = True
+                p = all_free[i]
+                notes.append(
+                    f"{p.key} = {to_natural(p, float(u_hat[i])):.4g} is at the edge of the values the {p.key.split('.')[0]} "
+                    "accepts: the likelihood is largest at the boundary and the usual standard error does not apply "
+                    "(reported as nan); consider fixing it"
+                )
+            continue
         u_hat[inner] = w
         cov_inner = _invert_information(hess, [all_free[i].key for i in inner])
         decrement = float(grad @ cov_inner @ grad)
@@ -619,6 +649,7 @@ def fit(
             converged = False
             notes.append(f"the Newton decrement at the estimate is {decrement:.3g} (not converged)")
         cov_u[np.ix_(inner, inner)] = cov_inner
+        break
     loglik = -obj.full(u_hat)
     if not math.isfinite(loglik):
         raise NumericalError("the maximised likelihood is not finite; check the data and the starting values")
