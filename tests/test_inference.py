@@ -225,6 +225,37 @@ def test_fitted_config_reproduces_the_maximised_likelihood(process, reg, basis, 
     assert result.bic == pytest.approx(k_expected * math.log(result.n_obs) - 2 * result.loglik)
 
 
+def test_fixed_process_parameter(reg, basis, ou_paths):
+    coef, times = ou_paths
+    half = fit(coef, times, process="fbm", covariance="power-law", basis=basis, fixed={"process.hurst": 0.5}, registry=reg)
+    bm = fit(coef, times, process="brownian", covariance="power-law", basis=basis, registry=reg)
+    assert "process.hurst" not in half.params and half.fixed["process.hurst"] == 0.5
+    assert half.n_params == bm.n_params == 2
+    assert half.loglik == pytest.approx(bm.loglik, rel=1e-9)
+    assert half.params["covariance.alpha"] == pytest.approx(bm.params["covariance.alpha"], rel=1e-5)
+
+
+def test_select_fits_a_subset_of_the_coefficients(reg, basis, ou_paths):
+    coef, times = ou_paths
+    keep = basis.levels >= 1
+    sub = fit(coef, times, process="ou", covariance="power-law", basis=basis, select=keep, registry=reg)
+    assert sub.n_obs == 3 * coef.shape[0] * (coef.shape[1] - 1) * 15
+    assert sub.diagnostics["level"] == [1, 2, 3]
+    assert sub.loglik == pytest.approx(
+        log_likelihood(coef[:, :, 1:], times, process=sub.config["process"],
+                       eigenvalues=reg.from_config("covariance", sub.config["covariance"]).eigenvalues(basis)[1:]),
+        rel=1e-12,
+    )
+    with pytest.raises(InputError, match="select"):
+        fit(coef, times, process="ou", basis=basis, select=keep[:-1], registry=reg)
+    # the same data with a constant translation: left out with select
+    still = coef.copy()
+    still[:, :, 0] = still[:, :1, 0]
+    with pytest.raises(InputError, match="select="):
+        fit(still, times, process="ou", basis=basis, registry=reg)
+    assert fit(still, times, process="ou", basis=basis, select=keep, registry=reg).loglik == pytest.approx(sub.loglik)
+
+
 def test_free_mean_is_the_least_squares_mean(reg, basis, ou_paths):
     coef, times = ou_paths
     result = fit(coef, times, process={"name": "ou", "mean": "free"}, covariance="power-law", basis=basis, registry=reg)
@@ -530,3 +561,20 @@ def test_import_stays_light():
         "assert stochshape.inference.fit is not None"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_example_fits_a_sequence(tmp_path, capsys):
+    """examples/fit_sequence.py on the built-in blob (a fixed seed; the OU margin is large)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "fit_sequence.py"
+    spec = importlib.util.spec_from_file_location("fit_sequence_example", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    module.main([str(tmp_path), "--mesh", "builtin:blob", "--degree", "3", "--steps", "40"])
+    data = json.loads((tmp_path / "fit.json").read_text())
+    assert data["process"] == "ou" and data["comparison"]["best_bic"] == "ou"
+    others = [row["delta_bic"] for row in data["comparison"]["table"] if row["model"] != "ou"]
+    assert min(others) > 10
+    assert "best by BIC: ou" in capsys.readouterr().out

@@ -259,8 +259,10 @@ class _Objective:
         free: list[FreeParameter],
         amp_key: str | None,
         held_factor: float,
+        constant: Mapping[str, float],
     ) -> None:
         self.obs, self.lik, self.family, self.free = obs, lik, family, free
+        self.constant = dict(constant)  # fixed process parameters, in every evaluation
         self.amp_key = amp_key
         self.held_factor = held_factor
         self.process_names = [p.key.split(".", 1)[1] for p in free if p.key.startswith("process.")]
@@ -269,7 +271,8 @@ class _Objective:
         self.active = family.start_eigenvalues > 0
 
     def natural(self, v: np.ndarray) -> dict[str, float]:
-        return {p.key: to_natural(p, float(x)) for p, x in zip(self.free, v)}
+        """Natural values of the free parameters at ``v``, with the fixed process parameters."""
+        return {**self.constant, **{p.key: to_natural(p, float(x)) for p, x in zip(self.free, v)}}
 
     def parts(self, values: Mapping[str, float]) -> tuple[UnitStats, np.ndarray | None]:
         pv = {k.split(".", 1)[1]: x for k, x in values.items() if k.startswith("process.")}
@@ -305,11 +308,11 @@ class _Objective:
         if g is None:
             return math.inf
         if self.amp_key is None:
-            return -unit_loglik(stats, g, self.active)
+            return _finite(-unit_loglik(stats, g, self.active))
         amp = self.amplitude_hat(stats, g)
-        if not amp > 0:
+        if not (amp > 0 and math.isfinite(amp)):
             return math.inf
-        return -unit_loglik(stats, amp * g, self.active)
+        return _finite(-unit_loglik(stats, amp * g, self.active))
 
     def full(self, u: np.ndarray) -> float:
         """Negative log-likelihood at ``u = (log amplitude, v)`` (or ``v`` without an amplitude)."""
@@ -323,7 +326,12 @@ class _Objective:
         stats, g = self.parts(values)
         if g is None:
             return math.inf
-        return -unit_loglik(stats, amp * g, self.active)
+        return _finite(-unit_loglik(stats, amp * g, self.active))
+
+
+def _finite(value: float) -> float:
+    """``value``, with NaN (a failed evaluation) as ``+inf`` so the optimiser moves away."""
+    return value if not math.isnan(value) else math.inf
 
 
 # -- numerical helpers -----------------------------------------------------------------------
@@ -425,6 +433,7 @@ def fit(
     basis: Basis | Mapping[str, Any],
     fixed: Mapping[str, Any] | None = None,
     estimate: Sequence[str] | None = None,
+    select: np.ndarray | Sequence[int] | None = None,
     registry: Registry | None = None,
 ) -> FitResult:
     """Fit a process and a covariance family to coefficient paths by maximum likelihood.
@@ -451,6 +460,9 @@ def fit(
     fixed : ``{"process.theta": 2.0, "covariance.alpha": 3.0, ...}``: held at these values.
     estimate : covariance parameter names to estimate instead of the default set
         (e.g. ``["alpha"]``; a linear ``scale`` is estimated unless fixed).
+    select : the basis elements to fit, a boolean mask ``(K,)`` or indices (default: all);
+        e.g. ``basis.levels >= 1`` leaves out degree 0 (the translation of the shape),
+        whose dynamics often differ. The coefficients keep all ``K`` rows.
     registry : where components are looked up (a fresh :class:`~stochshape.Registry` by default).
 
     Returns
@@ -483,6 +495,9 @@ def fit(
             f"the coefficients have K = {obs.size} rows but {b.describe()} has {b.size} elements; "
             "give the basis the coefficients were computed in"
         )
+    idx = _selection(select, b.size)
+    if idx.size != b.size:
+        obs = as_observations(obs.paths[:, :, idx], obs.times)
     proc_conf = component_config(process, "process")
     reg.get("process", proc_conf["name"])  # an unknown name lists the registered ones
     lik_cls = likelihood_class(proc_conf["name"])
@@ -490,7 +505,7 @@ def fit(
     cov_conf = component_config(covariance, "covariance")
     fixed = dict(fixed or {})
     fixed_proc, fixed_cov = _split_fixed(fixed, lik_cls, proc_conf["name"])
-    family = CovarianceFamily(cov_conf, b, reg, fixed_cov, estimate)
+    family = CovarianceFamily(cov_conf, b, reg, fixed_cov, estimate, idx)
     lik = lik_cls(obs, {**options, **{k: v for k, v in fixed_proc.items() if k in ("mean", "stationary")}}, b)
 
     # the coefficients in the likelihood: those with a positive eigenvalue
@@ -498,17 +513,18 @@ def fit(
     if not active.any():
         raise InputError(f"{family.name!r} gives every coefficient eigenvalue 0 on {b.describe()}: nothing is random")
     if np.any(obs.moving & ~active):
-        ks = np.flatnonzero(obs.moving & ~active)
+        ks = idx[np.flatnonzero(obs.moving & ~active)]
         raise InputError(
             f"coefficient(s) {ks[:8].tolist()} move but covariance {family.name!r} gives them eigenvalue 0, so the "
-            "likelihood is zero; use a covariance that gives them variance (e.g. min_level=0) or drop them"
+            "likelihood is zero; use a covariance that gives them variance (e.g. min_level=0) or leave them out "
+            "with select="
         )
-    still = np.flatnonzero(active & ~obs.moving)
+    still = idx[np.flatnonzero(active & ~obs.moving)]
     if still.size:
         raise InputError(
             f"coefficient(s) {still[:8].tolist()} are constant over every path although the covariance gives them a "
-            "positive eigenvalue: a constant Gaussian series has no likelihood to fit. Drop them (coefficients[..., "
-            "keep, :] with a matching basis) or check the encoding"
+            "positive eigenvalue: a constant Gaussian series has no likelihood to fit. Leave them out with select= "
+            "(a mask of the basis elements to fit) or check the encoding"
         )
 
     notes: list[str] = []
@@ -519,7 +535,8 @@ def fit(
     for p in lik.parameters:
         key = f"process.{p.name}"
         if p.name in fixed_proc:
-            process_values[p.name] = real_parameter(fixed_proc[p.name], key, low=p.lower, high=p.upper, low_open=True, high_open=True)
+            high = None if p.transform == "log" else 1.0
+            process_values[p.name] = real_parameter(fixed_proc[p.name], key, low=0.0, high=high, low_open=True, high_open=True)
             held[key] = process_values[p.name]
             continue
         start = numeric.get(p.name, _process_default(proc_conf["name"], p.name, reg))
@@ -560,7 +577,7 @@ def fit(
         if key not in held and name not in family.free and key != amp_key:
             held[key] = _plain(family.values.get(name))
 
-    obj = _Objective(obs, lik, family, free, amp_key, held_factor)
+    obj = _Objective(obs, lik, family, free, amp_key, held_factor, {f"process.{k}": v for k, v in process_values.items()})
     n_active = int(np.count_nonzero(active))
     n_params = len(free) + (1 if amp_key else 0) + lik.mean_parameters * n_active
     n_obs = lik.count * n_active
@@ -569,16 +586,6 @@ def fit(
             f"{n_obs} scalar observations cannot determine {n_params} parameters; observe more times, paths or "
             "coefficients, or fix parameters"
         )
-
-    # process values that are fixed enter every evaluation
-    if process_values:
-        fixed_part = {f"process.{k}": v for k, v in process_values.items()}
-        natural = obj.natural
-
-        def natural_with_fixed(v, _natural=natural):
-            return {**fixed_part, **_natural(v)}
-
-        obj.natural = natural_with_fixed  # type: ignore[method-assign]
 
     v0 = np.array([from_natural(p, p.start) for p in free])
     bounds = [p.bounds_u() for p in free]
@@ -687,7 +694,10 @@ def fit(
         )
 
     config = _fitted_config(proc_conf, lik, family, params, held, natural, mean)
-    diag = _diagnostics(obs, lik, b, {k.split(".", 1)[1]: v for k, v in natural.items() if k.startswith("process.")}, amp * g, stats)
+    diag = _diagnostics(
+        obs, lik, np.asarray(b.levels)[idx], np.asarray(b.frequencies, dtype=np.float64)[idx],
+        {k.split(".", 1)[1]: v for k, v in natural.items() if k.startswith("process.")}, amp * g, stats,
+    )
     return FitResult(
         process=lik_cls.name,
         covariance=family.name,
@@ -718,13 +728,14 @@ def compare_models(
     covariance: str | Mapping[str, Any] = "power-law",
     basis: Basis | Mapping[str, Any],
     fixed: Mapping[str, Any] | None = None,
+    select: np.ndarray | Sequence[int] | None = None,
     registry: Registry | None = None,
 ) -> ModelComparison:
     """Fit several processes to the same paths and rank them by AIC and BIC.
 
     Parameters
     ----------
-    coefficients, times, covariance, basis, registry : as for :func:`fit`.
+    coefficients, times, covariance, basis, select, registry : as for :func:`fit`.
     processes : names or config tables (labels are the names, which must then be unique),
         or ``{label: name or config}``; by default ``brownian``, ``ou`` and ``fbm``.
     fixed : as for :func:`fit`; ``"covariance.*"`` keys apply to every model, ``"process.*"``
@@ -762,7 +773,9 @@ def compare_models(
             table, _, name = k.partition(".")
             if table == "covariance" or name in _process_keys(lik_cls):
                 keep[k] = v
-        results[label] = fit(coefficients, times, process=conf, covariance=covariance, basis=b, fixed=keep, registry=reg)
+        results[label] = fit(
+            coefficients, times, process=conf, covariance=covariance, basis=b, fixed=keep, select=select, registry=reg
+        )
     counts = {r.n_obs for r in results.values()}
     if len(counts) > 1:
         raise InputError(
@@ -831,6 +844,26 @@ def _grid_start(obj: _Objective, free: list[FreeParameter], v0: np.ndarray, boun
     return best
 
 
+def _selection(select: Any, size: int) -> np.ndarray:
+    """Indices of the selected basis elements from a mask or indices; all by default."""
+    if select is None:
+        return np.arange(size)
+    sel = np.asarray(select)
+    if sel.dtype == bool:
+        if sel.shape != (size,):
+            raise InputError(f"select must be a boolean mask of {size} entries (one per basis element), got shape {sel.shape}")
+        idx = np.flatnonzero(sel)
+    elif np.issubdtype(sel.dtype, np.integer) and sel.ndim == 1:
+        idx = np.unique(sel)
+        if idx.size and (idx[0] < 0 or idx[-1] >= size):
+            raise InputError(f"select holds indices outside [0, {size}): {idx[0]} .. {idx[-1]}")
+    else:
+        raise InputError(f"select must be a boolean mask or integer indices of basis elements, got {sel.dtype} {sel.shape}")
+    if idx.size == 0:
+        raise InputError("select chooses no basis element; choose at least one")
+    return idx
+
+
 def _invert_information(hess: np.ndarray, names: list[str]) -> np.ndarray:
     """The inverse of the observed information; a singular one names the parameters involved."""
     if not np.all(np.isfinite(hess)):
@@ -878,7 +911,8 @@ def _fitted_config(proc_conf, lik, family, params, held, natural, mean) -> dict[
     return {"process": proc, "covariance": family.config(cov_values)}
 
 
-def _diagnostics(obs: Observations, lik: ProcessLikelihood, basis: Basis, values, eigenvalues, stats) -> dict[str, Any]:
+def _diagnostics(obs: Observations, lik: ProcessLikelihood, levels: np.ndarray, freq: np.ndarray, values, eigenvalues,
+                 stats) -> dict[str, Any]:
     """Per level: empirical and fitted mean squared increment per unit time; the pooled lag-1 correlation."""
     d = obs.increments  # (P, T, K, 3)
     dt = obs.steps
@@ -889,8 +923,6 @@ def _diagnostics(obs: Observations, lik: ProcessLikelihood, basis: Basis, values
     fitted = lam * float(np.mean(var / dt))
     if mean is not None:
         fitted = fitted + np.einsum("ptkc,t->k", mean * mean, 1.0 / dt) / (3 * obs.n_paths * obs.n_steps)
-    levels = np.asarray(basis.levels)
-    freq = np.asarray(basis.frequencies, dtype=np.float64)
     out: dict[str, Any] = {"level": [], "frequency": [], "count": [], "empirical": [], "fitted": []}
     for level in np.unique(levels):
         sel = levels == level

@@ -106,6 +106,8 @@ class CovarianceFamily:
     registry : where the covariance class is looked up.
     fixed : ``{parameter: value}`` held fixed (names without the ``"covariance."`` prefix).
     estimate : the parameters to estimate instead of the default set (:data:`DEFAULT_FREE`).
+    select : indices of the basis elements in the fit; the eigenvalues are computed on the
+        whole basis and then restricted to them (all by default).
 
     Attributes
     ----------
@@ -121,8 +123,10 @@ class CovarianceFamily:
         registry: Registry,
         fixed: Mapping[str, Any],
         estimate: Sequence[str] | None = None,
+        select: np.ndarray | None = None,
     ) -> None:
         self.name = str(config["name"])
+        self.select = np.arange(basis.size) if select is None else np.asarray(select)
         self.cls = registry.get("covariance", self.name)
         self.basis = basis
         names = self.cls.parameter_names()
@@ -144,7 +148,7 @@ class CovarianceFamily:
             lam = np.asarray(base.eigenvalues(basis), dtype=np.float64)
         except StochShapeError as exc:
             raise type(exc)(f"covariance {self.name!r} with {self.values}: {exc}") from None
-        self.start_eigenvalues = lam
+        self.start_eigenvalues = lam[self.select]
         self.scale_linear = False
         if "scale" in names and "scale" in self.values and _is_real(self.values["scale"]):
             try:
@@ -185,7 +189,7 @@ class CovarianceFamily:
         return out
 
     def eigenvalues(self, values: Mapping[str, float], *, unit_scale: bool) -> np.ndarray | None:
-        """Eigenvalues ``(K,)`` with the free parameters at ``values`` (and ``scale = 1`` if ``unit_scale``).
+        """Eigenvalues of the selected elements with the free parameters at ``values`` (and ``scale = 1`` if ``unit_scale``).
 
         Returns ``None`` when the constructor rejects the values or the eigenvalues are not
         finite and non-negative (the optimiser treats that as zero likelihood).
@@ -199,7 +203,7 @@ class CovarianceFamily:
             return None
         if lam.shape != (self.basis.size,) or not np.all(np.isfinite(lam)) or np.any(lam < 0):
             return None
-        return lam
+        return lam[self.select]
 
     def config(self, values: Mapping[str, float]) -> dict[str, Any]:
         """The config table of the family at ``values``."""
