@@ -40,7 +40,9 @@ TRUTH = {"process.theta": 2.0, "covariance.alpha": 3.0, "covariance.scale": 1e-3
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", nargs="?", type=Path, default=Path("out/fit_sequence"), help="output folder")
-    parser.add_argument("--mesh", default=str(DEFAULT_MESH), help="mesh file or builtin:NAME (default: the shared spot.obj)")
+    parser.add_argument(
+        "--mesh", default=str(DEFAULT_MESH), help="mesh file or builtin:NAME (default: the shared spot.obj)"
+    )
     parser.add_argument("--degree", type=int, default=6, help="largest harmonic degree (default 6: K = 49)")
     parser.add_argument("--steps", type=int, default=200, help="time steps (default 200)")
     parser.add_argument("--t-end", type=float, default=4.0, help="end time (default 4)")
@@ -62,7 +64,9 @@ def main(argv: list[str] | None = None) -> None:
     seq = encode_sequence(frames, faces, times, basis=config["basis"], parameterisation=config["parameterisation"])
     q = seq.quality
     print(f"map: {q.summary()}")
-    print(f"encoding residual (RMS / bounding-box diagonal): {seq.residual[0]:.4f} at t_0, {seq.residual[-1]:.4f} at the end")
+    print(
+        f"encoding residual (RMS / bounding-box diagonal): {seq.residual[0]:.4f} at t_0, {seq.residual[-1]:.4f} at the end"
+    )
 
     comparison = compare_models(seq.coefficients, seq.times, covariance={"name": "power-law"}, basis=sim.basis)
     print(comparison.to_markdown())

@@ -44,7 +44,6 @@ from stochshape.inference import (
 from stochshape.inference import likelihood as likelihood_module
 from stochshape.inference.likelihood import fgn_autocovariance
 from stochshape.process import Reference
-from stochshape.random import path_generators
 from stochshape.shapes import sphere
 
 Z_COVERAGE = 3.0
@@ -100,7 +99,9 @@ def test_durbin_levinson_matches_dense_solve(hurst, n):
     assert np.allclose(factor.quadratic_forms(b), np.einsum("ij,ij->j", b, dense), rtol=1e-9)
     # the modified Cholesky factorisation R^-1 = (I - A)^T D^-1 (I - A)
     I_A = np.eye(n) - factor.predictor
-    assert np.allclose(I_A.T @ np.diag(1 / factor.variances) @ I_A, np.linalg.inv(R), atol=1e-8 * np.abs(np.linalg.inv(R)).max())
+    assert np.allclose(
+        I_A.T @ np.diag(1 / factor.variances) @ I_A, np.linalg.inv(R), atol=1e-8 * np.abs(np.linalg.inv(R)).max()
+    )
 
 
 def test_durbin_levinson_on_an_autoregression():
@@ -179,7 +180,9 @@ def test_fbm_at_half_is_brownian(reg, basis):
     paths = np.cumsum(rng.standard_normal((2, 21, 16, 3)), axis=1)
     times = np.linspace(0.0, 2.0, 21)
     bm = log_likelihood(paths, times, process="brownian", covariance=TRUE_COV, basis=basis, registry=reg)
-    fbm = log_likelihood(paths, times, process={"name": "fbm", "hurst": 0.5}, covariance=TRUE_COV, basis=basis, registry=reg)
+    fbm = log_likelihood(
+        paths, times, process={"name": "fbm", "hurst": 0.5}, covariance=TRUE_COV, basis=basis, registry=reg
+    )
     assert fbm == pytest.approx(bm, rel=1e-12)
 
 
@@ -198,7 +201,9 @@ def test_paths_are_independent_in_the_likelihood(reg, basis):
 
 @pytest.fixture(scope="module")
 def ou_paths(reg, small_sphere):
-    return simulate(reg, {"name": "ou", "theta": 2.0, "sigma": 1.0}, steps=60, t_end=6.0, n_paths=2, seed=5, mesh=small_sphere)
+    return simulate(
+        reg, {"name": "ou", "theta": 2.0, "sigma": 1.0}, steps=60, t_end=6.0, n_paths=2, seed=5, mesh=small_sphere
+    )
 
 
 @pytest.mark.parametrize(
@@ -210,11 +215,14 @@ def test_fitted_config_reproduces_the_maximised_likelihood(process, reg, basis, 
     coef, times = ou_paths
     result = fit(coef, times, process=process, covariance="power-law", basis=basis, registry=reg)
     assert result.converged
-    again = log_likelihood(coef, times, process=result.config["process"], covariance=result.config["covariance"],
-                           basis=basis, registry=reg)
+    again = log_likelihood(
+        coef, times, process=result.config["process"], covariance=result.config["covariance"], basis=basis, registry=reg
+    )
     assert again == pytest.approx(result.loglik, rel=1e-12)
     # no parameter value nearby does better (a maximum), the truth included
-    truth = log_likelihood(coef, times, process={"name": "ou", "theta": 2.0}, covariance=TRUE_COV, basis=basis, registry=reg)
+    truth = log_likelihood(
+        coef, times, process={"name": "ou", "theta": 2.0}, covariance=TRUE_COV, basis=basis, registry=reg
+    )
     if process["name"] == "ou":
         assert result.loglik >= truth
     K = 16
@@ -227,7 +235,9 @@ def test_fitted_config_reproduces_the_maximised_likelihood(process, reg, basis, 
 
 def test_fixed_process_parameter(reg, basis, ou_paths):
     coef, times = ou_paths
-    half = fit(coef, times, process="fbm", covariance="power-law", basis=basis, fixed={"process.hurst": 0.5}, registry=reg)
+    half = fit(
+        coef, times, process="fbm", covariance="power-law", basis=basis, fixed={"process.hurst": 0.5}, registry=reg
+    )
     bm = fit(coef, times, process="brownian", covariance="power-law", basis=basis, registry=reg)
     assert "process.hurst" not in half.params and half.fixed["process.hurst"] == 0.5
     assert half.n_params == bm.n_params == 2
@@ -242,8 +252,12 @@ def test_select_fits_a_subset_of_the_coefficients(reg, basis, ou_paths):
     assert sub.n_obs == 3 * coef.shape[0] * (coef.shape[1] - 1) * 15
     assert sub.diagnostics["level"] == [1, 2, 3]
     assert sub.loglik == pytest.approx(
-        log_likelihood(coef[:, :, 1:], times, process=sub.config["process"],
-                       eigenvalues=reg.from_config("covariance", sub.config["covariance"]).eigenvalues(basis)[1:]),
+        log_likelihood(
+            coef[:, :, 1:],
+            times,
+            process=sub.config["process"],
+            eigenvalues=reg.from_config("covariance", sub.config["covariance"]).eigenvalues(basis)[1:],
+        ),
         rel=1e-12,
     )
     with pytest.raises(InputError, match="select"):
@@ -264,8 +278,14 @@ def test_free_mean_is_the_least_squares_mean(reg, basis, ou_paths):
     for delta in (1e-3, -1e-3):
         moved = np.array(result.mean)
         moved[2, 1] += delta * result.mean_stderr[2, 1]
-        ll = log_likelihood(coef, times, process={**base, "mean": moved}, covariance=result.config["covariance"],
-                            basis=basis, registry=reg)
+        ll = log_likelihood(
+            coef,
+            times,
+            process={**base, "mean": moved},
+            covariance=result.config["covariance"],
+            basis=basis,
+            registry=reg,
+        )
         assert ll < result.loglik
 
 
@@ -277,7 +297,9 @@ def test_ou_reports_one_amplitude(reg, basis, ou_paths):
     assert list(by_scale.params) == ["process.theta", "covariance.alpha", "covariance.scale"]
     assert by_scale.fixed["process.sigma"] == 1.0
     assert any("sigma^2 * scale" in n for n in by_scale.notes)
-    by_sigma = fit(coef, times, process="ou", covariance="power-law", basis=basis, fixed={"covariance.scale": 0.5}, registry=reg)
+    by_sigma = fit(
+        coef, times, process="ou", covariance="power-law", basis=basis, fixed={"covariance.scale": 0.5}, registry=reg
+    )
     assert set(by_sigma.params) == {"process.theta", "covariance.alpha", "process.sigma"}
     assert by_sigma.loglik == pytest.approx(by_scale.loglik, rel=1e-9)
     assert by_sigma.params["process.sigma"] ** 2 * 0.5 == pytest.approx(by_scale.params["covariance.scale"], rel=1e-5)
@@ -285,7 +307,9 @@ def test_ou_reports_one_amplitude(reg, basis, ou_paths):
     assert held.params["covariance.scale"] * 0.25 == pytest.approx(by_scale.params["covariance.scale"], rel=1e-5)
     # delta method: se(sigma) = se(sigma^2 * 0.5) / (2 * sigma * 0.5)
     sigma = by_sigma.params["process.sigma"]
-    assert by_sigma.stderr["process.sigma"] == pytest.approx(by_scale.stderr["covariance.scale"] / (2 * sigma * 0.5), rel=1e-2)
+    assert by_sigma.stderr["process.sigma"] == pytest.approx(
+        by_scale.stderr["covariance.scale"] / (2 * sigma * 0.5), rel=1e-2
+    )
     with pytest.raises(InvalidParameterError, match="no parameter"):
         fit(coef, times, process="ou", basis=basis, fixed={"process.hurst": 0.5}, registry=reg)
 
@@ -314,12 +338,22 @@ def test_a_parameter_the_data_cannot_see_is_named(reg):
     coef = np.cumsum(rng.standard_normal((30, 1, 3)), axis=0)
     with pytest.raises(NumericalError, match="covariance.alpha"):
         fit(coef, np.arange(30.0), process="brownian", covariance="power-law", basis=b0, registry=reg)
-    fit(coef, np.arange(30.0), process="brownian", covariance="power-law", basis=b0, fixed={"covariance.alpha": 2.0}, registry=reg)
+    fit(
+        coef,
+        np.arange(30.0),
+        process="brownian",
+        covariance="power-law",
+        basis=b0,
+        fixed={"covariance.alpha": 2.0},
+        registry=reg,
+    )
 
 
 def test_boundary_estimate_has_no_standard_error(reg, basis, small_sphere):
     """Persistent fBM increments: OU's best theta is its lower search limit (Brownian motion)."""
-    coef, times = simulate(reg, {"name": "fbm", "hurst": 0.8}, steps=50, t_end=1.0, n_paths=1, seed=1, mesh=small_sphere)
+    coef, times = simulate(
+        reg, {"name": "fbm", "hurst": 0.8}, steps=50, t_end=1.0, n_paths=1, seed=1, mesh=small_sphere
+    )
     r = fit(coef, times, process="ou", covariance="power-law", basis=basis, registry=reg)
     assert math.isnan(r.stderr["process.theta"])
     assert any("edge of its search range" in n for n in r.notes)
@@ -334,16 +368,23 @@ def test_fbm_on_an_uneven_grid_uses_cholesky(reg, basis):
     coef = np.concatenate([np.zeros((1, 16, 3)), np.cumsum(steps, axis=0)])
     r = fit(coef, UNEVEN, process="fbm", covariance="power-law", basis=basis, registry=reg)
     assert r.method == "cholesky"
-    assert log_likelihood(coef, UNEVEN, process=r.config["process"], covariance=r.config["covariance"],
-                          basis=basis, registry=reg) == pytest.approx(r.loglik, rel=1e-12)
+    assert log_likelihood(
+        coef, UNEVEN, process=r.config["process"], covariance=r.config["covariance"], basis=basis, registry=reg
+    ) == pytest.approx(r.loglik, rel=1e-12)
 
 
 def test_covariance_parameter_at_the_edge_of_its_range(reg, basis):
     """Equal variances in every coefficient: the power law's best alpha is its smallest value, 0."""
     rng = np.random.default_rng(1)
     coef = np.cumsum(rng.standard_normal((40, 16, 3)), axis=0)
-    r = fit(coef, np.arange(40.0), process="brownian", covariance={"name": "power-law", "alpha": 1.0}, basis=basis,
-            registry=reg)
+    r = fit(
+        coef,
+        np.arange(40.0),
+        process="brownian",
+        covariance={"name": "power-law", "alpha": 1.0},
+        basis=basis,
+        registry=reg,
+    )
     assert r.params["covariance.alpha"] == pytest.approx(0.0, abs=1e-3)
     assert math.isnan(r.stderr["covariance.alpha"]) and any("edge of the values" in n for n in r.notes)
     assert np.isfinite(r.stderr["covariance.scale"])
@@ -429,7 +470,9 @@ def test_aic_bic_choose_the_true_process(reg, basis, small_sphere):
             margins.append(min(row["aic"] for m, row in rows.items() if m != truth) - rows[truth]["aic"])
         for crit in ("aic", "bic"):
             allowed = int(scipy.stats.binom.ppf(0.999, R, bounds[truth][crit]))
-            assert wrong[crit] <= allowed, f"{truth} data: {crit} chose wrongly {wrong[crit]} of {R} times (allowed {allowed})"
+            assert wrong[crit] <= allowed, (
+                f"{truth} data: {crit} chose wrongly {wrong[crit]} of {R} times (allowed {allowed})"
+            )
         if truth != "brownian":
             assert np.median(margins) > 20, f"{truth}: median AIC margin {np.median(margins):.1f}"
 
@@ -452,11 +495,22 @@ def good_data(n_times: int = 6):
         (lambda c, t: (c[:, :9], t), InputError, "basis the coefficients were computed in"),
         (lambda c, t: (c, t[::-1]), InputError, "strictly increasing"),
         (lambda c, t: (np.broadcast_to(c[:1], c.shape), t), InputError, "constant"),
-        (lambda c, t: (np.concatenate([np.broadcast_to(c[:1, :1], (6, 1, 3)), c[:, 1:]], axis=1), t), InputError,
-         "constant over every path"),
+        (
+            lambda c, t: (np.concatenate([np.broadcast_to(c[:1, :1], (6, 1, 3)), c[:, 1:]], axis=1), t),
+            InputError,
+            "constant over every path",
+        ),
     ],
-    ids=["nan", "too-few-times", "times-mismatch", "not-3-columns", "basis-size", "decreasing", "constant",
-         "one-constant-coefficient"],
+    ids=[
+        "nan",
+        "too-few-times",
+        "times-mismatch",
+        "not-3-columns",
+        "basis-size",
+        "decreasing",
+        "constant",
+        "one-constant-coefficient",
+    ],
 )
 def test_data_that_cannot_be_fitted(mutate, error, message, reg, basis):
     coef, times = mutate(*good_data())
@@ -486,8 +540,13 @@ def test_models_that_cannot_be_fitted(reg, basis):
     with pytest.raises(InvalidParameterError, match="repeat a name"):
         compare_models(coef, times, processes=["ou", "ou"], basis=basis, registry=reg)
     with pytest.raises(InputError, match="different observations"):
-        compare_models(coef, times, processes={"bm": "brownian", "stat": {"name": "ou", "mean": "free", "stationary": True}},
-                       basis=basis, registry=reg)
+        compare_models(
+            coef,
+            times,
+            processes={"bm": "brownian", "stat": {"name": "ou", "mean": "free", "stationary": True}},
+            basis=basis,
+            registry=reg,
+        )
     level = reg.create("covariance", "level-decay", min_level=1)
     with pytest.raises(InputError, match="eigenvalue 0"):
         fit(coef, times, process="brownian", covariance=level.to_config(), basis=basis, registry=reg)
@@ -496,8 +555,13 @@ def test_models_that_cannot_be_fitted(reg, basis):
 def test_fbm_refuses_a_long_uneven_grid(reg, basis, monkeypatch):
     monkeypatch.setattr(likelihood_module, "MAX_CHOLESKY_TIMES", 7)
     with pytest.raises(InputError, match="even grid"):
-        fit(np.cumsum(np.ones((UNEVEN.size, 16, 3)), axis=0) * np.arange(1, 17)[:, None] ** 0.5,
-            UNEVEN, process="fbm", basis=basis, registry=reg)
+        fit(
+            np.cumsum(np.ones((UNEVEN.size, 16, 3)), axis=0) * np.arange(1, 17)[:, None] ** 0.5,
+            UNEVEN,
+            process="fbm",
+            basis=basis,
+            registry=reg,
+        )
 
 
 # -- meshes as input -----------------------------------------------------------------------
@@ -523,8 +587,14 @@ def test_encode_sequence_recovers_the_run(update, reg, basis, small_sphere):
     inc = seq.coefficients - seq.coefficients[0]
     assert np.allclose(inc, traj.increments, atol=1e-7 * np.abs(traj.increments).max())
     assert np.allclose(seq.residual, seq.residual[0], rtol=1e-6)  # truncation: constant in time
-    seq2 = encode_sequence(list(traj.vertices), mesh[1], traj.times, basis=sim.basis.to_config(),
-                           parameterisation=sim.parameterisation.to_config(), registry=reg)
+    seq2 = encode_sequence(
+        list(traj.vertices),
+        mesh[1],
+        traj.times,
+        basis=sim.basis.to_config(),
+        parameterisation=sim.parameterisation.to_config(),
+        registry=reg,
+    )
     assert np.allclose(seq2.coefficients, seq.coefficients)
     with pytest.raises(InputError, match="one time per frame"):
         encode_sequence(traj.vertices, mesh[1], traj.times[:-1], simulator=sim)

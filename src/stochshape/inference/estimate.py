@@ -142,7 +142,9 @@ class FitResult:
         """Wald intervals ``estimate -/+ z * stderr`` on the reported scale, ``{key: (low, high)}``."""
         from scipy.stats import norm
 
-        z = float(norm.ppf(0.5 + 0.5 * real_parameter(level, "level", low=0.0, high=1.0, low_open=True, high_open=True)))
+        z = float(
+            norm.ppf(0.5 + 0.5 * real_parameter(level, "level", low=0.0, high=1.0, low_open=True, high_open=True))
+        )
         return {k: (v - z * self.stderr[k], v + z * self.stderr[k]) for k, v in self.params.items()}
 
     def as_dict(self) -> dict[str, Any]:
@@ -400,7 +402,9 @@ def _polish(f, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return w, grad, hess
 
 
-def _optimise(obj: _Objective, v0: np.ndarray, bounds: list[tuple[float | None, float | None]]) -> tuple[np.ndarray, bool]:
+def _optimise(
+    obj: _Objective, v0: np.ndarray, bounds: list[tuple[float | None, float | None]]
+) -> tuple[np.ndarray, bool]:
     from scipy.optimize import minimize
 
     p = v0.size
@@ -479,7 +483,7 @@ def fit(
         observations than parameters.
     InvalidParameterError
         A process without a likelihood here (``ito``, ``bridge``), unknown or invalid
-        parameters or ``fixed`` keys, or asking to estimate ``sigma`` and ``scale`` together.
+        parameters or ``fixed`` keys.
     NumericalError
         When the observed information is singular at an interior optimum (parameters not
         separately identifiable from these data; the message names them) or the optimiser
@@ -536,7 +540,9 @@ def fit(
         key = f"process.{p.name}"
         if p.name in fixed_proc:
             high = None if p.transform == "log" else 1.0
-            process_values[p.name] = real_parameter(fixed_proc[p.name], key, low=0.0, high=high, low_open=True, high_open=True)
+            process_values[p.name] = real_parameter(
+                fixed_proc[p.name], key, low=0.0, high=high, low_open=True, high_open=True
+            )
             held[key] = process_values[p.name]
             continue
         start = numeric.get(p.name, _process_default(proc_conf["name"], p.name, reg))
@@ -554,7 +560,12 @@ def fit(
     if family.scale_linear and "scale" not in fixed_cov:
         amp_key = "covariance.scale"
         if sigma_name is not None:
-            sigma = real_parameter(fixed_proc.get(sigma_name, numeric.get(sigma_name, 1.0)), f"process.{sigma_name}", low=0.0, low_open=True)
+            sigma = real_parameter(
+                fixed_proc.get(sigma_name, numeric.get(sigma_name, 1.0)),
+                f"process.{sigma_name}",
+                low=0.0,
+                low_open=True,
+            )
             held[f"process.{sigma_name}"] = sigma
             held_factor = sigma**2
             if sigma_name not in fixed_proc:
@@ -577,7 +588,9 @@ def fit(
         if key not in held and name not in family.free and key != amp_key:
             held[key] = _plain(family.values.get(name))
 
-    obj = _Objective(obs, lik, family, free, amp_key, held_factor, {f"process.{k}": v for k, v in process_values.items()})
+    obj = _Objective(
+        obs, lik, family, free, amp_key, held_factor, {f"process.{k}": v for k, v in process_values.items()}
+    )
     n_active = int(np.count_nonzero(active))
     n_params = len(free) + (1 if amp_key else 0) + lik.mean_parameters * n_active
     n_obs = lik.count * n_active
@@ -619,9 +632,8 @@ def fit(
                 f"{p.key} = {to_natural(p, x):.4g} is at the edge of its search range "
                 f"({p.lower:.3g}, {p.upper:.3g}): the likelihood is largest at the boundary, the usual standard error "
                 "does not apply (reported as nan) and likelihood-ratio tests against the boundary are chi-bar-squared "
-                "(Self & Liang 1987)" + (
-                    "; for theta this means the data look like Brownian motion" if p.key == "process.theta" else ""
-                )
+                "(Self & Liang 1987)"
+                + ("; for theta this means the data look like Brownian motion" if p.key == "process.theta" else "")
             )
     cov_u = np.full((u_hat.size, u_hat.size), np.nan)
     while True:
@@ -676,7 +688,10 @@ def fit(
     values = [values[i] for i in order]
     vcov = vcov[np.ix_(order, order)]
     params = dict(zip(names, values))
-    stderr = {k: float(math.sqrt(vcov[i, i])) if np.isfinite(vcov[i, i]) and vcov[i, i] >= 0 else math.nan for i, k in enumerate(names)}
+    stderr = {
+        k: float(math.sqrt(vcov[i, i])) if np.isfinite(vcov[i, i]) and vcov[i, i] >= 0 else math.nan
+        for i, k in enumerate(names)
+    }
 
     natural = obj.natural(u_hat[offset:])
     stats, g = obj.parts(natural)
@@ -695,8 +710,13 @@ def fit(
 
     config = _fitted_config(proc_conf, lik, family, params, held, natural, mean)
     diag = _diagnostics(
-        obs, lik, np.asarray(b.levels)[idx], np.asarray(b.frequencies, dtype=np.float64)[idx],
-        {k.split(".", 1)[1]: v for k, v in natural.items() if k.startswith("process.")}, amp * g, stats,
+        obs,
+        lik,
+        np.asarray(b.levels)[idx],
+        np.asarray(b.frequencies, dtype=np.float64)[idx],
+        {k.split(".", 1)[1]: v for k, v in natural.items() if k.startswith("process.")},
+        amp * g,
+        stats,
     )
     return FitResult(
         process=lik_cls.name,
@@ -851,14 +871,18 @@ def _selection(select: Any, size: int) -> np.ndarray:
     sel = np.asarray(select)
     if sel.dtype == bool:
         if sel.shape != (size,):
-            raise InputError(f"select must be a boolean mask of {size} entries (one per basis element), got shape {sel.shape}")
+            raise InputError(
+                f"select must be a boolean mask of {size} entries (one per basis element), got shape {sel.shape}"
+            )
         idx = np.flatnonzero(sel)
     elif np.issubdtype(sel.dtype, np.integer) and sel.ndim == 1:
         idx = np.unique(sel)
         if idx.size and (idx[0] < 0 or idx[-1] >= size):
             raise InputError(f"select holds indices outside [0, {size}): {idx[0]} .. {idx[-1]}")
     else:
-        raise InputError(f"select must be a boolean mask or integer indices of basis elements, got {sel.dtype} {sel.shape}")
+        raise InputError(
+            f"select must be a boolean mask or integer indices of basis elements, got {sel.dtype} {sel.shape}"
+        )
     if idx.size == 0:
         raise InputError("select chooses no basis element; choose at least one")
     return idx
@@ -911,8 +935,9 @@ def _fitted_config(proc_conf, lik, family, params, held, natural, mean) -> dict[
     return {"process": proc, "covariance": family.config(cov_values)}
 
 
-def _diagnostics(obs: Observations, lik: ProcessLikelihood, levels: np.ndarray, freq: np.ndarray, values, eigenvalues,
-                 stats) -> dict[str, Any]:
+def _diagnostics(
+    obs: Observations, lik: ProcessLikelihood, levels: np.ndarray, freq: np.ndarray, values, eigenvalues, stats
+) -> dict[str, Any]:
     """Per level: empirical and fitted mean squared increment per unit time; the pooled lag-1 correlation."""
     d = obs.increments  # (P, T, K, 3)
     dt = obs.steps

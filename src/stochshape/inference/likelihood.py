@@ -191,7 +191,9 @@ class ProcessLikelihood(abc.ABC):
         """Unit statistics for the process parameters ``values`` (one entry per :attr:`parameters`)."""
 
     @abc.abstractmethod
-    def increment_moments(self, values: Mapping[str, float], stats: UnitStats) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    def increment_moments(
+        self, values: Mapping[str, float], stats: UnitStats
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Second moments of the increments ``d_i = x(t_{i+1}) - x(t_i)`` under the model.
 
         Returns
@@ -378,7 +380,9 @@ class FBMLikelihood(ProcessLikelihood):
             try:
                 chol = scipy.linalg.cholesky(cov, lower=True)
             except np.linalg.LinAlgError as exc:
-                raise NumericalError(f"the fBM covariance (H={H}) on this grid is not positive definite: {exc}") from None
+                raise NumericalError(
+                    f"the fBM covariance (H={H}) on this grid is not positive definite: {exc}"
+                ) from None
             z = scipy.linalg.solve_triangular(chol, self._series, lower=True)
             per_series = np.einsum("ij,ij->j", z, z)
             logdet = 2.0 * float(np.sum(np.log(np.diag(chol))))
@@ -539,7 +543,10 @@ def log_likelihood(
     values = {p.name: float(numeric.get(p.name, getattr(proc_obj, p.name))) for p in lik.parameters}
     amp = 1.0
     if lik.amplitude is not None:
-        amp = real_parameter(numeric.get(lik.amplitude, getattr(proc_obj, lik.amplitude)), f"process.{lik.amplitude}") ** 2
+        amp = (
+            real_parameter(numeric.get(lik.amplitude, getattr(proc_obj, lik.amplitude)), f"process.{lik.amplitude}")
+            ** 2
+        )
     scaled = amp * lam
     active = scaled > 0
     if np.any(obs.moving & ~active):

@@ -136,7 +136,12 @@ def encode_sequence(
         reg = reg if reg is not None else Registry()
         parameterisation = reg.from_config("parameterisation", component_config(parameterisation, "parameterisation"))
     try:
-        v = as_array(np.stack([np.asarray(f, dtype=np.float64) for f in frames]) if not isinstance(frames, np.ndarray) else frames, "frames")
+        v = as_array(
+            np.stack([np.asarray(f, dtype=np.float64) for f in frames])
+            if not isinstance(frames, np.ndarray)
+            else frames,
+            "frames",
+        )
     except ValueError as exc:
         raise InputError(f"frames must all have the same number of vertices (one connectivity): {exc}") from None
     if v.ndim != 3 or v.shape[2] != 3 or v.shape[0] < 1:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from numbers import Integral, Real
+from numbers import Real
 from typing import Any
 
 import numpy as np
@@ -134,7 +134,9 @@ class CovarianceFamily:
 
         sig = inspect.signature(self.cls.__init__)
         defaults = {
-            p.name: p.default for p in sig.parameters.values() if p.name in names and p.default is not inspect.Parameter.empty
+            p.name: p.default
+            for p in sig.parameters.values()
+            if p.name in names and p.default is not inspect.Parameter.empty
         }
         given = {k: v for k, v in config.items() if k != "name"}
         for key in (*given, *fixed):
@@ -152,7 +154,9 @@ class CovarianceFamily:
         self.scale_linear = False
         if "scale" in names and "scale" in self.values and _is_real(self.values["scale"]):
             try:
-                doubled = np.asarray(self.cls(**{**self.values, "scale": 2.0 * float(self.values["scale"])}).eigenvalues(basis))
+                doubled = np.asarray(
+                    self.cls(**{**self.values, "scale": 2.0 * float(self.values["scale"])}).eigenvalues(basis)
+                )
                 self.scale_linear = bool(np.allclose(doubled, 2.0 * lam, rtol=1e-12, atol=0.0))
             except StochShapeError:
                 self.scale_linear = False
@@ -215,6 +219,3 @@ class CovarianceFamily:
 def _is_real(value: Any) -> bool:
     return isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(float(value))
 
-
-def is_integer_valued(value: Any) -> bool:
-    return isinstance(value, Integral) and not isinstance(value, bool)
