@@ -68,6 +68,5 @@ __all__ = [
     "Trajectory",
     "UnknownComponentError",
     "hookimpl",
-    "inference",
     "run_config",
 ]

@@ -5,8 +5,8 @@ vertices and triangles, moving) becomes ``(T+1, K, 3)`` coefficients:
 
 1. the **first** frame is mapped to the sphere by the parameterisation, ``omega_i``;
 2. every frame is encoded through **that same map** and basis: weighted least squares
-   with the spherical areas of the first frame's map (:func:`stochshape.encoding.encode_mesh`,
-   one Gram matrix and one Cholesky factor for all frames).
+   with the spherical areas of the first frame's map (:func:`stochshape.encoding.encode_mesh`
+   with the same points, weights and basis values for every frame).
 
 Mapping each frame anew would not do: a map is defined up to a rotation and changes
 with the mesh, so the coefficients would jump with the reparameterisation, a motion that
@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from ..basis import Basis
-from ..encoding import encode, vertex_weights
+from ..encoding import encode_mesh, vertex_weights
 from ..errors import InputError
 from ..parameterisation import Parameterisation, SphericalMap
 from ..quality import MapQuality
@@ -153,15 +153,14 @@ def encode_sequence(
     smap = parameterisation.fit(v[0], f)
     E = basis.evaluate(smap.points)  # (V, K)
     w = vertex_weights(smap.points, f, weights, v[0])
-    n, V, _ = v.shape
     gains = smap.gains(v[0])
     if gains is None:
         target = v  # the shape function of each frame
     else:
         target = (v - v[0]) / gains[None, :, None]  # the sphere's displacement under the radial rule
-    values = target.transpose(1, 0, 2).reshape(V, n * 3)
-    coef = encode(basis, smap.points, values, w, ridge=ridge, basis_values=E)  # (K, n 3)
-    coef = coef.reshape(basis.size, n, 3).transpose(1, 0, 2)
+    coef = np.stack(
+        [encode_mesh(basis, frame, f, smap.points, weights=w, ridge=ridge, basis_values=E) for frame in target]
+    )  # (T+1, K, 3): every frame through the first frame's map, basis values and weights
     recon = np.einsum("vk,tkc->tvc", E, coef)
     if gains is None:
         err = recon - v
