@@ -45,7 +45,7 @@ from ..errors import InputError
 from ..parameterisation import Parameterisation, SphericalMap
 from ..quality import MapQuality
 from ..registry import Registry
-from ..validation import as_array, as_faces, as_times
+from ..validation import as_array, as_faces, as_times, real_parameter
 from .likelihood import component_config
 
 __all__ = ["EncodedSequence", "encode_sequence", "ENCODING_RIDGE"]
@@ -93,6 +93,8 @@ def encode_sequence(
     simulator: Any = None,
     weights: str = "sphere",
     ridge: float = ENCODING_RIDGE,
+    centre: np.ndarray | None = None,
+    scale: float = 1.0,
     registry: Registry | None = None,
 ) -> EncodedSequence:
     """Encode frames of one mesh connectivity through one map into coefficient paths.
@@ -108,6 +110,11 @@ def encode_sequence(
     weights : quadrature weights of the encoding (:func:`stochshape.encoding.vertex_weights`),
         computed once from the first frame's map.
     ridge : Tikhonov weight added to the Gram matrix (the simulator's by default).
+    centre, scale : the frame of the coefficients (additive rule): the shape function of a
+        frame is ``(v - centre) / scale``. By default the frames' own coordinates
+        (``centre = 0``, ``scale = 1``); fitted variances are then per squared length unit
+        of the vertices (per unit time), and with ``scale = L`` per ``L^2``. The radial rule's
+        coefficients describe the unit sphere and have no units.
     registry : where components given as config tables are looked up.
 
     Returns
@@ -154,8 +161,10 @@ def encode_sequence(
     E = basis.evaluate(smap.points)  # (V, K)
     w = vertex_weights(smap.points, f, weights, v[0])
     gains = smap.gains(v[0])
+    unit = real_parameter(scale, "scale", low=0.0, low_open=True)
+    origin = np.zeros(3) if centre is None else as_array(centre, "centre", shape=(3,))
     if gains is None:
-        target = v  # the shape function of each frame
+        target = (v - origin) / unit  # the shape function of each frame, in the frame's units
     else:
         target = (v - v[0]) / gains[None, :, None]  # the sphere's displacement under the radial rule
     coef = np.stack(
@@ -163,7 +172,7 @@ def encode_sequence(
     )  # (T+1, K, 3): every frame through the first frame's map, basis values and weights
     recon = np.einsum("vk,tkc->tvc", E, coef)
     if gains is None:
-        err = recon - v
+        err = (origin + unit * recon) - v
     else:
         err = v[0] + gains[None, :, None] * recon - v
         coef = coef + basis.project(lambda p: p)[None]  # c(t_0) = the unit sphere, as in a run

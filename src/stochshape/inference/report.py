@@ -13,7 +13,10 @@ import math
 import os
 from pathlib import Path
 
-from ..meshio import atomic_path
+try:  # atomic writes: their own module in the refactored core, stochshape.meshio before
+    from ..atomic import atomic_path
+except ImportError:  # pragma: no cover - depends on the core's version
+    from ..meshio import atomic_path
 from .estimate import FitResult, ModelComparison
 
 __all__ = ["write_report", "markdown_report", "FILES"]
