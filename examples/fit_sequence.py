@@ -2,9 +2,7 @@
 
     .venv/bin/python examples/fit_sequence.py [OUT] [--mesh PATH] [--steps N] [--seed N]
 
-1. Simulates the future of a mesh (default ``spot.obj`` of the shared meshes, from the
-   folder named by ``STOCHSHAPE_MESHES`` or ``../shared/data/meshes`` beside the project)
-   under a known OU process (``theta = 2``, ``mean = "start"``) with a power-law covariance
+1. Simulates the future of a mesh (default Spot the cow, ``tests/data/spot.obj``) under a known OU process (``theta = 2``, ``mean = "start"``) with a power-law covariance
    (``alpha = 3``, ``scale = 1e-3``) in spherical harmonics up to degree 6, through a
    conformal map, and keeps only the frames: vertex positions ``(T+1, V, 3)`` and their times.
 2. Encodes the frames back into coefficients through one map of the first frame
@@ -15,24 +13,20 @@
    ``fit.json``, ``fit.md`` (with the comparison) and ``fit_variance.png``, and prints the
    estimates next to the truth.
 
-``docs/fitting.md`` shows the report of the default run. ``--mesh builtin:blob`` runs
-without the shared meshes.
+``docs/fitting.md`` shows the report of the default run.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 
 from stochshape import Simulator
 from stochshape.inference import compare_models, encode_sequence, write_report
 from stochshape.meshio import load_shape
 
-DEFAULT_MESH = (
-    Path(os.environ.get("STOCHSHAPE_MESHES", Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"))
-    / "spot.obj"
-)
+#: Spot the cow, shipped with the repository's tests (public domain).
+DEFAULT_MESH = Path(__file__).resolve().parents[1] / "tests" / "data" / "spot.obj"
 
 TRUTH = {"process.theta": 2.0, "covariance.alpha": 3.0, "covariance.scale": 1e-3}
 
@@ -41,7 +35,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", nargs="?", type=Path, default=Path("out/fit_sequence"), help="output folder")
     parser.add_argument(
-        "--mesh", default=str(DEFAULT_MESH), help="mesh file or builtin:NAME (default: the shared spot.obj)"
+        "--mesh", default=str(DEFAULT_MESH), help="mesh file or builtin:NAME (default: Spot the cow)"
     )
     parser.add_argument("--degree", type=int, default=6, help="largest harmonic degree (default 6: K = 49)")
     parser.add_argument("--steps", type=int, default=200, help="time steps (default 200)")

@@ -598,7 +598,8 @@ def test_encode_sequence_recovers_the_run(update, reg, basis, small_sphere):
     assert np.allclose(seq2.coefficients, seq.coefficients)
     if update == "additive":  # the same motion in a frame of other units: increments scale with 1 / scale
         moved = encode_sequence(traj.vertices, mesh[1], traj.times, simulator=sim, centre=[1.0, 2.0, 3.0], scale=2.0)
-        assert np.allclose(moved.coefficients - moved.coefficients[0], inc / 2.0, atol=1e-7)
+        own = traj.frame.scale  # the default frame is the run's: the mesh's RMS radius
+        assert np.allclose(moved.coefficients - moved.coefficients[0], inc * own / 2.0, atol=1e-7)
         assert np.allclose(moved.residual, seq.residual)
     with pytest.raises(InputError, match="one time per frame"):
         encode_sequence(traj.vertices, mesh[1], traj.times[:-1], simulator=sim)

@@ -42,16 +42,15 @@ import numpy as np
 from ..basis import Basis
 from ..encoding import encode_mesh, vertex_weights
 from ..errors import InputError
+from ..leastsquares import RIDGE
+from ..mesh import Mesh
 from ..parameterisation import Parameterisation, SphericalMap
 from ..quality import MapQuality
 from ..registry import Registry
 from ..validation import as_array, as_faces, as_times, real_parameter
 from .likelihood import component_config
 
-__all__ = ["EncodedSequence", "encode_sequence", "ENCODING_RIDGE"]
-
-#: Tikhonov weight of the encoding (the simulator's; a Gram matrix with unit diagonal).
-ENCODING_RIDGE = 1e-9
+__all__ = ["EncodedSequence", "encode_sequence"]
 
 
 @dataclass(frozen=True)
@@ -65,7 +64,7 @@ class EncodedSequence:
     times : (T+1,) the frames' times.
     map : the :class:`~stochshape.parameterisation.SphericalMap` of the first frame, used
         for every frame.
-    basis_values : (K, V) basis values at the mapped vertices.
+    basis_rows : (K, V) basis values at the mapped vertices (row ``k`` is ``e_k``).
     residual : (T+1,) RMS distance between each frame and its reconstruction from the
         coefficients, relative to the bounding-box diagonal of the first frame (what the
         truncated basis cannot represent; constant in time when the motion lies in the span).
@@ -74,7 +73,7 @@ class EncodedSequence:
     coefficients: np.ndarray
     times: np.ndarray
     map: SphericalMap
-    basis_values: np.ndarray
+    basis_rows: np.ndarray
     residual: np.ndarray
 
     @property
@@ -92,9 +91,9 @@ def encode_sequence(
     parameterisation: Parameterisation | Mapping[str, Any] | None = None,
     simulator: Any = None,
     weights: str = "sphere",
-    ridge: float = ENCODING_RIDGE,
+    ridge: float = RIDGE,
     centre: np.ndarray | None = None,
-    scale: float = 1.0,
+    scale: str | float = "rms-radius",
     registry: Registry | None = None,
 ) -> EncodedSequence:
     """Encode frames of one mesh connectivity through one map into coefficient paths.
@@ -111,10 +110,11 @@ def encode_sequence(
         computed once from the first frame's map.
     ridge : Tikhonov weight added to the Gram matrix (the simulator's by default).
     centre, scale : the frame of the coefficients (additive rule): the shape function of a
-        frame is ``(v - centre) / scale``. By default the frames' own coordinates
-        (``centre = 0``, ``scale = 1``); fitted variances are then per squared length unit
-        of the vertices (per unit time), and with ``scale = L`` per ``L^2``. The radial rule's
-        coefficients describe the unit sphere and have no units.
+        frame is ``(v - centre) / scale``. By default the first frame's own, as in a run
+        (:meth:`stochshape.Simulator.measure`: its area-weighted centroid and RMS radius),
+        so fitted variances are per squared RMS radius per unit time and compare with a
+        run's covariance; ``scale = 1.0`` and ``centre = (0, 0, 0)`` keep the vertices'
+        units. The radial rule's coefficients describe the unit sphere and have no units.
     registry : where components given as config tables are looked up.
 
     Returns
@@ -161,8 +161,12 @@ def encode_sequence(
     E = basis.evaluate(smap.points)  # (V, K)
     w = vertex_weights(smap.points, f, weights, v[0])
     gains = smap.gains(v[0])
-    unit = real_parameter(scale, "scale", low=0.0, low_open=True)
-    origin = np.zeros(3) if centre is None else as_array(centre, "centre", shape=(3,))
+    first = Mesh(v[0], f)
+    if scale == "rms-radius":
+        unit = first.rms_radius
+    else:
+        unit = real_parameter(scale, "scale", low=0.0, low_open=True)
+    origin = first.centroid if centre is None else as_array(centre, "centre", shape=(3,))
     if gains is None:
         target = (v - origin) / unit  # the shape function of each frame, in the frame's units
     else:
@@ -179,5 +183,5 @@ def encode_sequence(
     diag = float(np.linalg.norm(v[0].max(axis=0) - v[0].min(axis=0)))
     residual = np.sqrt(np.mean(np.sum(err * err, axis=2), axis=1)) / max(diag, np.finfo(float).tiny)
     return EncodedSequence(
-        coefficients=coef, times=t, map=smap, basis_values=np.ascontiguousarray(E.T), residual=residual
+        coefficients=coef, times=t, map=smap, basis_rows=np.ascontiguousarray(E.T), residual=residual
     )

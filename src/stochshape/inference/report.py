@@ -2,7 +2,7 @@
 
 :func:`write_report` is what a command line ``stochshape fit RUN_DIR --process NAME --out DIR``
 calls after :func:`~stochshape.inference.fit` (or :func:`~stochshape.inference.compare_models`).
-Every file is written atomically (:func:`stochshape.meshio.atomic_path`). matplotlib is
+Every file is written atomically (:func:`stochshape.atomic.atomic_path`). matplotlib is
 imported only for the plot, with the non-interactive Agg canvas.
 """
 
@@ -13,10 +13,7 @@ import math
 import os
 from pathlib import Path
 
-try:  # atomic writes: their own module in the refactored core, stochshape.meshio before
-    from ..atomic import atomic_path
-except ImportError:  # pragma: no cover - depends on the core's version
-    from ..meshio import atomic_path
+from ..atomic import atomic_path
 from .estimate import FitResult, ModelComparison
 
 __all__ = ["write_report", "markdown_report", "FILES"]
