@@ -8,6 +8,7 @@ import tomllib
 import numpy as np
 import pytest
 
+from stochshape import load
 from stochshape.cli import main
 from stochshape.testing.data import holed_sphere
 
@@ -35,9 +36,9 @@ def test_simulate_defaults_writes_everything(tmp_path, capsys):
     assert main(["simulate", "--steps", "12", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "builtin:blob" in printed and "flipped" in printed
-    data = np.load(out / "trajectory.npz")
-    assert data["vertices"].shape == (13, 2562, 3)
-    assert data["faces"].shape == (5120, 3) and data["times"].shape == (13,)
+    run = load(out)
+    assert run.vertices.shape == (13, 2562, 3) and run.n_paths is None
+    assert run.faces.shape == (5120, 3) and run.times.shape == (13,)
     config = tomllib.loads((out / "config.toml").read_text())
     assert config["run"] == {
         "shape": "builtin:blob", "steps": 12, "t_end": 1.0, "seed": 0, "scale": "rms-radius", "precision": "float64"
@@ -47,6 +48,7 @@ def test_simulate_defaults_writes_everything(tmp_path, capsys):
     for name in ("trajectory.png", "trajectory.gif"):
         assert (out / name).stat().st_size > 1000
     assert not list(out.glob("*.tmp")) and not list(out.glob(".*"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".run.lock", "run"]  # the empty lock file stays beside
 
 
 def test_simulate_with_config_file_and_options(tmp_path):
@@ -62,13 +64,13 @@ def test_simulate_with_config_file_and_options(tmp_path):
     # the written config reproduces the run bit for bit
     again = tmp_path / "again"
     assert main(["simulate", "--config", str(out / "config.toml"), "--no-render", "--out", str(again)]) == 0
-    np.testing.assert_array_equal(np.load(out / "trajectory.npz")["vertices"], np.load(again / "trajectory.npz")["vertices"])
+    np.testing.assert_array_equal(load(out).vertices[...], load(again).vertices[...])
 
 
 def test_simulate_mesh_file(tmp_path, mesh_file):
     out = tmp_path / "cow"
     assert main(["simulate", str(mesh_file("spot.obj")), "--steps", "2", "--no-render", "--out", str(out)]) == 0
-    assert np.load(out / "trajectory.npz")["vertices"].shape == (3, 2930, 3)
+    assert load(out).vertices.shape == (3, 2930, 3)
 
 
 @pytest.mark.parametrize(
@@ -115,7 +117,7 @@ def test_simulate_conformal_on_each_closed_mesh(tmp_path, mesh_file, closed_mesh
         assert status == 1 and "'area-preserving' parameterisation" in captured.err and not out.exists()
         return
     assert status == 0
-    faces = len(np.load(out / "trajectory.npz")["faces"])
+    faces = len(load(out).faces)
     assert f"map (conformal): 0/{faces} flipped triangles, bijective" in captured.out
     quality = json.loads((out / "quality.json").read_text())
     assert quality["n_flipped"] == 0 and quality["bijective"]
@@ -158,7 +160,7 @@ def test_the_default_command_moves_a_mesh_in_any_units(mesh, tmp_path, capsys):
     write_obj(big, 658.0 * m.vertices, m.faces)
     assert main(["simulate", str(big), "--no-render", "--out", str(tmp_path / "run")]) == 0
     assert "folds 678 of 5856 triangles" in capsys.readouterr().err  # radial projection folds Spot: said on stderr
-    moved = np.load(tmp_path / "run" / "trajectory.npz")["vertices"]
+    moved = load(tmp_path / "run").vertices[...]
     rms = np.sqrt(((moved[-1] - moved[0]) ** 2).sum(axis=1).mean())
     assert 0.005 < rms / (658.0 * m.diagonal) < 0.2
 

@@ -34,6 +34,7 @@ from .process import GaussianLaw, Process
 from .quality import MapQuality
 from .registry import Registry
 from .simulator import PreparedRun, Simulator, Trajectory, run_config
+from .store import Run, load
 
 __version__ = "0.1.0"
 
@@ -80,4 +81,6 @@ __all__ = [
     "UnknownComponentError",
     "hookimpl",
     "run_config",
+    "load",
+    "Run",
 ]

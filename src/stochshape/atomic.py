@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_path", "save_npz"]
+__all__ = ["atomic_path", "save_npz", "fsync_folder"]
 
 
 @contextlib.contextmanager
@@ -38,7 +38,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
             os.fsync(fh.fileno())
         os.chmod(tmp, _mode_for(target))
         os.replace(tmp, target)
-        _fsync_folder(target.parent)
+        fsync_folder(target.parent)
     finally:
         with contextlib.suppress(FileNotFoundError):
             os.remove(tmp)
@@ -58,7 +58,7 @@ def _mode_for(target: Path) -> int:
             os.remove(probe)
 
 
-def _fsync_folder(folder: Path) -> None:
+def fsync_folder(folder: Path) -> None:
     """Make a rename in ``folder`` durable (where the platform allows opening folders)."""
     try:
         fd = os.open(folder, os.O_RDONLY)

@@ -23,13 +23,15 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .atomic import atomic_path
 from .component import KINDS
-from .config import DEFAULT_CONFIG, load_config, merge_config, write_config
+from .config import DEFAULT_CONFIG, load_config, merge_config
+from .ensemble import DEFAULT_MEMORY
 from .errors import ConfigError, StochShapeError, StochShapeWarning
+from .export import FORMATS
 from .meshio import BUILTIN_PREFIX, load_shape
 from .registry import Registry
-from .simulator import run_config
+from .resources import format_bytes
+from .synthesis import PRECISIONS
 
 __all__ = ["main", "build_parser"]
 
@@ -43,6 +45,20 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(2, f"stochshape: error: {message} (see {self.prog} --help)\n")
+
+
+def _size(text: str) -> float:
+    """A size in bytes from ``"512M"``, ``"4G"``, ``"1.5G"`` or a plain number of bytes."""
+    units = {"": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
+    body = text.strip().upper().removesuffix("B").removesuffix("I")
+    unit = body[-1:] if body[-1:] in units else ""
+    try:
+        value = float(body[: len(body) - len(unit)]) * units[unit]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a size such as 512M or 4G, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be a positive size, got {text!r}")
+    return value
 
 
 def _positive_int(text: str) -> int:
@@ -60,6 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     common = _Parser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks of errors")
+    common.add_argument(
+        "--quiet", action="store_true", default=argparse.SUPPRESS, help="no progress bars (none off a terminal either)"
+    )
     parser = _Parser(prog="stochshape", description="Stochastic evolutions of 3-D shapes.", parents=[common])
     parser.add_argument("--version", action="version", version=f"stochshape {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -104,9 +123,49 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--allow-folds", action="store_true", help="accept a map that folds triangles where the run inverts it"
     )
+    sim.add_argument("--precision", choices=PRECISIONS, help="synthesis precision (default float64)")
     sim.add_argument("--out", type=Path, default=Path(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT})")
+    sim.add_argument("--overwrite", action="store_true", help="replace a run already in --out (nothing of it is kept)")
     sim.add_argument("--no-render", action="store_true", help="write no images")
     sim.add_argument("--frames", type=_positive_int, default=6, help="frames in the rendered strip (default 6)")
+    sim.add_argument("--export", choices=FORMATS, help="also write one mesh per frame (of path 0) in this format")
+    big = sim.add_argument_group("large runs and ensembles")
+    big.add_argument(
+        "--memory", type=_size, default=DEFAULT_MEMORY, metavar="SIZE",
+        help=f"memory budget, e.g. 512M or 4G (default {format_bytes(DEFAULT_MEMORY)}); the run streams to disk within it",
+    )
+    big.add_argument("--first-path", type=int, help="index of the first path (to split an ensemble across jobs)")
+    big.add_argument(
+        "--summary-only", action="store_true", help="keep per-frame mean, variance and per-level energy, not the paths"
+    )
+    big.add_argument("--workers", type=_positive_int, help="run the paths on a local Dask cluster of this many workers")
+    big.add_argument("--scheduler", metavar="ADDRESS", help="run the paths on an existing Dask cluster")
+
+    exp = sub.add_parser(
+        "export",
+        parents=[common],
+        help="write the frames of a finished run as mesh files",
+        description="Write every frame of a finished run (one path) as a mesh file with its time: PLY, OBJ, or VTK "
+        "with a ParaView series.pvd time series; frames.csv lists the files and times.",
+    )
+    exp.add_argument("run", type=Path, help="the run's folder (the --out of stochshape simulate)")
+    exp.add_argument("--format", choices=FORMATS, default="ply", help="mesh format (default ply)")
+    exp.add_argument("--path", type=int, help="which path of an ensemble")
+    exp.add_argument("--out", type=Path, help="output folder (default RUN/meshes-FORMAT)")
+    exp.add_argument("--overwrite", action="store_true", help="replace files already in --out")
+
+    fit = sub.add_parser(
+        "fit",
+        parents=[common],
+        help="fit a process to a run's coefficient paths: estimates, standard errors, AIC/BIC",
+        description="Fit a process, with the covariance family of the run's config, to the run's coefficient "
+        "paths by maximum likelihood; write fit.json (params, stderr, loglik, aic, bic), fit.md and a plot.",
+    )
+    fit.add_argument("run", type=Path, help="the run's folder (the --out of stochshape simulate)")
+    fit.add_argument("--process", default="ou", help="the process to fit: brownian, ou or fbm (default ou)")
+    fit.add_argument("--compare", action="store_true", help="also fit brownian, ou and fbm and rank them by AIC/BIC")
+    fit.add_argument("--out", type=Path, default=Path("stochshape-fit"), help="output folder")
+    fit.add_argument("--overwrite", action="store_true", help="replace a fit already in --out")
 
     from .compare import BUDGETS
 
@@ -157,6 +216,8 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         "n_paths": args.n_paths,
         "repair": args.repair or None,
         "allow_folds": args.allow_folds or None,
+        "first_path": args.first_path,
+        "precision": args.precision,
     }
     run = {k: v for k, v in run.items() if v is not None}
     if run:
@@ -178,40 +239,23 @@ def _plugins(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    from .commands import simulate_command
+
     base = load_config(args.config) if args.config else load_config({})
     config = merge_config(base, _overrides(args))
-    start = time.perf_counter()
-    traj = run_config(config)
-    for change in traj.mesh.repairs:
-        print(f"repaired {traj.mesh.source}: {change}", file=sys.stderr)
-    vertices = traj.vertices
-    elapsed = time.perf_counter() - start
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    traj.save(out / "trajectory.npz")
-    write_config(out / "config.toml", traj.config)
-    with atomic_path(out / "quality.json") as tmp:
-        tmp.write_text(json.dumps(traj.map.quality.as_dict(), indent=2) + "\n")
-    written = ["trajectory.npz", "config.toml", "quality.json"]
-    if not args.no_render:
-        from .render import render_gif, render_strip
+    return simulate_command(config, args)
 
-        first = vertices if traj.n_paths is None else vertices[0]
-        labels = [f"t = {t:.2f}" for t in traj.times]
-        render_strip(first, traj.faces, out / "trajectory.png", n=min(args.frames, len(traj.times)), labels=labels)
-        render_gif(first, traj.faces, out / "trajectory.gif", n=min(len(traj.times), 60))
-        written += ["trajectory.png", "trajectory.gif"]
-    c = traj.config
-    print(
-        f"simulated {c['run']['shape']}: {traj.start.shape[0]} vertices, {traj.basis_rows.shape[0]} coefficients "
-        f"({c['basis']['name']}), {c['process']['name']} with {c['covariance']['name']} covariance, "
-        f"{len(traj.times) - 1} steps to t = {traj.times[-1]:g}"
-        + ("" if traj.n_paths is None else f", {traj.n_paths} paths")
-        + f", in {elapsed:.2f} s"
-    )
-    print(f"map ({c['parameterisation']['name']}): {traj.map.quality.summary()}")
-    print(f"wrote {', '.join(written)} to {out}")
-    return 0
+
+def _export(args: argparse.Namespace) -> int:
+    from .commands import export_command
+
+    return export_command(args)
+
+
+def _fit(args: argparse.Namespace) -> int:
+    from .commands import fit_command
+
+    return fit_command(args)
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -243,7 +287,7 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"plugins": _plugins, "simulate": _simulate, "compare": _compare}
+COMMANDS = {"plugins": _plugins, "simulate": _simulate, "compare": _compare, "export": _export, "fit": _fit}
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

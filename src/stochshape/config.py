@@ -37,7 +37,7 @@ from .errors import ConfigError
 from .atomic import atomic_path
 from .meshio import BUILTIN_PREFIX
 
-__all__ = ["DEFAULT_CONFIG", "RUN_KEYS", "load_config", "merge_config", "write_config"]
+__all__ = ["DEFAULT_CONFIG", "RUN_KEYS", "load_config", "merge_config", "write_config", "shape_record"]
 
 #: The documented default: a Q-Wiener process with a Bessel-potential covariance on the
 #: built-in blob, projected radially, in spherical harmonics up to degree 15.
@@ -67,7 +67,9 @@ RUN_KEYS: tuple[str, ...] = (
 #: Keys of ``[run]`` that set the time grid, and which of them replace which.
 GRID_KEYS: dict[str, tuple[str, ...]] = {"times": ("steps", "t_end"), "steps": ("times",), "t_end": ("times",)}
 
-SECTIONS: tuple[str, ...] = (*KINDS, "run")
+#: The tables of a config: one per kind of component, ``[run]``, and ``[record]`` (what
+#: produced a run, written with it: :mod:`stochshape.record`; it does not change a run).
+SECTIONS: tuple[str, ...] = (*KINDS, "run", "record")
 
 
 def load_config(source: str | os.PathLike | Mapping[str, Any]) -> dict[str, dict[str, Any]]:
@@ -151,3 +153,8 @@ def write_config(path: str | os.PathLike, config: Mapping[str, Any]) -> None:
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
             tomli_w.dump(ordered, fh)
+
+
+def shape_record(spec: str) -> str:
+    """The ``[run] shape`` a written config holds: built-ins as given, files as absolute paths (rerun from anywhere)."""
+    return spec if spec.startswith(BUILTIN_PREFIX) else str(Path(spec).resolve())

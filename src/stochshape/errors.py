@@ -21,10 +21,12 @@ __all__ = [
     "FoldedMapError",
     "NumericalError",
     "ResourceError",
+    "RunFolderError",
     "StochShapeWarning",
     "FoldWarning",
     "TruncationWarning",
     "PluginWarning",
+    "RecordWarning",
 ]
 
 
@@ -84,6 +86,10 @@ class ResourceError(StochShapeError, MemoryError):
     """A job needs more memory or disk than the machine has; raised before any work is done."""
 
 
+class RunFolderError(StochShapeError):
+    """A run's output folder cannot be used (it holds another run, is locked, or is not writable)."""
+
+
 class StochShapeWarning(UserWarning):
     """Base class of the warnings stochshape gives; the command line prints each as one line."""
 
@@ -98,3 +104,7 @@ class TruncationWarning(StochShapeWarning):
 
 class PluginWarning(StochShapeWarning):
     """An installed plugin could not be loaded; the others still work."""
+
+
+class RecordWarning(StochShapeWarning):
+    """A rerun's mesh file or versions differ from those the run's record names."""

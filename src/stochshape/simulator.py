@@ -36,7 +36,7 @@ import numpy as np
 
 from .basis import Basis
 from .component import KINDS, Component
-from .config import load_config
+from .config import load_config, shape_record
 from .covariance import Covariance
 from .encoding import vertex_weights
 from .errors import (
@@ -48,15 +48,15 @@ from .errors import (
     StochShapeError,
     TruncationWarning,
 )
-from .leastsquares import RIDGE, fit_coefficients
+from .leastsquares import RIDGE, normal_equations, solve_normal_equations
 from .mesh import Mesh
-from .meshio import BUILTIN_PREFIX, load_shape
+from .meshio import load_shape
 from .parameterisation import Parameterisation, SphericalMap
 from .process import Process, Reference
 from .random import path_generators
 from .registry import INTERFACES, Registry
 from .resources import require_memory
-from .synthesis import BlockLayout, Synthesis
+from .synthesis import BasisRows, BlockLayout, Synthesis
 from .validation import as_times, bool_parameter, int_parameter, real_parameter
 
 __all__ = ["Simulator", "PreparedRun", "Trajectory", "ShapeFrame", "run_config", "PATH_BLOCK", "NOISE_BLOCK"]
@@ -114,6 +114,7 @@ class Trajectory:
     map : the :class:`~stochshape.parameterisation.SphericalMap` of the mesh.
     basis_rows : (K, V) basis values at the mapped vertices (row ``k`` is ``e_k``).
     frame : the :class:`ShapeFrame` of the coefficients.
+    synthesis : the :class:`~stochshape.synthesis.Synthesis` that makes the frames.
     first_path : the index of the first path (its seed's child), 0 unless a run was split.
     config : the full configuration of the run.
 
@@ -199,17 +200,36 @@ class Trajectory:
         out = self.synthesis.frames(paths, self.origin, (start, stop)).transpose(0, 1, 3, 2)
         return out if self.paths.ndim == 4 else out[0]
 
-    def save(self, path: str | os.PathLike) -> None:
-        """Write ``vertices``, ``faces``, ``times``, ``increments`` (and ``coefficients`` when
-        the start's encoding is available) to an ``.npz`` file atomically."""
-        from .atomic import save_npz
+    def save(self, folder: str | os.PathLike, *, overwrite: bool = False) -> None:
+        """Write the run into a folder as ``stochshape simulate`` does, without pictures.
 
-        arrays = {"vertices": self.vertices, "faces": self.faces, "times": self.times, "increments": self.increments}
+        The folder gets ``config.toml`` (with the run record), ``quality.json`` and the
+        arrays (:mod:`stochshape.store`); :func:`stochshape.load` opens it. The folder is
+        written whole or not at all (:class:`~stochshape.runfolder.RunFolder`).
+        """
+        from .record import make_record
+        from .runfolder import RunFolder
+        from .store import create_store, write_description
+
         try:
-            arrays["coefficients"] = self.coefficients
+            coefficients = self.coefficients
         except FoldedMapError:
-            pass
-        save_npz(path, **arrays)
+            coefficients = None
+        with RunFolder(folder, overwrite=overwrite) as out:
+            group = create_store(
+                out.path, n_paths=self.n_paths, times=self.times, faces=self.faces, start=self.start,
+                points=self.map.points, origin=self.origin, frame_block=self.synthesis.layout.frame_block,
+                vertex_block=self.synthesis.layout.vertex_block, dtype=self.synthesis.precision,
+                coefficients=coefficients is not None,
+                attributes={"first_path": self.first_path, "frame_centre": self.frame.centre.tolist(),
+                            "frame_scale": self.frame.scale},
+            )
+            group["vertices"][...] = self.vertices
+            group["paths"][...] = self.paths
+            if coefficients is not None:
+                group["coefficients"][...] = coefficients
+            config = {**self.config, "record": make_record(self.config, self.mesh)}
+            write_description(out.path, config, self.map.quality.as_dict())
 
 
 class PreparedRun:
@@ -221,10 +241,11 @@ class PreparedRun:
 
     Attributes
     ----------
-    simulator, mesh, times, map, basis_rows, frame, process (bound), x0 (the start
-    coefficients the process starts from: zeros for a state-independent process under
-    the additive rule, which moves the mesh by its increments alone), seed, layout,
-    config.
+    simulator, mesh, times, map, frame, process (bound), x0 (the start coefficients the
+    process starts from: zeros for a state-independent process under the additive rule,
+    which moves the mesh by its increments alone), seed, layout, synthesis, config.
+    basis_rows : the basis at the mapped vertices, ``(K, V)``, or a
+    :class:`~stochshape.synthesis.BasisRows` evaluating blocks of it on demand.
     """
 
     def __init__(
@@ -260,6 +281,15 @@ class PreparedRun:
             basis_rows, mesh.vertices, frame.scale if gains is None else gains, self.layout, precision=precision
         )
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled (for the workers of a cluster) with the start's coefficients computed, or the refusal to."""
+        state = dict(self.__dict__)
+        try:
+            state["start_coefficients"] = _Known(self.start_coefficients())
+        except FoldedMapError as exc:
+            state["start_coefficients"] = _Refused(str(exc))
+        return state
+
     def paths(self, first: int, count: int) -> np.ndarray:
         """Coefficient paths ``(count, T+1, K, 3)`` number ``first, ..., first + count - 1``, from :attr:`x0`."""
         sim = self.simulator
@@ -288,6 +318,26 @@ class PreparedRun:
             config=self.config,
             first_path=first_path,
         )
+
+
+class _Known:
+    """A value computed before pickling: ``_Known(v)() is v``."""
+
+    def __init__(self, value: np.ndarray) -> None:
+        self.value = value
+
+    def __call__(self) -> np.ndarray:
+        return self.value
+
+
+class _Refused:
+    """A value that could not be computed: calling it raises the refusal again."""
+
+    def __init__(self, message: str) -> None:
+        self.message = message
+
+    def __call__(self) -> np.ndarray:
+        raise FoldedMapError(self.message)
 
 
 class Simulator:
@@ -379,15 +429,23 @@ class Simulator:
             length = real_parameter(scale, "scale", low=0.0, low_open=True)
         return ShapeFrame(mesh.centroid, length)
 
-    def map(self, mesh: Mesh) -> tuple[SphericalMap, np.ndarray]:
-        """Step 2: the mesh's spherical map and the basis at its points, ``basis_rows (K, V)``."""
-        require_memory(
-            8.0 * self.basis.size * mesh.n_vertices,
-            f"the {self.basis.size} elements of {self.basis.describe()} at {mesh.n_vertices} vertices",
-            "use fewer coefficients or a coarser mesh",
-        )
+    def map(self, mesh: Mesh, *, hold_basis: bool = True) -> tuple[SphericalMap, np.ndarray | BasisRows]:
+        """Step 2: the mesh's spherical map and the basis at its points.
+
+        With ``hold_basis`` the basis values are evaluated at once, ``(K, V)``; otherwise
+        they come a block of vertices at a time (:class:`~stochshape.synthesis.BasisRows`),
+        for runs streamed to disk whose ``(K, V)`` matrix would not fit in memory.
+        """
+        if hold_basis:
+            require_memory(
+                8.0 * self.basis.size * mesh.n_vertices,
+                f"the {self.basis.size} elements of {self.basis.describe()} at {mesh.n_vertices} vertices",
+                "use fewer coefficients or a coarser mesh, or write the run with stochshape simulate, which "
+                "evaluates the basis a block of vertices at a time",
+            )
         smap = self.parameterisation.fit(mesh.vertices, mesh.faces)
-        return smap, np.ascontiguousarray(self.basis.evaluate(smap.points).T)
+        rows = BasisRows(self.basis, smap.points)
+        return smap, (rows(0, mesh.n_vertices) if hold_basis else rows)
 
     def check_map(self, smap: SphericalMap, *, inverted: bool, allow_folds: bool) -> None:
         """Step 3: report a map that folds; refuse it where the run inverts it (``inverted``).
@@ -434,13 +492,26 @@ class Simulator:
         frame = self.measure(mesh) if frame is None else frame
         return self._shape_coefficients(mesh, frame, smap, rows), smap, rows
 
-    def _shape_coefficients(self, mesh: Mesh, frame: ShapeFrame, smap: SphericalMap, rows: np.ndarray) -> np.ndarray:
+    def _shape_coefficients(
+        self, mesh: Mesh, frame: ShapeFrame, smap: SphericalMap, rows: np.ndarray | BasisRows
+    ) -> np.ndarray:
         """Coefficients ``(K, 3)`` of a mesh mapped by ``smap``, in the units of ``frame``."""
         if smap.update == "radial":
             return self.sphere_coefficients()
         weights = vertex_weights(smap.points, mesh.faces)
-        return fit_coefficients(
-            self.basis, smap.points, frame.to_shape(mesh.vertices), weights, ridge=RIDGE, basis_values=rows.T
+        values = frame.to_shape(mesh.vertices)
+        # The normal equations summed over the synthesis' blocks of vertices, so that a run
+        # holding the basis and one evaluating it block by block give the same bits.
+        K, V = self.basis.size, mesh.n_vertices
+        gram, rhs = np.zeros((K, K)), np.zeros((K, 3))
+        for a, b in BlockLayout.for_run(1, V, K).vertex_ranges():
+            block = rows(a, b) if callable(rows) else rows[:, a:b]
+            g, r = normal_equations(block.T, weights[a:b], values[a:b])
+            gram += g
+            rhs += r
+        gram[np.diag_indices_from(gram)] += RIDGE
+        return solve_normal_equations(
+            gram, rhs, what=f"{V} points do not determine the {K} coefficients of {self.basis.describe()}"
         )
 
     def sphere_coefficients(self) -> np.ndarray:
@@ -462,15 +533,20 @@ class Simulator:
         allow_folds: bool = False,
         precision: str = "float64",
         n_paths: int | None = None,
+        hold_basis: bool = True,
     ) -> PreparedRun:
-        """Steps 1 to 4 of a run (see the module docstring); the arguments are those of :meth:`run`."""
+        """Steps 1 to 4 of a run (see the module docstring); the arguments are those of :meth:`run`.
+
+        ``hold_basis=False`` evaluates the basis a block of vertices at a time when it is
+        needed (:meth:`map`), for runs streamed to disk; the results are the same bits.
+        """
         mesh = Mesh.of(vertices, faces)
         t = self._grid(steps, t_end, times)
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             path_generators(seed, 0)  # raises the seed's error
         allow = bool_parameter(allow_folds, "allow_folds")
         frame = self.measure(mesh, scale)
-        smap, rows = self.map(mesh)
+        smap, rows = self.map(mesh, hold_basis=hold_basis)
         additive = smap.update == "additive"  # the radial rule's shape function is the sphere: no inversion
         lazy = self.process.state_independent and additive
         self.check_map(smap, inverted=additive and not lazy, allow_folds=allow)
@@ -577,7 +653,7 @@ def run_config(config: Mapping[str, Any] | str | os.PathLike, registry: Registry
     run = conf["run"]
     mesh = load_shape(run["shape"], repair=run.get("repair", False))
     traj = sim.run(mesh, **run_arguments(run))
-    traj.config["run"] = {"shape": _shape_record(run["shape"]), **traj.config["run"]}
+    traj.config["run"] = {"shape": shape_record(run["shape"]), **traj.config["run"]}
     return traj
 
 
@@ -586,10 +662,3 @@ def run_arguments(run: Mapping[str, Any]) -> dict[str, Any]:
     grid = {"times": run["times"]} if "times" in run else {"steps": run.get("steps"), "t_end": run.get("t_end", 1.0)}
     keys = ("seed", "n_paths", "first_path", "scale", "allow_folds", "precision")
     return grid | {k: run[k] for k in keys if k in run}
-
-
-def _shape_record(spec: str) -> str:
-    """The shape as a written config holds it: built-ins as given, files as absolute paths."""
-    from pathlib import Path
-
-    return spec if spec.startswith(BUILTIN_PREFIX) else str(Path(spec).resolve())

@@ -35,7 +35,7 @@ import numpy as np
 
 from .validation import choice_parameter
 
-__all__ = ["FRAME_BLOCK", "OPERATOR_BYTES", "PRECISIONS", "BlockLayout", "Synthesis", "default_threads"]
+__all__ = ["FRAME_BLOCK", "OPERATOR_BYTES", "PRECISIONS", "BasisRows", "BlockLayout", "Synthesis", "default_threads"]
 
 #: The most frames of one path in one product (``3 * FRAME_BLOCK`` rows).
 FRAME_BLOCK = 64
@@ -101,6 +101,22 @@ def _ranges(n: int, block: int, start: int, stop: int) -> list[tuple[int, int]]:
         return []
     first, last = start // block, (stop - 1) // block
     return [(b * block, min((b + 1) * block, n)) for b in range(first, last + 1)]
+
+
+class BasisRows:
+    """The basis at a mesh's mapped vertices, evaluated a block at a time: ``rows(first, end)``.
+
+    Gives ``(K, end - first)`` values (row ``k`` is ``e_k``) without holding the whole
+    ``(K, V)`` matrix; it pickles (a basis and the points), so workers of a cluster can
+    evaluate their own blocks.
+    """
+
+    def __init__(self, basis, points: np.ndarray) -> None:
+        self.basis = basis
+        self.points = points
+
+    def __call__(self, first: int, end: int) -> np.ndarray:
+        return np.ascontiguousarray(np.asarray(self.basis.evaluate(self.points[first:end])).T)
 
 
 class Synthesis:
@@ -182,28 +198,64 @@ class Synthesis:
         """
         f0, f1 = (0, self.layout.n_frames) if frames is None else frames
         v0, v1 = (0, self.layout.n_vertices) if vertices is None else vertices
+        out = np.empty((paths.shape[0], f1 - f0, 3, v1 - v0), dtype=self.dtype)
+
+        def keep(p: int, fa: int, fb: int, a: int, b: int, block: np.ndarray) -> None:
+            lo, hi, ca, cb = max(fa, f0), min(fb, f1), max(a, v0), min(b, v1)  # the wanted part
+            out[p, lo - f0 : hi - f0, :, ca - v0 : cb - v0] = block[lo - fa : hi - fa, :, ca - a : cb - a]
+
+        def place(p: int, fa: int, fb: int, a: int, b: int) -> np.ndarray | None:
+            """Where a whole block can be written directly: a contiguous part of ``out``."""
+            if fa < f0 or fb > f1 or (a, b) != (v0, v1):
+                return None
+            return out[p, fa - f0 : fb - f0].reshape(3 * (fb - fa), b - a)
+
+        self.stream(paths, origin, keep, frames=(f0, f1), vertices=(v0, v1), place=place)
+        return out
+
+    def stream(
+        self,
+        paths: np.ndarray,
+        origin: np.ndarray,
+        sink: Callable[[int, int, int, int, int, np.ndarray], None],
+        *,
+        frames: tuple[int, int] | None = None,
+        vertices: tuple[int, int] | None = None,
+        place: Callable[[int, int, int, int, int], np.ndarray | None] | None = None,
+    ) -> None:
+        """Compute every block that meets the ranges and hand it to ``sink``, as it is made.
+
+        ``sink(p, first_frame, end_frame, first_vertex, end_vertex, block)`` receives each
+        block of path ``p`` as a ``(frames, 3, vertices)`` array (valid during the call
+        only), from several threads at once; the blocks of one (frame block, vertex block)
+        region, for every path, come from one thread, in path order, so a sink may
+        accumulate per region without a lock. ``place(p, first_frame, end_frame,
+        first_vertex, end_vertex)``, if given, may return a C-contiguous ``(3 frames,
+        vertices)`` array to compute a block straight into instead (then ``sink`` is not
+        called for it).
+        """
+        f0, f1 = (0, self.layout.n_frames) if frames is None else frames
+        v0, v1 = (0, self.layout.n_vertices) if vertices is None else vertices
         P = paths.shape[0]
-        out = np.empty((P, f1 - f0, 3, v1 - v0), dtype=self.dtype)
         lhs = [self.left_hand_side(paths[p], origin) for p in range(P)]
         vblocks = self.layout.vertex_ranges(v0, v1)
         fblocks = self.layout.frame_ranges(f0, f1)
 
-        def product(op: np.ndarray, a: int, b: int, p: int, fa: int, fb: int) -> None:
-            rows = lhs[p][fa:fb].reshape(-1, op.shape[0])
-            lo, hi = max(fa, f0), min(fb, f1)  # the wanted part of this block
-            ca, cb = max(a, v0), min(b, v1)
-            dest = out[p, lo - f0 : hi - f0, :, ca - v0 : cb - v0]
-            if (lo, hi, ca, cb) == (fa, fb, a, b) and dest.flags.c_contiguous:
-                np.matmul(rows, op, out=dest.reshape(rows.shape[0], -1))
-            else:
-                full = (rows @ op).reshape(fb - fa, 3, b - a)
-                dest[...] = full[lo - fa : hi - fa, :, ca - a : cb - a]
+        def region(op: np.ndarray, a: int, b: int, fa: int, fb: int) -> None:
+            out = np.empty(((fb - fa) * 3, b - a), dtype=self.dtype)
+            for p in range(P):
+                rows = lhs[p][fa:fb].reshape(-1, op.shape[0])
+                direct = None if place is None else place(p, fa, fb, a, b)
+                if direct is not None:
+                    np.matmul(rows, op, out=direct)
+                else:
+                    np.matmul(rows, op, out=out)
+                    sink(p, fa, fb, a, b, out.reshape(fb - fa, 3, b - a))
 
         def vertex_task(a: int, b: int) -> None:
             op = self.operator(a, b)
-            for p in range(P):
-                for fa, fb in fblocks:
-                    product(op, a, b, p, fa, fb)
+            for fa, fb in fblocks:
+                region(op, a, b, fa, fb)
 
         with _one_blas_thread():
             if len(vblocks) >= self.threads or self.threads == 1:
@@ -211,9 +263,7 @@ class Synthesis:
             else:
                 for a, b in vblocks:
                     op = self.operator(a, b)
-                    tasks = [functools.partial(product, op, a, b, p, fa, fb) for p in range(P) for fa, fb in fblocks]
-                    _run(self.threads, tasks)
-        return out
+                    _run(self.threads, [functools.partial(region, op, a, b, fa, fb) for fa, fb in fblocks])
 
 
 def _run(threads: int, tasks: list[Callable[[], None]]) -> None:

@@ -1,0 +1,207 @@
+"""What the commands ``simulate``, ``export`` and ``fit`` do, once :mod:`stochshape.cli` has read their options.
+
+``simulate`` checks its output folder first (:class:`~stochshape.runfolder.RunFolder`),
+then builds the simulator, loads and maps the mesh, checks the memory and disk the run
+needs, streams the paths into the run's Zarr arrays (or summaries) in bounded memory
+(:mod:`stochshape.ensemble`), writes the config with its run record, the map's quality
+report and the pictures, and moves the folder into place whole.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .atomic import save_npz
+from .config import shape_record
+from .ensemble import estimate_disk, run_paths
+from .errors import FoldedMapError, StochShapeError
+from .meshio import load_shape
+from .record import check_record, make_record
+from .registry import Registry
+from .resources import require_disk
+from .runfolder import RunFolder
+from .simulator import Simulator, run_arguments
+from .store import ARRAYS, SUMMARY, create_store, load, write_description
+
+__all__ = ["simulate_command", "export_command", "fit_command"]
+
+#: Frames in the rendered GIF, at most.
+GIF_FRAMES = 60
+
+
+def _progress(args: argparse.Namespace) -> bool:
+    return not getattr(args, "quiet", False) and sys.stderr.isatty()
+
+
+@contextlib.contextmanager
+def _cluster(args: argparse.Namespace) -> Iterator[Any]:
+    """A Dask client for ``--workers`` or ``--scheduler``, or ``None``."""
+    if not (args.workers or args.scheduler):
+        yield None
+        return
+    try:
+        import logging
+
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise StochShapeError(
+            "--workers and --scheduler run on Dask: pip install 'stochshape[cluster]' (dask and distributed)"
+        ) from None
+    if args.scheduler:
+        client = Client(args.scheduler)
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    cluster = LocalCluster(
+        n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None,
+        silence_logs=logging.ERROR,
+    )
+    client = Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
+def _start_available(prepared) -> bool:
+    try:
+        prepared.start_coefficients()
+    except FoldedMapError:
+        return False
+    return True
+
+
+def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
+    """Run ``stochshape simulate`` with a merged config; returns the exit status."""
+    started = time.perf_counter()
+    with RunFolder(args.out, overwrite=args.overwrite) as folder:
+        registry = Registry()
+        sim = Simulator.from_config(config, registry)
+        run = config["run"]
+        mesh = load_shape(run["shape"], repair=run.get("repair", False))
+        for change in mesh.repairs:
+            print(f"repaired {mesh.source}: {change}", file=sys.stderr)
+        if "record" in config:
+            check_record(config["record"], mesh)
+        options = run_arguments(run)
+        n_paths, first = options.pop("n_paths", None), options.pop("first_path", 0)
+        prepared = sim.prepare(mesh, n_paths=n_paths, hold_basis=False, **options)
+        P = 1 if n_paths is None else n_paths
+        require_disk(
+            estimate_disk(prepared, P, args.summary_only), folder.path,
+            f"writing {P} path(s) of {len(prepared.times)} frames of {mesh.n_vertices} vertices",
+            "free some space, choose another --out, take fewer paths or frames, or keep --summary-only",
+        )
+        store = None
+        if not args.summary_only:
+            create_store(
+                folder.path, n_paths=n_paths, times=prepared.times, faces=mesh.faces, start=mesh.vertices,
+                points=prepared.map.points, origin=prepared.x0, frame_block=prepared.layout.frame_block,
+                vertex_block=prepared.layout.vertex_block, dtype=prepared.synthesis.precision,
+                coefficients=_start_available(prepared),
+                attributes={"first_path": first, "frame_centre": prepared.frame.centre.tolist(),
+                            "frame_scale": prepared.frame.scale},
+            )
+            store = folder.path / ARRAYS
+        with _cluster(args) as client:
+            summary = run_paths(
+                prepared, n_paths=n_paths, first_path=first, store=store,
+                summary_only=args.summary_only, memory=args.memory, client=client, progress=_progress(args),
+            )
+        record_config = dict(prepared.config)
+        record_config["run"] = {"shape": shape_record(run["shape"]), **prepared.config["run"]}
+        if first:
+            record_config["run"]["first_path"] = first
+        if run.get("repair"):
+            record_config["run"]["repair"] = True
+        record_config["record"] = make_record(record_config, mesh, registry)
+        written = write_description(folder.path, record_config, prepared.map.quality.as_dict())
+        if summary is not None:
+            save_npz(folder.path / SUMMARY, **summary.arrays(mesh.vertices))
+            written.append(SUMMARY)
+        else:
+            written.append(ARRAYS)
+            if not args.no_render:
+                written += _render(load(folder.path), folder.path, args, n_paths)
+            if args.export:
+                from .export import export_run
+
+                export_run(load(folder.path), folder.path / f"meshes-{args.export}", args.export,
+                           path=None if n_paths is None else 0)
+                written.append(f"meshes-{args.export}/")
+    elapsed = time.perf_counter() - started
+    c = record_config
+    print(
+        f"simulated {c['run']['shape']}: {mesh.n_vertices} vertices, {sim.basis.size} coefficients "
+        f"({c['basis']['name']}), {c['process']['name']} with {c['covariance']['name']} covariance, "
+        f"{len(prepared.times) - 1} steps to t = {prepared.times[-1]:g}"
+        + ("" if n_paths is None else f", {n_paths} paths" + (f" from path {first}" if first else ""))
+        + f", in {elapsed:.2f} s"
+    )
+    print(f"map ({c['parameterisation']['name']}): {prepared.map.quality.summary()}")
+    print(f"wrote {', '.join(written)} to {args.out}")
+    return 0
+
+
+def _render(run, folder: Path, args: argparse.Namespace, n_paths: int | None) -> list[str]:
+    """The strip and the GIF of a run (path 0 of an ensemble, said in the labels)."""
+    from .render import frame_indices, render_gif, render_strip
+
+    T1 = len(run.times)
+    which = "" if n_paths is None else f"path 0 of {n_paths}, "
+    strip = frame_indices(T1, min(args.frames, T1))
+    gif = frame_indices(T1, min(T1, GIF_FRAMES))
+    frames = np.stack([run.frame(int(i), None if n_paths is None else 0) for i in gif])
+    labels = [f"{which}t = {run.times[int(i)]:.2f}" for i in gif]
+    keep = np.searchsorted(gif, strip)
+    render_strip(frames[keep], run.faces, folder / "trajectory.png", n=len(strip), labels=[labels[k] for k in keep])
+    render_gif(frames, run.faces, folder / "trajectory.gif", n=len(gif))
+    return ["trajectory.png", "trajectory.gif"]
+
+
+def export_command(args: argparse.Namespace) -> int:
+    """Run ``stochshape export``."""
+    from .export import export_run
+
+    run = load(args.run)
+    out = args.out if args.out is not None else args.run / f"meshes-{args.format}"
+    with RunFolder(out, overwrite=args.overwrite) as folder:
+        files = export_run(run, folder.path, args.format, path=args.path)
+    print(f"wrote {len(files) - 1} files ({len(run.times)} frames, {args.format}) and frames.csv to {out}")
+    return 0
+
+
+def fit_command(args: argparse.Namespace) -> int:
+    """Run ``stochshape fit``."""
+    from .inference import compare_models, fit, write_report
+
+    run = load(args.run)
+    config = run.config
+    registry = Registry()
+    basis = registry.from_config("basis", config["basis"])
+    try:
+        data = np.asarray(run.coefficients[...])
+    except StochShapeError:
+        data = np.asarray(run.paths[...])  # the increments are what the likelihood needs
+    covariance = config["covariance"]
+    with RunFolder(args.out, overwrite=args.overwrite) as folder:
+        result = fit(data, run.times, process=args.process, covariance=covariance, basis=basis, registry=registry)
+        comparison = None
+        if args.compare:
+            comparison = compare_models(data, run.times, covariance=covariance, basis=basis, registry=registry)
+        write_report(result, folder.path, comparison=comparison, title=f"Fit of {args.process} to {args.run}")
+    params = ", ".join(f"{k} = {v:.4g} +/- {result.stderr.get(k, float('nan')):.2g}" for k, v in result.params.items())
+    print(f"fitted {args.process}: {params}; loglik {result.loglik:.2f}, AIC {result.aic:.2f}, BIC {result.bic:.2f}")
+    print(f"wrote fit.json, fit.md and a plot to {args.out}")
+    return 0

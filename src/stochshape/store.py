@@ -1,0 +1,233 @@
+"""A run on disk: the arrays of a run folder, and :func:`load` to open one.
+
+``stochshape simulate`` writes each run into a folder (see :mod:`stochshape.runfolder`)::
+
+    RUN/config.toml          the full configuration and the run record
+    RUN/quality.json         the map's quality report
+    RUN/trajectory.zarr/     the arrays (below), in Zarr format
+    RUN/summary.npz          per-frame summaries, for ensembles run with --summary-only
+    RUN/trajectory.png, .gif rendered pictures
+
+The Zarr group ``trajectory.zarr`` holds
+
+======================  ===========================  ==========================================
+array                   shape                        what
+======================  ===========================  ==========================================
+``vertices``            ``(T+1, V, 3)``              vertex positions (``(P, T+1, V, 3)`` for
+                                                     ``P`` paths); absent with ``--summary-only``
+``paths``               ``(T+1, K, 3)`` or with P    the process' coefficient paths from ``origin``
+``coefficients``        as ``paths``                 the shape's coefficients, when the map lets
+                                                     the start be encoded (it does not fold)
+``origin``              ``(K, 3)``                   where the process started
+``times``               ``(T+1,)``                   the time grid
+``faces``               ``(F, 3)``                   the triangles
+``start``, ``points``   ``(V, 3)``                   the start vertices and their map to the sphere
+======================  ===========================  ==========================================
+
+Chunks follow the synthesis blocks (:class:`~stochshape.synthesis.BlockLayout`): one path,
+one block of frames, one block of vertices, so every chunk is written once, by one
+writer, and a frame of a path is read without reading the others. Zarr is used because it
+stores chunked, compressed arrays that many processes can write at once (a chunk is a
+file), that numpy-style indexing reads piece by piece, and that Dask reads directly
+(``dask.array.from_zarr``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tomllib
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["ARRAYS", "CONFIG", "QUALITY", "SUMMARY", "Run", "create_store", "write_description", "load"]
+
+ARRAYS = "trajectory.zarr"
+CONFIG = "config.toml"
+QUALITY = "quality.json"
+SUMMARY = "summary.npz"
+
+
+def _codec():
+    import zarr
+
+    return zarr.codecs.BloscCodec(cname="lz4", clevel=1, shuffle="shuffle")
+
+
+def create_store(
+    folder: str | os.PathLike,
+    *,
+    n_paths: int | None,
+    times: np.ndarray,
+    faces: np.ndarray,
+    start: np.ndarray,
+    points: np.ndarray,
+    origin: np.ndarray,
+    frame_block: int,
+    vertex_block: int,
+    dtype: str = "float64",
+    vertices: bool = True,
+    coefficients: bool = True,
+    attributes: dict[str, Any] | None = None,
+):
+    """Create the Zarr group of a run in ``folder`` and return it (the path arrays still empty).
+
+    ``n_paths`` is ``None`` for a single path (arrays without the path axis).
+    """
+    import zarr
+
+    group = zarr.open_group(Path(folder) / ARRAYS, mode="w")
+    lead = () if n_paths is None else (n_paths,)
+    one = () if n_paths is None else (1,)
+    T1, V, K = len(times), len(start), len(origin)
+    if vertices:
+        group.create_array(
+            "vertices", shape=(*lead, T1, V, 3), chunks=(*one, frame_block, vertex_block, 3), dtype=dtype,
+            compressors=_codec(),
+        )
+    group.create_array("paths", shape=(*lead, T1, K, 3), chunks=(*one, T1, K, 3), dtype="float64", compressors=_codec())
+    if coefficients:
+        group.create_array(
+            "coefficients", shape=(*lead, T1, K, 3), chunks=(*one, T1, K, 3), dtype="float64", compressors=_codec()
+        )
+    for name, value in (("origin", origin), ("times", times), ("faces", faces), ("start", start), ("points", points)):
+        group.create_array(name, data=np.ascontiguousarray(value), compressors=_codec())
+    group.attrs.update({"single": n_paths is None, **(attributes or {})})
+    return group
+
+
+def write_description(folder: str | os.PathLike, config: dict[str, Any], quality: dict[str, Any]) -> list[str]:
+    """Write a run's ``config.toml`` (with its record) and ``quality.json`` into ``folder``; return their names."""
+    from .atomic import atomic_path
+    from .config import write_config
+
+    write_config(Path(folder) / CONFIG, config)
+    with atomic_path(Path(folder) / QUALITY) as tmp:
+        tmp.write_text(json.dumps(quality, indent=2) + "\n")
+    return [CONFIG, QUALITY]
+
+
+class Run:
+    """A finished run, opened from its folder without reading its arrays.
+
+    Attributes are read on first access. :attr:`vertices` (and :attr:`paths`,
+    :attr:`coefficients`) are Zarr arrays: index them like numpy arrays
+    (``run.vertices[10]`` is frame 10, ``run.vertices[3, -1]`` the last frame of path 3)
+    to read only those chunks; ``run.vertices[...]`` reads everything.
+    """
+
+    def __init__(self, folder: str | os.PathLike) -> None:
+        self.folder = Path(folder)
+        if not (self.folder / CONFIG).is_file():
+            raise InputError(
+                f"{str(self.folder)!r} is not a stochshape run folder (no {CONFIG}); give the --out folder of "
+                "a finished stochshape simulate"
+            )
+        self._has_arrays = (self.folder / ARRAYS).is_dir()
+
+    @cached_property
+    def _group(self):
+        import zarr
+
+        if not self._has_arrays:
+            raise InputError(f"the run in {str(self.folder)!r} has no {ARRAYS} (it holds summaries only)")
+        return zarr.open_group(self.folder / ARRAYS, mode="r")
+
+    def _array(self, name: str, what: str):
+        if name not in self._group:
+            raise InputError(f"the run in {str(self.folder)!r} holds no {what}")
+        return self._group[name]
+
+    @cached_property
+    def config(self) -> dict[str, Any]:
+        """The run's configuration (with its ``[record]``), as a dict."""
+        with open(self.folder / CONFIG, "rb") as fh:
+            return tomllib.load(fh)
+
+    @cached_property
+    def quality(self) -> dict[str, Any]:
+        """The map's quality report."""
+        return json.loads((self.folder / QUALITY).read_text())
+
+    @property
+    def n_paths(self) -> int | None:
+        """Number of paths, or ``None`` for a single-path run."""
+        return None if self._group.attrs["single"] else int(self._group["paths"].shape[0])
+
+    @property
+    def vertices(self):
+        """``(T+1, V, 3)`` (or ``(P, T+1, V, 3)``) vertex positions, a Zarr array."""
+        return self._array("vertices", "vertices (it was run with --summary-only)")
+
+    @property
+    def paths(self):
+        """The process' coefficient paths from :attr:`origin`, a Zarr array."""
+        return self._array("paths", "paths")
+
+    @property
+    def coefficients(self):
+        """The shape's coefficient paths, a Zarr array (absent when the map folds)."""
+        return self._array("coefficients", "coefficients (its map folds, so the start shape was not encoded)")
+
+    @cached_property
+    def origin(self) -> np.ndarray:
+        """(K, 3) where the process started."""
+        return self._group["origin"][...]
+
+    @cached_property
+    def times(self) -> np.ndarray:
+        """(T+1,) the time grid."""
+        return self._group["times"][...]
+
+    @cached_property
+    def faces(self) -> np.ndarray:
+        """(F, 3) the triangles."""
+        return self._group["faces"][...]
+
+    @cached_property
+    def start(self) -> np.ndarray:
+        """(V, 3) the vertices at the start."""
+        return self._group["start"][...]
+
+    @cached_property
+    def points(self) -> np.ndarray:
+        """(V, 3) the map of the vertices to the sphere."""
+        return self._group["points"][...]
+
+    @cached_property
+    def summary(self) -> dict[str, np.ndarray]:
+        """The ensemble summaries (``mean``, ``variance``, ...), for runs with ``--summary-only``."""
+        path = self.folder / SUMMARY
+        if not path.is_file():
+            raise InputError(f"the run in {str(self.folder)!r} has no {SUMMARY} (it was not run with --summary-only)")
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}
+
+    def frame(self, index: int, path: int | None = None) -> np.ndarray:
+        """(V, 3) the vertices of one frame (of path ``path`` for an ensemble)."""
+        if self.n_paths is None:
+            if path not in (None, 0):
+                raise InputError(f"the run has a single path; path={path} does not exist")
+            return np.asarray(self.vertices[index])
+        if path is None:
+            raise InputError(f"the run has {self.n_paths} paths: say which with path=")
+        return np.asarray(self.vertices[path, index])
+
+    def mesh(self, index: int, path: int | None = None):
+        """Frame ``index`` (of path ``path``) as a ``trimesh.Trimesh``, its vertices in file order."""
+        import trimesh
+
+        return trimesh.Trimesh(self.frame(index, path), self.faces, process=False)
+
+    def __repr__(self) -> str:
+        return f"Run({str(self.folder)!r})"
+
+
+def load(folder: str | os.PathLike) -> Run:
+    """Open a finished run's folder (the ``--out`` of ``stochshape simulate``); see :class:`Run`."""
+    return Run(folder)
