@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
-import time
+import threading
 import tomllib
 import warnings
 from collections.abc import Sequence
@@ -36,8 +37,9 @@ from .synthesis import PRECISIONS
 __all__ = ["main", "build_parser"]
 
 DEFAULT_OUT = "stochshape-out"
-#: Exit status after an interrupt (128 + SIGINT), as shells report it.
+#: Exit status after an interrupt (128 + SIGINT) and after SIGTERM (128 + 15), as shells report them.
 INTERRUPTED = 130
+TERMINATED = 143
 
 
 class _Parser(argparse.ArgumentParser):
@@ -296,11 +298,47 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
     print(f"stochshape: warning: {label}{message}", file=sys.stderr if file is None else file)
 
 
+class Stopped(BaseException):
+    """A signal that ends the command: the run's files are removed on the way out.
+
+    Not a ``KeyboardInterrupt``, so that neither library code catching those nor the
+    interpreter's handling of an interrupted program changes how the command ends.
+    """
+
+    status = INTERRUPTED
+    message = "interrupted"
+
+
+class Terminated(Stopped):
+    """SIGTERM."""
+
+    status = TERMINATED
+    message = "terminated"
+
+
+def _stop(signum: int, frame: object) -> None:
+    raise Terminated() if signum == signal.SIGTERM else Stopped()
+
+
+def _handle_signals() -> None:
+    """Ctrl-C and SIGTERM become :class:`Stopped`, so a run cleans up (whatever the parent left ignored)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, _stop)
+        signal.signal(signal.SIGTERM, _stop)
+
+
+def _restore_signals() -> None:
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     debug = getattr(args, "debug", False)
+    _handle_signals()
     shown = warnings.showwarning
     warnings.showwarning = _show_warning
     try:
@@ -308,11 +346,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into a program that stopped reading
         sys.stderr.close()
         return 0
-    except KeyboardInterrupt:
+    except (Stopped, KeyboardInterrupt) as exc:
         if debug:
             raise
-        print("stochshape: interrupted", file=sys.stderr)
-        return INTERRUPTED
+        print(f"stochshape: {getattr(exc, 'message', 'interrupted')}", file=sys.stderr)
+        return getattr(exc, "status", INTERRUPTED)
     except (StochShapeError, OSError) as exc:
         if debug:
             raise
@@ -320,6 +358,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     finally:
         warnings.showwarning = shown
+        _restore_signals()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -75,7 +75,8 @@ SECTIONS: tuple[str, ...] = (*KINDS, "run", "record")
 def load_config(source: str | os.PathLike | Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     """Read a config from a TOML file or a mapping and fill it with the defaults.
 
-    A relative mesh path in a file's ``[run] shape`` is relative to the file's folder.
+    A relative mesh path in a file's ``[run] shape``, and a component parameter naming a
+    file that exists relative to the file's folder, are relative to that folder.
 
     Raises :class:`~stochshape.errors.ConfigError` for unreadable TOML, unknown tables or
     unknown ``[run]`` keys.
@@ -99,15 +100,38 @@ def load_config(source: str | os.PathLike | Mapping[str, Any]) -> dict[str, dict
             raise ConfigError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
         except OSError as exc:
             raise ConfigError(f"cannot read config file {str(path)!r}: {exc.strerror or exc}") from None
-        shape = raw.get("run", {}).get("shape") if isinstance(raw.get("run"), Mapping) else None
-        if isinstance(shape, str) and shape and not shape.startswith(BUILTIN_PREFIX) and not Path(shape).is_absolute():
-            raw["run"]["shape"] = str(path.parent / shape)  # relative to the config file
+        _relative_to(raw, path.parent)
     else:
         raise ConfigError(
             f"a config must be a mapping of tables ({{'basis': {{...}}, ...}}) or the path of a TOML file, "
             f"got {type(source).__name__}"
         )
     return merge_config(DEFAULT_CONFIG, raw)
+
+
+def _relative_to(raw: dict[str, Any], folder: Path) -> None:
+    """Make the relative file paths of a config file relative to its folder.
+
+    ``[run] shape`` always; in the component tables, a string value that names an
+    existing file relative to ``folder`` (a bridge's ``target``, an OU ``mean``), so that
+    ``stochshape simulate --config DIR/run.toml`` runs from any folder.
+    """
+    run = raw.get("run")
+    if isinstance(run, Mapping):
+        shape = run.get("shape")
+        if isinstance(shape, str) and shape and not shape.startswith(BUILTIN_PREFIX) and not Path(shape).is_absolute():
+            run["shape"] = str(folder / shape)
+    for kind in KINDS:
+        table = raw.get(kind)
+        if not isinstance(table, Mapping):
+            continue
+        for key, value in table.items():
+            if key == "name" or not isinstance(value, str) or not value or Path(value).is_absolute():
+                continue
+            if value.startswith(BUILTIN_PREFIX) or ":" in value:  # built-ins and "module:function" references
+                continue
+            if (folder / value).is_file():
+                table[key] = str(folder / value)
 
 
 def merge_config(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, dict[str, Any]]:

@@ -553,7 +553,8 @@ class Simulator:
 
         @functools.cache
         def start() -> np.ndarray:
-            self.check_map(smap, inverted=additive, allow_folds=allow)
+            if additive:  # the radial rule's start is the sphere: nothing is inverted, nothing to say again
+                self.check_map(smap, inverted=True, allow_folds=allow)
             return self._shape_coefficients(mesh, frame, smap, rows)
 
         def encode_other(vv: np.ndarray, ff: np.ndarray) -> np.ndarray:  # in the start's frame
@@ -618,12 +619,7 @@ class Simulator:
         """
         P = 1 if n_paths is None else int_parameter(n_paths, "n_paths", low=1)
         first = int_parameter(first_path, "first_path", low=0)
-        n_frames = len(times) if times is not None else int_parameter(100 if steps is None else steps, "steps", low=1) + 1
-        require_memory(
-            8.0 * P * n_frames * self.basis.size * 3,
-            f"the coefficients of {P} path(s) of {n_frames} frames in {self.basis.size} coefficients",
-            "take fewer steps, paths or coefficients",
-        )
+        self._require_paths(P, len(times) if times is not None else self._steps(steps) + 1)
         prepared = self.prepare(
             vertices, faces, steps=steps, t_end=t_end, times=times, seed=seed, scale=scale,
             allow_folds=allow_folds, precision=precision, n_paths=n_paths,
@@ -633,13 +629,25 @@ class Simulator:
         paths = prepared.paths(first, P)
         return prepared.trajectory(paths if n_paths is not None else paths[0], first_path=first)
 
+    def _require_paths(self, n_paths: int, n_frames: int) -> None:
+        """Refuse, before any work, coefficient paths that do not fit in memory."""
+        require_memory(
+            8.0 * n_paths * n_frames * self.basis.size * 3,
+            f"the coefficients of {n_paths} path(s) of {n_frames} frames in {self.basis.size} coefficients",
+            "take fewer steps, paths or coefficients",
+        )
+
     @staticmethod
-    def _grid(steps: int | None, t_end: float, times: np.ndarray | None) -> np.ndarray:
+    def _steps(steps: int | None) -> int:
+        return int_parameter(100 if steps is None else steps, "steps", low=1)
+
+    def _grid(self, steps: int | None, t_end: float, times: np.ndarray | None) -> np.ndarray:
         if times is not None:
             if steps is not None:
                 raise InvalidParameterError("give either times or steps (with t_end), not both")
             return as_times(times)
-        n = int_parameter(100 if steps is None else steps, "steps", low=1)
+        n = self._steps(steps)
+        self._require_paths(1, n + 1)
         end = real_parameter(t_end, "t_end", low=0.0, low_open=True)
         if not math.isfinite(end / n):
             raise InvalidParameterError(f"t_end / steps must be a finite step, got {end!r} / {n}")
@@ -647,11 +655,19 @@ class Simulator:
 
 
 def run_config(config: Mapping[str, Any] | str | os.PathLike, registry: Registry | None = None) -> Trajectory:
-    """Build a simulator from a config and run it on the config's ``[run]`` shape."""
+    """Build a simulator from a config and run it on the config's ``[run]`` shape.
+
+    A config written with a run (its ``[record]``) warns when the mesh file or the
+    versions changed since (:func:`stochshape.record.check_record`).
+    """
     conf = load_config(config)
     sim = Simulator.from_config(conf, registry)
     run = conf["run"]
     mesh = load_shape(run["shape"], repair=run.get("repair", False))
+    if "record" in conf:
+        from .record import check_record
+
+        check_record(conf["record"], mesh)
     traj = sim.run(mesh, **run_arguments(run))
     traj.config["run"] = {"shape": shape_record(run["shape"]), **traj.config["run"]}
     return traj

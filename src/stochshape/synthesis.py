@@ -272,9 +272,14 @@ def _run(threads: int, tasks: list[Callable[[], None]]) -> None:
         for task in tasks:
             task()
         return
-    with ThreadPoolExecutor(threads) as pool:
+    pool = ThreadPoolExecutor(threads)
+    try:
         for future in [pool.submit(task) for task in tasks]:
             future.result()
+    except BaseException:  # an interrupt or a failure: drop the tasks not yet started
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
 
 
 @functools.cache
