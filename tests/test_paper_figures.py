@@ -113,6 +113,15 @@ def test_every_paper_figure_is_written(figures):
             assert pixels.std() > 1.0, f"{path.name} is blank"  # not one uniform colour
 
 
+#: Rows of pixels at the top of a panel that hold its label, left out of the comparisons.
+LABEL_ROWS = 14
+
+
+def _difference(a: np.ndarray, b: np.ndarray) -> float:
+    """Mean absolute difference of two panels below their labels (0 to 255)."""
+    return float(np.abs(a[LABEL_ROWS:] - b[LABEL_ROWS:]).mean())
+
+
 def test_panels_of_every_figure_differ(figures):
     """Every panel of a row differs from the row's first (the shape moves), and is not blank."""
     _, written = figures
@@ -124,10 +133,18 @@ def test_panels_of_every_figure_differ(figures):
         grid = _panels(_pixels(paths[0]), columns, rows)
         for r, row in enumerate(grid):
             for c, panel in enumerate(row):
-                assert panel.std() > 1.0, f"{name}: panel ({r}, {c}) is blank"
-                if c:
-                    diff = np.abs(panel - row[0]).mean()
-                    assert diff > 0.5, f"{name}: panel ({r}, {c}) is the same as the row's first ({diff:.3f})"
+                assert panel[LABEL_ROWS:].std() > 1.0, f"{name}: panel ({r}, {c}) is blank"
+                if c and name != "reconstruction":
+                    diff = _difference(panel, row[0])
+                    assert diff > 2.0, f"{name}: panel ({r}, {c}) is the same as the row's first ({diff:.3f})"
+
+
+def test_reconstruction_panels_show_the_claim(figures):
+    """In pixels: the harmonic panel differs from the signal's, the wavelet panel much less."""
+    _, written = figures
+    signal, harmonics, wavelets = _panels(_pixels(written["reconstruction"][0]), 3, 1)[0]
+    assert _difference(harmonics, signal) > 2.0
+    assert _difference(wavelets, signal) < 0.5 * _difference(harmonics, signal)
 
 
 def test_rows_of_the_sphere_figure_differ(figures):
@@ -136,7 +153,7 @@ def test_rows_of_the_sphere_figure_differ(figures):
     last = [row[-1] for row in grid]
     for i in range(len(last)):
         for j in range(i):
-            assert np.abs(last[i] - last[j]).mean() > 0.5, (i, j)
+            assert _difference(last[i], last[j]) > 2.0, (i, j)
 
 
 def test_only_and_list(tmp_path, capsys):
@@ -290,3 +307,16 @@ def test_wavelets_reconstruct_the_signal_better_than_harmonics():
     assert rec.harmonics_size == 36 and rec.wavelets_size == 12 * 4**5
     assert rec.wavelets_error < 0.5 * rec.harmonics_error
     assert rec.harmonics_error > 0.4  # "hardly reconstructed"
+
+
+def test_docs_page_shows_every_figure_and_config():
+    """docs/paper_figures.md shows each committed picture of each figure and names every config."""
+    page = (ROOT / "docs" / "paper_figures.md").read_text(encoding="utf-8")
+    pictures = sorted((ROOT / "docs" / "figures").glob("*.png"))
+    shown = set(re.findall(r"\]\(figures/([^)]+\.png)\)", page))
+    assert shown == {p.name for p in pictures}
+    for name in pf.FIGURES:
+        assert f"figures/{name}.png" in page, name
+    for config in pf.config_names():
+        assert f"`{config}`" in page, config
+    assert sum(p.stat().st_size for p in pictures) < 600_000, "keep the committed pictures small"
