@@ -116,8 +116,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="reconstruction error of every basis at equal coefficient budgets",
         description=(
             "Encode each input in every registered basis (meshes: with every parameterisation that accepts "
-            "them) and rebuild it from K coefficients, linearly and best-K; write results.csv, summary.md "
-            "and errors.png. Analytic test functions on the sphere are always included."
+            "them) and rebuild it from K coefficients, linearly and best-K; write results.csv, skipped.csv "
+            "(every combination left out, with its reason), summary.md and summary.tex (a table per error "
+            "measure) and figures (errors.*, figures/<input>.*). Analytic test functions on the sphere are "
+            "included unless --no-functions."
         ),
     )
     cmp.add_argument("inputs", nargs="*", help="mesh files or builtin:NAME (default: the built-in shapes)")
@@ -127,6 +129,10 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--no-functions", action="store_true", help="leave out the analytic test functions")
     cmp.add_argument("--repair", action="store_true", help="repair the mesh files' defects, saying what changed")
     cmp.add_argument("--allow-folds", action="store_true", help="also encode meshes through maps that fold")
+    cmp.add_argument(
+        "--samples", type=_positive_int, default=20000, help="surface samples for Chamfer and Hausdorff (default 20000)"
+    )
+    cmp.add_argument("--formats", default="png,pdf,svg", help="comma-separated figure formats (default png,pdf,svg)")
     return parser
 
 
@@ -215,12 +221,16 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from .compare import compare_reconstruction, write_results
+    from .compare import compare_reconstruction
+    from .compare_report import FIGURE_FORMATS, describe_outputs, write_results
 
     try:
         budgets = [int(k) for k in args.budgets.split(",") if k.strip()]
     except ValueError:
         raise ConfigError(f"--budgets must be comma-separated integers, got {args.budgets!r}") from None
+    formats = [f.strip() for f in args.formats.split(",") if f.strip()]
+    if not set(formats) <= set(FIGURE_FORMATS):  # before the comparison, which takes minutes
+        raise ConfigError(f"--formats must be among {','.join(FIGURE_FORMATS)}, got {args.formats!r}")
     specs = args.inputs or [f"{BUILTIN_PREFIX}{name}" for name in ("ellipsoid", "blob", "torus")]
     meshes = {}
     for spec in specs:
@@ -230,16 +240,18 @@ def _compare(args: argparse.Namespace) -> int:
         meshes[name] = load_shape(spec, repair=args.repair)
         for change in meshes[name].repairs:
             print(f"repaired {spec}: {change}", file=sys.stderr)
-    rows = compare_reconstruction(
+    result = compare_reconstruction(
         meshes,
         {} if args.no_functions else None,
         budgets=budgets,
         reference_degree=args.reference_degree,
+        surface_samples=args.samples,
         allow_folds=args.allow_folds,
         progress=True,
     )
-    paths = write_results(rows, args.out)
-    print(f"{len(rows)} rows; wrote {', '.join(p.name for p in paths.values())} to {args.out}")
+    paths = write_results(result, args.out, formats=formats)
+    print(f"{len(result.rows)} measurements, {len(result.skipped)} skips (reasons in skipped.csv and summary.md)")
+    print(f"wrote {describe_outputs(paths)} to {args.out}")
     return 0
 
 

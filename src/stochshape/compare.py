@@ -8,7 +8,7 @@ elements for the largest budget and rebuilt from ``K`` coefficients in two ways:
 * ``linear``: the first ``K`` elements, in the basis' order (coarse levels first);
 * ``best``: the ``K`` largest coefficients, by energy summed over the columns.
 
-Errors:
+Errors (the fields of :class:`ComparisonRow`):
 
 * ``rel_l2``: the relative ``L^2(S^2)`` error ``||s - s_K|| / ||s||``. For a function,
   on a Gauss–Legendre reference grid of degree ``reference_degree`` (the same grid for
@@ -16,11 +16,12 @@ Errors:
   shape function is known at the mapped vertices only: the norm is the discrete one with
   the vertices' spherical areas as weights (:func:`~stochshape.encoding.vertex_weights`),
   of the shape centred at its weighted mean, so translations do not count.
-* ``rms`` and ``chamfer`` (meshes only): the RMS vertex distance and the symmetric
-  surface distance of :func:`~stochshape.metrics.reconstruction_error`, relative to the
-  mesh's bounding-box diagonal.
-* ``encode_s`` and ``decode_s``: seconds spent encoding (once per input, map and basis)
-  and rebuilding at that budget.
+* ``rms``, ``chamfer`` and ``hausdorff`` (meshes only; ``nan`` for functions): the RMS
+  vertex distance and the symmetric mean and largest surface distances of
+  :func:`~stochshape.metrics.reconstruction_error`, relative to the mesh's bounding-box
+  diagonal.
+* ``encode_s`` and ``decode_s``: seconds spent fitting the coefficients (once per input,
+  map and basis; the map itself is not counted) and rebuilding at that budget.
 
 For a mesh the basis is not orthonormal at the scattered vertices, so each budget's
 elements (the first ``K``, or the ``K`` of largest energy in the fit with every element)
@@ -33,23 +34,25 @@ basis is used at the budgets whose basis has at most ``V / 2`` elements, and the
 encoding carries the tiny ridge of every mesh encoding (:data:`~stochshape.leastsquares.RIDGE`): a map that squeezes thin parts of a
 mesh leaves regions of the sphere without vertices, where no coefficient is determined. Plugins installed later take part without any
 change here, as long as their basis implements ``with_size``.
+
+Every combination of input, map, basis, budget and mode that is not measured is
+recorded as a :class:`SkippedRow` with its cause (one of :data:`SKIP_CAUSES`) and the
+reason in words, so :class:`Comparison` accounts for the whole grid. The files of a
+comparison (tables, figures) are written by :func:`write_results`
+(:mod:`stochshape.compare_report`).
 """
 
 from __future__ import annotations
 
-import csv
-import functools
-import io
 import math
 import os
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass, fields
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_path
 from .basis import Basis
 from .encoding import vertex_weights
 from .errors import FoldedMapError, InvalidParameterError, MeshError, NumericalError
@@ -60,9 +63,14 @@ from .registry import Registry
 from .validation import int_parameter
 
 __all__ = [
+    "ALL",
     "BUDGETS",
+    "MEASURES",
     "MODES",
+    "SKIP_CAUSES",
+    "Comparison",
     "ComparisonRow",
+    "SkippedRow",
     "sphere_functions",
     "comparison_bases",
     "compare_reconstruction",
@@ -73,6 +81,27 @@ __all__ = [
 BUDGETS: tuple[int, ...] = (16, 64, 256, 1024, 4096)
 #: How ``K`` coefficients are chosen.
 MODES: tuple[str, ...] = ("linear", "best")
+#: The error measures of a row, by field name; functions have ``rel_l2`` only.
+MEASURES: dict[str, str] = {
+    "rel_l2": "relative L2 error",
+    "rms": "RMS vertex distance",
+    "chamfer": "Chamfer distance",
+    "hausdorff": "Hausdorff distance",
+}
+#: Why a combination was not measured (:attr:`SkippedRow.cause`):
+#:
+#: * ``map-refused``: the parameterisation rejects the mesh (a
+#:   :class:`~stochshape.errors.MeshError`, such as a conformal map of a genus-1 mesh, or a
+#:   :class:`~stochshape.errors.NumericalError` of the map);
+#: * ``map-folds``: the map folds triangles (:class:`~stochshape.errors.FoldedMapError`),
+#:   and folds are not allowed;
+#: * ``too-few-vertices``: the basis holding the budget has more than ``V / 2`` elements;
+#: * ``no-size``: the basis cannot be built with that many elements (``with_size``
+#:   raises);
+#: * ``fit-singular``: the least-squares fit is singular.
+SKIP_CAUSES: tuple[str, ...] = ("map-refused", "map-folds", "too-few-vertices", "no-size", "fit-singular")
+#: Stands for every basis, budget or mode in a :class:`SkippedRow`.
+ALL = "all"
 #: Reference grid points evaluated at a time (bounds the memory of the basis values).
 REFERENCE_BLOCK = 2**24
 
@@ -81,7 +110,7 @@ SphereFunction = Callable[[np.ndarray], np.ndarray]
 
 @dataclass(frozen=True)
 class ComparisonRow:
-    """One line of the comparison: an input, a map, a basis, a budget and a mode."""
+    """One measurement: an input, a map, a basis, a budget and a mode (module docstring)."""
 
     input: str
     kind: str  # "function" or "mesh"
@@ -93,8 +122,69 @@ class ComparisonRow:
     rel_l2: float
     rms: float
     chamfer: float
+    hausdorff: float
     encode_s: float
     decode_s: float
+
+
+@dataclass(frozen=True)
+class SkippedRow:
+    """Combinations that were not measured, and why.
+
+    Attributes
+    ----------
+    input, kind, parameterisation : as in :class:`ComparisonRow` (``"-"`` for functions).
+    basis, K, mode : the basis, budget and mode left out, or :data:`ALL` for every one.
+    cause : one of :data:`SKIP_CAUSES`.
+    reason : the reason in words (the message of the error that caused it).
+    """
+
+    input: str
+    kind: str
+    parameterisation: str
+    basis: str
+    K: int | str
+    mode: str
+    cause: str
+    reason: str
+
+    def covers(self, input: str, parameterisation: str, basis: str, K: int, mode: str) -> bool:
+        """Whether this skip leaves out the combination ``(input, parameterisation, basis, K, mode)``."""
+        return (
+            (self.input, self.parameterisation) == (input, parameterisation)
+            and self.basis in (ALL, basis)
+            and self.K in (ALL, K)
+            and self.mode in (ALL, mode)
+        )
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """What :func:`compare_reconstruction` measured, and what it left out.
+
+    Attributes
+    ----------
+    rows : one :class:`ComparisonRow` per measured input x map x basis x K x mode.
+    skipped : one :class:`SkippedRow` per combination (or group of them) not measured.
+    budgets : the budgets ``K``, increasing.
+    functions, meshes : the names of the inputs, in order.
+    bases, parameterisations : the registered names that took part.
+    """
+
+    rows: tuple[ComparisonRow, ...]
+    skipped: tuple[SkippedRow, ...]
+    budgets: tuple[int, ...]
+    functions: tuple[str, ...]
+    meshes: tuple[str, ...]
+    bases: tuple[str, ...]
+    parameterisations: tuple[str, ...]
+
+    def skip_for(self, input: str, parameterisation: str, basis: str, K: int, mode: str) -> SkippedRow | None:
+        """The record that leaves out a combination, or ``None`` if it was not skipped."""
+        for skip in self.skipped:
+            if skip.covers(input, parameterisation, basis, K, mode):
+                return skip
+        return None
 
 
 def sphere_functions() -> dict[str, SphereFunction]:
@@ -130,21 +220,45 @@ def comparison_bases(registry: Registry, size: int) -> dict[str, Basis]:
     return out
 
 
-def _mesh_bases(registry: Registry, budgets: Sequence[int], limit: int) -> list[tuple[str, Basis, list[int]]]:
-    """``(name, basis, budgets)`` per basis for a mesh: the budgets whose basis has at most ``limit`` elements."""
-    out = []
-    for name in registry.names("basis"):
-        cls = registry.get("basis", name)
-        sizes = {}
-        for k in budgets:
-            try:
-                sizes[k] = cls.with_size(k).size
-            except (NotImplementedError, InvalidParameterError):
-                break
-        usable = [k for k in sizes if sizes[k] <= limit]
-        if usable:
-            out.append((name, cls.with_size(usable[-1]), usable))
-    return out
+@dataclass(frozen=True)
+class _BasisPlan:
+    """A basis at the budgets it takes part in for one input, and the budgets it misses.
+
+    ``basis`` is built for the largest usable budget (``None`` if there is none);
+    ``missing`` holds ``(K or ALL, cause, reason)``.
+    """
+
+    name: str
+    basis: Basis | None
+    budgets: tuple[int, ...]
+    missing: tuple[tuple[int | str, str, str], ...]
+
+    def skips(self, input: str, kind: str, parameterisation: str) -> list[SkippedRow]:
+        """The budgets this basis misses, as records for one input and map."""
+        return [SkippedRow(input, kind, parameterisation, self.name, K, ALL, cause, reason)
+                for K, cause, reason in self.missing]
+
+
+def _plan_basis(cls: type[Basis], budgets: Sequence[int], vertices: int | None) -> _BasisPlan:
+    """Size ``cls`` for each budget; for a mesh of ``vertices`` vertices, at most ``V / 2`` elements."""
+    name = cls.name
+    missing: list[tuple[int | str, str, str]] = []
+    usable, basis = [], None
+    for K in budgets:
+        try:
+            sized = cls.with_size(K)
+        except NotImplementedError as exc:
+            return _BasisPlan(name, None, (), ((ALL, "no-size", f"{name!r} cannot be built with a given size: {exc}"),))
+        except InvalidParameterError as exc:
+            missing.append((K, "no-size", f"no {name!r} basis holds {K} elements: {exc}"))
+            continue
+        if vertices is not None and sized.size > vertices // 2:
+            missing.append((K, "too-few-vertices", f"the {name!r} basis for K = {K} has {sized.size} elements, "
+                                                   f"more than V/2 = {vertices // 2} for a mesh of {vertices} vertices"))
+            continue
+        usable.append(K)
+        basis = sized
+    return _BasisPlan(name, basis, tuple(usable), tuple(missing))
 
 
 def _masks(coef: np.ndarray, budgets: Sequence[int], per_column: bool) -> list[tuple[int, str, np.ndarray]]:
@@ -211,7 +325,7 @@ def _compare_functions(
     rel = np.sqrt(residual.reshape(len(masks), m) / (w @ values**2))
     return [
         ComparisonRow(name, "function", "-", basis.name, basis.size, K, mode, float(rel[i, j]),
-                      math.nan, math.nan, encode_s, decode_s)
+                      math.nan, math.nan, math.nan, encode_s, decode_s)
         for i, (K, mode, _) in enumerate(masks)
         for j, name in enumerate(functions)
     ]
@@ -221,35 +335,46 @@ def _compare_mesh(
     name: str,
     vertices: np.ndarray,
     faces: np.ndarray,
-    mapping: Callable[[], tuple[str, np.ndarray]],
+    mapped: tuple[str, np.ndarray],
     basis: Basis,
     budgets: Sequence[int],
-) -> list[ComparisonRow]:
-    """Rows for a mesh in one basis and map; each budget's elements refitted (module docstring)."""
+    samples: int,
+) -> tuple[list[ComparisonRow], list[SkippedRow]]:
+    """Rows for a mesh in one basis and map, each budget's elements refitted (module docstring).
+
+    A singular fit is recorded as a skip: of every budget if it is the fit with every
+    element, else of that budget and mode.
+    """
+    param_name, points = mapped
     start = time.perf_counter()
-    param_name, points = mapping()
     E = np.asarray(basis.evaluate(points))
     w = vertex_weights(points, faces)
     gram, rhs = normal_equations(E, w, vertices)
     gram[np.diag_indices_from(gram)] += RIDGE
     what = f"{len(vertices)} mapped vertices do not determine the {{}} coefficients of {basis.describe()}"
-    coef = solve_normal_equations(gram, rhs, what=what.format(basis.size))
+    try:
+        coef = solve_normal_equations(gram, rhs, what=what.format(basis.size))
+    except NumericalError as exc:
+        return [], [SkippedRow(name, "mesh", param_name, basis.name, ALL, ALL, "fit-singular", str(exc))]
     encode_s = time.perf_counter() - start
     centred = vertices - (w @ vertices) / w.sum()
     norm = float(w @ (centred**2).sum(axis=1))
-    rows = []
+    rows, skipped = [], []
     for K, mode, keep in _masks(coef, budgets, per_column=False):
         start = time.perf_counter()
         idx = np.flatnonzero(keep[:, 0])
-        rebuilt = E[:, idx] @ solve_normal_equations(gram[np.ix_(idx, idx)], rhs[idx], what=what.format(idx.size))
+        try:
+            part = solve_normal_equations(gram[np.ix_(idx, idx)], rhs[idx], what=what.format(idx.size))
+        except NumericalError as exc:
+            skipped.append(SkippedRow(name, "mesh", param_name, basis.name, K, mode, "fit-singular", str(exc)))
+            continue
+        rebuilt = E[:, idx] @ part
         decode_s = time.perf_counter() - start
-        err = reconstruction_error(vertices, faces, rebuilt)
+        err = reconstruction_error(vertices, faces, rebuilt, n_samples=samples)
         rel = math.sqrt(float(w @ ((vertices - rebuilt) ** 2).sum(axis=1)) / norm)
-        rows.append(
-            ComparisonRow(name, "mesh", param_name, basis.name, basis.size, K, mode,
-                          rel, err.rms, err.chamfer, encode_s, decode_s)
-        )
-    return rows
+        rows.append(ComparisonRow(name, "mesh", param_name, basis.name, basis.size, K, mode,
+                                  rel, err.rms, err.chamfer, err.hausdorff, encode_s, decode_s))
+    return rows, skipped
 
 
 def compare_reconstruction(
@@ -259,9 +384,10 @@ def compare_reconstruction(
     budgets: Sequence[int] = BUDGETS,
     registry: Registry | None = None,
     reference_degree: int = 191,
+    surface_samples: int = 20000,
     allow_folds: bool = False,
     progress: bool = False,
-) -> list[ComparisonRow]:
+) -> Comparison:
     """Compare every registered basis (and parameterisation, for meshes) at each budget.
 
     Parameters
@@ -269,57 +395,87 @@ def compare_reconstruction(
     meshes : ``{name: (vertices, faces)}``; none by default.
     functions : ``{name: f}`` with ``f((n, 3) unit vectors) -> (n,)``; by default
         :func:`sphere_functions`. Give ``{}`` for none.
-    budgets : increasing coefficient counts ``K``.
+    budgets : coefficient counts ``K`` (sorted, duplicates removed).
     registry : where the bases and parameterisations come from (the installed plugins
         by default).
     reference_degree : degree of the Gauss–Legendre reference grid for functions.
+    surface_samples : area-uniform samples per surface for the Chamfer and Hausdorff
+        distances (:func:`~stochshape.metrics.reconstruction_error`).
     allow_folds : also encode meshes through maps that fold triangles (by default such a
-        mesh and map are left out, with the fold count in the progress output).
-    progress : show a progress bar (tqdm) on standard error.
+        mesh and map are skipped, with the fold count in the reason).
+    progress : show a progress bar (tqdm) on standard error; skips of a whole map or fit
+        are also printed there.
 
     Returns
     -------
-    One :class:`ComparisonRow` per input x parameterisation x basis x K x mode. A
-    parameterisation that rejects a mesh (a :class:`~stochshape.errors.MeshError`, such as
-    a conformal map of a genus-1 mesh), or whose map folds (a
-    :class:`~stochshape.errors.FoldedMapError`, unless ``allow_folds``), is left out for
-    that mesh.
+    Comparison
+        ``rows``: one :class:`ComparisonRow` per input x parameterisation x basis x K x
+        mode measured; ``skipped``: a :class:`SkippedRow` with its cause and reason for
+        every other combination: a parameterisation that rejects a mesh or whose map
+        folds (every basis, budget and mode of that mesh and map), a basis that cannot be
+        built at a budget or, for a mesh, has more than ``V / 2`` elements there, and a
+        singular fit.
     """
     budgets = sorted({int(k) for k in budgets})
     if not budgets or budgets[0] < 1:
         raise InvalidParameterError(f"budgets must be positive integers, got {budgets!r}")
     int_parameter(reference_degree, "reference_degree", low=1, high=2000)
+    int_parameter(surface_samples, "surface_samples", low=1)
     reg = registry if registry is not None else Registry()
     funcs = sphere_functions() if functions is None else dict(functions)
     meshes = dict(meshes or {})
-    tasks: list[tuple[str, Callable[[], list[ComparisonRow]]]] = []
+    classes = [reg.get("basis", n) for n in reg.names("basis")]
     params = [reg.create("parameterisation", n) for n in reg.names("parameterisation")]
-    if funcs:
-        for bname, basis in comparison_bases(reg, budgets[-1]).items():
-            tasks.append((f"functions / {bname}", lambda b=basis: _compare_functions(funcs, b, budgets, reference_degree)))
-    for mname, (v, f) in meshes.items():
-        for p in params:
-            mapping = functools.cache(lambda p=p, v=v, f=f: _map_points(p, v, f, allow_folds))  # once per mesh and map
-            for bname, basis, mesh_budgets in _mesh_bases(reg, budgets, len(v) // 2):
-                tasks.append(
-                    (f"{mname} / {p.name} / {bname}",
-                     lambda v=v, f=f, m=mapping, b=basis, n=mname, kb=mesh_budgets: _compare_mesh(n, v, f, m, b, kb))
-                )
+    function_plans = [_plan_basis(cls, budgets, None) for cls in classes] if funcs else []
+    mesh_plans = {m: [_plan_basis(cls, budgets, len(v)) for cls in classes] for m, (v, _) in meshes.items()}
+    bar = _progress(_count_tasks(function_plans, mesh_plans, len(params)), progress)
     rows: list[ComparisonRow] = []
-    bar = _progress(len(tasks)) if progress else None
-    for label, task in tasks:
-        if bar is not None:
-            bar.set_description(label)
-        try:
-            rows.extend(task())
-        except (MeshError, NumericalError) as exc:
-            if bar is not None:
-                bar.write(f"skipped {label}: {exc}")
-        if bar is not None:
+    skipped: list[SkippedRow] = []
+    for plan in function_plans:
+        skipped += [s for f in funcs for s in plan.skips(f, "function", "-")]
+        if plan.basis is not None:
+            bar.set_description(f"functions / {plan.name}")
+            rows += _compare_functions(funcs, plan.basis, plan.budgets, reference_degree)
             bar.update()
-    if bar is not None:
-        bar.close()
-    return rows
+    for mname, (v, f) in meshes.items():
+        plans = mesh_plans[mname]
+        for param in params:
+            bar.set_description(f"{mname} / {param.name}")
+            try:
+                mapped = _map_points(param, v, f, allow_folds)
+            except (MeshError, NumericalError) as exc:
+                cause = "map-folds" if isinstance(exc, FoldedMapError) else "map-refused"
+                skipped.append(SkippedRow(mname, "mesh", param.name, ALL, ALL, ALL, cause, str(exc)))
+                bar.write(f"skipped {mname} / {param.name}: {exc}")
+                bar.update(sum(p.basis is not None for p in plans))
+                continue
+            for plan in plans:
+                skipped += plan.skips(mname, "mesh", param.name)
+                if plan.basis is None:
+                    continue
+                bar.set_description(f"{mname} / {param.name} / {plan.name}")
+                new_rows, new_skips = _compare_mesh(mname, v, f, mapped, plan.basis, plan.budgets, surface_samples)
+                rows += new_rows
+                skipped += new_skips
+                for s in new_skips:
+                    bar.write(f"skipped {mname} / {param.name} / {plan.name} (K = {s.K}, {s.mode}): {s.reason}")
+                bar.update()
+    bar.close()
+    return Comparison(
+        rows=tuple(rows),
+        skipped=tuple(skipped),
+        budgets=tuple(budgets),
+        functions=tuple(funcs),
+        meshes=tuple(meshes),
+        bases=tuple(cls.name for cls in classes),
+        parameterisations=tuple(p.name for p in params),
+    )
+
+
+def _count_tasks(function_plans: Sequence[_BasisPlan], mesh_plans: Mapping[str, list[_BasisPlan]], n_params: int) -> int:
+    """Fits to run: one per basis for the functions, one per mesh, map and basis."""
+    built = sum(p.basis is not None for p in function_plans)
+    return built + n_params * sum(p.basis is not None for plans in mesh_plans.values() for p in plans)
 
 
 def _map_points(param, vertices: np.ndarray, faces: np.ndarray, allow_folds: bool) -> tuple[str, np.ndarray]:
@@ -333,90 +489,38 @@ def _map_points(param, vertices: np.ndarray, faces: np.ndarray, allow_folds: boo
     return param.name, smap.points
 
 
-def _progress(total: int):
+class _NoProgress:
+    """The interface of the tqdm bar used here, doing nothing."""
+
+    def set_description(self, text: str) -> None:
+        pass
+
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def write(self, text: str) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _progress(total: int, enabled: bool):
+    """A tqdm bar on standard error, or :class:`_NoProgress`."""
+    if not enabled:
+        return _NoProgress()
     from tqdm import tqdm
 
-    return tqdm(total=total, unit="task")
+    return tqdm(total=total, unit="fit")
 
 
-def write_results(rows: Sequence[ComparisonRow], out: str | os.PathLike) -> dict[str, Path]:
-    """Write ``results.csv``, ``summary.md`` and ``errors.png`` into the folder ``out``.
+def write_results(
+    result: Comparison, out: str | os.PathLike, *, formats: Sequence[str] = ("png", "pdf", "svg")
+) -> dict[str, Path]:
+    """Write the tables and figures of a comparison into the folder ``out``.
 
-    Returns the paths written, by kind. Each file is written atomically.
+    See :func:`stochshape.compare_report.write_results`, which this calls.
     """
-    folder = Path(out)
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = {"csv": folder / "results.csv", "table": folder / "summary.md", "plot": folder / "errors.png"}
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=[f.name for f in fields(ComparisonRow)], lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(asdict(r) for r in rows)
-    with atomic_path(paths["csv"]) as tmp:
-        tmp.write_text(buf.getvalue())
-    with atomic_path(paths["table"]) as tmp:
-        tmp.write_text(markdown_table(rows))
-    _plot(rows, paths["plot"])
-    return paths
+    from .compare_report import write_results as write
 
-
-def _series(rows: Iterable[ComparisonRow]) -> dict[tuple[str, str], dict[tuple[str, str], list[tuple[int, float]]]]:
-    """{(input, parameterisation): {(basis, mode): [(K, rel_l2), ...]}}."""
-    out: dict = {}
-    for r in rows:
-        out.setdefault((r.input, r.parameterisation), {}).setdefault((r.basis, r.mode), []).append((r.K, r.rel_l2))
-    return out
-
-
-def markdown_table(rows: Sequence[ComparisonRow]) -> str:
-    """One Markdown table per input and map: relative L2 error (linear / best) by basis and K."""
-    budgets = sorted({r.K for r in rows})
-    lines = ["# Reconstruction error at equal coefficient budgets", ""]
-    lines.append("Relative L2 error on the sphere, `linear / best` K coefficients; for meshes also the RMS")
-    lines.append("vertex distance relative to the bounding-box diagonal (best K).")
-    index = {(r.input, r.parameterisation, r.basis, r.K, r.mode): r for r in rows}
-    for (inp, param), series in _series(rows).items():
-        lines += ["", f"## {inp}" + ("" if param == "-" else f" ({param})"), ""]
-        lines.append("| basis | " + " | ".join(f"K = {k}" for k in budgets) + " |")
-        lines.append("|---|" + "---|" * len(budgets))
-        for basis in sorted({b for b, _ in series}):
-            cells = []
-            for k in budgets:
-                lin, best = index.get((inp, param, basis, k, "linear")), index.get((inp, param, basis, k, "best"))
-                if lin is None or best is None:
-                    cells.append("")
-                    continue
-                cell = f"{lin.rel_l2:.3g} / {best.rel_l2:.3g}"
-                if not math.isnan(best.rms):
-                    cell += f" (rms {best.rms:.2g})"
-                cells.append(cell)
-            lines.append(f"| {basis} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def _plot(rows: Sequence[ComparisonRow], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    series = _series(rows)
-    n = max(len(series), 1)
-    cols = min(3, n)
-    nrows = math.ceil(n / cols)
-    fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 3.4 * nrows), squeeze=False)
-    for ax, ((inp, param), lines) in zip(axes.ravel(), series.items()):
-        for (basis, mode), pts in sorted(lines.items()):
-            k, e = zip(*sorted(pts))
-            ax.loglog(k, np.maximum(e, 1e-16), marker="o", ms=3, ls="-" if mode == "linear" else "--",
-                      label=f"{basis} ({mode})")
-        ax.set_title(inp + ("" if param == "-" else f" ({param})"), fontsize=9)
-        ax.set_xlabel("K")
-        ax.set_ylabel("relative L2 error")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=6)
-    for ax in axes.ravel()[n:]:
-        ax.axis("off")
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
-    plt.close(fig)
+    return write(result, out, formats=formats)
