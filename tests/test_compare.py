@@ -314,8 +314,8 @@ def test_figures_have_one_legend_and_one_colour_per_basis(result):
 
 def test_mesh_figure_has_a_row_per_map_and_a_column_per_measure(result):
     fig = input_figure(result, BLOB)
-    titles = [ax.get_title() for ax in fig.axes]
-    assert titles == [f"{p}: {label}" for p in ("conformal", "radial") for label in MEASURES.values()]
+    assert [ax.get_title() for ax in fig.axes] == list(MEASURES.values()) * 2
+    assert [ax.get_ylabel().split("\n")[0] for ax in fig.axes[::4]] == ["conformal map", "radial map"]
     assert all(ax.get_xscale() == ax.get_yscale() == "log" for ax in fig.axes)
     with pytest.raises(InvalidParameterError, match="torus"):
         input_figure(result, "torus")

@@ -87,16 +87,16 @@ def input_figure(result: Comparison, name: str) -> Figure:
     series = _series(result)
     if name == FUNCTIONS_FIGURE:
         panels = [((f, "-"), "rel_l2", f) for f in result.functions if (f, "-") in series]
-        columns, title = min(4, max(len(panels), 1)), "analytic functions on the sphere"
+        columns, title, rows = min(4, max(len(panels), 1)), "analytic functions on the sphere", None
     elif name in result.meshes:
         maps = [p for p in result.parameterisations if (name, p) in series]
-        panels = [((name, p), m, f"{p}: {label}") for p in maps for m, label in MEASURES.items()]
-        columns, title = len(MEASURES), name
+        panels = [((name, p), m, label) for p in maps for m, label in MEASURES.items()]
+        columns, title, rows = len(MEASURES), name, [f"{p} map" for p in maps]
     else:
         raise InvalidParameterError(f"no input named {name!r} in the comparison; inputs: {', '.join(figure_inputs(result))}")
     if not panels:
         raise InvalidParameterError(f"nothing was measured for {name!r}; see the comparison's skips")
-    return _figure(result, series, panels, columns, title)
+    return _figure(result, series, panels, columns, title, rows)
 
 
 def overview_figure(result: Comparison) -> Figure:
@@ -150,25 +150,30 @@ def _style() -> Iterator[None]:
         yield
 
 
-def _figure(result: Comparison, series: Series, panels: list, columns: int, title: str) -> Figure:
-    """Panels ``((input, map), measure, title)`` on a grid of ``columns``, with one shared legend."""
+def _figure(
+    result: Comparison, series: Series, panels: list, columns: int, title: str, rows: Sequence[str] | None = None
+) -> Figure:
+    """Panels ``((input, map), measure, title)`` on a grid of ``columns``, with one shared legend.
+
+    ``rows`` names each row of panels (on the left of its first panel).
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    rows = math.ceil(len(panels) / columns)
+    n_rows = math.ceil(len(panels) / columns)
     styles = basis_styles(result.bases)
     with _style():
-        fig = Figure(figsize=(_PANEL[0] * columns * 1.0 + 0.1, _PANEL[1] * rows + _LEGEND_HEIGHT), layout="constrained")
+        fig = Figure(figsize=(_PANEL[0] * columns + 0.1, _PANEL[1] * n_rows + _LEGEND_HEIGHT), layout="constrained")
         FigureCanvasAgg(fig)
-        axes = fig.subplots(rows, columns, squeeze=False).ravel()
+        axes = fig.subplots(n_rows, columns, squeeze=False).ravel()
         drawn: set[str] = set()
         for ax, (key, measure, label) in zip(axes, panels):
             drawn |= _panel(ax, series.get(key, {}), measure, styles, result.budgets)
             ax.set_title(label)
         for ax in axes[len(panels) :]:
             ax.set_axis_off()
-        for ax in axes[::columns]:
-            ax.set_ylabel("error (relative)")
+        for i, ax in enumerate(axes[::columns]):
+            ax.set_ylabel("error (relative)" if rows is None else f"{rows[i]}\nerror (relative)")
         fig.suptitle(title, fontsize=8)
         _legend(fig, [b for b in result.bases if b in drawn], styles, columns)
     return fig
