@@ -321,6 +321,13 @@ def test_mesh_figure_has_a_row_per_map_and_a_column_per_measure(result):
         input_figure(result, "torus")
 
 
+def test_figure_files_have_distinct_safe_names():
+    from stochshape.compare_figures import _slugs
+
+    assert _slugs([FUNCTIONS_FIGURE, "functions", "a b", "a_b", "A_B", "../x"]) == [
+        "functions", "functions-2", "a_b", "a_b-2", "A_B-3", "x"]
+
+
 def test_every_output_is_written(result, written):
     folder, paths = written
     figures = [f"errors.{f}" for f in FORMATS] + [f"figures/{n}.{f}" for n in (FUNCTIONS_FIGURE, BLOB) for f in FORMATS]

@@ -253,8 +253,9 @@ def _plan_basis(cls: type[Basis], budgets: Sequence[int], vertices: int | None) 
             missing.append((K, "no-size", f"no {name!r} basis holds {K} elements: {exc}"))
             continue
         if vertices is not None and sized.size > vertices // 2:
-            missing.append((K, "too-few-vertices", f"the {name!r} basis for K = {K} has {sized.size} elements, "
-                                                   f"more than V/2 = {vertices // 2} for a mesh of {vertices} vertices"))
+            reason = (f"the {name!r} basis for K = {K} has {sized.size} elements, "
+                      f"more than V/2 = {vertices // 2} for a mesh of {vertices} vertices")
+            missing.append((K, "too-few-vertices", reason))
             continue
         usable.append(K)
         basis = sized
@@ -472,7 +473,9 @@ def compare_reconstruction(
     )
 
 
-def _count_tasks(function_plans: Sequence[_BasisPlan], mesh_plans: Mapping[str, list[_BasisPlan]], n_params: int) -> int:
+def _count_tasks(
+    function_plans: Sequence[_BasisPlan], mesh_plans: Mapping[str, list[_BasisPlan]], n_params: int
+) -> int:
     """Fits to run: one per basis for the functions, one per mesh, map and basis."""
     built = sum(p.basis is not None for p in function_plans)
     return built + n_params * sum(p.basis is not None for plans in mesh_plans.values() for p in plans)

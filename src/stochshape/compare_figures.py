@@ -48,8 +48,10 @@ _MODE_LABELS = {"linear": "linear (first K)", "best": "best K (largest)"}
 #: Colour-blind safe colours (Okabe and Ito), then markers, given to the bases in order.
 _COLOURS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#F0E442")
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
-#: Panel size in inches; a figure is at most 7 inches wide (a page width).
+#: Panel size in inches: four panels make a page width (7 inches); a figure is at least
+#: wide enough for a legend of five entries on one line.
 _PANEL = (1.75, 1.6)
+_MIN_WIDTH = 5.6
 _LEGEND_HEIGHT = 0.45
 _STYLE = {
     "font.size": 7,
@@ -73,27 +75,40 @@ def basis_styles(bases: Sequence[str]) -> dict[str, tuple[str, str]]:
 
 def figure_inputs(result: Comparison) -> list[str]:
     """The figures :func:`input_figure` draws: :data:`FUNCTIONS_FIGURE`, then each mesh measured."""
-    measured = {r.input for r in result.rows}
-    out = [FUNCTIONS_FIGURE] if measured & set(result.functions) else []
-    return out + [m for m in result.meshes if m in measured]
+    return [name for _, name in _figure_keys(result)]
+
+
+def _figure_keys(result: Comparison) -> list[tuple[str, str]]:
+    """``(kind, name)`` of each input figure: ``("function", FUNCTIONS_FIGURE)``, then ``("mesh", name)``."""
+    meshes = {r.input for r in result.rows if r.kind == "mesh"}
+    out = [("function", FUNCTIONS_FIGURE)] if any(r.kind == "function" for r in result.rows) else []
+    return out + [("mesh", m) for m in result.meshes if m in meshes]
 
 
 def input_figure(result: Comparison, name: str) -> Figure:
     """The figure of one mesh (``name``), or of the analytic functions (:data:`FUNCTIONS_FIGURE`).
 
     A mesh has a row of panels per map that was measured and a column per error measure;
-    the functions a panel per function, relative L2 error only.
+    the functions a panel per function, relative L2 error only. A mesh named like
+    :data:`FUNCTIONS_FIGURE` is drawn rather than the functions (:func:`write_figures`
+    writes both).
     """
+    if name not in result.meshes and name != FUNCTIONS_FIGURE:
+        known = ", ".join(figure_inputs(result))
+        raise InvalidParameterError(f"no input named {name!r} in the comparison; inputs: {known}")
+    return _input_figure(result, "mesh" if name in result.meshes else "function", name)
+
+
+def _input_figure(result: Comparison, kind: str, name: str) -> Figure:
+    """The figure of a mesh (``kind == "mesh"``) or of the functions."""
     series = _series(result)
-    if name == FUNCTIONS_FIGURE:
+    if kind == "function":
         panels = [((f, "-"), "rel_l2", f) for f in result.functions if (f, "-") in series]
         columns, title, rows = min(4, max(len(panels), 1)), "analytic functions on the sphere", None
-    elif name in result.meshes:
+    else:
         maps = [p for p in result.parameterisations if (name, p) in series]
         panels = [((name, p), m, label) for p in maps for m, label in MEASURES.items()]
         columns, title, rows = len(MEASURES), name, [f"{p} map" for p in maps]
-    else:
-        raise InvalidParameterError(f"no input named {name!r} in the comparison; inputs: {', '.join(figure_inputs(result))}")
     if not panels:
         raise InvalidParameterError(f"nothing was measured for {name!r}; see the comparison's skips")
     return _figure(result, series, panels, columns, title, rows)
@@ -116,12 +131,12 @@ def write_figures(result: Comparison, folder: str | Path, formats: Sequence[str]
     Returns the paths written by their name relative to ``folder``.
     """
     folder = Path(folder)
-    names = figure_inputs(result)
-    if not names:
+    keys = _figure_keys(result)
+    if not keys:
         return {}
     paths = _save(overview_figure(result), folder, "errors", formats)
-    for name, slug in zip(names, _slugs(names)):
-        paths.update(_save(input_figure(result, name), folder, f"figures/{slug}", formats))
+    for (kind, name), slug in zip(keys, _slugs([name for _, name in keys])):
+        paths.update(_save(_input_figure(result, kind, name), folder, f"figures/{slug}", formats))
     return paths
 
 
@@ -163,7 +178,8 @@ def _figure(
     n_rows = math.ceil(len(panels) / columns)
     styles = basis_styles(result.bases)
     with _style():
-        fig = Figure(figsize=(_PANEL[0] * columns + 0.1, _PANEL[1] * n_rows + _LEGEND_HEIGHT), layout="constrained")
+        size = (max(_PANEL[0] * columns, _MIN_WIDTH), _PANEL[1] * n_rows + _LEGEND_HEIGHT)
+        fig = Figure(figsize=size, layout="constrained")
         FigureCanvasAgg(fig)
         axes = fig.subplots(n_rows, columns, squeeze=False).ravel()
         drawn: set[str] = set()
@@ -175,7 +191,7 @@ def _figure(
         for i, ax in enumerate(axes[::columns]):
             ax.set_ylabel("error (relative)" if rows is None else f"{rows[i]}\nerror (relative)")
         fig.suptitle(title, fontsize=8)
-        _legend(fig, [b for b in result.bases if b in drawn], styles, columns)
+        _legend(fig, [b for b in result.bases if b in drawn], styles)
     return fig
 
 
@@ -202,14 +218,15 @@ def _panel(ax: Axes, lines: dict, measure: str, styles: dict, budgets: Sequence[
     return drawn
 
 
-def _legend(fig: Figure, bases: Sequence[str], styles: dict, columns: int) -> None:
-    """One legend below the panels: a colour and marker per basis, a line style per mode."""
+def _legend(fig: Figure, bases: Sequence[str], styles: dict) -> None:
+    """One legend below the panels: a colour and marker per basis, a line style per mode (one line
+    up to six entries, else two)."""
     from matplotlib.lines import Line2D
 
     handles = [Line2D([], [], color=styles[b][0], marker=styles[b][1], linestyle="-", label=b) for b in bases]
     handles += [Line2D([], [], color="0.35", linestyle=MODE_STYLES[m], label=_MODE_LABELS[m]) for m in MODES]
-    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), max(columns + 1, 3)),
-               frameon=False)
+    ncols = len(handles) if len(handles) <= 6 else math.ceil(len(handles) / 2)
+    fig.legend(handles=handles, loc="outside lower center", ncols=ncols, frameon=False)
 
 
 # -- files --------------------------------------------------------------------------------------

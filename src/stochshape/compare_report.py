@@ -261,7 +261,8 @@ def _latex_table(result: Comparison, measure: str, lines: Sequence[TableLine]) -
     ]
     previous: TableLine | None = None
     for line in lines:
-        new_group = previous is None or (line.input, line.parameterisation) != (previous.input, previous.parameterisation)
+        group = (line.input, line.parameterisation)
+        new_group = previous is None or group != (previous.input, previous.parameterisation)
         if new_group:
             out.append("\\midrule")
         names = [
