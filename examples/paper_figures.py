@@ -77,7 +77,7 @@ MESH_ROWS: tuple[str, ...] = ("spot", "bunny_closed", "goathead", "hand_closed")
 FBM_HURSTS: tuple[str, ...] = ("0.3", "0.7", "0.95")
 BRIDGE_TARGETS: tuple[str, ...] = ("spot", "bunny_closed")
 
-#: Process parameters that may name a mesh file (resolved relative to their config file).
+#: Process parameters that may name a mesh file.
 SHAPE_PARAMETERS: tuple[str, ...] = ("target", "mean")
 
 #: Camera (elevation, azimuth) in degrees for the meshes, seen upright (see :func:`upright`).
@@ -123,20 +123,15 @@ def config_path(name: str) -> Path:
 
 
 def figure_config(name: str, seed: int | None = None) -> dict[str, dict[str, Any]]:
-    """The full config ``name``, with mesh paths resolved and, if given, the seed replaced.
+    """The full config ``name``, with, if given, the seed replaced.
 
-    :func:`stochshape.config.load_config` makes ``[run] shape`` relative to the config
-    file; a process parameter that names a mesh file (a bridge's ``target``, an OU
-    ``mean``) is read relative to the working directory, so it is resolved here against
-    the config's folder too. Raises :class:`MissingMesh` when a named mesh file is absent.
+    :func:`stochshape.config.load_config` makes the mesh paths of a config file (``[run]
+    shape``, a bridge's ``target``, an OU ``mean``) relative to the file. Raises
+    :class:`MissingMesh` when a named mesh file is absent.
     """
     path = config_path(name)
     conf = load_config(path)
     process = conf["process"]
-    for key in SHAPE_PARAMETERS:
-        value = process.get(key)
-        if isinstance(value, str) and _is_file_spec(value) and not Path(value).is_absolute():
-            process[key] = str((path.parent / value).resolve())
     for spec in [conf["run"]["shape"], *(process.get(k) for k in SHAPE_PARAMETERS)]:
         if isinstance(spec, str) and _is_file_spec(spec) and not Path(spec).is_file():
             raise MissingMesh(

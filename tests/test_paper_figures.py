@@ -194,7 +194,7 @@ def test_every_config_is_used_by_a_figure():
 def test_relative_target_is_resolved_against_the_config():
     conf = pf.figure_config("bridge_sphere_to_spot")
     target = Path(conf["process"]["target"])
-    assert target.is_absolute() and target == (ROOT / "tests" / "data" / "spot.obj").resolve()
+    assert target.is_absolute() and target.resolve() == (ROOT / "tests" / "data" / "spot.obj").resolve()
 
 
 # --------------------------------------------------------------------------- the figures' claims
