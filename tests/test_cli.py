@@ -41,7 +41,8 @@ def test_simulate_defaults_writes_everything(tmp_path, capsys):
     assert run.faces.shape == (5120, 3) and run.times.shape == (13,)
     config = tomllib.loads((out / "config.toml").read_text())
     assert config["run"] == {
-        "shape": "builtin:blob", "steps": 12, "t_end": 1.0, "seed": 0, "scale": "rms-radius", "precision": "float64"
+        "shape": "builtin:blob", "steps": 12, "t_end": 1.0, "seed": 0, "scale": "rms-radius", "precision": "float64",
+        "synthesis": "matrix",
     }
     assert config["basis"] == {"name": "spherical-harmonics", "max_degree": 15}
     assert json.loads((out / "quality.json").read_text())["n_flipped"] == 0

@@ -43,7 +43,9 @@ def test_run_shapes_and_start(sim, mesh):
     np.testing.assert_array_equal(traj.times, np.linspace(0, 2, 11))
     np.testing.assert_array_equal(traj.vertices[0], v)
     np.testing.assert_array_equal(traj.faces, f)
-    assert traj.config["run"] == {"steps": 10, "t_end": 2.0, "seed": 3, "scale": "rms-radius", "precision": "float64"}
+    assert traj.config["run"] == {
+        "steps": 10, "t_end": 2.0, "seed": 3, "scale": "rms-radius", "precision": "float64", "synthesis": "matrix"
+    }
     assert traj.config["basis"] == {"name": "spherical-harmonics", "max_degree": 6}
 
 
@@ -281,3 +283,20 @@ def test_folds_are_refused_where_the_map_is_inverted_and_reported_elsewhere():
     with warnings.catch_warnings():
         warnings.simplefilter("error", FoldWarning)
         bm.run(*holed_sphere(2), steps=2)  # an open mesh that radial projection maps bijectively onto its image
+
+
+def test_the_fast_transform_equals_the_matrix_product_to_its_tolerance():
+    from stochshape.synthesis import TRANSFORM_TOLERANCE
+
+    v, f = blob(subdivisions=3)
+    sim = Simulator.from_config({"basis": {"name": "spherical-harmonics", "max_degree": 24}, "process": {"name": "ou"}})
+    matrix = sim.run(v, f, steps=20, seed=6, n_paths=2, synthesis="matrix")
+    transform = sim.run(v, f, steps=20, seed=6, n_paths=2, synthesis="transform")
+    assert transform.config["run"]["synthesis"] == "transform"
+    err = np.abs(transform.vertices - matrix.vertices).max() / matrix.frame.scale
+    assert 0 < err < TRANSFORM_TOLERANCE, err
+    np.testing.assert_array_equal(transform.frames(4, 17), transform.vertices[:, 4:17])  # chunked: the same bits
+    high = Simulator.from_config({"basis": {"name": "spherical-harmonics", "max_degree": 48}})
+    assert high.run(v, f, steps=1).config["run"]["synthesis"] == "transform"  # auto, from degree 48
+    with pytest.raises(InvalidParameterError, match="has none: use synthesis='matrix'"):
+        Simulator.from_config({"basis": {"name": "healpix-haar", "level": 1}}).run(v, f, steps=1, synthesis="transform")

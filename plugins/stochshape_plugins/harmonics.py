@@ -30,7 +30,8 @@ from functools import cached_property
 import numpy as np
 
 from stochshape import Basis, hookimpl
-from stochshape.geometry import gauss_legendre_grid
+from stochshape.errors import StochShapeError
+from stochshape.geometry import gauss_legendre_grid, to_angles
 from stochshape.validation import int_parameter
 
 #: Points are processed in blocks of this many so the recurrence's working set stays in cache.
@@ -46,6 +47,7 @@ class SphericalHarmonics(Basis):
     """
 
     name = "spherical-harmonics"
+    has_transform = True
     check_params = ({"max_degree": 6}, {"max_degree": 40})
     invalid_params = ({"max_degree": -1}, {"max_degree": 2.5}, {"max_degree": "3"}, {"max_degree": True})
 
@@ -137,6 +139,47 @@ class SphericalHarmonics(Basis):
         pts.setflags(write=False)
         w.setflags(write=False)
         return pts, w
+
+    def check_transform(self) -> None:
+        try:
+            import ducc0  # noqa: F401
+        except ImportError:
+            raise StochShapeError(
+                "the fast synthesis of spherical harmonics needs ducc0: pip install 'stochshape[fast]' (or pip "
+                "install ducc0), or use synthesis='matrix'"
+            ) from None
+
+    @cached_property
+    def _complex_layout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """For each ``(l, m >= 0)``: its index in ducc0's ``alm``, and our elements of ``m`` and ``-m``."""
+        L = self.max_degree
+        l, m = np.concatenate([np.arange(m, L + 1) for m in range(L + 1)]), np.repeat(np.arange(L + 1), np.arange(L + 1, 0, -1))
+        alm_index = m * (2 * L + 1 - m) // 2 + l
+        return alm_index, l * l + l + m, l * l + l - m, np.where(m % 2 == 0, 1.0, -1.0) * np.where(m == 0, 1.0, 1 / math.sqrt(2))
+
+    def transform_synthesis(self, coefficients: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Synthesis at scattered points by ducc0's non-uniform spherical-harmonic transform.
+
+        Our real harmonics are ``sqrt(2) (-1)^m Re / Im`` of the complex ones (module
+        docstring), so a real function's complex coefficients are ``a_{l0} = c_{l,0}`` and
+        ``a_{lm} = (-1)^m (c_{l,m} - i c_{l,-m}) / sqrt(2)`` for ``m > 0``, in the layout
+        ducc0's ``synthesis_general`` reads (Reinecke, Belkner & Carron 2023), called with
+        ``epsilon = 1e-12`` and one thread per call.
+        """
+        import ducc0
+
+        c = np.asarray(coefficients, dtype=np.float64)
+        idx, plus, minus, factor = self._complex_layout
+        alm = np.zeros((c.shape[0], len(idx)), dtype=np.complex128)
+        alm[:, idx] = factor * (c[:, plus] - 1j * np.where(plus == minus, 0.0, c[:, minus]))
+        theta, phi = to_angles(points)
+        loc = np.ascontiguousarray(np.stack([theta, phi], axis=-1))
+        out = np.empty((c.shape[0], len(points)))
+        for i in range(c.shape[0]):
+            out[i] = ducc0.sht.synthesis_general(
+                alm=alm[i : i + 1], spin=0, lmax=self.max_degree, loc=loc, epsilon=1e-12, nthreads=1
+            )[0]
+        return out
 
     def index(self, degree: int, order: int) -> int:
         """The element index ``k = l^2 + l + m`` of ``Y_{l,m}``."""

@@ -46,6 +46,8 @@ class Basis(Component, abc.ABC):
 
     kind: ClassVar[str] = "basis"
     smoothness: ClassVar[float] = math.inf
+    #: Whether :meth:`transform_synthesis` is implemented (a fast transform at scattered points).
+    has_transform: ClassVar[bool] = False
 
     @property
     @abc.abstractmethod
@@ -92,6 +94,25 @@ class Basis(Component, abc.ABC):
         parameter raise ``NotImplementedError`` (the default).
         """
         raise NotImplementedError(f"{cls.__qualname__} does not say how to build it with a given size")
+
+    def transform_synthesis(self, coefficients: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Values of many functions at scattered points by a fast transform (optional).
+
+        Parameters
+        ----------
+        coefficients : (n, K) one function per row.
+        points : (m, 3) unit vectors (already checked).
+
+        Returns
+        -------
+        (n, m) float64 values, equal to ``coefficients @ evaluate(points).T`` within
+        :data:`stochshape.synthesis.TRANSFORM_TOLERANCE` of the coefficients' size.
+        Implementations set :attr:`has_transform` and :meth:`check_transform`.
+        """
+        raise NotImplementedError(f"{type(self).__qualname__} has no fast transform")
+
+    def check_transform(self) -> None:
+        """Raise :class:`~stochshape.errors.StochShapeError` if the transform cannot run here (a missing package)."""
 
     # -- derived operations -------------------------------------------------------------
 

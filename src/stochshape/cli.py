@@ -32,7 +32,7 @@ from .export import FORMATS
 from .meshio import BUILTIN_PREFIX, load_shape
 from .registry import Registry
 from .resources import format_bytes
-from .synthesis import PRECISIONS
+from .synthesis import METHODS, PRECISIONS, TRANSFORM_DEGREE
 
 __all__ = ["main", "build_parser"]
 
@@ -126,6 +126,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--allow-folds", action="store_true", help="accept a map that folds triangles where the run inverts it"
     )
     sim.add_argument("--precision", choices=PRECISIONS, help="synthesis precision (default float64)")
+    sim.add_argument(
+        "--synthesis", choices=METHODS, help="matrix product, fast transform, or auto (default: transform from degree "
+        f"{TRANSFORM_DEGREE} when available)",
+    )
     sim.add_argument("--out", type=Path, default=Path(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT})")
     sim.add_argument("--overwrite", action="store_true", help="replace a run already in --out (nothing of it is kept)")
     sim.add_argument("--no-render", action="store_true", help="write no images")
@@ -226,6 +230,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         "allow_folds": args.allow_folds or None,
         "first_path": args.first_path,
         "precision": args.precision,
+        "synthesis": args.synthesis,
     }
     run = {k: v for k, v in run.items() if v is not None}
     if run:

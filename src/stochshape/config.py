@@ -59,9 +59,11 @@ DEFAULT_CONFIG: dict[str, dict[str, Any]] = {
 #: * ``scale``: the unit of length, ``"rms-radius"`` or a length (:mod:`stochshape.simulator`);
 #: * ``repair``: repair the mesh file's defects on loading (:func:`stochshape.meshio.load_mesh`);
 #: * ``allow_folds``: accept a map that folds where the run inverts it;
-#: * ``precision``: ``"float64"`` or ``"float32"`` synthesis (:mod:`stochshape.synthesis`).
+#: * ``precision``: ``"float64"`` or ``"float32"`` synthesis, and ``synthesis``: ``"auto"``,
+#:   ``"matrix"`` or ``"transform"`` (:mod:`stochshape.synthesis`).
 RUN_KEYS: tuple[str, ...] = (
-    "shape", "steps", "t_end", "times", "seed", "n_paths", "first_path", "scale", "repair", "allow_folds", "precision",
+    "shape", "steps", "t_end", "times", "seed", "n_paths", "first_path", "scale", "repair", "allow_folds",
+    "precision", "synthesis",
 )
 
 #: Keys of ``[run]`` that set the time grid, and which of them replace which.

@@ -56,7 +56,7 @@ from .process import Process, Reference
 from .random import path_generators
 from .registry import INTERFACES, Registry
 from .resources import require_memory
-from .synthesis import BasisRows, BlockLayout, Synthesis
+from .synthesis import BasisRows, BlockLayout, Synthesis, choose_method
 from .validation import as_times, bool_parameter, int_parameter, real_parameter
 
 __all__ = ["Simulator", "PreparedRun", "Trajectory", "ShapeFrame", "run_config", "PATH_BLOCK", "NOISE_BLOCK"]
@@ -112,7 +112,9 @@ class Trajectory:
     mesh : the start :class:`~stochshape.mesh.Mesh`; :attr:`start` and :attr:`faces` are
         its vertices ``(V, 3)`` and triangles ``(F, 3)``, the same at every frame.
     map : the :class:`~stochshape.parameterisation.SphericalMap` of the mesh.
-    basis_rows : (K, V) basis values at the mapped vertices (row ``k`` is ``e_k``).
+    basis_rows : (K, V) basis values at the mapped vertices (row ``k`` is ``e_k``); a
+        :class:`~stochshape.synthesis.BasisRows` evaluating blocks on demand when a fast
+        transform synthesises the frames.
     frame : the :class:`ShapeFrame` of the coefficients.
     synthesis : the :class:`~stochshape.synthesis.Synthesis` that makes the frames.
     first_path : the index of the first path (its seed's child), 0 unless a run was split.
@@ -263,6 +265,7 @@ class PreparedRun:
         seed: int,
         config: dict[str, Any],
         precision: str = "float64",
+        method: str = "matrix",
     ) -> None:
         self.simulator = simulator
         self.mesh = mesh
@@ -275,10 +278,11 @@ class PreparedRun:
         self.start_coefficients = start_coefficients
         self.seed = seed
         self.config = config
-        self.layout = BlockLayout.for_run(len(times), mesh.n_vertices, simulator.basis.size)
+        self.layout = BlockLayout.for_run(len(times), mesh.n_vertices, simulator.basis.size, method)
         gains = smap.gains(mesh.vertices)
         self.synthesis = Synthesis(
-            basis_rows, mesh.vertices, frame.scale if gains is None else gains, self.layout, precision=precision
+            basis_rows, mesh.vertices, frame.scale if gains is None else gains, self.layout, precision=precision,
+            method=method,
         )
 
     def __getstate__(self) -> dict[str, Any]:
@@ -532,6 +536,7 @@ class Simulator:
         scale: str | float = "rms-radius",
         allow_folds: bool = False,
         precision: str = "float64",
+        synthesis: str = "auto",
         n_paths: int | None = None,
         hold_basis: bool = True,
     ) -> PreparedRun:
@@ -546,7 +551,8 @@ class Simulator:
             path_generators(seed, 0)  # raises the seed's error
         allow = bool_parameter(allow_folds, "allow_folds")
         frame = self.measure(mesh, scale)
-        smap, rows = self.map(mesh, hold_basis=hold_basis)
+        method = choose_method(synthesis, self.basis)
+        smap, rows = self.map(mesh, hold_basis=hold_basis and method == "matrix")
         additive = smap.update == "additive"  # the radial rule's shape function is the sphere: no inversion
         lazy = self.process.state_independent and additive
         self.check_map(smap, inverted=additive and not lazy, allow_folds=allow)
@@ -564,7 +570,7 @@ class Simulator:
         process = self.process.bind(reference)
         x0 = np.zeros((self.basis.size, 3)) if lazy else start()
         grid = {"steps": len(t) - 1, "t_end": float(t[-1])} if times is None else {"times": t.tolist()}
-        run = grid | {"seed": seed, "scale": scale, "precision": precision}
+        run = grid | {"seed": seed, "scale": scale, "precision": precision, "synthesis": method}
         if n_paths is not None:
             run["n_paths"] = n_paths
         if allow:
@@ -582,6 +588,7 @@ class Simulator:
             seed=seed,
             config={**self.to_config(), "run": run},
             precision=precision,
+            method=method,
         )
 
     def run(
@@ -598,6 +605,7 @@ class Simulator:
         scale: str | float = "rms-radius",
         allow_folds: bool = False,
         precision: str = "float64",
+        synthesis: str = "auto",
     ) -> Trajectory:
         """Simulate the mesh's stochastic evolution.
 
@@ -616,13 +624,15 @@ class Simulator:
             length in the mesh's units (see the module docstring).
         allow_folds : accept a map that folds triangles even where the run inverts it.
         precision : ``"float64"`` or ``"float32"`` synthesis (:mod:`stochshape.synthesis`).
+        synthesis : ``"auto"``, ``"matrix"`` or ``"transform"`` (:mod:`stochshape.synthesis`);
+            the config records the method used.
         """
         P = 1 if n_paths is None else int_parameter(n_paths, "n_paths", low=1)
         first = int_parameter(first_path, "first_path", low=0)
         self._require_paths(P, len(times) if times is not None else self._steps(steps) + 1)
         prepared = self.prepare(
             vertices, faces, steps=steps, t_end=t_end, times=times, seed=seed, scale=scale,
-            allow_folds=allow_folds, precision=precision, n_paths=n_paths,
+            allow_folds=allow_folds, precision=precision, synthesis=synthesis, n_paths=n_paths,
         )
         if first:
             prepared.config["run"]["first_path"] = first
@@ -676,5 +686,5 @@ def run_config(config: Mapping[str, Any] | str | os.PathLike, registry: Registry
 def run_arguments(run: Mapping[str, Any]) -> dict[str, Any]:
     """The keyword arguments of :meth:`Simulator.run` from a config's ``[run]`` table."""
     grid = {"times": run["times"]} if "times" in run else {"steps": run.get("steps"), "t_end": run.get("t_end", 1.0)}
-    keys = ("seed", "n_paths", "first_path", "scale", "allow_folds", "precision")
+    keys = ("seed", "n_paths", "first_path", "scale", "allow_folds", "precision", "synthesis")
     return grid | {k: run[k] for k in keys if k in run}

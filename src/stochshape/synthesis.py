@@ -20,6 +20,15 @@ time in a thread pool, so the result does not depend on the number of threads ei
 **Precision.** ``"float64"`` (the default) or ``"float32"``: the operator, the increments
 and the output in single precision, faster for large bases, with relative errors of about
 ``1e-7`` of the shape's size (``docs/benchmarks.md`` gives the measurements).
+
+**Method.** ``"matrix"``: the products above. ``"transform"``: a basis with a fast
+transform at scattered points (:meth:`stochshape.Basis.transform_synthesis`; spherical
+harmonics through ducc0) synthesises each frame and coordinate from its coefficients
+without the ``(K, V)`` basis values, which wins at high degree (the crossover is measured
+in ``docs/benchmarks.md``); the result equals the matrix product to
+:data:`TRANSFORM_TOLERANCE` of the shape's size. ``"auto"`` (:func:`choose_method`) takes
+the transform when the basis has one, its package is installed, and the degree is at
+least :data:`TRANSFORM_DEGREE`.
 """
 
 from __future__ import annotations
@@ -33,9 +42,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InvalidParameterError, StochShapeError
 from .validation import choice_parameter
 
-__all__ = ["FRAME_BLOCK", "OPERATOR_BYTES", "PRECISIONS", "BasisRows", "BlockLayout", "Synthesis", "default_threads"]
+__all__ = [
+    "FRAME_BLOCK",
+    "OPERATOR_BYTES",
+    "PRECISIONS",
+    "METHODS",
+    "TRANSFORM_DEGREE",
+    "TRANSFORM_TOLERANCE",
+    "TRANSFORM_BLOCK",
+    "BasisRows",
+    "BlockLayout",
+    "Synthesis",
+    "choose_method",
+    "default_threads",
+]
 
 #: The most frames of one path in one product (``3 * FRAME_BLOCK`` rows).
 FRAME_BLOCK = 64
@@ -43,6 +66,14 @@ FRAME_BLOCK = 64
 OPERATOR_BYTES = 2**26
 #: Numeric precisions of the synthesis.
 PRECISIONS: tuple[str, ...] = ("float64", "float32")
+#: Methods of the synthesis.
+METHODS: tuple[str, ...] = ("auto", "matrix", "transform")
+#: The smallest largest level at which ``"auto"`` takes a basis' fast transform.
+TRANSFORM_DEGREE = 48
+#: How far a transform's synthesis may lie from the matrix product, relative to the shape's size.
+TRANSFORM_TOLERANCE = 1e-10
+#: Vertices per block with the transform (no operator is held, so blocks can be large).
+TRANSFORM_BLOCK = 65536
 
 
 def default_threads() -> int:
@@ -80,9 +111,9 @@ class BlockLayout:
     vertex_block: int
 
     @classmethod
-    def for_run(cls, n_frames: int, n_vertices: int, size: int) -> BlockLayout:
-        """The layout of a run; a function of the three sizes alone."""
-        most_vertices = max(1024, OPERATOR_BYTES // (8 * (size + 3)))
+    def for_run(cls, n_frames: int, n_vertices: int, size: int, method: str = "matrix") -> BlockLayout:
+        """The layout of a run; a function of the three sizes and the method alone."""
+        most_vertices = TRANSFORM_BLOCK if method == "transform" else max(1024, OPERATOR_BYTES // (8 * (size + 3)))
         return cls(
             n_frames, n_vertices, size, _balanced(n_frames, FRAME_BLOCK), _balanced(n_vertices, most_vertices)
         )
@@ -101,6 +132,32 @@ def _ranges(n: int, block: int, start: int, stop: int) -> list[tuple[int, int]]:
         return []
     first, last = start // block, (stop - 1) // block
     return [(b * block, min((b + 1) * block, n)) for b in range(first, last + 1)]
+
+
+def choose_method(method: str, basis) -> str:
+    """``"matrix"`` or ``"transform"`` for a run's ``method`` (see the module docstring).
+
+    Raises :class:`~stochshape.errors.InvalidParameterError` for ``"transform"`` with a basis
+    that has none, and :class:`~stochshape.errors.StochShapeError` when its package is missing.
+    """
+    choice_parameter(method, "synthesis", METHODS)
+    if method == "matrix":
+        return method
+    if method == "transform":
+        if not basis.has_transform:
+            raise InvalidParameterError(
+                f"synthesis='transform' needs a basis with a fast transform; {basis.describe()} has none: use "
+                "synthesis='matrix'"
+            )
+        basis.check_transform()
+        return method
+    if basis.has_transform and int(np.max(basis.levels)) >= TRANSFORM_DEGREE:
+        try:
+            basis.check_transform()
+        except StochShapeError:
+            return "matrix"
+        return "transform"
+    return "matrix"
 
 
 class BasisRows:
@@ -133,6 +190,8 @@ class Synthesis:
     precision : ``"float64"`` or ``"float32"``.
     threads : products computed at a time (default :func:`default_threads`); the result
         does not depend on it.
+    method : ``"matrix"`` or ``"transform"`` (then ``basis_rows`` must be a
+        :class:`BasisRows`, whose basis and points the transform uses).
     """
 
     def __init__(
@@ -144,7 +203,11 @@ class Synthesis:
         *,
         precision: str = "float64",
         threads: int | None = None,
+        method: str = "matrix",
     ) -> None:
+        if method == "transform" and not isinstance(basis_rows, BasisRows):
+            raise InvalidParameterError("the transform synthesis needs the basis and points (a BasisRows)")
+        self.method = choice_parameter(method, "synthesis", METHODS[1:])
         self._rows = basis_rows
         self.start = start
         self.gains = gains
@@ -257,6 +320,20 @@ class Synthesis:
             for fa, fb in fblocks:
                 region(op, a, b, fa, fb)
 
+        def transformed(a: int, b: int, fa: int, fb: int) -> None:
+            rows = self._rows
+            K = self.layout.size
+            g = self.gains if np.isscalar(self.gains) else np.asarray(self.gains)[a:b]
+            for p in range(P):
+                maps = lhs[p][fa:fb, :, :K].reshape(-1, K).astype(np.float64)  # (3 frames, K) increments
+                out = rows.basis.transform_synthesis(maps, rows.points[a:b]).reshape(fb - fa, 3, b - a)
+                out *= g
+                out += self.start[a:b].T
+                sink(p, fa, fb, a, b, out.astype(self.dtype, copy=False))
+
+        if self.method == "transform":
+            _run(self.threads, [functools.partial(transformed, a, b, fa, fb) for a, b in vblocks for fa, fb in fblocks])
+            return
         with _one_blas_thread():
             if len(vblocks) >= self.threads or self.threads == 1:
                 _run(self.threads, [functools.partial(vertex_task, a, b) for a, b in vblocks])
