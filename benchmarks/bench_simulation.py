@@ -1,64 +1,101 @@
-"""A simulation of 100 frames at degree 15 on a ~35 000-vertex mesh, step by step.
+"""Whole simulations against the matrix-multiply limit: the paper's job and a fine mesh.
 
-Reports the time of each stage (map, basis evaluation, process, synthesis, and the
-least-squares encoding of the start shape, which a run with Brownian motion skips: its
-increments do not depend on the start), the synthesis product's share of the total and
-its throughput as a fraction of this machine's float64 matrix-multiply peak. Uses ``bunny_holes.ply`` (34 834 vertices) from
-the shared meshes when present, else the built-in blob at 40 962 vertices. Run:
-``python benchmarks/bench_simulation.py``.
+For each job, from the config to all the vertices in memory, against the same work done
+by hand with the fewest operations (evaluating the basis at the mapped points, then one
+bare GEMM of the whole ``(3 frames, K) @ (K, V)`` product), in one run, best of ``--repeat``:
+
+* **paper**: the paper's own job, the 34 834-vertex Stanford bunny (``bunny_holes.ply`` of
+  the shared set, repaired: its 1 113 unreferenced vertices dropped), radial projection
+  with the paper's radial rule, 25 coefficients (degree 4), Brownian motion, 41 frames;
+* **fine**: the 163 842-vertex icosphere, degree 31 (``K = 1024``), 101 frames.
+
+Targets (docs/benchmarks.md): the paper's job within 2.0x and the fine one within 1.3x of
+its bare work. Also the synthesis alone at several sizes, in GFLOP/s and as a share of
+one bare product of the same data. Run::
+
+    .venv/bin/python benchmarks/bench_simulation.py [--repeat 5]
 """
 
 from __future__ import annotations
 
-import numpy as np
+import argparse
+import warnings
 
-from common import MESH_DIR, best_of, dgemm_peak
+import numpy as np
+from common import MESH_DIR, best_of, dgemm_peak, table, write_json
+
 from stochshape import Mesh, Simulator
 from stochshape.meshio import load_mesh
-from stochshape.random import path_generators
-from stochshape.shapes import blob
+from stochshape.shapes import sphere
 
-CONFIG = {
-    "basis": {"name": "spherical-harmonics", "max_degree": 15},
-    "parameterisation": {"name": "radial"},
-    "covariance": {"name": "bessel", "s": 1.0, "scale": 0.01},
+PAPER = {
+    "basis": {"name": "spherical-harmonics", "max_degree": 4},
+    "parameterisation": {"name": "radial", "update": "radial"},
+    "covariance": {"name": "bessel", "s": 2.0, "scale": 0.05},
     "process": {"name": "brownian"},
 }
+FINE = {**PAPER, "basis": {"name": "spherical-harmonics", "max_degree": 31},
+        "parameterisation": {"name": "radial"}}
 
 
-def main(steps: int = 100) -> None:
-    path = MESH_DIR / "bunny_holes.ply"
-    v, f = load_mesh(path, repair=True) if path.is_file() else blob(subdivisions=6)
-    sim = Simulator.from_config(CONFIG)
+def job(name: str, config: dict, mesh: Mesh, steps: int, repeat: int) -> dict:
+    """The whole run against basis evaluation + one bare GEMM of the same shapes."""
 
-    def full():
-        return sim.run(v, f, steps=steps, seed=0).vertices
+    def whole():
+        sim = Simulator.from_config(config)  # from the config, registry included
+        return sim.run(mesh, steps=steps, seed=0).vertices
 
-    total = best_of(full, repeat=5)
-    smap = sim.parameterisation.fit(v, f)
-    x0, _, Et = sim.encode(v, f, allow_folds=True)
-    t = np.linspace(0, 1, steps + 1)
-    traj = sim.run(v, f, steps=steps, seed=0)
-    stages = {
-        "map (radial)": best_of(lambda: sim.parameterisation.fit(v, f)),
-        "basis evaluation": best_of(lambda: sim.basis.evaluate(smap.points)),
-        "start-shape encoding (least squares)": best_of(lambda: sim.encode(v, f, allow_folds=True)) - best_of(lambda: sim.map(Mesh(v, f))),
-        "process": best_of(lambda: sim.process.simulate_paths(x0, t, sim.eigenvalues, path_generators(0, 1))),
-        "synthesis (frames)": best_of(lambda: traj.frames(0, steps + 1)),
+    sim = Simulator.from_config(config)
+    smap = sim.parameterisation.fit(mesh.vertices, mesh.faces)
+    K, V, T1 = sim.basis.size, mesh.n_vertices, steps + 1
+    lhs = np.random.default_rng(0).standard_normal((3 * T1, K))
+
+    def bare():
+        rows = np.ascontiguousarray(sim.basis.evaluate(smap.points).T)  # (K, V)
+        return lhs @ rows
+
+    t_whole, t_bare = best_of(whole, repeat), best_of(bare, repeat)
+    t_eval = best_of(lambda: sim.basis.evaluate(smap.points), repeat)
+    return {
+        "job": name, "vertices": V, "K": K, "frames": T1, "whole_s": t_whole, "bare_s": t_bare,
+        "basis_s": t_eval, "gemm_s": t_bare - t_eval, "ratio": t_whole / t_bare,
     }
-    synth = stages["synthesis (frames)"]
-    K, V = Et.shape
-    flops = 2.0 * K * V * 3 * (steps + 1)
+
+
+def synthesis_rates(repeat: int) -> list[dict]:
+    """The synthesis alone against one bare product of the same data, at several sizes."""
+    out = []
+    for subdivisions, degree, steps in ((5, 15, 100), (6, 15, 100), (6, 31, 100), (7, 31, 100)):
+        v, f = sphere(subdivisions)
+        sim = Simulator.from_config({**FINE, "basis": {"name": "spherical-harmonics", "max_degree": degree}})
+        traj = sim.run(v, f, steps=steps, seed=0)
+        K, V, T1 = sim.basis.size, len(v), steps + 1
+        lhs = np.random.default_rng(0).standard_normal((3 * T1, K + 3))
+        op = np.random.default_rng(1).standard_normal((K + 3, V))
+        t_synth = best_of(lambda: traj.frames(0, T1), repeat)
+        t_gemm = best_of(lambda: lhs @ op, repeat)
+        flops = 2.0 * 3 * T1 * (K + 3) * V
+        out.append({"vertices": V, "degree": degree, "frames": T1, "synthesis_s": t_synth, "gemm_s": t_gemm,
+                    "GFLOP/s": flops / t_synth / 1e9, "share_of_gemm": t_gemm / t_synth})
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=5)
+    args = parser.parse_args()
+    warnings.simplefilter("ignore")  # the bunny's radial map folds; that is not what is measured here
+    bunny = load_mesh(MESH_DIR / "bunny_holes.ply", repair=True)
+    fine = Mesh(*sphere(7))
+    jobs = [job("paper", PAPER, bunny, 40, args.repeat), job("fine", FINE, fine, 100, args.repeat)]
+    rates = synthesis_rates(args.repeat)
     peak = dgemm_peak()
-    print(f"mesh: {path.name if path.is_file() else 'builtin blob'}, {V} vertices; K = {K}; {steps + 1} frames")
-    print(f"total run + vertices: {total:.3f} s")
-    for name, secs in stages.items():
-        print(f"  {name:38s} {secs:.3f} s")
-    print(f"synthesis share of the total: {synth / total:.0%}")
-    print(
-        f"synthesis throughput: {flops / synth / 1e9:.1f} GFLOP/s = {flops / synth / 1e9 / peak:.0%} "
-        f"of this machine's DGEMM peak ({peak:.1f} GFLOP/s)"
-    )
+    print(f"float64 matrix-multiply peak of this machine: {peak:.0f} GFLOP/s\n")
+    print(table(jobs, ["job", "vertices", "K", "frames", "whole_s", "basis_s", "gemm_s", "bare_s", "ratio"]))
+    print()
+    print(table(rates, ["vertices", "degree", "frames", "synthesis_s", "gemm_s", "GFLOP/s", "share_of_gemm"]))
+    path = write_json("simulation", {"peak_gflops": peak, "jobs": jobs, "synthesis": rates})
+    print(f"\nwrote {path}")
 
 
 if __name__ == "__main__":

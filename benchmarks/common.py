@@ -1,14 +1,51 @@
-"""Helpers shared by the benchmarks: timing and this machine's matrix-multiply throughput."""
+"""Helpers shared by the benchmarks: timing, this machine's matrix-multiply throughput, results."""
 
 from __future__ import annotations
 
+import json
+import os
+import platform
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-MESH_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"
+#: The shared meshes: the folder named by ``STOCHSHAPE_MESHES``, by default ``../shared/data/meshes``.
+MESH_DIR = Path(os.environ.get("STOCHSHAPE_MESHES", Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"))
+#: The meshes shipped with the tests (Spot, Bob).
+TEST_MESHES = Path(__file__).resolve().parents[1] / "tests" / "data"
+#: Where the benchmarks write their JSON results.
+RESULTS = Path(os.environ.get("STOCHSHAPE_BENCHMARKS", Path(__file__).resolve().parents[1] / "out" / "benchmarks"))
+
+
+def machine() -> dict[str, object]:
+    """What the numbers were measured on."""
+    return {
+        "cpus": os.cpu_count(),
+        "machine": platform.machine(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "load_average": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+    }
+
+
+def write_json(name: str, data: dict) -> Path:
+    """Write ``data`` (and the machine) to ``RESULTS/name.json``; return the path."""
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = RESULTS / f"{name}.json"
+    path.write_text(json.dumps({"machine": machine(), **data}, indent=2) + "\n")
+    return path
+
+
+def table(rows: list[dict], columns: list[str]) -> str:
+    """A Markdown table of ``rows`` (dicts) in the order of ``columns``."""
+    def cell(v):
+        return f"{v:.3g}" if isinstance(v, float) else str(v)
+
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(cell(r.get(c, "")) for c in columns) + " |" for r in rows]
+    return "\n".join(lines)
 
 
 def best_of(func: Callable[[], object], repeat: int = 5) -> float:

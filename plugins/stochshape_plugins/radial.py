@@ -12,7 +12,7 @@ import numpy as np
 
 from stochshape import MeshError, Parameterisation, SphericalMap, hookimpl
 from stochshape.errors import InvalidParameterError
-from stochshape.geometry import face_areas, face_normals
+from stochshape.geometry import face_normals, vertex_areas
 from stochshape.parameterisation import UPDATE_RULES
 from stochshape.validation import as_array, as_faces, as_vertices, choice_parameter
 
@@ -57,12 +57,12 @@ class Radial(Parameterisation):
             return np.asarray(self.centre, dtype=np.float64)
         if self.centre == "vertices":
             return vertices.mean(axis=0)
-        tri = vertices[faces]  # (F, 3, 3)
-        if self.centre == "centroid":
-            area = face_areas(vertices, faces)
-            if area.sum() <= 0:
+        if self.centre == "centroid":  # sum_f A_f (a + b + c) / 3 = sum_i (lumped mass of i) v_i
+            mass = vertex_areas(vertices, faces)
+            if mass.sum() <= 0:
                 raise MeshError("the mesh has zero area; radial projection needs a non-degenerate surface")
-            return (area[:, None] * tri.mean(axis=1)).sum(axis=0) / area.sum()
+            return mass @ vertices / mass.sum()
+        tri = vertices[faces]  # (F, 3, 3)
         # volume: signed tetrahedra from the origin, each with centroid at 1/4 of the sum
         o = vertices.mean(axis=0)
         vol = np.einsum("ij,ij->i", face_normals(vertices - o, faces), tri[:, 0] - o) / 6.0

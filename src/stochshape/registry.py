@@ -41,7 +41,7 @@ from .errors import (
 from .parameterisation import Parameterisation
 from .process import Process
 
-__all__ = ["Registry", "Kind", "BLOCK_ENV", "INTERFACES", "PluginRecord", "active_registry"]
+__all__ = ["Registry", "Kind", "BLOCK_ENV", "INTERFACES", "PluginRecord", "active_registry", "default_registry"]
 
 #: Environment variable holding comma-separated plugin (entry point) names not to load.
 BLOCK_ENV = "STOCHSHAPE_BLOCK_PLUGINS"
@@ -112,7 +112,12 @@ def active_registry() -> Registry:
     For components that build other components from config tables in their constructor.
     """
     active = _ACTIVE.get()
-    return active if active is not None else _default_registry(tuple(sys.path), os.environ.get(BLOCK_ENV, ""))
+    return active if active is not None else default_registry()
+
+
+def default_registry() -> Registry:
+    """The registry of the installed plugins, built once per ``sys.path`` and ``STOCHSHAPE_BLOCK_PLUGINS``."""
+    return _default_registry(tuple(sys.path), os.environ.get(BLOCK_ENV, ""))
 
 
 @functools.cache

@@ -54,7 +54,7 @@ from .meshio import load_shape
 from .parameterisation import Parameterisation, SphericalMap
 from .process import Process, Reference
 from .random import path_generators
-from .registry import INTERFACES, Registry
+from .registry import INTERFACES, Registry, default_registry
 from .resources import require_memory
 from .synthesis import BasisRows, BlockLayout, Synthesis, choose_method
 from .validation import as_times, bool_parameter, int_parameter, real_parameter
@@ -404,9 +404,13 @@ class Simulator:
     def from_config(
         cls, config: Mapping[str, Any] | str | os.PathLike, registry: Registry | None = None
     ) -> Simulator:
-        """Build from a config mapping or TOML file (see :mod:`stochshape.config`)."""
+        """Build from a config mapping or TOML file (see :mod:`stochshape.config`).
+
+        Components come from ``registry``, by default the installed plugins
+        (:func:`~stochshape.registry.default_registry`, built once per process).
+        """
         conf = load_config(config)
-        reg = registry if registry is not None else Registry()
+        reg = registry if registry is not None else default_registry()
         parts = [reg.from_config(kind, conf[kind]) for kind in KINDS]
         return cls(*parts)  # type: ignore[arg-type]
 

@@ -74,6 +74,10 @@ TRANSFORM_DEGREE = 48
 TRANSFORM_TOLERANCE = 1e-10
 #: Vertices per block with the transform (no operator is held, so blocks can be large).
 TRANSFORM_BLOCK = 65536
+#: A mesh is cut into at least this many vertex blocks (of at least :data:`MIN_VERTEX_BLOCK`
+#: vertices), so that small runs keep several cores busy; fixed, so results do not depend on it.
+VERTEX_BLOCKS = 16
+MIN_VERTEX_BLOCK = 4096
 
 
 def default_threads() -> int:
@@ -100,8 +104,9 @@ class BlockLayout:
         basis size ``K``.
     frame_block : frames per block (the last block may be shorter); at most
         :data:`FRAME_BLOCK`, chosen so the blocks are as even as possible.
-    vertex_block : vertices per block (the last may be shorter), about
-        :data:`OPERATOR_BYTES` of operator each.
+    vertex_block : vertices per block (the last may be shorter), at most about
+        :data:`OPERATOR_BYTES` of operator each, and small enough for :data:`VERTEX_BLOCKS`
+        blocks when the mesh is large enough.
     """
 
     n_frames: int
@@ -114,6 +119,7 @@ class BlockLayout:
     def for_run(cls, n_frames: int, n_vertices: int, size: int, method: str = "matrix") -> BlockLayout:
         """The layout of a run; a function of the three sizes and the method alone."""
         most_vertices = TRANSFORM_BLOCK if method == "transform" else max(1024, OPERATOR_BYTES // (8 * (size + 3)))
+        most_vertices = min(most_vertices, max(MIN_VERTEX_BLOCK, math.ceil(n_vertices / VERTEX_BLOCKS)))
         return cls(
             n_frames, n_vertices, size, _balanced(n_frames, FRAME_BLOCK), _balanced(n_vertices, most_vertices)
         )
@@ -268,10 +274,11 @@ class Synthesis:
             out[p, lo - f0 : hi - f0, :, ca - v0 : cb - v0] = block[lo - fa : hi - fa, :, ca - a : cb - a]
 
         def place(p: int, fa: int, fb: int, a: int, b: int) -> np.ndarray | None:
-            """Where a whole block can be written directly: a contiguous part of ``out``."""
-            if fa < f0 or fb > f1 or (a, b) != (v0, v1):
+            """Where a whole block can be written directly: its part of ``out``, as rows of a product."""
+            if fa < f0 or fb > f1 or a < v0 or b > v1:
                 return None
-            return out[p, fa - f0 : fb - f0].reshape(3 * (fb - fa), b - a)
+            view = out[p, fa - f0 : fb - f0, :, a - v0 : b - v0].reshape(3 * (fb - fa), b - a)
+            return view if np.shares_memory(view, out) else None
 
         self.stream(paths, origin, keep, frames=(f0, f1), vertices=(v0, v1), place=place)
         return out
@@ -293,8 +300,8 @@ class Synthesis:
         only), from several threads at once; the blocks of one (frame block, vertex block)
         region, for every path, come from one thread, in path order, so a sink may
         accumulate per region without a lock. ``place(p, first_frame, end_frame,
-        first_vertex, end_vertex)``, if given, may return a C-contiguous ``(3 frames,
-        vertices)`` array to compute a block straight into instead (then ``sink`` is not
+        first_vertex, end_vertex)``, if given, may return a ``(3 frames, vertices)`` array
+        with contiguous rows to compute a block straight into instead (then ``sink`` is not
         called for it).
         """
         f0, f1 = (0, self.layout.n_frames) if frames is None else frames
