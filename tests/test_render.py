@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from PIL import Image, ImageDraw
+from PIL import Image
 
+from stochshape import render
 from stochshape.errors import InputError
 from stochshape.render import (
     AMBIENT,
@@ -17,7 +18,9 @@ from stochshape.render import (
     render_grid,
     render_mesh,
     render_strip,
+    _visible_faces,
 )
+from stochshape.shading import face_normals
 from stochshape.shapes import blob, sphere
 
 WHITE = (255, 255, 255)
@@ -115,8 +118,8 @@ def test_view_symmetric_about_a_plane_gives_a_mirror_symmetric_picture(ball):
     # Camera at azimuth 0 has the world's y axis pointing right on screen.
     symmetric = v * (1 + 0.3 * x * z + 0.2 * y**2)[:, None]
     skewed = v * (1 + 0.3 * x * z + 0.2 * y * z)[:, None]
-    a = pixels(render_mesh(symmetric, f, size=(120, 120), view=(25.0, 0.0)))
-    b = pixels(render_mesh(skewed, f, size=(120, 120), view=(25.0, 0.0)))
+    a = pixels(render_mesh(symmetric, f, size=(120, 120), view=(25.0, 0.0), up="z"))
+    b = pixels(render_mesh(skewed, f, size=(120, 120), view=(25.0, 0.0), up="z"))
     assert np.abs(a - a[:, ::-1]).mean() < 0.5
     assert np.abs(b - b[:, ::-1]).mean() > 5.0  # the check can tell
 
@@ -145,22 +148,20 @@ def test_silhouette_is_antialiased(small_ball):
     assert np.any((values > 20) & (values < 235))  # partly covered edge pixels
 
 
-def test_back_faces_of_closed_meshes_are_culled(small_ball, monkeypatch):
+def test_back_faces_of_closed_meshes_are_culled_without_changing_the_picture(small_ball, monkeypatch):
     v, f = small_ball
-    calls = []
-    original = ImageDraw.ImageDraw.polygon
-
-    def counting(self, *args, **kwargs):
-        calls.append(1)
-        return original(self, *args, **kwargs)
-
-    monkeypatch.setattr(ImageDraw.ImageDraw, "polygon", counting)
-    render_mesh(v, f, size=(40, 40))
-    closed_calls = len(calls)
-    calls.clear()
-    render_mesh(v, f[1:], size=(40, 40))  # one face missing: open, everything is drawn
-    assert 0.4 * len(f) < closed_calls < 0.6 * len(f)
-    assert len(calls) == len(f) - 1
+    normals = face_normals(v, f)
+    toward = np.array([0.0, 0.0, 1.0])
+    kept, sign = _visible_faces(v, f, normals, toward, closed=True)
+    assert 0.4 * len(f) < len(kept) < 0.6 * len(f)
+    assert np.all(normals[kept] @ toward > 0) and np.all(sign > 0)
+    everything, _ = _visible_faces(v, f, normals, toward, closed=False)
+    # An open mesh shows its inside: only the faces seen edge-on (covering nothing) are dropped.
+    assert len(everything) == np.count_nonzero(normals @ toward)
+    culled = pixels(render_mesh(v, f, size=(60, 60)))
+    monkeypatch.setattr(render, "_closed_oriented", lambda faces, n: False)
+    drawn_all = pixels(render_mesh(v, f, size=(60, 60)))
+    assert np.array_equal(culled, drawn_all)  # the depth buffer hides what culling drops
 
 
 def test_nearer_faces_are_painted_over_farther_ones():
@@ -173,9 +174,9 @@ def test_nearer_faces_are_painted_over_farther_ones():
     kw = dict(size=(80, 80), bounds=(np.zeros(3), 3.0), color=(1.0, 1.0, 1.0), background=(0, 0, 0))
     top = pixels(render_mesh(v, f, view=(90.0, 0.0), **kw))
     bottom = pixels(render_mesh(v, f, view=(-90.0, 0.0), **kw))
-    corner = top[5 + 10, 5 + 10]  # only the big square there: faces the light squarely
+    corner = top[20, 20]  # only the big square there: faces the light squarely
     assert top[40, 40].mean() < corner.mean() - 20  # tilted small square in front
-    assert bottom[40, 40].mean() == pytest.approx(bottom[15, 15].mean(), abs=1)  # hidden behind
+    assert bottom[40, 40].mean() == pytest.approx(bottom[20, 20].mean(), abs=1)  # hidden behind
 
 
 # --------------------------------------------------------------------------- framing helpers

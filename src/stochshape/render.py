@@ -1,25 +1,27 @@
-"""Headless rendering of meshes and trajectories to PNG and GIF images.
+"""Headless rendering of meshes and trajectories to PNG, GIF and MP4 files.
 
 Pictures are made with numpy and Pillow alone, so they can be produced on a machine
 without a screen or a graphics stack:
 
-* the camera is orthographic and looks at the scene from a direction given by an
-  elevation and an azimuth in degrees (z is up; azimuth 0 looks from +x towards the
-  origin, elevation 90 from straight above);
-* faces are flat-shaded with a Lambert term from a headlight (fixed to the camera,
-  slightly above the line of sight) plus an ambient term; shading is two-sided, so open
-  meshes and meshes with inward normals look right;
-* on a closed, consistently oriented mesh the faces turned away from the camera are
-  culled; the rest are sorted by depth and painted back to front (painter's algorithm)
-  with :meth:`PIL.ImageDraw.ImageDraw.polygon` on an image twice the requested size,
-  which is then averaged down for antialiasing.
+* **Camera** (:mod:`stochshape.camera`): orthographic, at ``view = (elevation,
+  azimuth)`` degrees about an ``up`` direction. Up is derived from the shape by a
+  documented rule (a y-up scan stands upright) unless given as ``"x"``, ``"-y"``, ... or
+  three numbers. A trajectory is drawn with one camera and one framing for all its
+  frames, derived from its first frame and all its vertices, so motion and growth show.
+* **Rasteriser** (:mod:`stochshape.raster`): whole-array edge tests of triangles binned
+  by size and a depth buffer, on a grid ``supersample`` times finer than the picture in
+  each direction, averaged down for antialiasing. Back faces of closed, consistently
+  oriented meshes are culled first (they are hidden anyway).
+* **Shading** (:mod:`stochshape.shading`): two-sided Lambert with a headlight plus an
+  ambient term, ``"smooth"`` (per-vertex normals) or ``"flat"``; optionally the surface
+  colour shows a per-vertex value on a perceptual colour map, e.g. each vertex's distance
+  from its start (``color_by="displacement"``), with a colour bar stating the range.
 
 The framing ``bounds = (centre, radius)`` puts ``centre`` in the middle of the picture
 and gives the sphere of radius ``radius`` around it a diameter of :data:`FRAME_FILL`
-times the shorter side of the picture. The functions that draw a trajectory compute one
-framing for all its frames (see :func:`frame_bounds`), so the pictures share a camera
-and motion and growth show. Every file is written atomically
-(:func:`stochshape.meshio.atomic_path`).
+times the shorter side of the picture (see :func:`frame_bounds`). Texts (``labels`` at
+the top left, ``caption`` at the bottom left) are drawn on the finished pictures. Every
+file is written atomically (:func:`stochshape.meshio.atomic_path`).
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from functools import lru_cache
 from numbers import Real
 from pathlib import Path
 from typing import Any
@@ -34,51 +39,55 @@ from typing import Any
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from .errors import InputError
+from .camera import FRAME_FILL, Camera, up_vector, upright, view_angles
+from .errors import InputError, InvalidParameterError, StochShapeError
 from .meshio import atomic_path
-from .validation import as_array, as_faces, as_points, int_parameter, real_parameter
+from .raster import rasterise
+from .shading import AMBIENT, LIGHT, SHADINGS, colormap, face_normals, incidence, lambert, vertex_normals
+from .validation import as_array, as_faces, as_points, choice_parameter, int_parameter, real_parameter
 
 __all__ = [
     "FRAME_FILL",
     "AMBIENT",
     "LIGHT",
+    "COLOR_BY",
+    "VideoUnavailableError",
     "render_mesh",
     "frame_bounds",
     "frame_indices",
     "render_strip",
     "render_grid",
+    "render_paths_grid",
     "render_gif",
+    "render_video",
+    "render_animation",
 ]
 
-#: Diameter of the framing sphere as a fraction of the picture's shorter side.
-FRAME_FILL = 0.92
-#: Share of the brightness that does not depend on the light direction.
-AMBIENT = 0.25
-#: Headlight direction in camera coordinates (right, up, towards the viewer).
-LIGHT = np.array([0.0, 0.35, 1.0]) / np.linalg.norm([0.0, 0.35, 1.0])
+#: The choices of ``color_by``: one colour, or each vertex's distance from its first position.
+COLOR_BY = ("none", "displacement")
 
-_SUPERSAMPLE = 2
 _DEFAULT_VIEW = (20.0, 30.0)
+#: Pictures of a trajectory drawn at once (numpy releases the GIL in its array loops).
+_WORKERS = min(4, os.cpu_count() or 1)
 _DEFAULT_COLOR = (0.75, 0.78, 0.85)
-_LABEL_INK = (40, 40, 40)
+_WHITE = (255, 255, 255)
 
 Bounds = tuple[np.ndarray, float]
+Up = str | Sequence[float] | None
+
+
+class VideoUnavailableError(StochShapeError, ImportError):
+    """MP4 output needs the optional package ``imageio-ffmpeg``, which is not installed."""
 
 
 # --------------------------------------------------------------------------- checks
 
 
 def _size(size: Any, name: str = "size") -> tuple[int, int]:
-    if not isinstance(size, Sequence | np.ndarray) or len(size) != 2:
+    if isinstance(size, str) or not isinstance(size, Sequence | np.ndarray) or len(size) != 2:
         raise InputError(f"{name} must be a (width, height) pair of pixel counts, got {size!r}")
     w, h = (int_parameter(s, name, low=1, high=16384) for s in size)
     return w, h
-
-
-def _view(view: Any) -> tuple[float, float]:
-    if not isinstance(view, Sequence | np.ndarray) or len(view) != 2:
-        raise InputError(f"view must be an (elevation, azimuth) pair in degrees, got {view!r}")
-    return real_parameter(view[0], "view elevation"), real_parameter(view[1], "view azimuth")
 
 
 def _color(color: Any) -> np.ndarray:
@@ -116,16 +125,38 @@ def _count(n: Any, total: int, name: str = "n") -> int:
     return min(int_parameter(n, name, low=1), total)
 
 
-# --------------------------------------------------------------------------- camera and framing
+def _color_by(color_by: Any) -> str:
+    return choice_parameter("none" if color_by is None else color_by, "color_by", COLOR_BY)
 
 
-def _camera(view: tuple[float, float]) -> np.ndarray:
-    """Rows: the world directions of the screen's right, its up and the way to the viewer."""
-    el, az = np.radians(view)
-    toward = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-    right = np.array([-np.sin(az), np.cos(az), 0.0])
-    up = np.cross(toward, right)
-    return np.stack([right, up, toward])
+def _text(value: Any, name: str) -> str | None:
+    if value is None:
+        return None
+    if not isinstance(value, str):
+        raise InputError(f"{name} must be a string, got {type(value).__name__}")
+    return value
+
+
+@dataclass(frozen=True)
+class _Style:
+    """Checked drawing options shared by all pictures of one call."""
+
+    color: np.ndarray
+    background: tuple[int, int, int]
+    shading: str
+    supersample: int
+
+    @classmethod
+    def check(cls, color: Any, background: Any, shading: Any, supersample: Any) -> _Style:
+        return cls(
+            _color(color),
+            _background(background),
+            choice_parameter(shading, "shading", SHADINGS),
+            int_parameter(supersample, "supersample", low=1, high=4),
+        )
+
+
+# --------------------------------------------------------------------------- framing
 
 
 def frame_bounds(frames: Any) -> Bounds:
@@ -190,7 +221,15 @@ def frame_indices(count: int, n: int) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, count - 1, n)).astype(np.int64))
 
 
-# --------------------------------------------------------------------------- the renderer
+def _camera(first: np.ndarray, every: Any, view: Any, up: Up, bounds: Any) -> Camera:
+    """One camera for pictures of a shape: up from ``first`` unless given, framing of ``every``."""
+    angles = view_angles(view)
+    direction = upright(first) if up is None else up_vector(up)
+    centre, radius = frame_bounds(every) if bounds is None else _bounds(bounds)
+    return Camera.looking(direction, angles, centre, radius)
+
+
+# --------------------------------------------------------------------------- one picture
 
 
 def _closed_oriented(faces: np.ndarray, n_vertices: int) -> bool:
@@ -201,60 +240,84 @@ def _closed_oriented(faces: np.ndarray, n_vertices: int) -> bool:
     return bool(np.array_equal(key, rev) and not np.any(key[1:] == key[:-1]))
 
 
-def _draw(
-    vertices: np.ndarray,
-    faces: np.ndarray,
-    closed: bool,
-    size: tuple[int, int],
-    camera: np.ndarray,
-    bounds: Bounds,
-    color: np.ndarray,
-    background: tuple[int, int, int],
-) -> Image.Image:
-    """Render checked arguments; ``closed`` says whether back faces may be culled."""
-    centre, radius = bounds
-    w, h = size[0] * _SUPERSAMPLE, size[1] * _SUPERSAMPLE
-    p = (vertices - centre) @ camera.T  # camera coordinates: right, up, towards the viewer
-    a, b, c = p[faces[:, 0]], p[faces[:, 1]], p[faces[:, 2]]
-    u, v = b - a, c - a
-    normal = np.stack(
-        [
-            u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
-            u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
-            u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
-        ],
-        axis=1,
-    )
-    facing = normal[:, 2]
+def _visible_faces(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, toward: np.ndarray, closed: bool):
+    """Indices of the faces to rasterise and the sign of each face's normal towards the viewer.
+
+    On a closed, consistently oriented mesh the faces turned away from the viewer are
+    hidden by the others and are dropped; the sign of the mesh's volume says which way
+    its normals point. Faces seen edge-on cover nothing and are dropped too.
+    """
+    facing = normals @ toward
     if closed:
-        # Outward normals on a closed mesh make its signed volume positive; cull what faces away.
-        orientation = np.sign(np.einsum("ij,ij->", a, normal))
+        orientation = np.sign(np.einsum("ij,ij->", vertices[faces[:, 0]], normals))
         keep = orientation * facing > 0 if orientation != 0 else facing != 0
     else:
         keep = facing != 0
-    idx = np.flatnonzero(keep)
-    depth = p[:, 2][faces[idx]].sum(axis=1)
-    idx = idx[np.argsort(depth, kind="stable")]  # farthest first
+    index = np.flatnonzero(keep)
+    return index, np.sign(facing[index])
 
-    n = normal[idx] * np.sign(facing[idx])[:, None]  # two-sided: turn every normal to the viewer
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    light = np.clip(n @ LIGHT, 0.0, 1.0)
-    shade = AMBIENT + (1.0 - AMBIENT) * light
-    rgb = np.clip(np.round(shade[:, None] * color * 255.0), 0, 255).astype(np.uint8)
 
-    # PIL fills pixel i for coordinates in [i, i + 1), so the picture's centre is at w / 2.
-    scale = 0.5 * FRAME_FILL * min(w, h) / radius
-    xy = np.empty((p.shape[0], 2))
-    xy[:, 0] = 0.5 * w + scale * p[:, 0]
-    xy[:, 1] = 0.5 * h - scale * p[:, 1]
-    polygons = xy[faces[idx]].reshape(-1, 6).tolist()
-    inks = list(map(tuple, rgb.tolist()))
+class _Mesh:
+    """The triangles of a trajectory and what all its pictures reuse."""
 
-    image = Image.new("RGB", (w, h), background)
-    draw = ImageDraw.Draw(image)
-    for poly, ink in zip(polygons, inks):
-        draw.polygon(poly, fill=ink)
-    return image.reduce(_SUPERSAMPLE)
+    def __init__(self, faces: np.ndarray, n_vertices: int):
+        self.faces = faces
+        self.closed = _closed_oriented(faces, n_vertices)
+        self.n_vertices = n_vertices
+        self._incidence = None
+
+    @property
+    def incidence(self):
+        if self._incidence is None:
+            self._incidence = incidence(self.faces, self.n_vertices)
+        return self._incidence
+
+
+def _draw(
+    vertices: np.ndarray,
+    mesh: _Mesh,
+    size: tuple[int, int],
+    camera: Camera,
+    style: _Style,
+    values: np.ndarray | None = None,
+) -> Image.Image:
+    """Render checked arguments; ``values`` are per-vertex fractions in [0, 1] to colour by."""
+    s = style.supersample
+    w, h = size[0] * s, size[1] * s
+    faces = mesh.faces
+    xy, depth = camera.project(vertices, w, h)
+    normals = face_normals(vertices, faces)
+    index, sign = _visible_faces(vertices, faces, normals, camera.rotation[2], mesh.closed)
+    shown = faces[index]
+    fragments = rasterise(xy, depth, shown, w, h)
+    light = camera.rotation.T @ LIGHT  # world coordinates
+    if style.shading == "flat":
+        n = normals[index]
+        flat = lambert(sign * (n @ light) / np.linalg.norm(n, axis=1))
+        corners = [np.repeat(flat[:, None], 3, axis=1)]
+    else:
+        cosine = vertex_normals(vertices, faces, normals, mesh.incidence) @ light
+        # Two-sided: a triangle seen from its back is lit with its vertices' normals turned over.
+        corners = [lambert(sign[:, None] * cosine[shown])]
+    if values is not None:
+        corners.append(values[shown])
+    samples, attributes = fragments.interpolate(xy, shown, np.stack(corners))
+    brightness = np.clip(attributes[0], 0.0, 1.0)
+    # Average the samples of each pixel: sums per pixel of the covered samples' colours and counts.
+    pixel = (samples // w // s) * size[0] + (samples % w) // s
+    count = size[0] * size[1]
+    cover = np.bincount(pixel, minlength=count) * (1.0 / (s * s))
+    if values is None:
+        lit = np.bincount(pixel, weights=brightness, minlength=count) * (255.0 / (s * s))
+        image = lit[:, None] * style.color
+    else:
+        surface = colormap(attributes[1]) * brightness[:, None]
+        image = np.stack(
+            [np.bincount(pixel, weights=surface[:, k], minlength=count) for k in range(3)], axis=1
+        ) * (255.0 / (s * s))
+    image += (1.0 - cover)[:, None] * np.asarray(style.background, dtype=np.float64)
+    rgb = np.rint(image).clip(0, 255).astype(np.uint8).reshape(size[1], size[0], 3)
+    return Image.fromarray(rgb, "RGB")
 
 
 def render_mesh(
@@ -263,9 +326,14 @@ def render_mesh(
     *,
     size: tuple[int, int] = (400, 400),
     view: tuple[float, float] = _DEFAULT_VIEW,
+    up: Up = None,
     bounds: Bounds | None = None,
     color: tuple[float, float, float] = _DEFAULT_COLOR,
-    background: tuple[int, int, int] = (255, 255, 255),
+    background: tuple[int, int, int] = _WHITE,
+    shading: str = "smooth",
+    values: Any = None,
+    value_range: tuple[float, float] | None = None,
+    supersample: int = 2,
 ) -> Image.Image:
     """Render a triangle mesh to an RGB image.
 
@@ -278,7 +346,11 @@ def render_mesh(
     size : (int, int), optional
         Width and height of the image in pixels.
     view : (float, float), optional
-        Camera elevation and azimuth in degrees.
+        Camera elevation (in ``[-90, 90]``) and azimuth in degrees about ``up``.
+    up : str or (float, float, float), optional
+        The world direction drawn upwards: ``"x"``, ``"y"``, ``"z"``, ``"-x"``, ``"-y"``,
+        ``"-z"`` or a vector. By default derived from the shape
+        (:func:`stochshape.camera.upright`).
     bounds : (array_like, float), optional
         Framing ``(centre, radius)``: ``centre`` is drawn in the middle of the image and
         the sphere of radius ``radius`` around it spans :data:`FRAME_FILL` of the
@@ -288,6 +360,18 @@ def render_mesh(
         Surface colour, RGB fractions in ``[0, 1]``; it is scaled by the shading.
     background : (int, int, int), optional
         Background colour, RGB values in ``[0, 255]``.
+    shading : {"smooth", "flat"}, optional
+        Lambert term from per-vertex normals interpolated across triangles, or one per
+        triangle.
+    values : array_like, optional
+        ``(V,)`` one number per vertex: the surface shows it on the colour map
+        (:func:`stochshape.shading.colormap`) instead of ``color``.
+    value_range : (float, float), optional
+        The values drawn at the two ends of the colour map (default: their minimum and
+        maximum).
+    supersample : int, optional
+        Antialiasing: the picture is rasterised on a grid this many times finer in each
+        direction (1 to 4) and averaged down.
 
     Returns
     -------
@@ -300,39 +384,145 @@ def render_mesh(
         If the vertices are not a finite ``(V, 3)`` array, the faces not an ``(F, 3)``
         integer array with indices in range, or another argument is malformed.
     InvalidParameterError
-        If ``size`` or ``view`` holds an out-of-range or non-numeric number.
+        If ``size``, ``view``, ``up``, ``shading`` or ``supersample`` is out of range.
     """
     verts = as_points(vertices, "vertices")
     tris = as_faces(faces, verts.shape[0], "faces")
-    frame = frame_bounds(verts) if bounds is None else _bounds(bounds)
-    return _draw(
-        verts,
-        tris,
-        _closed_oriented(tris, verts.shape[0]),
-        _size(size),
-        _camera(_view(view)),
-        frame,
-        _color(color),
-        _background(background),
-    )
+    style = _Style.check(color, background, shading, supersample)
+    camera = _camera(verts, verts, view, up, bounds)
+    fractions = None
+    if values is not None:
+        vals = as_array(values, "values", shape=(verts.shape[0],))
+        lo, hi = (float(vals.min()), float(vals.max())) if value_range is None else _range(value_range)
+        fractions = (vals - lo) / (hi - lo) if hi > lo else np.zeros_like(vals)
+    return _draw(verts, _Mesh(tris, verts.shape[0]), _size(size), camera, style, fractions)
 
 
-def _label(image: Image.Image, text: str) -> None:
-    ImageDraw.Draw(image).text((4, 3), str(text), fill=_LABEL_INK, font=ImageFont.load_default())
+def _range(value_range: Any) -> tuple[float, float]:
+    if isinstance(value_range, str) or not isinstance(value_range, Sequence | np.ndarray) or len(value_range) != 2:
+        raise InputError(f"value_range must be a (low, high) pair, got {value_range!r}")
+    lo, hi = (real_parameter(v, "value_range") for v in value_range)
+    if not hi > lo:
+        raise InputError(f"value_range must have low < high, got {value_range!r}")
+    return lo, hi
 
 
-def _panels(
-    frames: np.ndarray,
-    faces: np.ndarray,
-    indices: np.ndarray,
-    size: tuple[int, int],
-    view: tuple[float, float],
-    bounds: Bounds,
-) -> list[Image.Image]:
-    closed = _closed_oriented(faces, frames.shape[1])
-    camera = _camera(view)
-    color = _color(_DEFAULT_COLOR)
-    return [_draw(frames[i], faces, closed, size, camera, bounds, color, (255, 255, 255)) for i in indices]
+# --------------------------------------------------------------------------- texts
+
+
+@lru_cache(maxsize=16)
+def _font(height: int) -> ImageFont.ImageFont | ImageFont.FreeTypeFont:
+    """The default font at a size that suits a picture ``height`` pixels tall."""
+    try:
+        return ImageFont.load_default(size=max(10, round(height / 24)))
+    except (TypeError, ImportError, OSError):  # Pillow without FreeType: the fixed bitmap font
+        return ImageFont.load_default()
+
+
+def _ink(background: tuple[int, int, int]) -> tuple[int, int, int]:
+    """Dark text on a light background, light text on a dark one."""
+    return (40, 40, 40) if sum(background) >= 3 * 128 else (230, 230, 230)
+
+
+def _label(image: Image.Image, text: str, background: tuple[int, int, int] = _WHITE) -> None:
+    ImageDraw.Draw(image).text((4, 3), str(text), fill=_ink(background), font=_font(image.height))
+
+
+def _caption(image: Image.Image, text: str, background: tuple[int, int, int] = _WHITE) -> None:
+    draw = ImageDraw.Draw(image)
+    font = _font(image.height)
+    top = draw.textbbox((0, 0), text, font=font)[3]
+    draw.text((4, image.height - top - 4), text, fill=_ink(background), font=font)
+
+
+def _colorbar(image: Image.Image, high: float, background: tuple[int, int, int] = _WHITE) -> None:
+    """A small colour bar at the bottom right, its ends labelled 0 and ``high``."""
+    draw = ImageDraw.Draw(image)
+    font = _font(image.height)
+    bar_w, bar_h = max(24, image.width // 4), max(4, image.height // 40)
+    x1, y1 = image.width - 6, image.height - 6
+    x0, y0 = x1 - bar_w, y1 - bar_h
+    ramp = (255.0 * colormap(np.linspace(0.0, 1.0, bar_w))).round().astype(np.uint8)
+    image.paste(Image.fromarray(np.repeat(ramp[None], bar_h, axis=0), "RGB"), (x0, y0))
+    text = f"displacement 0 - {high:.3g}"
+    box = draw.textbbox((0, 0), text, font=font)
+    draw.text((x1 - (box[2] - box[0]), y0 - (box[3] - box[1]) - 4), text, fill=_ink(background), font=font)
+
+
+def _pick_labels(labels: Sequence[str] | None, total: int, indices: np.ndarray, name: str) -> list[str] | None:
+    if labels is None:
+        return None
+    if isinstance(labels, str):
+        raise InputError(f"{name} must be a sequence of strings, not one string ({labels!r})")
+    texts = [str(s) for s in labels]
+    if len(texts) == total:
+        return [texts[i] for i in indices]
+    if len(texts) == len(indices):
+        return texts
+    raise InputError(f"{name} must hold one text per panel ({len(indices)}) or per frame ({total}), got {len(texts)}")
+
+
+# --------------------------------------------------------------------------- trajectories
+
+
+@dataclass(frozen=True)
+class _Scene:
+    """What the pictures of one call share: the camera, the style and the colouring."""
+
+    camera: Camera
+    style: _Style
+    color_by: str
+    high: float  # the displacement drawn at the top of the colour map (when colouring by it)
+
+    def panels(self, frames: np.ndarray, faces: np.ndarray, indices: np.ndarray, size: tuple[int, int]):
+        """The pictures of ``frames[indices]``, in order (drawn by a few threads at once)."""
+        mesh = _Mesh(faces, frames.shape[1])
+
+        def draw(i: int) -> Image.Image:
+            values = None
+            if self.color_by == "displacement":
+                values = np.linalg.norm(frames[i] - frames[0], axis=1) / self.high
+            return _draw(frames[i], mesh, size, self.camera, self.style, values)
+
+        workers = min(len(indices), _WORKERS)
+        if workers <= 1:
+            yield from map(draw, indices)
+            return
+        with ThreadPoolExecutor(workers) as pool:
+            yield from pool.map(draw, indices)
+
+    def annotate(self, image: Image.Image, label: str | None, caption: str | None, bar: bool) -> None:
+        bg = self.style.background
+        if label is not None:
+            _label(image, label, bg)
+        if caption is not None:
+            _caption(image, caption, bg)
+        if bar and self.color_by == "displacement":
+            _colorbar(image, self.high, bg)
+
+
+def _scene(
+    trajectories: Sequence[np.ndarray],
+    picks: Sequence[np.ndarray],
+    *,
+    view: Any,
+    up: Up,
+    bounds: Any,
+    color_by: Any,
+    shading: Any,
+    color: Any,
+    background: Any,
+    supersample: Any,
+) -> _Scene:
+    style = _Style.check(color, background, shading, supersample)
+    mode = _color_by(color_by)
+    every = trajectories[0].reshape(-1, 3) if len(trajectories) == 1 else [t.reshape(-1, 3) for t in trajectories]
+    camera = _camera(trajectories[0][0], every, view, up, bounds)
+    high = 1.0
+    if mode == "displacement":
+        largest = max(float(np.linalg.norm(t[p] - t[0], axis=2).max()) for t, p in zip(trajectories, picks))
+        high = largest if largest > 0 else 1.0
+    return _Scene(camera, style, mode, high)
 
 
 def render_strip(
@@ -343,8 +533,15 @@ def render_strip(
     n: int = 6,
     size: tuple[int, int] = (240, 240),
     view: tuple[float, float] = _DEFAULT_VIEW,
+    up: Up = None,
     labels: Sequence[str] | None = None,
+    caption: str | None = None,
     bounds: Bounds | None = None,
+    color_by: str | None = None,
+    shading: str = "smooth",
+    color: tuple[float, float, float] = _DEFAULT_COLOR,
+    background: tuple[int, int, int] = _WHITE,
+    supersample: int = 2,
 ) -> Path:
     """Write a PNG of ``n`` evenly spaced frames of a trajectory, side by side.
 
@@ -361,13 +558,19 @@ def render_strip(
         panels if ``T < n``, see :func:`frame_indices`).
     size : (int, int), optional
         Size of one panel in pixels; the strip is ``(k * width, height)`` for ``k`` panels.
-    view : (float, float), optional
-        Camera elevation and azimuth in degrees.
+    view, up, bounds
+        The camera, shared by all panels (see :func:`render_gif`).
     labels : sequence of str, optional
         Text drawn in the top-left corner of each panel, e.g. ``"t = 0.50"``: either one
         per panel or one per frame (``T`` of them, picked with the frames).
-    bounds : (array_like, float), optional
-        Framing ``(centre, radius)``; defaults to :func:`frame_bounds` of all frames.
+    caption : str, optional
+        Text drawn at the bottom left of every panel, e.g. ``"path 0 of 8"``.
+    color_by : {None, "none", "displacement"}, optional
+        ``"displacement"`` colours each vertex by its distance from its position in the
+        first frame, on one scale for all panels (a colour bar in the last panel states
+        it, in the mesh's units).
+    shading, color, background, supersample
+        As for :func:`render_mesh`.
 
     Returns
     -------
@@ -378,35 +581,76 @@ def render_strip(
     ------
     InputError
         On malformed frames, faces, labels or bounds.
+    InvalidParameterError
+        On an out-of-range ``n``, ``size``, ``view``, ``up``, ``color_by`` or ``shading``.
     """
     arr = _frames(frames)
     tris = as_faces(faces, arr.shape[1], "faces")
     indices = frame_indices(arr.shape[0], n)
     texts = _pick_labels(labels, arr.shape[0], indices, "labels")
+    note = _text(caption, "caption")
     w, h = _size(size)
-    frame = frame_bounds(arr) if bounds is None else _bounds(bounds)
-    panels = _panels(arr, tris, indices, (w, h), _view(view), frame)
-    strip = Image.new("RGB", (w * len(panels), h), (255, 255, 255))
-    for k, panel in enumerate(panels):
-        if texts is not None:
-            _label(panel, texts[k])
+    scene = _scene(
+        [arr], [indices], view=view, up=up, bounds=bounds, color_by=color_by, shading=shading,
+        color=color, background=background, supersample=supersample,
+    )  # fmt: skip
+    strip = Image.new("RGB", (w * len(indices), h), scene.style.background)
+    for k, panel in enumerate(scene.panels(arr, tris, indices, (w, h))):
+        scene.annotate(panel, None if texts is None else texts[k], note, k == len(indices) - 1)
         strip.paste(panel, (k * w, 0))
     with atomic_path(path) as tmp:
         strip.save(tmp, format="PNG")
     return Path(path)
 
 
-def _pick_labels(labels: Sequence[str] | None, total: int, indices: np.ndarray, name: str) -> list[str] | None:
-    if labels is None:
-        return None
-    if isinstance(labels, str):
-        raise InputError(f"{name} must be a sequence of strings, not one string ({labels!r})")
-    texts = [str(s) for s in labels]
-    if len(texts) == total:
-        return [texts[i] for i in indices]
-    if len(texts) == len(indices):
-        return texts
-    raise InputError(f"{name} must hold one text per panel ({len(indices)}) or per frame ({total}), got {len(texts)}")
+def _rows(rows: Any) -> list[np.ndarray]:
+    if isinstance(rows, np.ndarray) and rows.ndim == 3:
+        raise InputError("rows must be a sequence of (T, V, 3) trajectories; wrap a single one in a list")
+    try:
+        trajectories = [_frames(r, f"rows[{i}]") for i, r in enumerate(rows)]
+    except TypeError:
+        raise InputError(f"rows must be a sequence of (T, V, 3) trajectories, got {type(rows).__name__}") from None
+    if not trajectories:
+        raise InputError("rows is empty; give at least one trajectory")
+    return trajectories
+
+
+def _grid(
+    trajectories: list[np.ndarray],
+    faces: Any,
+    path: str | os.PathLike,
+    *,
+    n: int,
+    size: Any,
+    row_labels: Sequence[str] | None,
+    labels: Sequence[str] | None,
+    options: dict[str, Any],
+) -> Path:
+    """Write a grid: one row of evenly spaced frames per trajectory (checked here)."""
+    per_row = isinstance(faces, Sequence | np.ndarray) and len(faces) > 0 and all(np.ndim(f) == 2 for f in faces)
+    face_list = list(faces) if per_row else [faces] * len(trajectories)
+    if len(face_list) != len(trajectories):
+        raise InputError(f"faces must be one array or one per row ({len(trajectories)}), got {len(face_list)}")
+    tris = [as_faces(f, t.shape[1], f"faces[{i}]") for i, (f, t) in enumerate(zip(face_list, trajectories))]
+    if row_labels is not None:
+        if isinstance(row_labels, str) or len(row_labels) != len(trajectories):
+            raise InputError(f"row_labels must hold one text per row ({len(trajectories)}), got {row_labels!r}")
+    w, h = _size(size)
+    picks = [frame_indices(t.shape[0], n) for t in trajectories]
+    texts = _pick_labels(labels, trajectories[0].shape[0], picks[0], "labels")
+    scene = _scene(trajectories, picks, **options)
+    columns = max(len(p) for p in picks)
+    grid = Image.new("RGB", (w * columns, h * len(trajectories)), scene.style.background)
+    for r, (traj, tri, pick) in enumerate(zip(trajectories, tris, picks)):
+        for k, panel in enumerate(scene.panels(traj, tri, pick, (w, h))):
+            label = row_labels[r] if k == 0 and row_labels is not None else None
+            if r == 0 and texts is not None:
+                label = texts[k] if label is None else f"{label}, {texts[k]}"
+            scene.annotate(panel, label, None, r == 0 and k == len(pick) - 1)
+            grid.paste(panel, (k * w, r * h))
+    with atomic_path(path) as tmp:
+        grid.save(tmp, format="PNG")
+    return Path(path)
 
 
 def render_grid(
@@ -417,13 +661,20 @@ def render_grid(
     n: int = 6,
     size: tuple[int, int] = (200, 200),
     view: tuple[float, float] = _DEFAULT_VIEW,
+    up: Up = None,
     row_labels: Sequence[str] | None = None,
     bounds: Bounds | None = None,
+    color_by: str | None = None,
+    shading: str = "smooth",
+    color: tuple[float, float, float] = _DEFAULT_COLOR,
+    background: tuple[int, int, int] = _WHITE,
+    supersample: int = 2,
 ) -> Path:
     """Write a PNG with one row of evenly spaced frames per trajectory.
 
-    All panels share one framing, so the rows can be compared (e.g. fractional Brownian
-    motions of one shape with different Hurst indices).
+    All panels share one camera and one framing, so the rows can be compared (e.g.
+    fractional Brownian motions of one shape with different Hurst indices); up is derived
+    from the first frame of the first row unless given.
 
     Parameters
     ----------
@@ -439,13 +690,16 @@ def render_grid(
     size : (int, int), optional
         Size of one panel; the grid is ``(k * width, len(rows) * height)`` where ``k``
         is the largest number of panels in a row.
-    view : (float, float), optional
-        Camera elevation and azimuth in degrees.
+    view, up
+        The camera (see :func:`render_gif`).
     row_labels : sequence of str, optional
         One text per row, drawn in the top-left corner of its first panel.
     bounds : (array_like, float), optional
         Framing ``(centre, radius)``; defaults to :func:`frame_bounds` of every frame of
         every row.
+    color_by, shading, color, background, supersample
+        As for :func:`render_strip`; with ``"displacement"`` each row is measured from
+        its own first frame, all on one scale.
 
     Returns
     -------
@@ -457,37 +711,113 @@ def render_grid(
     InputError
         On malformed rows, faces, labels or bounds, or when the numbers of rows, face
         arrays and labels disagree.
+    InvalidParameterError
+        On an out-of-range option.
     """
-    if isinstance(rows, np.ndarray) and rows.ndim == 3:
-        raise InputError("rows must be a sequence of (T, V, 3) trajectories; wrap a single one in a list")
-    try:
-        trajectories = [_frames(r, f"rows[{i}]") for i, r in enumerate(rows)]
-    except TypeError:
-        raise InputError(f"rows must be a sequence of (T, V, 3) trajectories, got {type(rows).__name__}") from None
-    if not trajectories:
-        raise InputError("rows is empty; give at least one trajectory")
-    per_row = isinstance(faces, Sequence | np.ndarray) and len(faces) > 0 and all(np.ndim(f) == 2 for f in faces)
-    face_list = list(faces) if per_row else [faces] * len(trajectories)
-    if len(face_list) != len(trajectories):
-        raise InputError(f"faces must be one array or one per row ({len(trajectories)}), got {len(face_list)}")
-    tris = [as_faces(f, t.shape[1], f"faces[{i}]") for i, (f, t) in enumerate(zip(face_list, trajectories))]
-    if row_labels is not None:
-        if isinstance(row_labels, str) or len(row_labels) != len(trajectories):
-            raise InputError(f"row_labels must hold one text per row ({len(trajectories)}), got {row_labels!r}")
-    w, h = _size(size)
-    cam_view = _view(view)
-    frame = frame_bounds([t.reshape(-1, 3) for t in trajectories]) if bounds is None else _bounds(bounds)
-    picks = [frame_indices(t.shape[0], n) for t in trajectories]
-    columns = max(len(p) for p in picks)
-    grid = Image.new("RGB", (w * columns, h * len(trajectories)), (255, 255, 255))
-    for r, (traj, tri, pick) in enumerate(zip(trajectories, tris, picks)):
-        for k, panel in enumerate(_panels(traj, tri, pick, (w, h), cam_view, frame)):
-            if k == 0 and row_labels is not None:
-                _label(panel, row_labels[r])
-            grid.paste(panel, (k * w, r * h))
-    with atomic_path(path) as tmp:
-        grid.save(tmp, format="PNG")
-    return Path(path)
+    options = dict(
+        view=view, up=up, bounds=bounds, color_by=color_by, shading=shading, color=color,
+        background=background, supersample=supersample,
+    )  # fmt: skip
+    return _grid(_rows(rows), faces, path, n=n, size=size, row_labels=row_labels, labels=None, options=options)
+
+
+def render_paths_grid(
+    paths: Any,
+    faces: Any,
+    path: str | os.PathLike,
+    *,
+    n: int = 6,
+    max_paths: int = 8,
+    size: tuple[int, int] = (200, 200),
+    view: tuple[float, float] = _DEFAULT_VIEW,
+    up: Up = None,
+    labels: Sequence[str] | None = None,
+    bounds: Bounds | None = None,
+    color_by: str | None = None,
+    shading: str = "smooth",
+    color: tuple[float, float, float] = _DEFAULT_COLOR,
+    background: tuple[int, int, int] = _WHITE,
+    supersample: int = 2,
+) -> Path:
+    """Write a PNG of several sample paths of one trajectory: one row per path.
+
+    Parameters
+    ----------
+    paths : array_like
+        ``(P, T, V, 3)`` vertex positions of ``P`` paths over time (e.g.
+        ``Trajectory.vertices`` of a run with several paths).
+    faces : array_like
+        ``(F, 3)`` triangles shared by all frames.
+    path : str or os.PathLike
+        The PNG file to write (replaced atomically).
+    n : int, optional
+        Panels per row (evenly spaced frames, first and last included).
+    max_paths : int, optional
+        Rows drawn at most: the first ``min(P, max_paths)`` paths. Each row is labelled
+        ``"path i of P"``, so a cut is stated in the picture.
+    size : (int, int), optional
+        Size of one panel.
+    view, up, bounds, color_by, shading, color, background, supersample
+        As for :func:`render_grid`.
+    labels : sequence of str, optional
+        Texts for the columns (one per frame or one per panel, e.g. the times), drawn on
+        the top row.
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
+
+    Raises
+    ------
+    InputError
+        On malformed paths, faces, labels or bounds.
+    InvalidParameterError
+        On an out-of-range option.
+    """
+    arr = as_array(paths, "paths", shape=(None, None, None, 3))
+    if arr.shape[0] == 0:
+        raise InputError("paths is empty; give a (P, T, V, 3) array with at least one path")
+    shown = int_parameter(max_paths, "max_paths", low=1)
+    rows = [_frames(arr[p], f"paths[{p}]") for p in range(min(arr.shape[0], shown))]
+    row_labels = [f"path {p} of {arr.shape[0]}" for p in range(len(rows))]
+    options = dict(
+        view=view, up=up, bounds=bounds, color_by=color_by, shading=shading, color=color,
+        background=background, supersample=supersample,
+    )  # fmt: skip
+    return _grid(rows, faces, path, n=n, size=size, row_labels=row_labels, labels=labels, options=options)
+
+
+def _animation_frames(
+    frames: Any,
+    faces: Any,
+    *,
+    n: int | None,
+    size: Any,
+    labels: Sequence[str] | None,
+    caption: str | None,
+    options: dict[str, Any],
+) -> list[Image.Image]:
+    """The checked, annotated pictures of an animation."""
+    arr = _frames(frames)
+    tris = as_faces(faces, arr.shape[1], "faces")
+    indices = frame_indices(arr.shape[0], arr.shape[0] if n is None else n)
+    texts = _pick_labels(labels, arr.shape[0], indices, "labels")
+    note = _text(caption, "caption")
+    dims = _size(size)
+    scene = _scene([arr], [indices], **options)
+    images = []
+    for k, image in enumerate(scene.panels(arr, tris, indices, dims)):
+        scene.annotate(image, None if texts is None else texts[k], note, True)
+        images.append(image)
+    return images
+
+
+def _palette(images: list[Image.Image]) -> Image.Image:
+    """A 255-colour palette image fitted to a few of the frames (first, middle, last)."""
+    picks = sorted({0, len(images) // 2, len(images) - 1})
+    sample = np.concatenate([np.asarray(images[i]) for i in picks], axis=0)
+    return Image.fromarray(sample, "RGB").quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
 
 
 def render_gif(
@@ -499,7 +829,15 @@ def render_gif(
     size: tuple[int, int] = (320, 320),
     fps: float = 10,
     view: tuple[float, float] = _DEFAULT_VIEW,
+    up: Up = None,
     bounds: Bounds | None = None,
+    labels: Sequence[str] | None = None,
+    caption: str | None = None,
+    color_by: str | None = None,
+    shading: str = "smooth",
+    color: tuple[float, float, float] = _DEFAULT_COLOR,
+    background: tuple[int, int, int] = _WHITE,
+    supersample: int = 2,
 ) -> Path:
     """Write an animated GIF of a trajectory that loops forever.
 
@@ -520,9 +858,23 @@ def render_gif(
         Frames per second, in ``(0, 100]`` (GIF delays are whole hundredths of a
         second, so the rate is rounded).
     view : (float, float), optional
-        Camera elevation and azimuth in degrees.
+        Camera elevation (in ``[-90, 90]``) and azimuth in degrees about ``up``.
+    up : str or (float, float, float), optional
+        The world direction drawn upwards (``"x"``, ``"y"``, ``"z"``, ``"-x"``, ..., or
+        a vector); by default derived from the first frame
+        (:func:`stochshape.camera.upright`).
     bounds : (array_like, float), optional
         Framing ``(centre, radius)``; defaults to :func:`frame_bounds` of all frames.
+    labels : sequence of str, optional
+        Text in the top-left corner of each frame, e.g. ``"t = 0.50"``: one per frame of
+        ``frames`` or one per frame shown.
+    caption : str, optional
+        Text at the bottom left of every frame, e.g. ``"path 0 of 8"``.
+    color_by : {None, "none", "displacement"}, optional
+        ``"displacement"`` colours each vertex by its distance from its first position,
+        on one scale for all frames, with a colour bar in each frame.
+    shading, color, background, supersample
+        As for :func:`render_mesh`.
 
     Returns
     -------
@@ -532,24 +884,114 @@ def render_gif(
     Raises
     ------
     InputError
-        On malformed frames, faces or bounds.
+        On malformed frames, faces, labels or bounds.
     InvalidParameterError
-        If ``fps``, ``n`` or ``size`` is out of range.
+        If ``fps``, ``n``, ``size``, ``view``, ``up``, ``color_by`` or ``shading`` is out
+        of range.
 
     Notes
     -----
-    All frames are quantised to the palette of the first, so colours do not flicker.
-    The GIF writer merges consecutive identical frames into one longer frame.
+    All frames are quantised to one palette fitted to the first, middle and last frames,
+    so colours do not flicker. The GIF writer merges consecutive identical frames into
+    one longer frame.
     """
-    arr = _frames(frames)
-    tris = as_faces(faces, arr.shape[1], "faces")
-    indices = frame_indices(arr.shape[0], arr.shape[0] if n is None else n)
     rate = real_parameter(fps, "fps", low=0.0, low_open=True, high=100.0)
-    frame = frame_bounds(arr) if bounds is None else _bounds(bounds)
-    images = _panels(arr, tris, indices, _size(size), _view(view), frame)
-    first = images[0].quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
-    rest = [im.quantize(palette=first, dither=Image.Dither.NONE) for im in images[1:]]
+    options = dict(
+        view=view, up=up, bounds=bounds, color_by=color_by, shading=shading, color=color,
+        background=background, supersample=supersample,
+    )  # fmt: skip
+    images = _animation_frames(frames, faces, n=n, size=size, labels=labels, caption=caption, options=options)
+    palette = _palette(images)
+    quantised = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
     duration = max(10, int(round(1000.0 / rate)))
     with atomic_path(path) as tmp:
-        first.save(tmp, format="GIF", save_all=True, append_images=rest, duration=duration, loop=0)
+        quantised[0].save(tmp, format="GIF", save_all=True, append_images=quantised[1:], duration=duration, loop=0)
     return Path(path)
+
+
+def _ffmpeg():
+    """The ``imageio_ffmpeg`` module, or a :class:`VideoUnavailableError` saying how to get it."""
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        raise VideoUnavailableError(
+            "writing MP4 needs the optional package imageio-ffmpeg: pip install imageio-ffmpeg "
+            "(or pip install 'stochshape[video]'), or write a .gif instead"
+        ) from None
+    return imageio_ffmpeg
+
+
+def render_video(
+    frames: Any,
+    faces: Any,
+    path: str | os.PathLike,
+    *,
+    n: int | None = None,
+    size: tuple[int, int] = (320, 320),
+    fps: float = 10,
+    view: tuple[float, float] = _DEFAULT_VIEW,
+    up: Up = None,
+    bounds: Bounds | None = None,
+    labels: Sequence[str] | None = None,
+    caption: str | None = None,
+    color_by: str | None = None,
+    shading: str = "smooth",
+    color: tuple[float, float, float] = _DEFAULT_COLOR,
+    background: tuple[int, int, int] = _WHITE,
+    supersample: int = 2,
+) -> Path:
+    """Write an MP4 video (H.264) of a trajectory; needs the optional ``imageio-ffmpeg``.
+
+    Takes the arguments of :func:`render_gif`. The frames are padded with background to
+    even sizes (H.264 in the widely playable ``yuv420p`` format needs them), and ``fps``
+    may lie in ``(0, 240]``.
+
+    Raises
+    ------
+    VideoUnavailableError
+        If ``imageio-ffmpeg`` is not installed (``pip install imageio-ffmpeg``).
+    InputError, InvalidParameterError
+        As :func:`render_gif`.
+    """
+    rate = real_parameter(fps, "fps", low=0.0, low_open=True, high=240.0)
+    ffmpeg = _ffmpeg()
+    options = dict(
+        view=view, up=up, bounds=bounds, color_by=color_by, shading=shading, color=color,
+        background=background, supersample=supersample,
+    )  # fmt: skip
+    images = _animation_frames(frames, faces, n=n, size=size, labels=labels, caption=caption, options=options)
+    w, h = images[0].size
+    even = (w + w % 2, h + h % 2)
+    bg = _background(background)
+    with atomic_path(path) as tmp:
+        writer = ffmpeg.write_frames(
+            str(tmp), even, fps=rate, codec="libx264", macro_block_size=1, output_params=["-f", "mp4"]
+        )
+        writer.send(None)
+        try:
+            for image in images:
+                canvas = Image.new("RGB", even, bg)
+                canvas.paste(image, (0, 0))
+                writer.send(np.ascontiguousarray(np.asarray(canvas)))
+        finally:
+            writer.close()
+    return Path(path)
+
+
+def render_animation(frames: Any, faces: Any, path: str | os.PathLike, **options: Any) -> Path:
+    """Write an animation whose format follows the file's suffix: ``.gif`` or ``.mp4``.
+
+    Takes the keyword arguments of :func:`render_gif` (:func:`render_video` for MP4).
+
+    Raises
+    ------
+    InvalidParameterError
+        If the suffix is neither ``.gif`` nor ``.mp4``.
+    VideoUnavailableError
+        For ``.mp4`` without ``imageio-ffmpeg``.
+    """
+    suffix = Path(path).suffix.lower()
+    writers = {".gif": render_gif, ".mp4": render_video}
+    if suffix not in writers:
+        raise InvalidParameterError(f"animation files must end in .gif or .mp4, got {os.fspath(path)!r}")
+    return writers[suffix](frames, faces, path, **options)
