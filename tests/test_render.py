@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 from PIL import Image
 
 from stochshape import render
-from stochshape.errors import InputError
+from stochshape.camera import Camera, up_vector, upright
+from stochshape.errors import InputError, InvalidParameterError, StochShapeError
+from stochshape.raster import rasterise
 from stochshape.render import (
     AMBIENT,
     FRAME_FILL,
@@ -17,11 +21,14 @@ from stochshape.render import (
     render_gif,
     render_grid,
     render_mesh,
+    render_animation,
+    render_paths_grid,
     render_strip,
+    VideoUnavailableError,
     _visible_faces,
 )
-from stochshape.shading import face_normals
-from stochshape.shapes import blob, sphere
+from stochshape.shading import colormap, face_normals
+from stochshape.shapes import blob, ellipsoid, sphere
 
 WHITE = (255, 255, 255)
 UNIT = (np.zeros(3), 1.0)
@@ -336,3 +343,312 @@ def test_blob_renders_with_default_framing():
     # The framing sphere holds the whole blob, so it stays inside the picture with a margin.
     assert xs.min() >= 3 and ys.min() >= 3 and xs.max() <= 96 and ys.max() <= 96
     assert mask.mean() > 0.3
+
+
+# --------------------------------------------------------------------------- the rasteriser against a reference
+
+
+def reference_raster(xy, depth, faces, width, height):
+    """Sample by sample: the nearest triangle whose interior (or owned edge) holds the centre.
+
+    The tie rule is the documented one: a triangle owns the edges that run with dy > 0, or
+    dy = 0 and dx > 0, when its boundary is walked counter-clockwise in the y-down screen.
+    """
+    out = np.full(height * width, -1)
+    best = np.full(height * width, np.inf)
+    for t, tri in enumerate(faces):
+        p = [np.asarray(xy[k], float) for k in tri]
+        z = [depth[k] for k in tri]
+        area = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[1][1] - p[0][1]) * (p[2][0] - p[0][0])
+        if area == 0:
+            continue
+        if area < 0:
+            p[1], p[2], z[1], z[2] = p[2], p[1], z[2], z[1]
+        for j in range(height):
+            for i in range(width):
+                s = (i + 0.5, j + 0.5)
+                e = []
+                for k in range(3):
+                    a, b = p[k], p[(k + 1) % 3]
+                    dx, dy = b[0] - a[0], b[1] - a[1]
+                    value = dx * (s[1] - a[1]) - dy * (s[0] - a[0])
+                    owns = dy > 0 or (dy == 0 and dx > 0)
+                    if not (value > 0 or (value == 0 and owns)):
+                        break
+                    e.append(value)
+                else:
+                    zs = (e[1] * z[0] + e[2] * z[1] + e[0] * z[2]) / abs(area)
+                    if zs < best[j * width + i] - 1e-12:
+                        best[j * width + i], out[j * width + i] = zs, t
+    return out
+
+
+def test_one_triangle_covers_exactly_the_pixels_whose_centres_lie_inside():
+    xy = np.array([[1.0, 1.0], [9.0, 2.0], [3.0, 8.0]])
+    covered_ = rasterise(xy, np.zeros(3), np.array([[0, 1, 2]]), 10, 10).triangle.reshape(10, 10) == 0
+    # By hand: the inner sides of the lines through (1,1)-(9,2), (9,2)-(3,8) and (3,8)-(1,1).
+    yy, xx = np.mgrid[0:10, 0:10] + 0.5
+    e1, e2, e3 = 8 * (yy - 1) - (xx - 1), -6 * (yy - 2) - 6 * (xx - 9), -2 * (yy - 8) + 7 * (xx - 3)
+    inside = (e1 > 0) & (e2 > 0) & (e3 > 0)
+    # The line x + y = 11 passes through 6 centres; that edge runs downwards (dy > 0) when the
+    # boundary is walked counter-clockwise, so by the tie rule the triangle owns them.
+    on_edge = (e1 > 0) & (e2 == 0) & (e3 > 0)
+    assert inside.sum() == 24 and on_edge.sum() == 6
+    assert np.array_equal(covered_, inside | on_edge)
+    reversed_ = rasterise(xy, np.zeros(3), np.array([[0, 2, 1]]), 10, 10).triangle.reshape(10, 10) == 0
+    assert np.array_equal(covered_, reversed_)
+    shifted = rasterise(xy + [0.0, 0.25], np.zeros(3), np.array([[0, 1, 2]]), 10, 10).triangle.reshape(10, 10) == 0
+    e1, e2, e3 = 8 * (yy - 1.25) - (xx - 1), -6 * (yy - 2.25) - 6 * (xx - 9), -2 * (yy - 8.25) + 7 * (xx - 3)
+    assert np.array_equal(shifted, (e1 > 0) & (e2 > 0) & (e3 > 0))  # no centre on an edge: strictly inside
+
+
+def test_a_shared_edge_through_pixel_centres_gives_every_pixel_to_exactly_one_triangle():
+    xy = np.array([[0.0, 0.0], [8.0, 0.0], [8.0, 8.0], [0.0, 8.0]])  # the diagonal hits 8 centres
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    alone = [rasterise(xy, np.zeros(4), faces[[k]], 8, 8).triangle >= 0 for k in range(2)]
+    assert np.all(alone[0] ^ alone[1])  # no gap, no pixel twice
+    both = rasterise(xy, np.zeros(4), faces, 8, 8).triangle
+    assert np.array_equal(both, np.where(alone[0], 0, 1))
+
+
+def test_depth_buffer_shows_the_nearer_triangle_per_pixel_even_where_triangles_cross():
+    # Two triangles over the same square; A tilts through B, so each is in front on one side.
+    xy = np.array([[0.0, 0.0], [12.0, 0.0], [0.0, 12.0], [0.0, 0.0], [12.0, 0.0], [0.0, 12.0]])
+    depth = np.array([-1.0, 1.0, -1.0, 0.0, 0.0, 0.0])  # A's depth is x / 6 - 1 (up to 1), B's 0
+    for faces in (np.array([[0, 1, 2], [3, 4, 5]]), np.array([[3, 4, 5], [0, 1, 2]])):
+        seen = rasterise(xy, depth, faces, 12, 12).triangle.reshape(12, 12)
+        a = int(np.flatnonzero(faces[:, 0] == 0)[0])
+        cols = np.arange(12) + 0.5
+        for j in range(12):
+            row = seen[j][cols + j + 0.5 < 12]  # the pixels inside the triangles
+            nearer_a = (cols / 6 - 1 < 0)[: row.size]
+            assert np.array_equal(row == a, nearer_a)
+
+
+def test_rasteriser_matches_the_reference_on_random_triangles():
+    rng = np.random.default_rng(7)
+    width, height = 23, 17
+    for grid in (16, 2):  # positions on the snapping grid, and on half samples (many exact ties)
+        xy = np.round(rng.uniform(-4, 27, (90, 2)) * grid) / grid
+        depth = rng.uniform(0, 1, 90)
+        faces = np.arange(90).reshape(30, 3)
+        got = rasterise(xy, depth, faces, width, height).triangle
+        assert np.array_equal(got, reference_raster(xy, depth, faces, width, height))
+
+
+def test_interpolation_reproduces_linear_functions_and_barycentric_weights_sum_to_one():
+    xy = np.array([[0.5, 0.5], [14.0, 2.0], [4.0, 11.0]])
+    faces = np.array([[0, 1, 2]])
+    fragments = rasterise(xy, np.zeros(3), faces, 16, 12)
+    linear = 2.0 * xy[:, 0] - 3.0 * xy[:, 1] + 1.0
+    samples, values = fragments.interpolate(xy, faces, linear[faces])
+    sy, sx = np.divmod(samples, 16)
+    np.testing.assert_allclose(values, 2.0 * (sx + 0.5) - 3.0 * (sy + 0.5) + 1.0, atol=1e-9)
+    _, _, weights = fragments.barycentric(xy, faces)
+    np.testing.assert_allclose(weights.sum(axis=1), 1.0)
+    assert np.all(weights > -1e-12)
+
+
+def test_render_mesh_without_supersampling_fills_the_reference_pixels():
+    v = np.array([[0.1, -0.6, 0.0], [0.7, 0.5, 0.0], [-0.8, 0.2, 0.0]])
+    f = np.array([[0, 1, 2]])
+    kw = dict(size=(21, 17), bounds=UNIT, view=(90.0, 0.0), up="z", supersample=1)
+    mask = covered(render_mesh(v, f, **kw))
+    camera = Camera.looking(np.array([0.0, 0.0, 1.0]), (90.0, 0.0), np.zeros(3), 1.0)
+    xy, depth = camera.project(v, 21, 17)
+    assert np.array_equal(mask.ravel(), reference_raster(xy, depth, f, 21, 17) >= 0)
+
+
+# --------------------------------------------------------------------------- which way is up
+
+
+def extent(mask: np.ndarray) -> tuple[int, int]:
+    """Width and height in pixels of the drawn part of a picture."""
+    ys, xs = np.nonzero(mask)
+    return xs.max() - xs.min() + 1, ys.max() - ys.min() + 1
+
+
+def test_a_tall_ellipsoid_along_y_stands_upright_by_default():
+    v, f = ellipsoid((0.5, 1.5, 0.5), subdivisions=3)
+    width, height = extent(covered(render_mesh(v, f, size=(120, 120))))
+    assert height > 2.2 * width
+    width, height = extent(covered(render_mesh(v, f, size=(120, 120), up="z")))  # the old z-up camera
+    assert width > 2 * height
+
+
+def test_upright_rule():
+    v, f = sphere(3)
+    np.testing.assert_array_equal(upright(v), [0, 0, 1])  # no base, not elongated: z
+    np.testing.assert_array_equal(upright(v * [3.0, 1.0, 1.0]), [1, 0, 0])  # elongated along x
+    np.testing.assert_array_equal(upright(v * [1.0, 1.0, 1.5]), [0, 0, 1])
+    dome = v.copy()
+    dome[:, 2] = np.minimum(dome[:, 2], 0.3)  # cut flat at the top: it stands on the cut, upside down
+    np.testing.assert_array_equal(upright(dome), [0, 0, -1])
+    np.testing.assert_array_equal(upright(dome[:, [2, 0, 1]]), [-1, 0, 0])  # the rule follows the axes
+    np.testing.assert_array_equal(upright(-dome[:, [1, 2, 0]]), [0, 1, 0])
+    # A figure with flat soles and a flat back stands on its soles (the taller axis).
+    slab = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-2.0, 2.0) for z in (-0.2, 0.2)])
+    np.testing.assert_array_equal(upright(slab), [0, 1, 0])
+
+
+def test_up_and_view_override_the_default_camera():
+    v, f = ellipsoid((0.5, 1.5, 0.5), subdivisions=3)
+    v[:, 1] = np.where(v[:, 1] > 0, 1.4 * v[:, 1], v[:, 1])  # an egg: pointed end up (+y)
+    by_name = pixels(render_mesh(v, f, size=(60, 60), up="y"))
+    by_vector = pixels(render_mesh(v, f, size=(60, 60), up=(0.0, 2.0, 0.0)))
+    default = pixels(render_mesh(v, f, size=(60, 60)))
+    assert np.array_equal(by_name, by_vector) and np.array_equal(by_name, default)
+    # Up = -y turns the picture half round the line of sight: the silhouette is upside down.
+    flipped = covered(render_mesh(v, f, size=(60, 60), up="-y"))
+    upright_ = np.any(by_name != 255, axis=2)
+    assert np.mean(flipped != upright_[::-1, ::-1]) < 0.01 < np.mean(flipped != upright_)
+    top = covered(render_mesh(v, f, size=(60, 60), view=(90.0, 0.0)))  # from above the up axis: a disc
+    width, height = extent(top)
+    assert abs(width - height) <= 2
+
+
+def test_camera_frame_is_right_handed_and_azimuth_zero_looks_along_the_reference_axis():
+    for up, reference in (("z", [1, 0, 0]), ("y", [0, 0, 1]), ("x", [0, 1, 0]), ("-y", [0, 0, 1])):
+        camera = Camera.looking(up_vector(up), (0.0, 0.0), np.zeros(3), 1.0)
+        np.testing.assert_allclose(camera.rotation @ camera.rotation.T, np.eye(3), atol=1e-12)
+        assert np.linalg.det(camera.rotation) == pytest.approx(1.0)
+        np.testing.assert_allclose(camera.rotation[2], reference, atol=1e-12)
+        np.testing.assert_allclose(camera.rotation[1], up_vector(up), atol=1e-12)
+
+
+# --------------------------------------------------------------------------- shading and colour
+
+
+def test_smooth_shading_has_no_facet_steps_that_flat_shading_has(small_ball):
+    v, f = small_ball
+    flat = pixels(render_mesh(v, f, size=(120, 120), bounds=UNIT, shading="flat")).sum(axis=2)
+    smooth = pixels(render_mesh(v, f, size=(120, 120), bounds=UNIT, shading="smooth")).sum(axis=2)
+    yy, xx = np.mgrid[0:120, 0:120]
+    inner = np.hypot(xx + 0.5 - 60, yy + 0.5 - 60) < 0.5 * FRAME_FILL * 120 - 6
+    step = lambda g: np.abs(np.diff(g, axis=1))[inner[:, 1:] & inner[:, :-1]].max()
+    assert step(smooth) < 0.5 * step(flat)
+
+
+def test_colormap_is_a_lightness_ramp_inside_the_gamut():
+    c = colormap(np.linspace(0.0, 1.0, 64))
+    assert c.shape == (64, 3) and c.min() >= 0.0 and c.max() <= 1.0
+    luma = c @ [0.2126, 0.7152, 0.0722]
+    assert np.all(np.diff(luma) > 0)  # reads correctly in grey
+    assert c[0, 2] > c[0, 0] and c[-1, 0] > c[-1, 2]  # blue-violet to yellow
+    np.testing.assert_array_equal(colormap(np.array([-1.0, 2.0])), c[[0, -1]])
+
+
+def test_displacement_colouring_differs_from_shading_and_states_its_range(tmp_path, small_ball):
+    v, f = small_ball
+    frames = np.stack([v * [1.0, 1.0 + 0.5 * t, 1.0] for t in np.linspace(0, 1, 5)])  # stretched along y
+    plain = pixels(Image.open(render_strip(frames, f, tmp_path / "plain.png", n=5, size=(80, 80))))
+    coloured = pixels(Image.open(render_strip(frames, f, tmp_path / "c.png", n=5, size=(80, 80), color_by="displacement")))
+    assert np.abs(plain - coloured).mean() > 10
+    first, last = coloured[30:50, 30:50], coloured[30:50, 4 * 80 + 30 : 4 * 80 + 50]
+    hue = lambda patch: (patch / np.maximum(patch.sum(axis=2, keepdims=True), 1)).std(axis=(0, 1)).max()
+    assert hue(first) < 0.01 < hue(last)  # no displacement yet: one colour, only the shading varies
+    assert first[..., 2].mean() > first[..., 0].mean()  # zero is the blue end
+    bar = coloured[70:80, 4 * 80 + 40 : 5 * 80]
+    assert bar[..., 0].max() - bar[..., 0].min() > 100  # the colour bar in the last panel
+    with pytest.raises(InvalidParameterError, match="color_by"):
+        render_strip(frames, f, tmp_path / "x.png", color_by="speed")
+
+
+def test_values_colour_a_single_mesh(small_ball):
+    v, f = small_ball
+    low = pixels(render_mesh(v, f, size=(40, 40), values=np.zeros(len(v)), value_range=(0.0, 1.0)))
+    high = pixels(render_mesh(v, f, size=(40, 40), values=np.ones(len(v)), value_range=(0.0, 1.0)))
+    assert low[20, 20, 2] > low[20, 20, 0] and high[20, 20, 0] > high[20, 20, 2]
+    with pytest.raises(InputError, match="value_range"):
+        render_mesh(v, f, values=np.zeros(len(v)), value_range=(1.0, 1.0))
+    with pytest.raises(InputError, match="values"):
+        render_mesh(v, f, values=np.zeros(3))
+
+
+# --------------------------------------------------------------------------- animations, labels, paths
+
+
+def gif_frames(path) -> list[np.ndarray]:
+    with Image.open(path) as im:
+        out = []
+        for k in range(im.n_frames):
+            im.seek(k)
+            out.append(pixels(im))
+        return out
+
+
+def test_gif_frames_differ_and_labels_change_only_their_corner(tmp_path, small_ball):
+    v, f = small_ball
+    frames = growing(v, 4)
+    plain = gif_frames(render_gif(frames, f, tmp_path / "a.gif", size=(80, 80)))
+    times = [f"t = {t:.2f}" for t in np.linspace(0, 1, 4)]
+    labelled = gif_frames(render_gif(frames, f, tmp_path / "b.gif", size=(80, 80), labels=times))
+    assert all(np.abs(a - b).mean() > 1 for a, b in zip(plain, plain[1:]))  # the shape grows
+    for a, b in zip(plain, labelled):
+        assert np.abs(a[:14, :40] - b[:14, :40]).max() > 60  # text in the corner
+        assert np.abs(a[20:] - b[20:]).mean() < 1  # the rest alike, up to the palette
+    captioned = gif_frames(render_gif(frames, f, tmp_path / "c.gif", size=(80, 80), caption="path 0 of 8"))
+    assert np.abs(captioned[0][-16:, :50] - plain[0][-16:, :50]).max() > 60
+    with pytest.raises(InputError, match="one text per panel"):
+        render_gif(frames, f, tmp_path / "d.gif", labels=["a", "b"])
+    with pytest.raises(InputError, match="caption"):
+        render_gif(frames, f, tmp_path / "d.gif", caption=3)
+
+
+def test_paths_grid_has_a_labelled_row_per_path_up_to_the_limit(tmp_path, small_ball):
+    v, f = small_ball
+    paths = np.stack([growing(v, 5) * (1 + 0.1 * p) for p in range(5)])
+    grid = render_paths_grid(paths, f, tmp_path / "paths.png", n=3, size=(50, 40), max_paths=3)
+    with Image.open(grid) as im:
+        assert im.size == (150, 120)
+        image = pixels(im)
+    for row in range(3):
+        assert image[row * 40 : row * 40 + 14, :40].min() < 100  # "path r of 5"
+    with pytest.raises(InputError, match="paths"):
+        render_paths_grid(paths[0], f, tmp_path / "bad.png")
+    with pytest.raises(InvalidParameterError, match="max_paths"):
+        render_paths_grid(paths, f, tmp_path / "bad.png", max_paths=0)
+
+
+def test_mp4_needs_imageio_ffmpeg_and_says_how_to_get_it(tmp_path, small_ball, monkeypatch):
+    v, f = small_ball
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # as if not installed
+    with pytest.raises(VideoUnavailableError, match="pip install imageio-ffmpeg"):
+        render_animation(growing(v, 3), f, tmp_path / "run.mp4")
+    assert isinstance(VideoUnavailableError("x"), StochShapeError)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_mp4_has_the_frames_and_an_even_size(tmp_path, small_ball):
+    ffmpeg = pytest.importorskip("imageio_ffmpeg")
+    v, f = small_ball
+    path = render_animation(growing(v, 6), f, tmp_path / "run.mp4", size=(63, 48), fps=12, labels=list("abcdef"))
+    reader = ffmpeg.read_frames(str(path))
+    meta = next(reader)
+    assert meta["size"] == (64, 48)
+    assert sum(1 for _ in reader) == 6
+
+
+def test_bad_options_raise_clear_errors(tmp_path, small_ball):
+    v, f = small_ball
+    with pytest.raises(InvalidParameterError, match="view elevation"):
+        render_mesh(v, f, view=(120.0, 0.0))
+    with pytest.raises(InputError, match="view"):
+        render_mesh(v, f, view="top")
+    with pytest.raises(InvalidParameterError, match="up must be one of"):
+        render_mesh(v, f, up="w")
+    with pytest.raises(InvalidParameterError, match="nonzero"):
+        render_mesh(v, f, up=(0, 0, 0))
+    with pytest.raises(InputError, match="up"):
+        render_mesh(v, f, up=(0, 1))
+    with pytest.raises(InvalidParameterError, match="shading"):
+        render_mesh(v, f, shading="phong")
+    with pytest.raises(InvalidParameterError, match="supersample"):
+        render_mesh(v, f, supersample=0)
+    with pytest.raises(InvalidParameterError, match="size"):
+        render_strip(growing(v, 2), f, tmp_path / "s.png", size=(0, 10))
+    with pytest.raises(InvalidParameterError, match="fps"):
+        render_gif(growing(v, 2), f, tmp_path / "s.gif", fps=0)
+    with pytest.raises(InvalidParameterError, match=r"\.gif or \.mp4"):
+        render_animation(growing(v, 2), f, tmp_path / "s.avi")
+    assert list(tmp_path.iterdir()) == []
