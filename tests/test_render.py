@@ -159,12 +159,13 @@ def test_back_faces_of_closed_meshes_are_culled_without_changing_the_picture(sma
     v, f = small_ball
     normals = face_normals(v, f)
     toward = np.array([0.0, 0.0, 1.0])
-    kept, sign = _visible_faces(v, f, normals, toward, closed=True)
+    kept, sign, hint = _visible_faces(v, f, normals, toward, closed=True)
     assert 0.4 * len(f) < len(kept) < 0.6 * len(f)
-    assert np.all(normals[kept] @ toward > 0) and np.all(sign > 0)
-    everything, _ = _visible_faces(v, f, normals, toward, closed=False)
+    assert np.all(normals[kept] @ toward > 0) and np.all(sign > 0) and hint is None
+    everything, _, hint = _visible_faces(v, f, normals, toward, closed=False)
     # An open mesh shows its inside: only the faces seen edge-on (covering nothing) are dropped.
     assert len(everything) == np.count_nonzero(normals @ toward)
+    assert np.array_equal(everything[hint], kept)  # drawn first: what culling would keep
     culled = pixels(render_mesh(v, f, size=(60, 60)))
     monkeypatch.setattr(render, "_closed_oriented", lambda faces, n: False)
     drawn_all = pixels(render_mesh(v, f, size=(60, 60)))
@@ -434,6 +435,8 @@ def test_rasteriser_matches_the_reference_on_random_triangles():
         faces = np.arange(90).reshape(30, 3)
         got = rasterise(xy, depth, faces, width, height).triangle
         assert np.array_equal(got, reference_raster(xy, depth, faces, width, height))
+        first = rng.random(30) < 0.5  # drawing some first, skipping what they hide: the same picture
+        assert np.array_equal(rasterise(xy, depth, faces, width, height, first=first).triangle, got)
 
 
 def test_interpolation_reproduces_linear_functions_and_barycentric_weights_sum_to_one():

@@ -15,8 +15,8 @@ Conventions
   the edge tests, which then run on whole numbers (float32 for small triangles, float64
   for large ones, both exact), so the tie rule holds exactly.
 * **Depth.** Smaller depth is nearer; each covered sample takes the depth of the
-  triangle's plane at its centre, and the nearest triangle wins (ties: the lower
-  triangle index).
+  triangle's plane at its centre, rounded to float32, and the nearest triangle wins
+  (exact ties go to the triangle tested first).
 
 Algorithm
 ---------
@@ -29,7 +29,13 @@ as one ``(triangles, rows, columns)`` array: an edge function is affine, so it i
 of a per-row and a per-column term, and the whole array costs one broadcast addition per
 edge plus a minimum and a comparison. The depth buffer is a single
 :func:`numpy.minimum.at` over int64 keys that hold the float32 depth's bits (which sort
-like the depth, as it is made non-negative) above the triangle index.
+like the depth, as it is made non-negative) above the triangle's number.
+
+Optionally (``first``) the triangles likely to hide the others are drawn first, the
+largest depth drawn so far is taken over tiles of :data:`TILE` x :data:`TILE` samples,
+and the other triangles that lie behind everything in the tiles they touch are dropped
+before their edge tests. On an open scan most triangles facing away from the viewer go
+this way (on the bunny seen from the side, 29 000 of 35 000).
 """
 
 from __future__ import annotations
@@ -40,7 +46,7 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["SUBPIXEL", "Fragments", "rasterise"]
+__all__ = ["SUBPIXEL", "TILE", "Fragments", "rasterise"]
 
 #: Screen positions are snapped to this fraction of a sample.
 SUBPIXEL = 1.0 / 16.0
@@ -50,6 +56,8 @@ _SCALE = 1.0 / SUBPIXEL
 _CLASSES = np.array([1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512, 768, 1024])
 #: Boxes up to this side are tested in float32, which is exact for them (edge values below 2**24).
 _FLOAT32_SIDE = 128
+#: Side in samples of the square tiles whose farthest depth lets hidden triangles be skipped.
+TILE = 8
 #: Most samples tested in one array (memory stays near 100 MB whatever the triangles).
 _CHUNK = 1 << 21
 _EMPTY = np.iinfo(np.int64).max
@@ -151,7 +159,9 @@ class Fragments:
         return samples, k0[..., tri] + gx[..., tri] * (sx + 0.5) + gy[..., tri] * (sy + 0.5)
 
 
-def rasterise(xy: np.ndarray, depth: np.ndarray, faces: np.ndarray, width: int, height: int) -> Fragments:
+def rasterise(
+    xy: np.ndarray, depth: np.ndarray, faces: np.ndarray, width: int, height: int, first: np.ndarray | None = None
+) -> Fragments:
     """Find the nearest triangle at every sample of a ``(height, width)`` grid.
 
     Parameters
@@ -166,6 +176,13 @@ def rasterise(xy: np.ndarray, depth: np.ndarray, faces: np.ndarray, width: int, 
         ``(F, 3)`` int vertex indices of the triangles, either orientation.
     width, height : int
         Size of the grid in samples (each at least 1).
+    first : numpy.ndarray, optional
+        ``(F,)`` bool: triangles likely to hide the others (e.g. those facing the viewer
+        on an open surface). They are drawn first; then each other triangle that covers
+        at most 2 x 2 tiles of :data:`TILE` x :data:`TILE` samples, all already filled
+        with something nearer than its nearest vertex, is skipped unseen. The result is
+        the same as without ``first`` (except which of two triangles at exactly the same
+        depth wins a sample), only faster when ``first`` hides much.
 
     Returns
     -------
@@ -191,15 +208,26 @@ def rasterise(xy: np.ndarray, depth: np.ndarray, faces: np.ndarray, width: int, 
     if width < 1 or height < 1:
         raise InputError(f"the grid must have at least one sample, got {width} x {height}")
     zbuf = np.full(width * height, _EMPTY, dtype=np.int64)
-    if faces.shape[0]:
-        setup = _setup(xy, depth, faces, width, height)
-        if setup is not None:
-            for group in setup.groups:
-                _test(setup, group, width, height, zbuf)
+    if first is None:
+        passes = [(np.arange(faces.shape[0]), False)]
+    else:
+        first = np.asarray(first, dtype=bool)
+        if first.shape != (faces.shape[0],):
+            raise InputError(f"first must be one bool per triangle ({faces.shape[0]}), got shape {first.shape}")
+        passes = [(np.flatnonzero(first), False), (np.flatnonzero(~first), True)]
+    orders = []
+    for index, cull in passes:
+        tiles = _tile_max(zbuf, width, height) if cull else None
+        setup = _setup(xy, depth, faces[index], width, height, tiles, offset=sum(o.size for o in orders))
+        if setup is None:
+            continue
+        for group in setup.groups:
+            _test(setup, group, width, height, zbuf)
+        orders.append(index[setup.order])
     hit = zbuf != _EMPTY
     triangle = np.full(width * height, -1, dtype=np.int64)
     if hit.any():
-        triangle[hit] = setup.order[zbuf[hit] & 0xFFFFFFFF]
+        triangle[hit] = np.concatenate(orders)[zbuf[hit] & 0xFFFFFFFF]
     return Fragments(width=width, height=height, triangle=triangle)
 
 
@@ -214,9 +242,27 @@ class _Setup:
     base: np.ndarray  # (n,) int64: flat index of the first candidate sample
     clipped: np.ndarray  # (n,) bool: whether the class's box reaches past the grid's edge
     groups: list[tuple[int, int, int, int, bool]]  # (start, stop, class width, class height, float32)
+    offset: int  # added to the positions in `order` to make the depth buffer's triangle numbers
 
 
-def _setup(xy: np.ndarray, depth: np.ndarray, faces: np.ndarray, width: int, height: int) -> _Setup | None:
+def _tile_max(zbuf: np.ndarray, width: int, height: int) -> np.ndarray:
+    """``(rows, columns)`` of tiles: the largest key in each (``_EMPTY`` where a sample is empty)."""
+    rows, cols = -(-height // TILE), -(-width // TILE)
+    padded = np.full((rows * TILE, cols * TILE), _EMPTY, dtype=np.int64)
+    padded[:height, :width] = zbuf.reshape(height, width)
+    return padded.reshape(rows, TILE, cols, TILE).max(axis=(1, 3))
+
+
+def _setup(
+    xy: np.ndarray,
+    depth: np.ndarray,
+    faces: np.ndarray,
+    width: int,
+    height: int,
+    tiles: np.ndarray | None = None,
+    offset: int = 0,
+) -> _Setup | None:
+    """Per-triangle quantities; with ``tiles`` (:func:`_tile_max`), hidden triangles are left out."""
     qx = np.round(xy[:, 0] * _SCALE)  # whole numbers of subpixel units
     qy = np.round(xy[:, 1] * _SCALE)
     corners = np.ascontiguousarray(faces.T)
@@ -231,6 +277,9 @@ def _setup(xy: np.ndarray, depth: np.ndarray, faces: np.ndarray, width: int, hei
     ny = np.minimum(np.floor((yhi - half) / _SCALE), height - 1.0) - cy0 + 1
     area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0])
     live = (area != 0) & (nx >= 1) & (ny >= 1)
+    zmin = depth.min()
+    if tiles is not None:
+        live &= ~_hidden(depth[corners], cx0, cy0, nx, ny, tiles, zmin, 1e-5 * (depth.max() - zmin))
     n = int(np.count_nonzero(live))
     if n == 0:
         return None
@@ -267,7 +316,7 @@ def _setup(xy: np.ndarray, depth: np.ndarray, faces: np.ndarray, width: int, hei
     gx = (du * vy - dv * uy) / area
     gy = (dv * ux - du * vx) / area
     plane = np.empty((3, n))
-    plane[0] = za + gx * (sx - x0) + gy * (sy - y0) - depth.min()  # >= 0 at covered samples, up to rounding
+    plane[0] = za + gx * (sx - x0) + gy * (sy - y0) - zmin  # >= 0 at covered samples, up to rounding
     plane[1] = gx * _SCALE
     plane[2] = gy * _SCALE
     base = (cy0 * width + cx0).astype(np.int64)
@@ -278,7 +327,28 @@ def _setup(xy: np.ndarray, depth: np.ndarray, faces: np.ndarray, width: int, hei
         step = max(1, _CHUNK // (w * h))
         groups += [(i, min(i + step, b), w, h, bool(exact32[order[a]])) for i in range(a, b, step)]
     clipped = (cx0 + cw[order] > width) | (cy0 + ch[order] > height)
-    return _Setup(order, edges, edges.astype(np.float32), plane, base, clipped, groups)
+    return _Setup(order, edges, edges.astype(np.float32), plane, base, clipped, groups, offset)
+
+
+def _hidden(z: np.ndarray, cx0, cy0, nx, ny, tiles: np.ndarray, zmin: float, margin: float) -> np.ndarray:
+    """Which triangles lie behind everything drawn in the (at most 2 x 2) tiles their samples touch.
+
+    ``z`` is ``(3, F)`` the corners' depths; ``cx0, cy0, nx, ny`` their candidate boxes.
+    ``margin`` (a small fraction of the depth range) keeps the test on the safe side of
+    the rounding of the depth planes.
+    """
+    rows, cols = tiles.shape
+    tx0 = np.clip(cx0 // TILE, 0, cols - 1).astype(np.intp)
+    ty0 = np.clip(cy0 // TILE, 0, rows - 1).astype(np.intp)
+    tx1 = np.clip((cx0 + nx - 1) // TILE, 0, cols - 1).astype(np.intp)
+    ty1 = np.clip((cy0 + ny - 1) // TILE, 0, rows - 1).astype(np.intp)
+    small = (tx1 - tx0 <= 1) & (ty1 - ty0 <= 1)
+    flat = tiles.ravel()
+    top, bottom = ty0 * cols, ty1 * cols
+    far = np.maximum(np.maximum(flat[top + tx0], flat[top + tx1]), np.maximum(flat[bottom + tx0], flat[bottom + tx1]))
+    near = np.minimum(np.minimum(z[0], z[1]), z[2]) - zmin
+    near = np.maximum(near - margin, 0.0).astype(np.float32)
+    return small & (far < (near.view(np.int32).astype(np.int64) << 32))
 
 
 #: Size class of every box side up to the largest class, by side.
@@ -334,5 +404,5 @@ def _test(s: _Setup, group: tuple[int, int, int, int, bool], width: int, height:
             flat, t, pix = flat[on], t[on], pix[on]
     d = s.depth[:, a:b].astype(e.dtype)
     z = np.add((d[0] + d[2] * rows)[:, None, :], (d[1] * cols)[None, :, :], out=tmp).ravel()[flat]
-    key = (np.maximum(z, 0.0).astype(np.float32).view(np.int32).astype(np.int64) << 32) | t
+    key = (np.maximum(z, 0.0).astype(np.float32).view(np.int32).astype(np.int64) << 32) | (t + s.offset)
     np.minimum.at(zbuf, pix, key)

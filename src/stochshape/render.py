@@ -195,7 +195,8 @@ def frame_bounds(frames: Any) -> Bounds:
         raise InputError("frames hold no vertices; give at least one non-empty (V, 3) array")
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     centre = 0.5 * (lo + hi)
-    radius = float(np.sqrt(((pts - centre) ** 2).sum(axis=1).max()))
+    d = pts - centre
+    radius = float(np.sqrt(np.einsum("ij,ij->i", d, d).max()))
     return centre, (radius if radius > 0 else 1.0)
 
 
@@ -241,20 +242,21 @@ def _closed_oriented(faces: np.ndarray, n_vertices: int) -> bool:
 
 
 def _visible_faces(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, toward: np.ndarray, closed: bool):
-    """Indices of the faces to rasterise and the sign of each face's normal towards the viewer.
+    """The faces to rasterise, the sign of each one's normal towards the viewer, and a hint.
 
     On a closed, consistently oriented mesh the faces turned away from the viewer are
     hidden by the others and are dropped; the sign of the mesh's volume says which way
-    its normals point. Faces seen edge-on cover nothing and are dropped too.
+    its normals point. Faces seen edge-on cover nothing and are dropped too. On an open
+    mesh everything else is kept, and the hint (``None`` for a closed mesh) marks the
+    faces that would be kept if it were closed (the volume's sign taken as if it were):
+    drawn first, they hide most of the others.
     """
     facing = normals @ toward
-    if closed:
-        orientation = np.sign(np.einsum("ij,ij->", vertices[faces[:, 0]], normals))
-        keep = orientation * facing > 0 if orientation != 0 else facing != 0
-    else:
-        keep = facing != 0
+    orientation = np.sign(np.einsum("ij,ij->", vertices[faces[:, 0]], normals))
+    outward = orientation * facing > 0 if orientation != 0 else facing > 0
+    keep = outward if closed else facing != 0
     index = np.flatnonzero(keep)
-    return index, np.sign(facing[index])
+    return index, np.sign(facing[index]), None if closed else outward[index]
 
 
 class _Mesh:
@@ -287,9 +289,9 @@ def _draw(
     faces = mesh.faces
     xy, depth = camera.project(vertices, w, h)
     normals = face_normals(vertices, faces)
-    index, sign = _visible_faces(vertices, faces, normals, camera.rotation[2], mesh.closed)
+    index, sign, hint = _visible_faces(vertices, faces, normals, camera.rotation[2], mesh.closed)
     shown = faces[index]
-    fragments = rasterise(xy, depth, shown, w, h)
+    fragments = rasterise(xy, depth, shown, w, h, first=hint)
     light = camera.rotation.T @ LIGHT  # world coordinates
     if style.shading == "flat":
         n = normals[index]
