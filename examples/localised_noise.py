@@ -48,9 +48,9 @@ DEFAULT_MESH = (
 BASE = {"name": "level-decay", "alpha": 2.0, "scale": 0.004, "min_level": 1}
 HARMONIC_BASIS = {"name": "spherical-harmonics", "max_degree": 15}
 PARAMETERISATION = {"name": "radial", "update": "additive"}
-#: Spot is y-up, head towards -z; the renderer is z-up. This rotation stands the cow up.
-DISPLAY = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
-VIEW = (15.0, 35.0)
+#: Spot is y-up with its head towards -z; the renderer stands it up by itself (it stands on
+#: its hooves). Azimuth 0 looks from +z when y is up, so -55 degrees shows the head from the front left.
+VIEW = (15.0, -55.0)
 
 
 def head_vertices(vertices: np.ndarray) -> np.ndarray:
@@ -112,13 +112,13 @@ def main(argv: list[str] | None = None) -> None:
     for label, var in (("healpix-haar + localised", var_local), ("spherical harmonics", var_global)):
         print(f"{label}: variance on the head / away from it = {var[head].mean() / var[away].mean():.1f}")
 
-    rows = [traj_local.vertices @ DISPLAY.T, traj_global.vertices @ DISPLAY.T]
+    rows = [traj_local.vertices, traj_global.vertices]
     path = render_grid(rows, faces, out / "localised_noise.png", n=5, view=VIEW,
                        row_labels=["Haar wavelets, localised", "spherical harmonics"])
     print(f"wrote {path}")
 
     paths = sim_local.run(vertices, faces, steps=1, seed=args.seed + 1, n_paths=4)
-    finals = np.concatenate([vertices[None], paths.vertices[:, -1]]) @ DISPLAY.T
+    finals = np.concatenate([vertices[None], paths.vertices[:, -1]])
     path = render_strip(finals, faces, out / "localised_paths.png", n=5, view=VIEW,
                         labels=["start"] + [f"path {i + 1}, t = 1" for i in range(4)])
     print(f"wrote {path}")

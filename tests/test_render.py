@@ -28,7 +28,7 @@ from stochshape.render import (
     _visible_faces,
 )
 from stochshape.shading import colormap, face_normals
-from stochshape.shapes import blob, ellipsoid, sphere
+from stochshape.shapes import blob, ellipsoid, sphere, torus
 
 WHITE = (255, 255, 255)
 UNIT = (np.zeros(3), 1.0)
@@ -655,3 +655,14 @@ def test_bad_options_raise_clear_errors(tmp_path, small_ball):
     with pytest.raises(InvalidParameterError, match=r"\.gif or \.mp4"):
         render_animation(growing(v, 2), f, tmp_path / "s.avi")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_upright_rule_weak_bases_and_ties():
+    v, f = ellipsoid((3.0, 1.0, 1.0), subdivisions=4)
+    flat_bottom = v.copy()
+    flat_bottom[:, 1] = np.maximum(flat_bottom[:, 1], -0.97)  # a fish, a little flatter underneath
+    np.testing.assert_array_equal(upright(v), [1, 0, 0])  # a plain ellipsoid: elongated, on its end
+    np.testing.assert_array_equal(upright(flat_bottom), [0, 1, 0])  # rests on its flatter side
+    torus_v, _ = torus()
+    np.testing.assert_array_equal(upright(torus_v), [0, 0, 1])  # two equal flat sides: the preferred sign
+    np.testing.assert_array_equal(upright(np.zeros((4, 3))), [0, 0, 1])

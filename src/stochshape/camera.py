@@ -29,10 +29,15 @@ rule picks one of the six signed axes ``±x, ±y, ±z``; the picture is never ti
    slab. The candidates are the axes with a footprint of at least :data:`BASE_MIN`
    (0.1) and at least :data:`BASE_TIE` (75 %) of the largest; among them the one along
    which the shape is tallest wins (a figure's soles over its back, both flat), then the
-   larger footprint, then the order ``+z, +y, +x, -z, -y, -x``.
-2. **Elongated.** Without a base, up is the axis of largest extent, positive sign, if it
+   larger footprint, then the order ``+z, +y, +x, -z, -y, -x`` (extents compared to
+   0.1 %, footprints to 0.01, so that rounding noise decides nothing).
+2. **A weak base.** Otherwise, if the largest footprint is at least :data:`WEAK_BASE`
+   (1.5) times every footprint under the other two axes, the shape rests on it: a fish
+   or a whale is flatter underneath than at its nose and tail (a smooth convex cap gives
+   the same footprint on every side, a pointed end less).
+3. **Elongated.** Otherwise up is the axis of largest extent, positive sign, if it
    exceeds the next by :data:`ELONGATED` (10 %): a tall ellipsoid stands on its end.
-3. **Otherwise** (a sphere, a blob, a cube) up is ``+z``, the framework's convention.
+4. **Otherwise** (a sphere, a blob, a cube) up is ``+z``, the framework's convention.
 
 The rule uses the geometry only, so it is deterministic, and its signs come from the
 shape (which side carries the base) or are fixed, never from the arbitrary sign of an
@@ -61,9 +66,11 @@ __all__ = [
     "BASE_SLAB",
     "BASE_MIN",
     "BASE_TIE",
+    "WEAK_BASE",
     "ELONGATED",
     "AXES",
     "Camera",
+    "footprints",
     "upright",
     "up_vector",
     "view_angles",
@@ -77,6 +84,8 @@ BASE_SLAB = 0.02
 BASE_MIN = 0.1
 #: Footprints within this fraction of the largest compete for the base.
 BASE_TIE = 0.75
+#: How many times the footprints under the other axes a weak base's footprint must be.
+WEAK_BASE = 1.5
 #: Relative margin by which the largest extent must exceed the next to give the up axis.
 ELONGATED = 0.1
 
@@ -213,8 +222,14 @@ def upright(vertices: Any) -> np.ndarray:
     foot = footprints(v)
     best = max(foot.values())
     bases = [c for c in _PREFERENCE if foot[c] >= BASE_MIN and foot[c] >= BASE_TIE * best]
+    weak = max(_PREFERENCE, key=lambda c: (round(foot[c], 3), -_PREFERENCE.index(c)))
+    others = max(f for c, f in foot.items() if c[0] != weak[0])
     if bases:
-        axis, sign = max(bases, key=lambda c: (extent[c[0]], foot[c], -_PREFERENCE.index(c)))
+        # Rounded, so that rounding noise does not decide between equals (a torus's two sides).
+        tall = np.round(extent / extent.max(), 3)
+        axis, sign = max(bases, key=lambda c: (tall[c[0]], round(foot[c], 2), -_PREFERENCE.index(c)))
+    elif foot[weak] > 0 and foot[weak] >= WEAK_BASE * others:
+        axis, sign = weak
     else:
         order = np.argsort(-extent, kind="stable")
         axis = int(order[0]) if extent[order[0]] >= (1.0 + ELONGATED) * extent[order[1]] else 2
