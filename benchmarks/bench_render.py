@@ -7,7 +7,9 @@ of the mesh's size. Timed, best of ``--repeats``:
 
 * **new**: :func:`stochshape.render.render_gif` (all frames, 320 x 320) plus
   :func:`~stochshape.render.render_strip` (6 panels of 240 x 240), as the command line
-  writes them; also with ``color_by="displacement"`` and with flat shading;
+  writes them, with time labels; also drawing one picture at a time (the renderer draws
+  a trajectory's pictures on one thread per core, up to 4), with ``color_by="displacement"`` and
+  with flat shading;
 * **old**: the renderer this one replaced, kept here only for comparison: faces culled,
   sorted by depth and painted back to front, one :meth:`PIL.ImageDraw.ImageDraw.polygon`
   call per triangle, on a twice-larger picture averaged down, z up and fixed.
@@ -16,8 +18,9 @@ Run on demand, not part of the test suite::
 
     .venv/bin/python benchmarks/bench_render.py [--frames 40] [--repeats 3] [--no-old] [--json out.json] [--keep DIR]
 
-``--keep DIR`` also leaves the pictures in ``DIR`` to look at. Timings are wall-clock on
-a shared machine: compare the ratios of one run.
+``--keep DIR`` also leaves the pictures in ``DIR`` to look at. The cases take turns, round
+after round; the table gives the best and median wall-clock seconds and the best CPU
+seconds (all threads) of each. On a shared machine compare the ratios of one run.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from common import MESH_DIR
+from stochshape import render
 from stochshape.meshio import atomic_path, load_mesh
 from stochshape.render import frame_bounds, frame_indices, render_gif, render_strip
 from stochshape.shapes import blob
@@ -105,15 +109,39 @@ def old_gif_and_strip(frames: np.ndarray, faces: np.ndarray, out: Path) -> None:
 # --------------------------------------------------------------------------- timing
 
 
-def timed(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
-    """Best and median wall-clock seconds of ``repeats`` calls (after one warm-up call)."""
-    fn()
-    runs = []
-    for _ in range(repeats):
-        start = time.perf_counter()
+def timed_round_robin(cases: list[tuple[str, Callable[[], object]]], repeats: int) -> dict[str, dict[str, float]]:
+    """Wall and CPU seconds of each case, best and median of ``repeats`` rounds.
+
+    The cases take turns (one warm-up call each, then round after round), so that each
+    sees the same share of a busy machine's good and bad moments.
+    """
+    for _, fn in cases:
         fn()
-        runs.append(time.perf_counter() - start)
-    return min(runs), float(np.median(runs))
+    wall: dict[str, list[float]] = {label: [] for label, _ in cases}
+    cpu: dict[str, list[float]] = {label: [] for label, _ in cases}
+    for _ in range(repeats):
+        for label, fn in cases:
+            start, start_cpu = time.perf_counter(), time.process_time()
+            fn()
+            wall[label].append(time.perf_counter() - start)
+            cpu[label].append(time.process_time() - start_cpu)
+    return {
+        label: {"best": min(wall[label]), "median": float(np.median(wall[label])), "cpu_best": min(cpu[label])}
+        for label, _ in cases
+    }
+
+
+def single_threaded(fn: Callable[[], None]) -> Callable[[], None]:
+    """``fn`` with the renderer drawing one picture at a time."""
+
+    def run() -> None:
+        saved, render._WORKERS = render._WORKERS, 1
+        try:
+            fn()
+        finally:
+            render._WORKERS = saved
+
+    return run
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -138,6 +166,7 @@ def main(argv: list[str] | None = None) -> None:
 
     cases = [
         ("new: GIF + strip", new("new")),
+        ("new: GIF + strip, one thread", single_threaded(new("one_thread"))),
         ("new: GIF alone", lambda: render_gif(frames, faces, out / "gif_only.gif", labels=labels)),
         ("new: strip alone", lambda: render_strip(frames, faces, out / "strip_only.png", n=6, labels=labels)),
         ("new, color_by='displacement'", new("displacement", color_by="displacement")),
@@ -155,14 +184,12 @@ def main(argv: list[str] | None = None) -> None:
         "machine": f"{platform.machine()}, {platform.processor() or 'unknown cpu'}, python {platform.python_version()}",
         "seconds": {},
     }
-    for label, fn in cases:
-        best, median = timed(fn, args.repeats if "old" not in label else max(1, args.repeats // 2))
-        results["seconds"][label] = {"best": best, "median": median}
+    results["seconds"] = timed_round_robin(cases, args.repeats)
     base = results["seconds"]["new: GIF + strip"]["best"]
     print(f"{name}: {frames.shape[1]} vertices, {faces.shape[0]} faces, {args.frames} frames; GIF 320 px + strip 6 x 240 px")
-    print(f"{'renderer':56s} {'best s':>8s} {'median s':>9s} {'x new':>7s}")
+    print(f"{'renderer':56s} {'best s':>8s} {'median s':>9s} {'cpu s':>7s} {'x new':>7s}")
     for label, t in results["seconds"].items():
-        print(f"{label:56s} {t['best']:8.3f} {t['median']:9.3f} {t['best'] / base:7.2f}")
+        print(f"{label:56s} {t['best']:8.3f} {t['median']:9.3f} {t['cpu_best']:7.3f} {t['best'] / base:7.2f}")
     if args.keep:
         print(f"pictures in {out}")
     if args.json:

@@ -74,16 +74,14 @@ class Fragments:
     triangle : numpy.ndarray
         ``(height * width,)`` int64, row-major: the index (into the ``faces`` given to
         :func:`rasterise`) of the triangle seen at each sample, ``-1`` where none is.
+    covered : numpy.ndarray
+        Flat indices of the samples that show a triangle, increasing.
     """
 
     width: int
     height: int
     triangle: np.ndarray
-
-    @property
-    def covered(self) -> np.ndarray:
-        """Flat indices of the samples that show a triangle, increasing."""
-        return np.flatnonzero(self.triangle >= 0)
+    covered: np.ndarray
 
     def barycentric(self, xy: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Barycentric coordinates of the covered samples in the triangles seen there.
@@ -224,11 +222,11 @@ def rasterise(
         for group in setup.groups:
             _test(setup, group, width, height, zbuf)
         orders.append(index[setup.order])
-    hit = zbuf != _EMPTY
+    covered = np.flatnonzero(zbuf != _EMPTY)
     triangle = np.full(width * height, -1, dtype=np.int64)
-    if hit.any():
-        triangle[hit] = np.concatenate(orders)[zbuf[hit] & 0xFFFFFFFF]
-    return Fragments(width=width, height=height, triangle=triangle)
+    if covered.size:
+        triangle[covered] = np.concatenate(orders)[zbuf[covered] & 0xFFFFFFFF]
+    return Fragments(width=width, height=height, triangle=triangle, covered=covered)
 
 
 @dataclass

@@ -193,10 +193,10 @@ def frame_bounds(frames: Any) -> Bounds:
         pts = np.concatenate(pts_list) if pts_list else np.empty((0, 3))
     if pts.shape[0] == 0:
         raise InputError("frames hold no vertices; give at least one non-empty (V, 3) array")
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    centre = 0.5 * (lo + hi)
-    d = pts - centre
-    radius = float(np.sqrt(np.einsum("ij,ij->i", d, d).max()))
+    columns = [pts[:, k] for k in range(3)]  # reducing each column is much faster than axis=0
+    centre = np.array([0.5 * (c.min() + c.max()) for c in columns])
+    square = sum((c - m) ** 2 for c, m in zip(columns, centre))
+    radius = float(np.sqrt(square.max()))
     return centre, (radius if radius > 0 else 1.0)
 
 
