@@ -666,3 +666,30 @@ def test_upright_rule_weak_bases_and_ties():
     torus_v, _ = torus()
     np.testing.assert_array_equal(upright(torus_v), [0, 0, 1])  # two equal flat sides: the preferred sign
     np.testing.assert_array_equal(upright(np.zeros((4, 3))), [0, 0, 1])
+
+
+def test_large_and_clipped_triangles_match_a_whole_grid_reference():
+    # Spans of 150 to 700 samples (tested in float64) reaching past every edge of the grid.
+    rng = np.random.default_rng(3)
+    width, height = 257, 190
+    xy = np.round(rng.uniform(-300, 560, (18, 2)) * 16) / 16
+    depth = rng.uniform(0, 1, 18)
+    faces = np.arange(18).reshape(6, 3)
+    yy, xx = np.mgrid[0:height, 0:width] + 0.5
+    best, want = np.full((height, width), np.inf), np.full((height, width), -1)
+    for t, tri in enumerate(faces):
+        p, z = xy[tri], depth[tri]
+        area = (p[1, 0] - p[0, 0]) * (p[2, 1] - p[0, 1]) - (p[1, 1] - p[0, 1]) * (p[2, 0] - p[0, 0])
+        sign = np.sign(area)
+        inside, e = np.ones_like(xx, dtype=bool), []
+        for k in range(3):
+            a, b = p[k], p[(k + 1) % 3]
+            dx, dy = sign * (b[0] - a[0]), sign * (b[1] - a[1])
+            value = dx * (yy - a[1]) - dy * (xx - a[0])
+            inside &= (value > 0) | ((value == 0) & ((dy > 0) | ((dy == 0) & (dx > 0))))
+            e.append(value)
+        zs = (e[1] * z[0] + e[2] * z[1] + e[0] * z[2]) / abs(area)
+        nearer = inside & (zs < best)
+        best[nearer], want[nearer] = zs[nearer], t
+    got = rasterise(xy, depth, faces, width, height).triangle.reshape(height, width)
+    assert np.array_equal(got, want) and 0 < np.mean(want >= 0) < 1

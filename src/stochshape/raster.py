@@ -58,6 +58,9 @@ _CLASSES = np.array([1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256
 _FLOAT32_SIDE = 128
 #: Side in samples of the square tiles whose farthest depth lets hidden triangles be skipped.
 TILE = 8
+#: Neighbouring bins of size classes with fewer triangles than this in all are merged.
+_SMALL_BIN = 512
+_MERGE_SIDE = 64
 #: Most samples tested in one array (memory stays near 100 MB whatever the triangles).
 _CHUNK = 1 << 21
 _EMPTY = np.iinfo(np.int64).max
@@ -285,7 +288,7 @@ def _setup(
     cw = _side_class(np.where(live, nx, 1).astype(np.int64))
     ch = _side_class(np.where(live, ny, 1).astype(np.int64))
     exact32 = np.maximum(xhi - xlo, yhi - ylo) <= _FLOAT32_SIDE * _SCALE
-    key = (cw * len(_LUT) + ch) * 2 + ~exact32
+    key = (~exact32 * len(_LUT) + cw) * len(_LUT) + ch  # float32 bins first, then by width, height
     key[~live] = key.max() + 1  # dead triangles sort last and are cut off
     small = key.max() < np.iinfo(np.int16).max
     order = np.argsort(key.astype(np.int16) if small else key, kind="stable")[:n]
@@ -320,12 +323,38 @@ def _setup(
     base = (cy0 * width + cx0).astype(np.int64)
     starts = np.concatenate([[0], np.flatnonzero(np.diff(key)) + 1, [n]])
     groups = []
-    for a, b in zip(starts[:-1].tolist(), starts[1:].tolist()):
-        w, h = int(cw[order[a]]), int(ch[order[a]])
+    for a, b, w, h, f32 in _merged(starts, cw[order[starts[:-1]]], ch[order[starts[:-1]]], exact32[order[starts[:-1]]]):
         step = max(1, _CHUNK // (w * h))
-        groups += [(i, min(i + step, b), w, h, bool(exact32[order[a]])) for i in range(a, b, step)]
-    clipped = (cx0 + cw[order] > width) | (cy0 + ch[order] > height)
+        groups += [(i, min(i + step, b), w, h, f32) for i in range(a, b, step)]
+    # The class of a merged bin is its largest: every triangle's own class is at most that.
+    cw, ch = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    for a, b, w, h, _ in groups:
+        cw[a:b], ch[a:b] = w, h
+    clipped = (cx0 + cw > width) | (cy0 + ch > height)
     return _Setup(order, edges, edges.astype(np.float32), plane, base, clipped, groups, offset)
+
+
+def _merged(starts: np.ndarray, widths: np.ndarray, heights: np.ndarray, f32: np.ndarray):
+    """Yield bins ``(start, stop, width, height, float32)``, small neighbours merged.
+
+    Bins of the same width and precision follow one another by height; a run of them
+    with fewer than :data:`_SMALL_BIN` triangles in all, heights at most twice the first's
+    and :data:`_MERGE_SIDE`, is tested as one bin of the run's largest height, which saves
+    numpy calls at a small cost in padding (and keeps float32 edge values below 2**24).
+    """
+    i, count = 0, len(starts) - 1
+    while i < count:
+        j = i + 1
+        while (
+            j < count
+            and widths[j] == widths[i]
+            and f32[j] == f32[i]
+            and starts[j + 1] - starts[i] <= _SMALL_BIN
+            and heights[j] <= min(2 * heights[i], _MERGE_SIDE)
+        ):
+            j += 1
+        yield int(starts[i]), int(starts[j]), int(widths[i]), int(heights[j - 1]), bool(f32[i])
+        i = j
 
 
 def _hidden(z: np.ndarray, cx0, cy0, nx, ny, tiles: np.ndarray, zmin: float, margin: float) -> np.ndarray:
@@ -336,10 +365,10 @@ def _hidden(z: np.ndarray, cx0, cy0, nx, ny, tiles: np.ndarray, zmin: float, mar
     the rounding of the depth planes.
     """
     rows, cols = tiles.shape
-    tx0 = np.clip(cx0 // TILE, 0, cols - 1).astype(np.intp)
-    ty0 = np.clip(cy0 // TILE, 0, rows - 1).astype(np.intp)
-    tx1 = np.clip((cx0 + nx - 1) // TILE, 0, cols - 1).astype(np.intp)
-    ty1 = np.clip((cy0 + ny - 1) // TILE, 0, rows - 1).astype(np.intp)
+    x0, y0 = cx0.astype(np.intp), cy0.astype(np.intp)  # >= 0
+    tx0, ty0 = np.minimum(x0 // TILE, cols - 1), np.minimum(y0 // TILE, rows - 1)
+    tx1 = np.clip((x0 + nx.astype(np.intp) - 1) // TILE, 0, cols - 1)
+    ty1 = np.clip((y0 + ny.astype(np.intp) - 1) // TILE, 0, rows - 1)
     small = (tx1 - tx0 <= 1) & (ty1 - ty0 <= 1)
     flat = tiles.ravel()
     top, bottom = ty0 * cols, ty1 * cols
