@@ -173,7 +173,8 @@ def main(argv: list[str] | None = None) -> None:
         ("new, shading='flat'", new("flat", shading="flat")),
     ]
     if not args.no_old:
-        cases.append(("old (painter's algorithm, one polygon call per face)", lambda: old_gif_and_strip(frames, faces, out)))
+        old = ("old (painter's algorithm, one polygon call per face)", lambda: old_gif_and_strip(frames, faces, out))
+        cases.append(old)
     results = {
         "mesh": name,
         "vertices": int(frames.shape[1]),
@@ -186,7 +187,8 @@ def main(argv: list[str] | None = None) -> None:
     }
     results["seconds"] = timed_round_robin(cases, args.repeats)
     base = results["seconds"]["new: GIF + strip"]["best"]
-    print(f"{name}: {frames.shape[1]} vertices, {faces.shape[0]} faces, {args.frames} frames; GIF 320 px + strip 6 x 240 px")
+    print(f"{name}: {frames.shape[1]} vertices, {faces.shape[0]} faces, {args.frames} frames;", end=" ")
+    print("GIF 320 px + strip 6 x 240 px")
     print(f"{'renderer':56s} {'best s':>8s} {'median s':>9s} {'cpu s':>7s} {'x new':>7s}")
     for label, t in results["seconds"].items():
         print(f"{label:56s} {t['best']:8.3f} {t['median']:9.3f} {t['cpu_best']:7.3f} {t['best'] / base:7.2f}")

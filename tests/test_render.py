@@ -545,7 +545,8 @@ def test_displacement_colouring_differs_from_shading_and_states_its_range(tmp_pa
     v, f = small_ball
     frames = np.stack([v * [1.0, 1.0 + 0.5 * t, 1.0] for t in np.linspace(0, 1, 5)])  # stretched along y
     plain = pixels(Image.open(render_strip(frames, f, tmp_path / "plain.png", n=5, size=(80, 80))))
-    coloured = pixels(Image.open(render_strip(frames, f, tmp_path / "c.png", n=5, size=(80, 80), color_by="displacement")))
+    path = render_strip(frames, f, tmp_path / "c.png", n=5, size=(80, 80), color_by="displacement")
+    coloured = pixels(Image.open(path))
     assert np.abs(plain - coloured).mean() > 10
     first, last = coloured[30:50, 30:50], coloured[30:50, 4 * 80 + 30 : 4 * 80 + 50]
     hue = lambda patch: (patch / np.maximum(patch.sum(axis=2, keepdims=True), 1)).std(axis=(0, 1)).max()

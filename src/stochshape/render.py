@@ -260,19 +260,12 @@ def _visible_faces(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray,
 
 
 class _Mesh:
-    """The triangles of a trajectory and what all its pictures reuse."""
+    """The triangles of a trajectory and what all its pictures reuse (made before any thread runs)."""
 
-    def __init__(self, faces: np.ndarray, n_vertices: int):
+    def __init__(self, faces: np.ndarray, n_vertices: int, smooth: bool):
         self.faces = faces
         self.closed = _closed_oriented(faces, n_vertices)
-        self.n_vertices = n_vertices
-        self._incidence = None
-
-    @property
-    def incidence(self):
-        if self._incidence is None:
-            self._incidence = incidence(self.faces, self.n_vertices)
-        return self._incidence
+        self.incidence = incidence(faces, n_vertices) if smooth else None  # for vertex normals
 
 
 def _draw(
@@ -293,18 +286,24 @@ def _draw(
     shown = faces[index]
     fragments = rasterise(xy, depth, shown, w, h, first=hint)
     light = camera.rotation.T @ LIGHT  # world coordinates
+    corners = []
     if style.shading == "flat":
         n = normals[index]
         flat = lambert(sign * (n @ light) / np.linalg.norm(n, axis=1))
-        corners = [np.repeat(flat[:, None], 3, axis=1)]
     else:
         cosine = vertex_normals(vertices, faces, normals, mesh.incidence) @ light
         # Two-sided: a triangle seen from its back is lit with its vertices' normals turned over.
-        corners = [lambert(sign[:, None] * cosine[shown])]
+        corners.append(lambert(sign[:, None] * cosine[shown]))
     if values is not None:
         corners.append(values[shown])
-    samples, attributes = fragments.interpolate(xy, shown, np.stack(corners))
-    brightness = np.clip(attributes[0], 0.0, 1.0)
+    if corners:
+        samples, attributes = fragments.interpolate(xy, shown, np.stack(corners))
+    else:
+        samples, attributes = fragments.covered, np.empty((0, fragments.covered.size))
+    if style.shading == "flat":
+        brightness = flat[fragments.triangle[samples]]
+    else:
+        brightness, attributes = np.clip(attributes[0], 0.0, 1.0), attributes[1:]
     # Average the samples of each pixel: sums per pixel of the covered samples' colours and counts.
     pixel = (samples // w // s) * size[0] + (samples % w) // s
     count = size[0] * size[1]
@@ -313,7 +312,7 @@ def _draw(
         lit = np.bincount(pixel, weights=brightness, minlength=count) * (255.0 / (s * s))
         image = lit[:, None] * style.color
     else:
-        surface = colormap(attributes[1]) * brightness[:, None]
+        surface = colormap(attributes[0]) * brightness[:, None]
         image = np.stack(
             [np.bincount(pixel, weights=surface[:, k], minlength=count) for k in range(3)], axis=1
         ) * (255.0 / (s * s))
@@ -397,7 +396,8 @@ def render_mesh(
         vals = as_array(values, "values", shape=(verts.shape[0],))
         lo, hi = (float(vals.min()), float(vals.max())) if value_range is None else _range(value_range)
         fractions = (vals - lo) / (hi - lo) if hi > lo else np.zeros_like(vals)
-    return _draw(verts, _Mesh(tris, verts.shape[0]), _size(size), camera, style, fractions)
+    mesh = _Mesh(tris, verts.shape[0], style.shading == "smooth")
+    return _draw(verts, mesh, _size(size), camera, style, fractions)
 
 
 def _range(value_range: Any) -> tuple[float, float]:
@@ -478,7 +478,7 @@ class _Scene:
 
     def panels(self, frames: np.ndarray, faces: np.ndarray, indices: np.ndarray, size: tuple[int, int]):
         """The pictures of ``frames[indices]``, in order (drawn by a few threads at once)."""
-        mesh = _Mesh(faces, frames.shape[1])
+        mesh = _Mesh(faces, frames.shape[1], self.style.shading == "smooth")
 
         def draw(i: int) -> Image.Image:
             values = None
@@ -819,7 +819,8 @@ def _palette(images: list[Image.Image]) -> Image.Image:
     """A 255-colour palette image fitted to a few of the frames (first, middle, last)."""
     picks = sorted({0, len(images) // 2, len(images) - 1})
     sample = np.concatenate([np.asarray(images[i]) for i in picks], axis=0)
-    return Image.fromarray(sample, "RGB").quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    image = Image.fromarray(sample, "RGB")
+    return image.quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
 
 
 def render_gif(
