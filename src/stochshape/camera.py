@@ -293,9 +293,11 @@ class Camera:
         depth : numpy.ndarray
             ``(V,)`` distance along the line of sight, in world units, smaller nearer.
         """
-        p = (vertices - self.centre) @ self.rotation.T
         scale = 0.5 * FRAME_FILL * min(width, height) / self.radius
-        xy = np.empty((p.shape[0], 2))
-        xy[:, 0] = 0.5 * width + scale * p[:, 0]
-        xy[:, 1] = 0.5 * height - scale * p[:, 1]
-        return xy, -p[:, 2]
+        # One affine map: screen x, screen y (downwards) and depth; a contiguous matrix keeps
+        # the product on BLAS.
+        rows = self.rotation * np.array([[scale], [-scale], [-1.0]])
+        offset = np.array([0.5 * width, 0.5 * height, 0.0]) - rows @ self.centre
+        p = np.asarray(vertices, dtype=np.float64) @ np.ascontiguousarray(rows.T)
+        p += offset
+        return p[:, :2], p[:, 2]

@@ -156,7 +156,8 @@ class Fragments:
         gx = (du * vy - dv * uy) / area
         gy = (dv * ux - du * vx) / area
         k0 = c[..., 0] - gx * ax - gy * ay
-        sy, sx = np.divmod(samples, self.width)
+        sy = samples // self.width  # (numpy's divmod is much slower than // by a scalar)
+        sx = samples - sy * self.width
         return samples, k0[..., tri] + gx[..., tri] * (sx + 0.5) + gy[..., tri] * (sy + 0.5)
 
 
@@ -293,24 +294,29 @@ def _setup(
     small = key.max() < np.iinfo(np.int16).max
     order = np.argsort(key.astype(np.int16) if small else key, kind="stable")[:n]
     key = key[order]
+    # Whole numbers below 2**24 throughout when every box is small: then float32 is exact.
+    all32 = bool(exact32[order[-1]]) if n else True  # float32 bins sort first
+    real = np.float32 if all32 else np.float64
     picked = corners[:, order]
-    x0, x1, x2 = qx[picked]
-    y0, y1, y2 = qy[picked]
+    x0, x1, x2 = qx.astype(real, copy=False)[picked]
+    y0, y1, y2 = qy.astype(real, copy=False)[picked]
     za, zb, zc = depth[picked]
     cx0, cy0, area = cx0[order], cy0[order], area[order]
+    base = (cy0 * width + cx0).astype(np.int64)
+    cx0, cy0 = cx0.astype(real), cy0.astype(real)
     # Inside, every edge function has the sign of the area; multiplying by it makes them positive
     # and turns each edge to run counter-clockwise (in the y-down screen), as the tie rule wants.
-    sign = np.sign(area)
+    sign = np.sign(area).astype(real)
     sx = cx0 * _SCALE + half  # first candidate's centre, subpixel units
     sy = cy0 * _SCALE + half
-    edges = np.empty((9, n))
+    edges = np.empty((9, n), dtype=real)
     for k, (px, py, rx, ry) in enumerate(((x0, y0, x1, y1), (x1, y1, x2, y2), (x2, y2, x0, y0))):
         dx, dy = (rx - px) * sign, (ry - py) * sign
         owns = (dy > 0) | ((dy == 0) & (dx > 0))
         # E(s) = dx (s_y - p_y) - dy (s_x - p_x), positive inside; a whole number, so +0.5 counts E = 0.
-        edges[3 * k] = dx * (sy - py) - dy * (sx - px) + 0.5 * owns
-        edges[3 * k + 1] = dy * -_SCALE
-        edges[3 * k + 2] = dx * _SCALE
+        edges[3 * k] = dx * (sy - py) - dy * (sx - px) + real(0.5) * owns
+        edges[3 * k + 1] = dy * real(-_SCALE)
+        edges[3 * k + 2] = dx * real(_SCALE)
     # Depth plane z = z_a + gx (x - x_a) + gy (y - y_a), gradients per subpixel unit.
     ux, uy, vx, vy = x1 - x0, y1 - y0, x2 - x0, y2 - y0
     du, dv = zb - za, zc - za
@@ -320,7 +326,6 @@ def _setup(
     plane[0] = za + gx * (sx - x0) + gy * (sy - y0) - zmin  # >= 0 at covered samples, up to rounding
     plane[1] = gx * _SCALE
     plane[2] = gy * _SCALE
-    base = (cy0 * width + cx0).astype(np.int64)
     starts = np.concatenate([[0], np.flatnonzero(np.diff(key)) + 1, [n]])
     groups = []
     for a, b, w, h, f32 in _merged(starts, cw[order[starts[:-1]]], ch[order[starts[:-1]]], exact32[order[starts[:-1]]]):
@@ -331,7 +336,7 @@ def _setup(
     for a, b, w, h, _ in groups:
         cw[a:b], ch[a:b] = w, h
     clipped = (cx0 + cw > width) | (cy0 + ch > height)
-    return _Setup(order, edges, edges.astype(np.float32), plane, base, clipped, groups, offset)
+    return _Setup(order, edges, edges if all32 else edges.astype(np.float32), plane, base, clipped, groups, offset)
 
 
 def _merged(starts: np.ndarray, widths: np.ndarray, heights: np.ndarray, f32: np.ndarray):

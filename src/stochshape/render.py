@@ -305,7 +305,8 @@ def _draw(
     else:
         brightness, attributes = np.clip(attributes[0], 0.0, 1.0), attributes[1:]
     # Average the samples of each pixel: sums per pixel of the covered samples' colours and counts.
-    pixel = (samples // w // s) * size[0] + (samples % w) // s
+    row = samples // w
+    pixel = (row // s) * size[0] + (samples - row * w) // s
     count = size[0] * size[1]
     cover = np.bincount(pixel, minlength=count) * (1.0 / (s * s))
     if values is None:
