@@ -43,7 +43,18 @@ from .camera import FRAME_FILL, Camera, up_vector, upright, view_angles
 from .errors import InputError, InvalidParameterError, StochShapeError
 from .meshio import atomic_path
 from .raster import rasterise
-from .shading import AMBIENT, LIGHT, SHADINGS, colormap, face_normals, incidence, lambert, vertex_normals
+from .shading import (
+    AMBIENT,
+    LIGHT,
+    SHADINGS,
+    colormap,
+    colormap_index,
+    colormap_table,
+    face_normals,
+    incidence,
+    lambert,
+    vertex_normals,
+)
 from .validation import as_array, as_faces, as_points, choice_parameter, int_parameter, real_parameter
 
 __all__ = [
@@ -313,9 +324,10 @@ def _draw(
         lit = np.bincount(pixel, weights=brightness, minlength=count) * (255.0 / (s * s))
         image = lit[:, None] * style.color
     else:
-        surface = colormap(attributes[0]) * brightness[:, None]
+        table = colormap_table()  # (3, n): one contiguous row per channel
+        index = colormap_index(attributes[0])
         image = np.stack(
-            [np.bincount(pixel, weights=surface[:, k], minlength=count) for k in range(3)], axis=1
+            [np.bincount(pixel, weights=brightness * table[k][index], minlength=count) for k in range(3)], axis=1
         ) * (255.0 / (s * s))
     image += (1.0 - cover)[:, None] * np.asarray(style.background, dtype=np.float64)
     rgb = np.rint(image).clip(0, 255).astype(np.uint8).reshape(size[1], size[0], 3)
@@ -484,7 +496,8 @@ class _Scene:
         def draw(i: int) -> Image.Image:
             values = None
             if self.color_by == "displacement":
-                values = np.linalg.norm(frames[i] - frames[0], axis=1) / self.high
+                step = frames[i] - frames[0]
+                values = np.sqrt(np.einsum("ij,ij->i", step, step)) / self.high
             return _draw(frames[i], mesh, size, self.camera, self.style, values)
 
         workers = min(len(indices), _WORKERS)

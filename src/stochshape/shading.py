@@ -23,7 +23,18 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["AMBIENT", "LIGHT", "SHADINGS", "face_normals", "incidence", "vertex_normals", "lambert", "colormap"]
+__all__ = [
+    "AMBIENT",
+    "LIGHT",
+    "SHADINGS",
+    "face_normals",
+    "incidence",
+    "vertex_normals",
+    "lambert",
+    "colormap",
+    "colormap_table",
+    "colormap_index",
+]
 
 #: Share of the brightness that does not depend on the light direction.
 AMBIENT = 0.25
@@ -126,6 +137,17 @@ def _ramp() -> np.ndarray:
     return _encode_srgb(_oklab_to_linear_srgb(lab))
 
 
+@lru_cache(maxsize=1)
+def colormap_table() -> np.ndarray:
+    """The colour map as a ``(3, n)`` table (red, green, blue rows, fractions in ``[0, 1]``)."""
+    return np.ascontiguousarray(_ramp().T)
+
+
+def colormap_index(values: np.ndarray) -> np.ndarray:
+    """The columns of :func:`colormap_table` for ``values`` in ``[0, 1]`` (clipped)."""
+    return np.rint(np.clip(values, 0.0, 1.0) * (_RAMP_SIZE - 1)).astype(np.intp)
+
+
 def colormap(values: np.ndarray) -> np.ndarray:
     """Colours of ``values`` in ``[0, 1]`` (clipped) on the perceptual ramp.
 
@@ -139,5 +161,4 @@ def colormap(values: np.ndarray) -> np.ndarray:
     numpy.ndarray
         Shape ``S + (3,)``, sRGB fractions in ``[0, 1]``.
     """
-    index = np.rint(np.clip(values, 0.0, 1.0) * (_RAMP_SIZE - 1)).astype(np.intp)
-    return _ramp()[index]
+    return _ramp()[colormap_index(values)]
