@@ -81,6 +81,8 @@ _DEFAULT_VIEW = (20.0, 30.0)
 #: Pictures of a trajectory drawn at once (numpy releases the GIL in its array loops).
 _WORKERS = min(4, os.cpu_count() or 1)
 _DEFAULT_COLOR = (0.75, 0.78, 0.85)
+#: GIF palettes: 254 fitted colours, then the background, then the text's ink.
+_BACKGROUND_ENTRY = 254
 _WHITE = (255, 255, 255)
 
 Bounds = tuple[np.ndarray, float]
@@ -829,12 +831,31 @@ def _animation_frames(
     return images
 
 
-def _palette(images: list[Image.Image]) -> Image.Image:
-    """A 255-colour palette image fitted to a few of the frames (first, middle, last)."""
+def _palette(images: list[Image.Image], background: tuple[int, int, int]) -> Image.Image:
+    """A palette image fitted to a few of the frames (first, middle, last), with exact
+    entries for the background and the text's ink.
+
+    Every other pixel of each is enough to fit the palette, in a quarter of the time.
+    """
     picks = sorted({0, len(images) // 2, len(images) - 1})
-    sample = np.concatenate([np.asarray(images[i]) for i in picks], axis=0)
-    image = Image.fromarray(sample, "RGB")
-    return image.quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    sample = np.concatenate([np.asarray(images[i])[::2, ::2] for i in picks], axis=0)
+    fitted = Image.fromarray(sample, "RGB").quantize(
+        colors=_BACKGROUND_ENTRY, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
+    )
+    colours = fitted.getpalette()[: 3 * _BACKGROUND_ENTRY]
+    colours += [0, 0, 0] * (_BACKGROUND_ENTRY - len(colours) // 3) + list(background) + list(_ink(background))
+    fitted.putpalette(colours)
+    return fitted
+
+
+def _quantise(image: Image.Image, palette: Image.Image, background: tuple[int, int, int]) -> Image.Image:
+    """``image`` on ``palette``, the background exactly (Pillow's lookup is only near)."""
+    indexed = image.quantize(palette=palette, dither=Image.Dither.NONE)
+    index = np.array(indexed)
+    index[np.all(np.asarray(image) == background, axis=2)] = _BACKGROUND_ENTRY
+    out = Image.fromarray(index, "P")
+    out.putpalette(palette.getpalette())
+    return out
 
 
 def render_gif(
@@ -909,8 +930,8 @@ def render_gif(
     Notes
     -----
     All frames are quantised to one palette fitted to the first, middle and last frames,
-    so colours do not flicker. The GIF writer merges consecutive identical frames into
-    one longer frame.
+    so colours do not flicker; the background keeps its exact colour. The GIF writer
+    merges consecutive identical frames into one longer frame.
     """
     rate = real_parameter(fps, "fps", low=0.0, low_open=True, high=100.0)
     options = dict(
@@ -918,8 +939,9 @@ def render_gif(
         background=background, supersample=supersample,
     )  # fmt: skip
     images = _animation_frames(frames, faces, n=n, size=size, labels=labels, caption=caption, options=options)
-    palette = _palette(images)
-    quantised = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
+    bg = _background(background)
+    palette = _palette(images, bg)
+    quantised = [_quantise(im, palette, bg) for im in images]
     duration = max(10, int(round(1000.0 / rate)))
     with atomic_path(path) as tmp:
         quantised[0].save(tmp, format="GIF", save_all=True, append_images=quantised[1:], duration=duration, loop=0)
