@@ -250,9 +250,12 @@ class _Setup:
 def _tile_max(zbuf: np.ndarray, width: int, height: int) -> np.ndarray:
     """``(rows, columns)`` of tiles: the largest key in each (``_EMPTY`` where a sample is empty)."""
     rows, cols = -(-height // TILE), -(-width // TILE)
-    padded = np.full((rows * TILE, cols * TILE), _EMPTY, dtype=np.int64)
-    padded[:height, :width] = zbuf.reshape(height, width)
-    return padded.reshape(rows, TILE, cols, TILE).max(axis=(1, 3))
+    grid = zbuf.reshape(height, width)
+    if rows * TILE != height or cols * TILE != width:
+        grid = np.full((rows * TILE, cols * TILE), _EMPTY, dtype=np.int64)
+        grid[:height, :width] = zbuf.reshape(height, width)
+    # Rows of tiles first (long inner loops), then the columns within each tile.
+    return grid.reshape(rows, TILE, cols * TILE).max(axis=1).reshape(rows, cols, TILE).max(axis=2)
 
 
 def _setup(

@@ -852,7 +852,10 @@ def _quantise(image: Image.Image, palette: Image.Image, background: tuple[int, i
     """``image`` on ``palette``, the background exactly (Pillow's lookup is only near)."""
     indexed = image.quantize(palette=palette, dither=Image.Dither.NONE)
     index = np.array(indexed)
-    index[np.all(np.asarray(image) == background, axis=2)] = _BACKGROUND_ENTRY
+    rgb = np.asarray(image)
+    index[(rgb[..., 0] == background[0]) & (rgb[..., 1] == background[1]) & (rgb[..., 2] == background[2])] = (
+        _BACKGROUND_ENTRY
+    )
     out = Image.fromarray(index, "P")
     out.putpalette(palette.getpalette())
     return out
