@@ -25,7 +25,7 @@ whose centres lie within its bounding box, clipped to the grid) is computed at o
 all triangles; those with no candidate sample are dropped (on a dense mesh, most
 triangles smaller than a sample). The rest are binned by the box's width and height,
 each rounded up to a size class (1, 2, 3, 4, 6, 8, 12, 16, ...), and each bin is tested
-as one ``(triangles, rows, columns)`` array: an edge function is affine, so it is the sum
+as one ``(rows, columns, triangles)`` array: an edge function is affine, so it is the sum
 of a per-row and a per-column term, and the whole array costs one broadcast addition per
 edge plus a minimum and a comparison. The depth buffer is a single
 :func:`numpy.minimum.at` over int64 keys that hold the float32 depth's bits (which sort
@@ -74,17 +74,25 @@ class Fragments:
     ----------
     width, height : int
         Size of the sample grid.
-    triangle : numpy.ndarray
-        ``(height * width,)`` int64, row-major: the index (into the ``faces`` given to
-        :func:`rasterise`) of the triangle seen at each sample, ``-1`` where none is.
     covered : numpy.ndarray
-        Flat indices of the samples that show a triangle, increasing.
+        ``(n,)`` int64 flat (row-major) indices of the samples that show a triangle,
+        increasing.
+    seen : numpy.ndarray
+        ``(n,)`` int64: the index (into the ``faces`` given to :func:`rasterise`) of the
+        triangle seen at each covered sample.
     """
 
     width: int
     height: int
-    triangle: np.ndarray
     covered: np.ndarray
+    seen: np.ndarray
+
+    @property
+    def triangle(self) -> np.ndarray:
+        """``(height * width,)`` int64, row-major: the triangle seen at each sample, -1 where none."""
+        out = np.full(self.width * self.height, -1, dtype=np.int64)
+        out[self.covered] = self.seen
+        return out
 
     def barycentric(self, xy: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Barycentric coordinates of the covered samples in the triangles seen there.
@@ -107,8 +115,7 @@ class Fragments:
             ``(n, 3)`` float64 weights of the triangle's three vertices (in the order of
             ``faces``) at the sample's centre, summing to 1.
         """
-        samples = self.covered
-        tri = self.triangle[samples]
+        samples, tri = self.covered, self.seen
         sx = (samples % self.width) + 0.5
         sy = (samples // self.width) + 0.5
         a, b, c = (xy[faces[tri, k]] for k in range(3))
@@ -143,8 +150,7 @@ class Fragments:
             ``(n,)`` (or ``(k, n)``) float64: at each sample, the value of the plane
             through the corner values of the triangle seen there.
         """
-        samples = self.covered
-        tri = self.triangle[samples]
+        samples, tri = self.covered, self.seen
         c = np.asarray(corners, dtype=np.float64)
         x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
         ends = np.ascontiguousarray(faces.T)
@@ -227,10 +233,8 @@ def rasterise(
             _test(setup, group, width, height, zbuf)
         orders.append(index[setup.order])
     covered = np.flatnonzero(zbuf != _EMPTY)
-    triangle = np.full(width * height, -1, dtype=np.int64)
-    if covered.size:
-        triangle[covered] = np.concatenate(orders)[zbuf[covered] & 0xFFFFFFFF]
-    return Fragments(width=width, height=height, triangle=triangle, covered=covered)
+    seen = np.concatenate(orders)[zbuf[covered] & 0xFFFFFFFF] if covered.size else covered
+    return Fragments(width=width, height=height, covered=covered, seen=seen)
 
 
 @dataclass

@@ -206,10 +206,15 @@ def frame_bounds(frames: Any) -> Bounds:
         pts = np.concatenate(pts_list) if pts_list else np.empty((0, 3))
     if pts.shape[0] == 0:
         raise InputError("frames hold no vertices; give at least one non-empty (V, 3) array")
-    columns = [pts[:, k] for k in range(3)]  # reducing each column is much faster than axis=0
-    centre = np.array([0.5 * (c.min() + c.max()) for c in columns])
-    square = sum((c - m) ** 2 for c, m in zip(columns, centre))
-    radius = float(np.sqrt(square.max()))
+    return _box_bounds([pts])
+
+
+def _box_bounds(parts: Sequence[np.ndarray]) -> Bounds:
+    """:func:`frame_bounds` of checked, non-empty ``(n_i, 3)`` arrays."""
+    columns = [[p[:, k] for p in parts] for k in range(3)]  # reducing each column is much faster than axis=0
+    centre = np.array([0.5 * (min(c.min() for c in cs) + max(c.max() for c in cs)) for cs in columns])
+    square = max(float(sum((p[:, k] - centre[k]) ** 2 for k in range(3)).max()) for p in parts)
+    radius = float(np.sqrt(square))
     return centre, (radius if radius > 0 else 1.0)
 
 
@@ -235,11 +240,14 @@ def frame_indices(count: int, n: int) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, count - 1, n)).astype(np.int64))
 
 
-def _camera(first: np.ndarray, every: Any, view: Any, up: Up, bounds: Any) -> Camera:
-    """One camera for pictures of a shape: up from ``first`` unless given, framing of ``every``."""
+def _camera(first: np.ndarray, every: list[np.ndarray], view: Any, up: Up, bounds: Any) -> Camera:
+    """One camera for pictures of a shape: up from ``first`` unless given, framing of ``every``.
+
+    ``first`` and the ``(n_i, 3)`` arrays ``every`` are checked already.
+    """
     angles = view_angles(view)
     direction = upright(first) if up is None else up_vector(up)
-    centre, radius = frame_bounds(every) if bounds is None else _bounds(bounds)
+    centre, radius = _box_bounds(every) if bounds is None else _bounds(bounds)
     return Camera.looking(direction, angles, centre, radius)
 
 
@@ -296,7 +304,7 @@ def _draw(
     xy, depth = camera.project(vertices, w, h)
     normals = face_normals(vertices, faces)
     index, sign, hint = _visible_faces(vertices, faces, normals, camera.rotation[2], mesh.closed)
-    shown = faces[index]
+    shown = faces if index.size == faces.shape[0] else faces[index]
     fragments = rasterise(xy, depth, shown, w, h, first=hint)
     light = camera.rotation.T @ LIGHT  # world coordinates
     corners = []
@@ -314,7 +322,7 @@ def _draw(
     else:
         samples, attributes = fragments.covered, np.empty((0, fragments.covered.size))
     if style.shading == "flat":
-        brightness = flat[fragments.triangle[samples]]
+        brightness = flat[fragments.seen]
     else:
         brightness, attributes = np.clip(attributes[0], 0.0, 1.0), attributes[1:]
     # Average the samples of each pixel: sums per pixel of the covered samples' colours and counts.
@@ -405,7 +413,7 @@ def render_mesh(
     verts = as_points(vertices, "vertices")
     tris = as_faces(faces, verts.shape[0], "faces")
     style = _Style.check(color, background, shading, supersample)
-    camera = _camera(verts, verts, view, up, bounds)
+    camera = _camera(verts, [verts], view, up, bounds)
     fractions = None
     if values is not None:
         vals = as_array(values, "values", shape=(verts.shape[0],))
@@ -534,8 +542,7 @@ def _scene(
 ) -> _Scene:
     style = _Style.check(color, background, shading, supersample)
     mode = _color_by(color_by)
-    every = trajectories[0].reshape(-1, 3) if len(trajectories) == 1 else [t.reshape(-1, 3) for t in trajectories]
-    camera = _camera(trajectories[0][0], every, view, up, bounds)
+    camera = _camera(trajectories[0][0], [t.reshape(-1, 3) for t in trajectories], view, up, bounds)
     high = 1.0
     if mode == "displacement":
         largest = max(float(np.linalg.norm(t[p] - t[0], axis=2).max()) for t, p in zip(trajectories, picks))
