@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import tempfile
 import time
@@ -144,6 +145,22 @@ def single_threaded(fn: Callable[[], None]) -> Callable[[], None]:
     return run
 
 
+def machine() -> str:
+    """The processor, its cores and the library versions, in one line."""
+    import PIL
+
+    model = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            model = next(line.split(":", 1)[1].strip() for line in fh if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return (
+        f"{model}, {os.cpu_count()} cores, python {platform.python_version()}, "
+        f"numpy {np.__version__}, Pillow {PIL.__version__}"
+    )
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=40)
@@ -182,16 +199,20 @@ def main(argv: list[str] | None = None) -> None:
         "frames": args.frames,
         "gif": "320 x 320, every frame",
         "strip": "6 panels of 240 x 240",
-        "machine": f"{platform.machine()}, {platform.processor() or 'unknown cpu'}, python {platform.python_version()}",
+        "machine": machine(),
+        "load_average_before": os.getloadavg()[0],
         "seconds": {},
     }
     results["seconds"] = timed_round_robin(cases, args.repeats)
+    results["load_average_after"] = os.getloadavg()[0]
     base = results["seconds"]["new: GIF + strip"]["best"]
     print(f"{name}: {frames.shape[1]} vertices, {faces.shape[0]} faces, {args.frames} frames;", end=" ")
     print("GIF 320 px + strip 6 x 240 px")
     print(f"{'renderer':56s} {'best s':>8s} {'median s':>9s} {'cpu s':>7s} {'x new':>7s}")
     for label, t in results["seconds"].items():
         print(f"{label:56s} {t['best']:8.3f} {t['median']:9.3f} {t['cpu_best']:7.3f} {t['best'] / base:7.2f}")
+    print(f"{results['machine']}; load average {results['load_average_before']:.1f} before, "
+          f"{results['load_average_after']:.1f} after")
     if args.keep:
         print(f"pictures in {out}")
     if args.json:
