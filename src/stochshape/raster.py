@@ -242,8 +242,8 @@ class _Setup:
     """The triangles that may cover a sample, sorted by size class; arrays of length n."""
 
     order: np.ndarray  # (n,) their indices into the caller's faces
-    edges: np.ndarray  # (9, n) float64: per edge, value at the first candidate (units^2), step per column, per row
-    edges32: np.ndarray  # the same in float32 (exact for the triangles binned as such)
+    edges: np.ndarray  # (9, n): per edge, value at the first candidate (units^2), step per column, per row
+    edges32: np.ndarray  # the same in float32 (exact for the triangles binned as such; `edges` itself if all are)
     depth: np.ndarray  # (3, n) float64: depth at the first candidate, its change per column, per row
     base: np.ndarray  # (n,) int64: flat index of the first candidate sample
     clipped: np.ndarray  # (n,) bool: whether the class's box reaches past the grid's edge
