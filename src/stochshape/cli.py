@@ -63,6 +63,14 @@ def _size(text: str) -> float:
     return value
 
 
+def _view(text: str) -> tuple[float, float]:
+    try:
+        elevation, azimuth = (float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be ELEVATION,AZIMUTH in degrees, e.g. 20,30; got {text!r}") from None
+    return elevation, azimuth
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -132,8 +140,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument("--out", type=Path, default=Path(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT})")
     sim.add_argument("--overwrite", action="store_true", help="replace a run already in --out (nothing of it is kept)")
-    sim.add_argument("--no-render", action="store_true", help="write no images")
-    sim.add_argument("--frames", type=_positive_int, default=6, help="frames in the rendered strip (default 6)")
+    pictures = sim.add_argument_group("pictures")
+    pictures.add_argument("--no-render", action="store_true", help="write no images")
+    pictures.add_argument("--frames", type=_positive_int, default=6, help="frames in the rendered strip (default 6)")
+    pictures.add_argument("--view", type=_view, metavar="ELEV,AZIM", help="camera elevation and azimuth, degrees")
+    pictures.add_argument("--up", metavar="AXIS", help="the up axis: x, y, z, -x, -y or -z (default: from the shape)")
+    pictures.add_argument("--size", type=_positive_int, default=320, metavar="PIXELS", help="panel size (default 320)")
+    pictures.add_argument("--fps", type=float, default=10.0, help="frames per second of the animation (default 10)")
+    pictures.add_argument("--color-by", choices=("displacement",), help="colour by the distance moved from the start")
+    pictures.add_argument("--animation", choices=("gif", "mp4"), default="gif", help="animation format (default gif)")
     sim.add_argument("--export", choices=FORMATS, help="also write one mesh per frame (of path 0) in this format")
     big = sim.add_argument_group("large runs and ensembles")
     big.add_argument(

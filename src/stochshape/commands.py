@@ -137,8 +137,10 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
             if args.export:
                 from .export import export_run
 
+                bar = _bar(len(prepared.times), "exporting", _progress(args))
                 export_run(load(folder.path), folder.path / f"meshes-{args.export}", args.export,
-                           path=None if n_paths is None else 0)
+                           path=None if n_paths is None else 0, progress=bar.update)
+                bar.close()
                 written.append(f"meshes-{args.export}/")
     elapsed = time.perf_counter() - started
     c = record_config
@@ -155,19 +157,52 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
 
 
 def _render(run, folder: Path, args: argparse.Namespace, n_paths: int | None) -> list[str]:
-    """The strip and the GIF of a run (path 0 of an ensemble, said in the labels)."""
-    from .render import frame_indices, render_gif, render_strip
+    """The strip and the animation of path 0, and a grid of the first paths of an ensemble.
 
-    T1 = len(run.times)
-    which = "" if n_paths is None else f"path 0 of {n_paths}, "
+    The frames drawn are read from the run's arrays; on a large mesh the animation has
+    fewer frames, so that they fit in half the memory budget (said on standard error).
+    """
+    from .render import frame_indices, render_animation, render_paths_grid, render_strip
+
+    T1, V = len(run.times), len(run.start)
+    fits = max(2, int(args.memory / 2 // (V * 3 * 8)))
+    count = min(T1, GIF_FRAMES, fits)
+    if count < min(T1, GIF_FRAMES):
+        print(f"stochshape: the animation shows {count} frames, as many as fit in half of --memory", file=sys.stderr)
+    gif = frame_indices(T1, count)
     strip = frame_indices(T1, min(args.frames, T1))
-    gif = frame_indices(T1, min(T1, GIF_FRAMES))
     frames = np.stack([run.frame(int(i), None if n_paths is None else 0) for i in gif])
-    labels = [f"{which}t = {run.times[int(i)]:.2f}" for i in gif]
+    labels = [f"t = {run.times[int(i)]:.2f}" for i in gif]
+    caption = None if n_paths is None else f"path 0 of {n_paths}"
+    options = {"up": args.up, "color_by": args.color_by, "size": (args.size, args.size)}
+    if args.view is not None:
+        options["view"] = args.view
+    bar = _bar(2 + (n_paths is not None), "rendering", _progress(args))
     keep = np.searchsorted(gif, strip)
-    render_strip(frames[keep], run.faces, folder / "trajectory.png", n=len(strip), labels=[labels[k] for k in keep])
-    render_gif(frames, run.faces, folder / "trajectory.gif", n=len(gif))
-    return ["trajectory.png", "trajectory.gif"]
+    render_strip(frames[keep], run.faces, folder / "trajectory.png", n=len(strip), labels=[labels[k] for k in keep],
+                 caption=caption, **options)
+    bar.update()
+    name = f"trajectory.{args.animation}"
+    render_animation(frames, run.faces, folder / name, n=len(gif), fps=args.fps, labels=labels, caption=caption,
+                     **options)
+    bar.update()
+    written = ["trajectory.png", name]
+    if n_paths is not None:
+        shown = min(n_paths, 8)
+        paths = np.stack([[run.frame(int(i), p) for i in strip] for p in range(shown)])
+        render_paths_grid(paths, run.faces, folder / "paths.png", n=len(strip), max_paths=shown,
+                          labels=[labels[k] for k in keep], **options)
+        bar.update()
+        written.append("paths.png")
+    bar.close()
+    return written
+
+
+def _bar(total: int, what: str, show: bool):
+    """A tqdm progress bar on standard error, or a stand-in that shows nothing."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=what, unit="step", leave=False, disable=not show)
 
 
 def export_command(args: argparse.Namespace) -> int:
@@ -177,7 +212,9 @@ def export_command(args: argparse.Namespace) -> int:
     run = load(args.run)
     out = args.out if args.out is not None else args.run / f"meshes-{args.format}"
     with RunFolder(out, overwrite=args.overwrite) as folder:
-        files = export_run(run, folder.path, args.format, path=args.path)
+        bar = _bar(len(run.times), "exporting", _progress(args))
+        files = export_run(run, folder.path, args.format, path=args.path, progress=bar.update)
+        bar.close()
     print(f"wrote {len(files) - 1} files ({len(run.times)} frames, {args.format}) and frames.csv to {out}")
     return 0
 
