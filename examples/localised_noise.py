@@ -36,7 +36,7 @@ import numpy as np
 from stochshape import IncompatibleComponentsError, Mesh, Registry, Simulator
 from stochshape.meshio import load_mesh
 from stochshape.render import render_grid, render_strip
-from stochshape_plugins.local_covariances import region_from_vertices, region_weight
+from stochshape_plugins.regions import region_from_vertices, region_weight
 
 #: Spot the cow, shipped with the repository's tests (public domain).
 DEFAULT_MESH = Path(__file__).resolve().parents[1] / "tests" / "data" / "spot.obj"

@@ -42,7 +42,7 @@ def one_line(err: str) -> str:
 def test_a_component_name_that_is_not_a_string(tmp_path, capsys, setting, shown):
     status, err = cli(capsys, "simulate", "--set", setting, "--no-render", "--out", str(tmp_path))
     assert status == 1
-    assert f"the basis name must be a string, one of: " in one_line(err) and shown in err
+    assert "the basis name must be a string, one of: " in one_line(err) and shown in err
 
 
 def test_a_toml_name_that_is_a_list(tmp_path, capsys):

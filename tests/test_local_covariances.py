@@ -18,15 +18,8 @@ from stochshape import (
     Registry,
     Simulator,
 )
-from stochshape_plugins.local_covariances import (
-    LevelDecay,
-    Localised,
-    VertexFieldWeight,
-    northern_cap,
-    region_from_vertices,
-    region_weight,
-    smooth_step,
-)
+from stochshape_plugins.local_covariances import LevelDecay, Localised
+from stochshape_plugins.regions import VertexFieldWeight, northern_cap, region_from_vertices, region_weight, smooth_step
 from stochshape_plugins.wavelets import HealpixHaar, HealpixWavelet
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "localised_noise.py"
@@ -136,7 +129,7 @@ def test_localised_eigenvalues_are_the_base_times_the_squared_weight():
     # without a region it is its base
     np.testing.assert_array_equal(Localised().eigenvalues(basis), LevelDecay().eigenvalues(basis))
     # a reference string, a callable and a per-vertex field give the same weight
-    by_name = Localised(weight="stochshape_plugins.local_covariances:northern_cap").eigenvalues(basis)
+    by_name = Localised(weight="stochshape_plugins.regions:northern_cap").eigenvalues(basis)
     np.testing.assert_array_equal(by_name, Localised(weight=northern_cap).eigenvalues(basis))
     field = VertexFieldWeight(basis.locations, northern_cap(basis.locations))
     np.testing.assert_array_equal(Localised(weight=field).eigenvalues(basis), by_name)

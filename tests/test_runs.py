@@ -13,7 +13,7 @@ import warnings
 import numpy as np
 import pytest
 
-from stochshape import RecordWarning, ResourceError, Simulator, load, run_config
+from stochshape import RecordWarning, Simulator, load, run_config
 from stochshape.cli import main
 from stochshape.config import load_config
 from stochshape.ensemble import run_paths
