@@ -27,6 +27,9 @@ __all__ = ["Mesh"]
 class Mesh:
     """A triangle mesh: vertex positions and the triangles over them.
 
+    A mesh unpacks as ``vertices, faces = mesh``. Its arrays are read-only float64 and
+    int64 copies, so the value cannot change after it was checked.
+
     Parameters
     ----------
     vertices : (V, 3) finite real coordinates, in any unit (at least four vertices).
@@ -34,9 +37,6 @@ class Mesh:
     source : where the mesh came from (a file path or ``"builtin:NAME"``), for records.
     sha256 : the checksum of the file it was read from, if any.
     repairs : the changes made to the file's mesh when it was loaded with repairs.
-
-    A mesh unpacks as ``vertices, faces = mesh``. Its arrays are read-only float64 and
-    int64 copies, so the value cannot change after it was checked.
 
     Raises
     ------

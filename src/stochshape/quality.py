@@ -65,15 +65,15 @@ class MapQuality:
 def map_quality(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> MapQuality:
     """Measure the map ``vertices[i] -> points[i]`` of a triangle mesh to the unit sphere.
 
+    The orientation of the mesh is taken from its signed volume about the vertex centroid,
+    so inward-wound meshes are measured against their own orientation. Every quantity is
+    invariant under rigid motions and uniform scaling of the mesh.
+
     Parameters
     ----------
     vertices : (V, 3) mesh vertices.
     faces : (F, 3) vertex indices.
     points : (V, 3) unit vectors, the image of each vertex.
-
-    The orientation of the mesh is taken from its signed volume about the vertex centroid,
-    so inward-wound meshes are measured against their own orientation. Every quantity is
-    invariant under rigid motions and uniform scaling of the mesh.
     """
     vertices = unit_scale(np.asarray(vertices, dtype=np.float64))  # exact: nothing measured depends on the scale
     n_flipped, total, bijective = orientation_report(vertices, faces, points)

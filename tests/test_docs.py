@@ -1,0 +1,101 @@
+"""The documentation: the site builds, every command and snippet runs, every component and hook is documented.
+
+Code blocks of ``README.md`` and ``docs/*.md`` are run in order, file by file, in a fresh
+folder that holds ``tests/`` and ``examples/`` of the repository (so commands name the
+shipped meshes, ``tests/data/spot.obj``): ``bash`` blocks line by line (``stochshape`` is
+this installation's command line, ``python`` this interpreter), ``python`` blocks in one
+namespace per file, ``toml`` blocks that hold component tables as configs. A block is
+left out only with an HTML comment ``<!-- not run: REASON -->`` on the line before it.
+"""
+
+from __future__ import annotations
+
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from stochshape import Registry, Simulator
+from stochshape.config import load_config
+from stochshape.hookspecs import HOOKS
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+BLOCK = re.compile(r"(?:<!-- not run: (?P<reason>[^>]+?) -->\n)?```(?P<lang>\w*)\n(?P<body>.*?)```", re.S)
+
+
+def blocks(page: Path) -> list[tuple[str, str, str | None]]:
+    """``(language, body, reason not run)`` of every fenced block of a page."""
+    return [(m["lang"], m["body"], m["reason"]) for m in BLOCK.finditer(page.read_text())]
+
+
+def commands(body: str) -> list[str]:
+    """The commands of a bash block: its lines, continuations joined, comments dropped."""
+    text = body.replace("\\\n", " ")
+    out = []
+    for line in text.splitlines():
+        line = re.sub(r"\s+#.*$", "", line).strip()
+        if line and not line.startswith("#"):
+            out.append(line)
+    return out
+
+
+def run_command(line: str, cwd: Path) -> None:
+    args = shlex.split(line)
+    if args[0] == "stochshape":
+        args = [sys.executable, "-m", "stochshape.cli", *args[1:], "--quiet"] if len(args) > 1 else args
+    elif args[0] in ("python", ".venv/bin/python"):
+        args = [sys.executable, *args[1:]]
+    else:
+        raise AssertionError(f"documented command {line!r} is neither stochshape nor python; mark it not run")
+    proc = subprocess.run(args, cwd=cwd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, f"{line!r} failed:\n{proc.stderr[-2000:]}"
+
+
+@pytest.fixture
+def workspace(tmp_path):
+    for name in ("tests", "examples"):
+        (tmp_path / name).symlink_to(ROOT / name)
+    return tmp_path
+
+
+@pytest.mark.parametrize("page", PAGES, ids=[p.name for p in PAGES])
+def test_every_command_and_snippet_runs(page, workspace, monkeypatch):
+    monkeypatch.chdir(workspace)
+    namespace: dict = {}
+    for lang, body, reason in blocks(page):
+        if reason is not None:
+            assert len(reason.strip()) > 10, f"{page.name}: say why a block is not run"
+            continue
+        if lang == "bash":
+            for line in commands(body):
+                run_command(line, workspace)
+        elif lang == "python":
+            exec(compile(body, f"{page.name} snippet", "exec"), namespace)  # noqa: S102 - the docs' own code
+        elif lang == "toml" and re.search(r"^\[(basis|parameterisation|covariance|process)\]", body, re.M):
+            path = workspace / "snippet.toml"
+            path.write_text(body)
+            Simulator.from_config(load_config(path))
+
+
+def test_the_site_builds_strictly(tmp_path):
+    pytest.importorskip("mkdocs")
+    proc = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path / "site")],
+        cwd=ROOT, capture_output=True, text=True,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert (tmp_path / "site" / "api" / "index.html").is_file()
+
+
+def test_every_registered_component_and_hook_is_documented():
+    text = "\n".join(p.read_text() for p in PAGES)
+    registry = Registry()
+    missing = [f"{kind} {name!r}" for kind, names in registry.as_dict().items() for name in names
+               if f"`{name}`" not in text]
+    assert not missing, f"not named in docs/: {', '.join(missing)}"
+    hooks = [hook for hook in HOOKS.values() if f"`{hook}`" not in text]
+    assert not hooks, f"hooks not named in docs/: {hooks}"
