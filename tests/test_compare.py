@@ -200,7 +200,7 @@ def test_mesh_errors_are_consistent(result):
         assert all(math.isfinite(getattr(r, m)) and getattr(r, m) >= 0 for m in MEASURES), r
         assert r.rms <= r.chamfer * 10 + 1e-3
         assert r.chamfer <= r.hausdorff, "the largest distance is at least the mean one"
-        assert r.encode_s >= 0 and r.decode_s >= 0
+        assert 0 < r.encode_s < 60 and 0 < r.decode_s < 60, (r.encode_s, r.decode_s)  # measured, in seconds
     for r in by(result.rows, kind="function"):
         assert math.isfinite(r.rel_l2) and all(math.isnan(getattr(r, m)) for m in ("rms", "chamfer", "hausdorff"))
 

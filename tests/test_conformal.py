@@ -211,11 +211,17 @@ def test_invalid_parameters(params):
         Conformal(**params)
 
 
-def test_deterministic_and_no_work_in_init():
+def test_deterministic_and_no_work_in_init(monkeypatch):
+    import stochshape_plugins.conformal as plugin
+
     v, f = sphere(3)
+    calls = []
+    real = plugin.conformal_map
+    monkeypatch.setattr(plugin, "conformal_map", lambda *a, **k: calls.append(1) or real(*a, **k))
     p = Conformal(method="cmcf", cmcf_iterations=5)
-    assert p.get_params()["cmcf_iterations"] == 5
+    assert calls == [] and p.get_params()["cmcf_iterations"] == 5  # the constructor maps nothing
     assert np.array_equal(Conformal().fit(v, f).points, Conformal().fit(v.copy(), f.copy()).points)
+    assert len(calls) == 2
 
 
 def test_unconverged_flow_warns_or_refuses(spot):

@@ -330,3 +330,25 @@ def test_fit_a_run(tmp_path, capsys):
         assert abs(result["params"][key] - truth) < 5 * result["stderr"][key], (key, result["params"][key])
     assert {"loglik", "aic", "bic"} <= set(result)
     assert "fitted ou: process.theta = " in capsys.readouterr().out
+
+
+def test_fit_a_folder_of_meshes(tmp_path, capsys):
+    import json
+
+    from stochshape.config import write_config
+
+    config = {
+        "basis": {"name": "spherical-harmonics", "max_degree": 4},
+        "covariance": {"name": "power-law", "alpha": 3.0, "scale": 0.01},
+        "process": {"name": "brownian"},
+    }
+    write_config(tmp_path / "model.toml", config)
+    out = tmp_path / "run"
+    assert simulate("--config", str(tmp_path / "model.toml"), "--steps", "60", "--no-render", "--export", "obj",
+                    "--out", str(out)) == 0
+    assert main(["fit", str(out / "meshes-obj"), "--process", "brownian", "--config", str(tmp_path / "model.toml"),
+                 "--out", str(tmp_path / "fit")]) == 0
+    result = json.loads((tmp_path / "fit" / "fit.json").read_text())
+    assert abs(result["params"]["covariance.alpha"] - 3.0) < 5 * result["stderr"]["covariance.alpha"]
+    assert main(["fit", str(tmp_path), "--out", str(tmp_path / "no")]) == 1
+    assert "is neither a run folder (config.toml) nor a folder of meshes listed in frames.csv" in capsys.readouterr().err

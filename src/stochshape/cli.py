@@ -182,7 +182,13 @@ def build_parser() -> argparse.ArgumentParser:
         description="Fit a process, with the covariance family of the run's config, to the run's coefficient "
         "paths by maximum likelihood; write fit.json (params, stderr, loglik, aic, bic), fit.md and a plot.",
     )
-    fit.add_argument("run", type=Path, help="the run's folder (the --out of stochshape simulate)")
+    fit.add_argument(
+        "run", type=Path,
+        help="a run's folder (the --out of stochshape simulate), or a folder of meshes of one connectivity listed "
+        "with their times in frames.csv (frame,time,file)",
+    )
+    fit.add_argument("--config", type=Path, help="for a folder of meshes: the basis, map and covariance family")
+    fit.add_argument("--allow-folds", action="store_true", help="encode meshes through a map that folds")
     fit.add_argument("--process", default="ou", help="the process to fit: brownian, ou or fbm (default ou)")
     fit.add_argument("--compare", action="store_true", help="also fit brownian, ou and fbm and rank them by AIC/BIC")
     fit.add_argument("--out", type=Path, default=Path("stochshape-fit"), help="output folder")

@@ -35,6 +35,8 @@ __all__ = ["simulate_command", "export_command", "fit_command"]
 
 #: Frames in the rendered GIF, at most.
 GIF_FRAMES = 60
+#: The index of a folder of meshes: ``frame,time,file`` lines (what ``stochshape export`` writes).
+FRAMES = "frames.csv"
 
 
 def _progress(args: argparse.Namespace) -> bool:
@@ -220,25 +222,66 @@ def export_command(args: argparse.Namespace) -> int:
 
 
 def fit_command(args: argparse.Namespace) -> int:
-    """Run ``stochshape fit``."""
+    """Run ``stochshape fit`` on a run folder, or on a folder of meshes listed in ``frames.csv``."""
     from .inference import compare_models, fit, write_report
 
-    run = load(args.run)
-    config = run.config
     registry = Registry()
-    basis = registry.from_config("basis", config["basis"])
-    try:
-        data = np.asarray(run.coefficients[...])
-    except StochShapeError:
-        data = np.asarray(run.paths[...])  # the increments are what the likelihood needs
-    covariance = config["covariance"]
+    data, times, basis, covariance = _fit_data(args, registry)
     with RunFolder(args.out, overwrite=args.overwrite) as folder:
-        result = fit(data, run.times, process=args.process, covariance=covariance, basis=basis, registry=registry)
+        result = fit(data, times, process=args.process, covariance=covariance, basis=basis, registry=registry)
         comparison = None
         if args.compare:
-            comparison = compare_models(data, run.times, covariance=covariance, basis=basis, registry=registry)
+            comparison = compare_models(data, times, covariance=covariance, basis=basis, registry=registry)
         write_report(result, folder.path, comparison=comparison, title=f"Fit of {args.process} to {args.run}")
     params = ", ".join(f"{k} = {v:.4g} +/- {result.stderr.get(k, float('nan')):.2g}" for k, v in result.params.items())
     print(f"fitted {args.process}: {params}; loglik {result.loglik:.2f}, AIC {result.aic:.2f}, BIC {result.bic:.2f}")
     print(f"wrote fit.json, fit.md and a plot to {args.out}")
     return 0
+
+
+def _fit_data(args: argparse.Namespace, registry: Registry):
+    """``(coefficients, times, basis, covariance table)`` of what ``stochshape fit`` is given."""
+    from .config import DEFAULT_CONFIG, load_config
+    from .store import CONFIG
+
+    folder = args.run
+    if (folder / CONFIG).is_file():
+        run = load(folder)
+        basis = registry.from_config("basis", run.config["basis"])
+        try:
+            data = np.asarray(run.coefficients[...])
+        except StochShapeError:
+            data = np.asarray(run.paths[...])  # the increments are what the likelihood needs
+        return data, run.times, basis, run.config["covariance"]
+    if not (folder / FRAMES).is_file():
+        raise StochShapeError(
+            f"{str(folder)!r} is neither a run folder ({CONFIG}) nor a folder of meshes listed in {FRAMES} "
+            "(lines frame,time,file, as stochshape export writes)"
+        )
+    from .inference import encode_sequence
+    from .meshio import load_mesh
+
+    config = load_config(args.config) if args.config else load_config(DEFAULT_CONFIG)
+    sim = Simulator.from_config(config, registry)
+    times, meshes = [], []
+    for line in (folder / FRAMES).read_text().splitlines()[1:]:
+        if line.strip():
+            _, time_text, name = line.split(",", 2)
+            times.append(float(time_text))
+            meshes.append(load_mesh(folder / name.strip()))
+    if len(meshes) < 3:
+        raise StochShapeError(f"{FRAMES} lists {len(meshes)} meshes; a fit needs at least 3 frames")
+    faces = meshes[0].faces
+    for mesh in meshes[1:]:
+        if mesh.faces.shape != faces.shape or not np.array_equal(mesh.faces, faces):
+            raise StochShapeError(
+                f"the meshes of {str(folder)!r} do not share one connectivity ({mesh.source} has other faces); a "
+                "sequence is fitted through one map of its first frame"
+            )
+    sequence = encode_sequence(np.stack([m.vertices for m in meshes]), faces, np.array(times), simulator=sim)
+    if sequence.map.folding is not None and not args.allow_folds:
+        raise FoldedMapError(
+            f"{sequence.map.folding}, so the frames cannot be encoded through it; choose a bijective "
+            "parameterisation in --config (area-preserving, conformal), or accept the folds with --allow-folds"
+        )
+    return sequence.coefficients, sequence.times, sim.basis, config["covariance"]
