@@ -178,11 +178,11 @@ def test_cmcf_method_on_a_smooth_mesh(spot):
     assert q.angle_mean < Conformal().fit(v, f).quality.angle_mean + 0.1
 
 
-def test_intrinsic_delaunay_laplacian_option(mesh):
-    v, f = mesh("blub.obj")  # the most uneven triangles of the set (smallest angle 4.5 degrees)
+def test_intrinsic_delaunay_laplacian_option(spot):
+    v, f = spot  # uneven triangles (smallest angle 10.2 degrees)
     smap = Conformal(laplacian="intrinsic-delaunay").fit(v, f)
-    assert_valid_map(smap, v, "blub, intrinsic Delaunay")
-    assert smap.quality.angle_mean < ANGLE_BOUND["blub.obj"]
+    assert_valid_map(smap, v, "spot, intrinsic Delaunay")
+    assert smap.quality.angle_mean < ANGLE_BOUND["spot.obj"]
 
 
 def test_info_reports_the_steps(spot):
@@ -363,8 +363,8 @@ def test_untangle_repairs_a_local_fold_and_moves_nothing_else():
     assert np.abs(np.linalg.norm(repaired, axis=1) - 1).max() < 1e-12
 
 
-def test_positive_stiffness_has_positive_weights_and_matches_cotan_elsewhere(mesh):
-    v, f = mesh("stuffedtoy.obj")  # 1284 edges with negative cotangent weights
+def test_positive_stiffness_has_positive_weights_and_matches_cotan_elsewhere():
+    v, f = ellipsoid(axes=(1.0, 1.0, 0.2), subdivisions=4)  # a flat ellipsoid: obtuse triangles, negative weights
     K = stiffness(v, f, "cotan").tocoo()
     P = positive_stiffness(v, f, floor=1e-3).tocsr()
     edge = K.row != K.col

@@ -76,14 +76,6 @@ def _cluster(args: argparse.Namespace) -> Iterator[Any]:
         cluster.close()
 
 
-def _start_available(prepared) -> bool:
-    try:
-        prepared.start_coefficients()
-    except FoldedMapError:
-        return False
-    return True
-
-
 def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
     """Run ``stochshape simulate`` with a merged config; returns the exit status."""
     started = time.perf_counter()
@@ -111,7 +103,7 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
                 folder.path, n_paths=n_paths, times=prepared.times, faces=mesh.faces, start=mesh.vertices,
                 points=prepared.map.points, origin=prepared.x0, frame_block=prepared.layout.frame_block,
                 vertex_block=prepared.layout.vertex_block, dtype=prepared.synthesis.precision,
-                coefficients=_start_available(prepared),
+                coefficients=prepared.encodes_start,
                 attributes={"first_path": first, "frame_centre": prepared.frame.centre.tolist(),
                             "frame_scale": prepared.frame.scale},
             )

@@ -94,7 +94,11 @@ def _block_memory(prepared: PreparedRun, threads: int, summary_only: bool) -> tu
     fixed = 8.0 * V * 3 * 6  # vertices, points, the start, gains and their copies
     if not callable(prepared.basis_rows):
         fixed += 8.0 * K * V
-    per_thread = 8.0 * (2 * K + 3) * layout.vertex_block + 2.0 * item * 3 * layout.frame_block * layout.vertex_block
+    out = 2.0 * item * 3 * layout.frame_block * layout.vertex_block  # a block of vertices, and its copy
+    if prepared.synthesis.method == "transform":  # no operator: the frames' complex coefficients instead
+        per_thread = out + 16.0 * K * 3 * layout.frame_block
+    else:
+        per_thread = out + 8.0 * (2 * K + 3) * layout.vertex_block  # basis rows and operator
     fixed += threads * per_thread
     if summary_only:
         fixed += 2 * 3 * 8.0 * T1 * 3 * V  # mean and m2, and one merge's temporaries

@@ -246,6 +246,8 @@ class PreparedRun:
     simulator, mesh, times, map, frame, process (bound), x0 (the start coefficients the
     process starts from: zeros for a state-independent process under the additive rule,
     which moves the mesh by its increments alone), seed, layout, synthesis, config.
+    encodes_start : whether the run encoded its start shape (``x0`` is its coefficients);
+        a run streamed to disk stores the shape's coefficients only then.
     basis_rows : the basis at the mapped vertices, ``(K, V)``, or a
     :class:`~stochshape.synthesis.BasisRows` evaluating blocks of it on demand.
     """
@@ -262,6 +264,7 @@ class PreparedRun:
         process: Process,
         x0: np.ndarray,
         start_coefficients: Callable[[], np.ndarray],
+        encodes_start: bool,
         seed: int,
         config: dict[str, Any],
         precision: str = "float64",
@@ -276,6 +279,7 @@ class PreparedRun:
         self.process = process
         self.x0 = x0
         self.start_coefficients = start_coefficients
+        self.encodes_start = encodes_start
         self.seed = seed
         self.config = config
         self.layout = BlockLayout.for_run(len(times), mesh.n_vertices, simulator.basis.size, method)
@@ -511,6 +515,10 @@ class Simulator:
         # The normal equations summed over the synthesis' blocks of vertices, so that a run
         # holding the basis and one evaluating it block by block give the same bits.
         K, V = self.basis.size, mesh.n_vertices
+        require_memory(
+            8.0 * 2 * K * K, f"the least-squares encoding of the start shape in {K} coefficients",
+            "use fewer coefficients, or a state-independent process (brownian, fbm), which needs no encoding",
+        )
         gram, rhs = np.zeros((K, K)), np.zeros((K, 3))
         for a, b in BlockLayout.for_run(1, V, K).vertex_ranges():
             block = rows(a, b) if callable(rows) else rows[:, a:b]
@@ -589,6 +597,7 @@ class Simulator:
             process=process,
             x0=x0,
             start_coefficients=start,
+            encodes_start=not lazy,
             seed=seed,
             config={**self.to_config(), "run": run},
             precision=precision,

@@ -16,8 +16,9 @@ array                   shape                        what
 ``vertices``            ``(T+1, V, 3)``              vertex positions (``(P, T+1, V, 3)`` for
                                                      ``P`` paths); absent with ``--summary-only``
 ``paths``               ``(T+1, K, 3)`` or with P    the process' coefficient paths from ``origin``
-``coefficients``        as ``paths``                 the shape's coefficients, when the map lets
-                                                     the start be encoded (it does not fold)
+``coefficients``        as ``paths``                 the shape's coefficients, when the run encoded
+                                                     its start shape (a process that depends on
+                                                     its state)
 ``origin``              ``(K, 3)``                   where the process started
 ``times``               ``(T+1,)``                   the time grid
 ``faces``               ``(F, 3)``                   the triangles
@@ -171,8 +172,17 @@ class Run:
 
     @property
     def coefficients(self):
-        """The shape's coefficient paths, a Zarr array (absent when the map folds)."""
-        return self._array("coefficients", "coefficients (its map folds, so the start shape was not encoded)")
+        """The shape's coefficient paths, a Zarr array.
+
+        Present when the run encoded its start shape (a process that depends on its state);
+        a state-independent process (Brownian, fractional Brownian motion) moves the mesh by
+        its increments alone, and :attr:`paths` are those increments (from zero).
+        """
+        return self._array(
+            "coefficients",
+            "coefficients (its process moves the mesh by increments alone, so the start shape was not encoded; "
+            "paths holds the increments)",
+        )
 
     @cached_property
     def origin(self) -> np.ndarray:
