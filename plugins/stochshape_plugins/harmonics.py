@@ -153,9 +153,11 @@ class SphericalHarmonics(Basis):
     def _complex_layout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """For each ``(l, m >= 0)``: its index in ducc0's ``alm``, and our elements of ``m`` and ``-m``."""
         L = self.max_degree
-        l, m = np.concatenate([np.arange(m, L + 1) for m in range(L + 1)]), np.repeat(np.arange(L + 1), np.arange(L + 1, 0, -1))
+        m = np.repeat(np.arange(L + 1), np.arange(L + 1, 0, -1))
+        l = np.concatenate([np.arange(order, L + 1) for order in range(L + 1)])  # noqa: E741 - the degree
         alm_index = m * (2 * L + 1 - m) // 2 + l
-        return alm_index, l * l + l + m, l * l + l - m, np.where(m % 2 == 0, 1.0, -1.0) * np.where(m == 0, 1.0, 1 / math.sqrt(2))
+        factor = np.where(m % 2 == 0, 1.0, -1.0) * np.where(m == 0, 1.0, 1 / math.sqrt(2))
+        return alm_index, l * l + l + m, l * l + l - m, factor
 
     def transform_synthesis(self, coefficients: np.ndarray, points: np.ndarray) -> np.ndarray:
         """Synthesis at scattered points by ducc0's non-uniform spherical-harmonic transform.

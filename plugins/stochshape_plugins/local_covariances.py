@@ -224,7 +224,8 @@ class Localised(Covariance):
     def check_compatible(self, basis: Basis) -> None:
         if basis.locations is None:
             raise IncompatibleComponentsError(
-                f"covariance {self.name!r} weights each element by its location, but the elements of {basis.describe()} "
+                f"covariance {self.name!r} weights each element by its location, but the elements of "
+                f"{basis.describe()} "
                 "have no location (they are global); use a basis with localised elements such as 'healpix-haar' "
                 "or 'wavelet', or a covariance that depends on levels only such as 'level-decay'"
             )

@@ -153,7 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
     big = sim.add_argument_group("large runs and ensembles")
     big.add_argument(
         "--memory", type=_size, default=DEFAULT_MEMORY, metavar="SIZE",
-        help=f"memory budget, e.g. 512M or 4G (default {format_bytes(DEFAULT_MEMORY)}); the run streams to disk within it",
+        help=f"memory budget, e.g. 512M or 4G (default {format_bytes(DEFAULT_MEMORY)}); the run streams to disk "
+        "within it",
     )
     big.add_argument("--first-path", type=int, help="index of the first path (to split an ensemble across jobs)")
     big.add_argument(

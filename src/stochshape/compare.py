@@ -31,9 +31,10 @@ worse than either).
 
 A mesh with ``V`` vertices determines at most about ``V`` coefficients, so for a mesh each
 basis is used at the budgets whose basis has at most ``V / 2`` elements, and the
-encoding carries the tiny ridge of every mesh encoding (:data:`~stochshape.leastsquares.RIDGE`): a map that squeezes thin parts of a
-mesh leaves regions of the sphere without vertices, where no coefficient is determined. Plugins installed later take part without any
-change here, as long as their basis implements ``with_size``.
+encoding carries the tiny ridge of every mesh encoding (:data:`~stochshape.leastsquares.RIDGE`):
+a map that squeezes thin parts of a mesh leaves regions of the sphere without vertices,
+where no coefficient is determined. Plugins installed later take part without any change
+here, as long as their basis implements ``with_size``.
 
 Every combination of input, map, basis, budget and mode that is not measured is
 recorded as a :class:`SkippedRow` with its cause (one of :data:`SKIP_CAUSES`) and the

@@ -160,7 +160,9 @@ def merge_config(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[s
         if section == "run":
             both = [k for k in GRID_KEYS["times"] if k in table]
             if "times" in table and both:
-                raise ConfigError(f"[run] holds both times and {both[0]}; give an explicit times grid or steps and t_end")
+                raise ConfigError(
+                    f"[run] holds both times and {both[0]}; give an explicit times grid or steps and t_end"
+                )
             replaced = {k for key in table for k in GRID_KEYS.get(key, ())}
             current = {k: v for k, v in current.items() if k not in replaced}
         if section != "run" and "name" in table and table["name"] != current.get("name"):

@@ -210,7 +210,8 @@ def run_block(
     if summary is not None:
         basis = prepared.simulator.basis
         summary.n = count
-        summary.level_energy = _level_energy(paths - prepared.x0, np.asarray(basis.levels), summary.level_energy.shape[1])
+        levels = np.asarray(basis.levels)
+        summary.level_energy = _level_energy(paths - prepared.x0, levels, summary.level_energy.shape[1])
     return summary
 
 
@@ -266,7 +267,9 @@ def run_paths(
                 if total is not None:
                     total = total.merge(part)
         else:
-            total = _run_on_cluster(client, prepared, starts, block, P, first_path, n_paths, store, summary_only, bar, total)
+            total = _run_on_cluster(
+                client, prepared, starts, block, P, first_path, n_paths, store, summary_only, bar, total
+            )
     finally:
         if bar is not None:
             bar.close()

@@ -46,7 +46,9 @@ RIDGE = 1e-9
 GRAM_RCOND = 1e-12
 
 
-def normal_equations(basis_values: np.ndarray, weights: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def normal_equations(
+    basis_values: np.ndarray, weights: np.ndarray, values: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The Gram matrix ``E^T W E`` ``(K, K)`` and right-hand side ``E^T W v`` ``(K, m)``.
 
     Inputs are trusted (shapes and finiteness checked by the caller): ``basis_values``
@@ -169,5 +171,6 @@ def fit_coefficients(
     gram[np.diag_indices_from(gram)] += penalty[active]
     coef = mean.copy()
     if Ea.shape[1]:
-        coef[active] += solve_normal_equations(gram, rhs, what=f"{n} points do not determine the {K} coefficients of {basis.describe()}")
+        what = f"{n} points do not determine the {K} coefficients of {basis.describe()}"
+        coef[active] += solve_normal_equations(gram, rhs, what=what)
     return coef[:, 0] if flat else coef

@@ -576,7 +576,9 @@ def repair_mesh(
     rep[finite] = np.flatnonzero(finite)[_duplicate_representatives(v[finite], duplicate_tolerance)]
     merged = int(np.count_nonzero(rep != np.arange(len(v))))
     if merged:
-        changes.append(f"merged {merged} duplicate vertex/vertices (within {duplicate_tolerance:g} of the bounding-box diagonal)")
+        changes.append(
+            f"merged {merged} duplicate vertex/vertices (within {duplicate_tolerance:g} of the bounding-box diagonal)"
+        )
         f = rep[f]
     degenerate = _degenerate(v, f)
     if degenerate.any():

@@ -175,7 +175,9 @@ def _read_obj(data: bytes, name: str, zero_based: bool) -> tuple[np.ndarray, np.
             try:
                 vertices.append([float(x) for x in parts[1:4]])
             except ValueError:
-                raise MeshError(f"{name!r} line {number}: vertex coordinates are not numbers: {line.strip()!r}") from None
+                raise MeshError(
+                    f"{name!r} line {number}: vertex coordinates are not numbers: {line.strip()!r}"
+                ) from None
         elif key == "f":
             corners = [_obj_index(token, len(vertices), name, number, zero_based) for token in parts[1:]]
             if len(corners) < 3:

@@ -83,12 +83,13 @@ def require_memory(needed: float, what: str, fix: str) -> None:
 
 
 def require_disk(needed: float, folder: str | os.PathLike, what: str, fix: str) -> None:
-    """Raise :class:`~stochshape.errors.ResourceError` if ``folder``'s file system has less than ``needed`` bytes free."""
+    """Raise :class:`~stochshape.errors.ResourceError` if ``folder``'s file system has less room than ``needed`` bytes."""
     probe = Path(folder)
     while not probe.exists() and probe != probe.parent:
         probe = probe.parent
     free = shutil.disk_usage(probe).free
     if needed > free:
         raise ResourceError(
-            f"{what} needs {format_bytes(needed)} of disk in {str(folder)!r}, which has {format_bytes(free)} free; {fix}"
+            f"{what} needs {format_bytes(needed)} of disk in {str(folder)!r}, which has {format_bytes(free)} free; "
+            f"{fix}"
         )

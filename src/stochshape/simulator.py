@@ -477,7 +477,10 @@ class Simulator:
                 f"{what}, and this run encodes the mesh's shape through it; {remedy}, or accept the folds with "
                 "--allow-folds (allow_folds=True)"
             )
-        effect = "the shape is encoded through it as allowed" if inverted else "folded parts move with the noise of other parts"
+        if inverted:
+            effect = "the shape is encoded through it as allowed"
+        else:
+            effect = "folded parts move with the noise of other parts"
         warnings.warn(f"{what}: {effect}; {remedy}", FoldWarning, stacklevel=3)
 
     def encode(

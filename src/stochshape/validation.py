@@ -42,7 +42,9 @@ def as_array(value: Any, name: str, *, ndim: int | None = None, shape: tuple | N
     value is not numeric, has the wrong shape, or holds NaN or infinite entries.
     """
     if np.iscomplexobj(value):
-        raise InputError(f"{name} must hold real numbers, got a complex array; take .real if the imaginary part is zero")
+        raise InputError(
+            f"{name} must hold real numbers, got a complex array; take .real if the imaginary part is zero"
+        )
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
