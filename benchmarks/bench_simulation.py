@@ -80,6 +80,29 @@ def synthesis_rates(repeat: int) -> list[dict]:
     return out
 
 
+def methods(repeat: int) -> list[dict]:
+    """float32 against float64, and the fast transform against the matrix product, by degree.
+
+    Whole runs (from the mesh to all vertices) on the 40 962-vertex icosphere, 101 frames;
+    errors relative to the shape's size (its RMS radius) against the float64 matrix run.
+    """
+    v, f = sphere(6)
+    out = []
+    for degree in (15, 31, 47, 63):
+        sim = Simulator.from_config({**FINE, "basis": {"name": "spherical-harmonics", "max_degree": degree}})
+        exact = sim.run(v, f, steps=100, seed=0, synthesis="matrix")
+        scale = exact.frame.scale
+        row = {"degree": degree, "K": sim.basis.size}
+        for label, kw in (("matrix64", {"synthesis": "matrix"}), ("matrix32", {"synthesis": "matrix", "precision": "float32"}),
+                          ("transform", {"synthesis": "transform"})):
+            row[f"{label}_s"] = best_of(lambda kw=kw: sim.run(v, f, steps=100, seed=0, **kw).vertices, repeat)
+            if label != "matrix64":
+                err = np.abs(sim.run(v, f, steps=100, seed=0, **kw).vertices - exact.vertices).max() / scale
+                row[f"{label}_error"] = float(err)
+        out.append(row)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
@@ -89,12 +112,16 @@ def main() -> None:
     fine = Mesh(*sphere(7))
     jobs = [job("paper", PAPER, bunny, 40, args.repeat), job("fine", FINE, fine, 100, args.repeat)]
     rates = synthesis_rates(args.repeat)
+    by_method = methods(max(1, args.repeat // 2))
     peak = dgemm_peak()
     print(f"float64 matrix-multiply peak of this machine: {peak:.0f} GFLOP/s\n")
     print(table(jobs, ["job", "vertices", "K", "frames", "whole_s", "basis_s", "gemm_s", "bare_s", "ratio"]))
     print()
     print(table(rates, ["vertices", "degree", "frames", "synthesis_s", "gemm_s", "GFLOP/s", "share_of_gemm"]))
-    path = write_json("simulation", {"peak_gflops": peak, "jobs": jobs, "synthesis": rates})
+    print()
+    print(table(by_method, ["degree", "K", "matrix64_s", "matrix32_s", "matrix32_error", "transform_s",
+                            "transform_error"]))
+    path = write_json("simulation", {"peak_gflops": peak, "jobs": jobs, "synthesis": rates, "methods": by_method})
     print(f"\nwrote {path}")
 
 
