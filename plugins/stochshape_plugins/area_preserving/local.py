@@ -1,0 +1,201 @@
+"""Vertex-by-vertex minimisation of the area energy, many independent vertices at a time.
+
+Moving one vertex changes only the triangles around it. Vertices that share no triangle
+(an independent set: one colour class of a proper colouring of the edge graph) can
+therefore move simultaneously, each solving its own small problem, as one set of array
+operations: a nonlinear Gauss-Seidel sweep visits the colour classes in turn.
+
+Each visit is a damped Newton step on the sphere: the gradient and the Gauss-Newton
+Hessian of the vertex's energy (:mod:`.energy`) in an orthonormal frame of its tangent
+plane give a step, capped at a fraction of the distance to the nearest neighbour, that is
+halved until the vertex's energy decreases (Armijo's condition) and every triangle around
+it keeps a positive orientation; a vertex that finds no such step stays where it is. So
+each accepted move keeps the map an embedding.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .energy import Energy, corner_terms
+from .topology import adjacency, greedy_colouring
+
+__all__ = ["Stars", "tangent_frames", "newton_moves"]
+
+#: Largest step, as a fraction of the distance from the vertex to its farthest neighbour.
+STEP_CAP = 0.5
+#: Halvings tried before a vertex gives up for this visit.
+MAX_HALVINGS = 30
+#: Armijo's sufficient-decrease constant.
+ARMIJO = 1e-4
+#: Doublings of an accepted full step tried while the energy keeps falling.
+MAX_EXTENSIONS = 6
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    return x / np.linalg.norm(x, axis=1, keepdims=True)
+
+
+def _trial_energy(p0, d, step, owner, a, b, t, w, cot, energy, n) -> np.ndarray:
+    """Each vertex's energy at ``p0 + step d`` (projected onto the sphere), ``(n,)``."""
+    trial = _unit(p0 + step[:, None] * d)
+    e = corner_terms(trial[owner], a, b, t, w, energy.kind, energy.guard, cot, energy.conformal, energy.small, energy.penalty).energy
+    return np.bincount(owner, weights=e, minlength=n)
+
+
+def tangent_frames(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal tangent vectors ``(e1, e2)``, each ``(n, 3)``, with ``e1 x e2 = p`` for unit ``p``."""
+    axis = np.zeros_like(p)
+    axis[np.arange(len(p)), np.argmin(np.abs(p), axis=1)] = 1.0
+    e1 = axis - np.einsum("ij,ij->i", axis, p)[:, None] * p
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    return e1, np.cross(p, e1)
+
+
+@dataclass
+class Stars:
+    """The triangles around each vertex, as corner arrays grouped by vertex.
+
+    Attributes
+    ----------
+    faces : (F, 3) triangles (counter-clockwise seen from outside).
+    indptr : (V + 1,) corners of vertex ``i`` are ``order[indptr[i]:indptr[i + 1]]``.
+    order : (3F,) corner ids ``3 f + k`` sorted by vertex.
+    classes : independent sets of vertices covering every vertex used by a face.
+    """
+
+    faces: np.ndarray
+    indptr: np.ndarray
+    order: np.ndarray
+    classes: list[np.ndarray]
+
+    @classmethod
+    def of(cls, faces: np.ndarray, n_vertices: int, *, colour: bool = True) -> Stars:
+        """Corner arrays and, with ``colour``, a colouring (:func:`.topology.greedy_colouring`) of a mesh."""
+        cv = faces.ravel()
+        order = np.argsort(cv, kind="stable")
+        counts = np.bincount(cv, minlength=n_vertices)
+        indptr = np.r_[0, np.cumsum(counts)]
+        classes: list[np.ndarray] = []
+        if colour:
+            used = counts > 0
+            col = greedy_colouring(adjacency(faces, n_vertices))
+            classes = [np.flatnonzero(used & (col == c)) for c in range(int(col[used].max()) + 1)]
+        return cls(faces=faces, indptr=indptr, order=order, classes=[c for c in classes if len(c)])
+
+    def corners(self, verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Corner ids around ``verts`` and the position in ``verts`` each belongs to."""
+        start = self.indptr[verts]
+        count = self.indptr[verts + 1] - start
+        owner = np.repeat(np.arange(len(verts)), count)
+        offset = np.arange(owner.size) - np.repeat(np.cumsum(count) - count, count)
+        return self.order[np.repeat(start, count) + offset], owner
+
+
+def newton_moves(
+    pos: np.ndarray,
+    stars: Stars,
+    verts: np.ndarray,
+    energy: Energy,
+    tau: np.ndarray,
+    *,
+    iterations: int = 1,
+) -> int:
+    """Move the independent vertices ``verts`` by damped Newton steps on their energies, in place.
+
+    Parameters
+    ----------
+    pos : (V, 3) unit vectors, updated in place; the map must be an embedding around ``verts``.
+    stars : the mesh's corner arrays.
+    verts : (n,) vertices no two of which share a triangle.
+    energy : the level's energy (:class:`.energy.Energy`); tau : (F,) target measures.
+    iterations : Newton steps per vertex.
+
+    Returns
+    -------
+    The number of vertex moves accepted.
+    """
+    if len(verts) == 0:
+        return 0
+    corner, owner = stars.corners(verts)
+    f = corner // 3
+    k = corner % 3
+    faces = stars.faces
+    ia = faces[f, (k + 1) % 3]
+    ib = faces[f, (k + 2) % 3]
+    t = tau[f]
+    w = energy.weight[f]
+    cot = np.stack([energy.cot[f, k], energy.cot[f, (k + 1) % 3], energy.cot[f, (k + 2) % 3]], axis=1)
+    n = len(verts)
+    a = pos[ia]
+    b = pos[ib]
+    starts = np.r_[0, np.flatnonzero(np.diff(owner)) + 1]
+    accepted = 0
+    for _ in range(iterations):
+        p0 = pos[verts]
+        P = p0[owner]
+        ring = np.maximum(np.linalg.norm(a - P, axis=1), np.linalg.norm(b - P, axis=1))
+        terms = corner_terms(P, a, b, t, w, energy.kind, energy.guard, cot, energy.conformal, energy.small, energy.penalty, gradient=True)
+        e0 = np.bincount(owner, weights=terms.energy, minlength=n)
+        e1, e2 = tangent_frames(p0)
+        E1, E2 = e1[owner], e2[owner]
+        Gx = np.bincount(owner, weights=np.einsum("ij,ij->i", terms.grad, E1), minlength=n)
+        Gy = np.bincount(owner, weights=np.einsum("ij,ij->i", terms.grad, E2), minlength=n)
+        iso = np.bincount(owner, weights=np.broadcast_to(terms.iso, owner.shape), minlength=n)
+        Hxx = iso.copy()
+        Hxy = np.zeros(n)
+        Hyy = iso
+        for c, v in terms.hess:
+            vx = np.einsum("ij,ij->i", v, E1)
+            vy = np.einsum("ij,ij->i", v, E2)
+            Hxx += np.bincount(owner, weights=c * vx * vx, minlength=n)
+            Hxy += np.bincount(owner, weights=c * vx * vy, minlength=n)
+            Hyy += np.bincount(owner, weights=c * vy * vy, minlength=n)
+        damp = 1e-9 * (Hxx + Hyy) + 1e-300
+        Hxx += damp
+        Hyy += damp
+        dethess = Hxx * Hyy - Hxy * Hxy
+        dx = -(Hyy * Gx - Hxy * Gy) / dethess
+        dy = -(Hxx * Gy - Hxy * Gx) / dethess
+        slope = Gx * dx + Gy * dy  # negative for a descent step
+        d = dx[:, None] * e1 + dy[:, None] * e2
+        length = np.linalg.norm(d, axis=1)
+        cap = STEP_CAP * np.maximum.reduceat(ring, starts)
+        scale = np.minimum(1.0, cap / np.maximum(length, 1e-300))
+        d *= scale[:, None]
+        slope *= scale
+        step = np.ones(n)
+        active = (np.isfinite(slope) & (slope < 0)) | ~np.isfinite(e0)
+        done = np.zeros(n, dtype=bool)
+        new = p0.copy()
+        e_best = e0.copy()
+        for _h in range(MAX_HALVINGS):
+            if not active.any():
+                break
+            e_new = _trial_energy(p0, d, step, owner, a, b, t, w, cot, energy, n)
+            # an infinite current energy (a triangle already too large) accepts any valid point
+            good = active & np.isfinite(e_new) & ((e_new <= e0 + ARMIJO * step * slope) | ~np.isfinite(e0))
+            new[good] = _unit(p0[good] + step[good, None] * d[good])
+            e_best[good] = e_new[good]
+            done |= good
+            active &= ~good
+            step[active] *= 0.5
+        # a full step that was accepted may be too short (Newton on a barrier far from its
+        # minimum only doubles the smallest area): try longer ones while the energy falls
+        dlen = np.linalg.norm(d, axis=1)
+        grow = done & (step >= 1.0)
+        for _g in range(MAX_EXTENSIONS):
+            grow &= 2.0 * step * dlen <= cap
+            if not grow.any():
+                break
+            step[grow] *= 2.0
+            e_new = _trial_energy(p0, d, step, owner, a, b, t, w, cot, energy, n)
+            better = grow & np.isfinite(e_new) & (e_new < e_best)
+            new[better] = _unit(p0[better] + step[better, None] * d[better])
+            e_best[better] = e_new[better]
+            grow = better
+        pos[verts[done]] = new[done]
+        accepted += int(done.sum())
+    return accepted
