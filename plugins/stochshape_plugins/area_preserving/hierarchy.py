@@ -1,23 +1,29 @@
 """A hierarchy of coarser meshes by rounds of independent half-edge collapses.
 
-A half-edge collapse ``u -> w`` removes vertex ``u``: the two triangles on the edge
-``u w`` disappear and ``w`` takes ``u``'s place in the others. On a closed surface it
-keeps the topology (a manifold of the same genus) exactly when ``u`` and ``w`` have
-precisely two common neighbours, the link condition of Dey, Edelsbrunner, Guha &
-Nekhayev (1999); every triangulated sphere but the tetrahedron has such an edge
-(Steinitz), so collapses can go on down to four vertices.
+A half-edge collapse ``u -> w`` removes vertex ``u``: the two triangles on the edge ``u w``
+disappear and ``w`` takes ``u``'s place in the others. On a closed surface it keeps the
+topology exactly when ``u`` and ``w`` have precisely two common neighbours (the link condition
+of Dey, Edelsbrunner, Guha & Nekhayev 1999), and every triangulated sphere but the tetrahedron
+has such an edge, so collapses can go on down to four vertices.
 
-One *round* collapses many edges at once: vertices whose closed neighbourhoods are
-disjoint (graph distance at least 3), chosen shortest edge first, so that the collapses
-of a round touch disjoint sets of triangles, their link conditions can all be checked on
-the mesh before the round, and the reverse step (inserting the round's vertices back) can
-place them all at once. Each vertex carries a *mass* (its share of the surface area); a
-removed vertex passes its mass in equal parts to its neighbours, and each level's
-triangles get target areas from the masses (a corner's share is the vertex mass over the
-number of its triangles), so every level's targets sum to the surface area.
+One *round* collapses many edges at once: vertices whose closed neighbourhoods are disjoint
+(graph distance at least 3), so that the collapses of a round touch disjoint sets of
+triangles, their link conditions can all be checked on the mesh before the round, and the
+reverse step can place all their vertices at once (:mod:`.insertion`). Within the round, a
+vertex's collapse is chosen by the quadric error of Garland & Heckbert (1997): the area-weighted
+squared distance from its partner to the planes of the triangles merged into it so far, which
+removes vertices from flat regions first and keeps the ones that carry the shape (the rims of
+thin parts); edge length breaks ties. Collapses that would turn a surviving triangle's normal
+by more than :data:`MAX_TURN` are avoided while others remain.
 
-Reference: T. K. Dey, H. Edelsbrunner, S. Guha, D. V. Nekhayev, "Topology preserving edge
-contraction", Publ. Inst. Math. (Beograd) 66(80) (1999) 23-45.
+Each vertex carries a *mass*, its share of the surface area; a removed vertex's mass goes to
+its partner, so a coarse vertex's mass is the area of the cluster of fine vertices merged into
+it, and each level's triangles get target areas from the masses: a corner's share is the
+vertex's mass over the number of its triangles. Every level's targets sum to the surface area.
+
+References: T. K. Dey, H. Edelsbrunner, S. Guha, D. V. Nekhayev, "Topology preserving edge
+contraction", Publ. Inst. Math. (Beograd) 66(80) (1999) 23-45; M. Garland, P. S. Heckbert,
+"Surface simplification using quadric error metrics", SIGGRAPH 1997, 209-216.
 """
 
 from __future__ import annotations
@@ -29,14 +35,18 @@ import scipy.sparse as sp
 
 from stochshape.errors import NumericalError
 
+from .energy import cross
 from .topology import adjacency, ball_min
 
-__all__ = ["Round", "Hierarchy", "build_hierarchy", "corner_targets"]
+__all__ = ["Round", "Hierarchy", "build_hierarchy", "corner_targets", "MAX_TURN"]
 
-#: Resolution of the quantised edge lengths that order the collapses (relative to a unit-area
-#: surface): ties at this resolution are broken by vertex index, so the order does not change
-#: under rigid motions, whose round-off moves a length by ~1e-16.
-LENGTH_QUANTUM = 2.0**-32
+#: Collapses that turn a surviving triangle's normal by more than this (degrees) are avoided.
+MAX_TURN = 78.0
+
+#: Costs are rounded to this resolution (for a unit-area surface), and ties broken by vertex index,
+#: so that the order of the collapses does not change under a rigid motion, whose round-off
+#: moves a cost by ~1e-16 relative.
+COST_QUANTUM = 2.0**-40
 
 
 @dataclass(frozen=True)
@@ -63,18 +73,13 @@ class Hierarchy:
 
     Attributes
     ----------
-    rounds : the rounds, ``rounds[0]`` starting from the input mesh.
+    rounds : the rounds; ``rounds[0]`` starts from the input mesh (empty for a tetrahedron).
     base_faces : (4, 3) the tetrahedron's triangles; ``base_targets`` their target areas.
     """
 
     rounds: list[Round]
     base_faces: np.ndarray
     base_targets: np.ndarray
-
-    @property
-    def base_vertices(self) -> np.ndarray:
-        """The four vertices of the tetrahedron (sorted)."""
-        return np.unique(self.base_faces)
 
 
 def corner_targets(faces: np.ndarray, mass: np.ndarray) -> np.ndarray:
@@ -85,25 +90,24 @@ def corner_targets(faces: np.ndarray, mass: np.ndarray) -> np.ndarray:
 
 
 def _common_neighbours(adj: sp.csr_matrix, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """``|N(src) & N(dst)|`` for each pair (vertices adjacent in ``adj``)."""
+    """``|N(src) & N(dst)|`` for each pair of adjacent vertices."""
     n = adj.shape[0]
     a = adj.astype(np.int32)
     c = (a @ a).tocsr()
     c.sort_indices()
     rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(c.indptr))
     keys = rows * n + c.indices
-    pos = np.searchsorted(keys, src * n + dst)
-    pos = np.minimum(pos, len(keys) - 1)
-    found = keys[pos] == src * n + dst
-    return np.where(found, c.data[pos], 0)
+    want = src * n + dst
+    pos = np.minimum(np.searchsorted(keys, want), len(keys) - 1)
+    return np.where(keys[pos] == want, c.data[pos], 0)
 
 
 def _normal_turn(vertices: np.ndarray, fc: np.ndarray, dst: np.ndarray) -> np.ndarray:
     """The smallest cosine between a surviving triangle's normal before and after each collapse.
 
     Half-edge ``h = 3 f + k`` runs from corner ``k`` of face ``f`` to the next corner, and its
-    collapse moves ``fc[f, k]`` onto ``dst[h]``. Returns ``(3F,)``: 1 when no triangle turns,
-    -1 for a reversal (or a triangle that becomes degenerate).
+    collapse moves ``fc[f, k]`` onto ``dst[h]``. Returns ``(3F,)``: 1 when no triangle turns, -1 for
+    a reversal or a triangle that becomes degenerate.
     """
     n = len(vertices)
     corner_vertex = fc.ravel()
@@ -122,8 +126,8 @@ def _normal_turn(vertices: np.ndarray, fc: np.ndarray, dst: np.ndarray) -> np.nd
     w = dst[pair_h]
     keep = (a != w) & (b != w)
     xu, xw, xa, xb = vertices[u], vertices[w], vertices[a], vertices[b]
-    n_old = np.cross(xa - xu, xb - xu)
-    n_new = np.cross(xa - xw, xb - xw)
+    n_old = cross(xa - xu, xb - xu)
+    n_new = cross(xa - xw, xb - xw)
     norm = np.linalg.norm(n_old, axis=1) * np.linalg.norm(n_new, axis=1)
     cos = np.einsum("ij,ij->i", n_old, n_new) / np.maximum(norm, 1e-300)
     cos = np.where(keep, np.where(norm > 0, cos, -1.0), 1.0)
@@ -132,15 +136,29 @@ def _normal_turn(vertices: np.ndarray, fc: np.ndarray, dst: np.ndarray) -> np.nd
     return out
 
 
-def build_hierarchy(vertices: np.ndarray, faces: np.ndarray, mass: np.ndarray, spread: str = "partner",
-                    max_turn: float = 78.0, order_by: str = "length") -> Hierarchy:
+def _quadrics(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Garland-Heckbert quadrics ``(V, 4, 4)``: area-weighted sums of the planes of each vertex's triangles."""
+    a, b, c = (vertices[faces[:, i]] for i in range(3))
+    nrm = cross(b - a, c - a)
+    dbl = np.linalg.norm(nrm, axis=1)
+    unit_n = nrm / np.maximum(dbl, 1e-300)[:, None]
+    plane = np.concatenate([unit_n, -np.einsum("ij,ij->i", unit_n, a)[:, None]], axis=1)
+    per_face = (0.5 * dbl)[:, None, None] * plane[:, :, None] * plane[:, None, :]
+    q = np.zeros((len(vertices), 16))
+    for i in range(3):
+        q += np.stack([np.bincount(faces[:, i], weights=per_face.reshape(-1, 16)[:, j], minlength=len(vertices))
+                       for j in range(16)], axis=1)
+    return q.reshape(-1, 4, 4)
+
+
+def build_hierarchy(vertices: np.ndarray, faces: np.ndarray, mass: np.ndarray) -> Hierarchy:
     """Collapse a closed genus-0 mesh to a tetrahedron in rounds of independent collapses.
 
     Parameters
     ----------
     vertices : (V, 3) positions of a unit-area surface (they order the collapses).
     faces : (F, 3) triangles of a closed, manifold genus-0 mesh.
-    mass : (V,) vertex masses (for instance a third of the area of the triangles around each).
+    mass : (V,) vertex masses (a third of the area of the triangles around each).
 
     Returns
     -------
@@ -149,47 +167,45 @@ def build_hierarchy(vertices: np.ndarray, faces: np.ndarray, mass: np.ndarray, s
     Raises
     ------
     NumericalError
-        If no collapse satisfies the link condition before four vertices are left (which
-        cannot happen on a valid triangulated sphere).
+        If no collapse satisfies the link condition before four vertices are left (which cannot
+        happen on a valid triangulated sphere).
     """
     n = len(vertices)
     fc = np.asarray(faces, dtype=np.int64)
     m = np.asarray(mass, dtype=np.float64).copy()
-    total_mass = float(m.sum())
+    quadric = _quadrics(vertices, fc)
     alive = np.zeros(n, dtype=bool)
     alive[fc.ravel()] = True
     eye = sp.identity(n, dtype=np.int8, format="csr")
     rounds: list[Round] = []
     big = np.iinfo(np.int64).max
+    min_cos = np.cos(np.radians(MAX_TURN))
     while alive.sum() > 4:
         adj = adjacency(fc, n)
         src = fc.ravel()
         dst = fc[:, [1, 2, 0]].ravel()
         ok = _common_neighbours(adj, src, dst) == 2
-        if max_turn < 180.0:
-            flat = ok & (_normal_turn(vertices, fc, dst) >= np.cos(np.radians(max_turn)))
-            if flat.any():
-                ok = flat
-        length = np.linalg.norm(vertices[src] - vertices[dst], axis=1)
-        if order_by == "mass":
-            merged = (m[src] + m[dst]) / total_mass
-            cost = np.round(merged / LENGTH_QUANTUM * 1e-3).astype(np.int64)
-        else:
-            cost = np.round(length / LENGTH_QUANTUM).astype(np.int64)
+        flat = ok & (_normal_turn(vertices, fc, dst) >= min_cos)
+        if flat.any():
+            ok = flat
         cand = np.flatnonzero(ok)
         if cand.size == 0:
             raise NumericalError(
                 f"mesh simplification stalled at {int(alive.sum())} vertices: no edge satisfies the link "
                 "condition; is the mesh a closed genus-0 manifold?"
             )
-        # the best collapse of each vertex: lowest cost, then lowest partner index
-        order = cand[np.lexsort((dst[cand], cost[cand], src[cand]))]
-        first = np.r_[True, src[order][1:] != src[order][:-1]]
-        best = order[first]
-        u_all, w_all, c_all = src[best], dst[best], cost[best]
-        # priority: rank by (cost, vertex)
+        xw = np.concatenate([vertices[dst[cand]], np.ones((cand.size, 1))], axis=1)
+        error = np.maximum(np.einsum("ij,ijk,ik->i", xw, quadric[src[cand]], xw), 0.0)
+        length = np.linalg.norm(vertices[src[cand]] - vertices[dst[cand]], axis=1)
+        q_err = np.round(error / COST_QUANTUM).astype(np.int64)
+        q_len = np.round(length / COST_QUANTUM**0.5).astype(np.int64)
+        # the best collapse of each vertex: lowest error, then shortest edge, then lowest partner
+        by_vertex = np.lexsort((dst[cand], q_len, q_err, src[cand]))
+        sorted_src = src[cand][by_vertex]
+        best = by_vertex[np.r_[True, sorted_src[1:] != sorted_src[:-1]]]
+        u_all, w_all = src[cand][best], dst[cand][best]
         rank = np.empty(len(u_all), dtype=np.int64)
-        rank[np.lexsort((u_all, c_all))] = np.arange(len(u_all))
+        rank[np.lexsort((u_all, q_len[best], q_err[best]))] = np.arange(len(u_all))
         prio = np.full(n, big, dtype=np.int64)
         prio[u_all] = rank
         partner = np.full(n, -1, dtype=np.int64)
@@ -197,30 +213,22 @@ def build_hierarchy(vertices: np.ndarray, faces: np.ndarray, mass: np.ndarray, s
         closed = (adj + eye).tocsr()
         selected = np.zeros(n, dtype=bool)
         blocked = np.zeros(n, dtype=bool)
-        for _ in range(4):
+        for _ in range(4):  # a vertex is picked when it has the lowest priority within distance 2
             p = np.where(blocked, big, prio)
             pick = (p < big) & (p == ball_min(ball_min(p, closed), closed))
             if not pick.any():
                 break
             selected |= pick
-            near = closed @ (closed @ pick.astype(np.int32))
-            blocked |= near > 0
+            blocked |= (closed @ (closed @ pick.astype(np.int32))) > 0
         u = np.flatnonzero(selected)
         surplus = int(alive.sum()) - 4
         if len(u) > surplus:
-            u = u[np.argsort(prio[u])[:surplus]]
-            u.sort()
+            u = np.sort(u[np.argsort(prio[u])[:surplus]])
         w = partner[u]
-        targets = corner_targets(fc, m)
-        rounds.append(Round(faces=fc, targets=targets, removed=u, partner=w))
-        if spread == "ring":  # pass each removed vertex's mass to its neighbours in equal parts
-            deg = np.diff(adj.indptr)[u]
-            ring = adj[u]
-            share = np.repeat(m[u] / deg, np.diff(ring.indptr))
-            np.add.at(m, ring.indices, share)
-        else:  # to its partner: a vertex's mass is the area of the cluster merged into it
-            np.add.at(m, w, m[u])
+        rounds.append(Round(faces=fc, targets=corner_targets(fc, m), removed=u, partner=w))
+        np.add.at(m, w, m[u])
         m[u] = 0.0
+        quadric[w] += quadric[u]
         alive[u] = False
         relabel = np.arange(n)
         relabel[u] = w

@@ -1,16 +1,17 @@
 """Vertex-by-vertex minimisation of the area energy, many independent vertices at a time.
 
-Moving one vertex changes only the triangles around it. Vertices that share no triangle
-(an independent set: one colour class of a proper colouring of the edge graph) can
-therefore move simultaneously, each solving its own small problem, as one set of array
-operations: a nonlinear Gauss-Seidel sweep visits the colour classes in turn.
+Moving one vertex changes only the triangles around it. Vertices that share no triangle (an
+independent set: one colour class of a proper colouring of the edge graph) can therefore move
+simultaneously, each solving its own small problem, as one set of array operations; a sweep of
+nonlinear Gauss-Seidel visits the colour classes in turn.
 
-Each visit is a damped Newton step on the sphere: the gradient and the Gauss-Newton
-Hessian of the vertex's energy (:mod:`.energy`) in an orthonormal frame of its tangent
-plane give a step, capped at a fraction of the distance to the nearest neighbour, that is
-halved until the vertex's energy decreases (Armijo's condition) and every triangle around
-it keeps a positive orientation; a vertex that finds no such step stays where it is. So
-each accepted move keeps the map an embedding.
+Each visit is a damped Newton step on the sphere: the gradient and the Gauss-Newton Hessian of
+the vertex's energy (:mod:`.energy`) in an orthonormal frame of its tangent plane give a step,
+capped at half the distance to the farthest neighbour, that is halved until the vertex's
+energy decreases (Armijo's condition); an accepted full step is doubled while the energy keeps
+falling (far from its minimum, Newton's step on a barrier only doubles the smallest area). The
+energy is infinite unless every triangle around the vertex is positively oriented, so every
+accepted move keeps the map an embedding; a vertex that finds no such step stays where it is.
 """
 
 from __future__ import annotations
@@ -22,35 +23,28 @@ import numpy as np
 from .energy import Energy, corner_terms
 from .topology import adjacency, greedy_colouring
 
-__all__ = ["Stars", "tangent_frames", "newton_moves"]
+__all__ = ["Stars", "tangent_frames", "unit", "newton_moves", "relax"]
 
 #: Largest step, as a fraction of the distance from the vertex to its farthest neighbour.
 STEP_CAP = 0.5
 #: Halvings tried before a vertex gives up for this visit.
 MAX_HALVINGS = 30
-#: Armijo's sufficient-decrease constant.
-ARMIJO = 1e-4
 #: Doublings of an accepted full step tried while the energy keeps falling.
 MAX_EXTENSIONS = 6
+#: Armijo's sufficient-decrease constant.
+ARMIJO = 1e-4
 
 
-def _unit(x: np.ndarray) -> np.ndarray:
-    return x / np.linalg.norm(x, axis=1, keepdims=True)
-
-
-def _trial_energy(p0, d, step, owner, a, b, t, w, cot, energy, n) -> np.ndarray:
-    """Each vertex's energy at ``p0 + step d`` (projected onto the sphere), ``(n,)``."""
-    trial = _unit(p0 + step[:, None] * d)
-    e = corner_terms(trial[owner], a, b, t, w, energy.kind, energy.guard, cot, energy.conformal, energy.small, energy.penalty).energy
-    return np.bincount(owner, weights=e, minlength=n)
+def unit(x: np.ndarray) -> np.ndarray:
+    """Rows of ``x`` scaled to unit length."""
+    return x / np.sqrt(np.einsum("ij,ij->i", x, x))[:, None]
 
 
 def tangent_frames(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Orthonormal tangent vectors ``(e1, e2)``, each ``(n, 3)``, with ``e1 x e2 = p`` for unit ``p``."""
     axis = np.zeros_like(p)
     axis[np.arange(len(p)), np.argmin(np.abs(p), axis=1)] = 1.0
-    e1 = axis - np.einsum("ij,ij->i", axis, p)[:, None] * p
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e1 = unit(axis - np.einsum("ij,ij->i", axis, p)[:, None] * p)
     return e1, np.cross(p, e1)
 
 
@@ -61,9 +55,10 @@ class Stars:
     Attributes
     ----------
     faces : (F, 3) triangles (counter-clockwise seen from outside).
-    indptr : (V + 1,) corners of vertex ``i`` are ``order[indptr[i]:indptr[i + 1]]``.
+    indptr : (V + 1,) the corners of vertex ``i`` are ``order[indptr[i]:indptr[i + 1]]``.
     order : (3F,) corner ids ``3 f + k`` sorted by vertex.
-    classes : independent sets of vertices covering every vertex used by a face.
+    classes : independent sets of vertices covering every vertex used by a face (empty unless
+        built with ``colour=True``).
     """
 
     faces: np.ndarray
@@ -123,21 +118,31 @@ def newton_moves(
     f = corner // 3
     k = corner % 3
     faces = stars.faces
-    ia = faces[f, (k + 1) % 3]
-    ib = faces[f, (k + 2) % 3]
+    a = pos[faces[f, (k + 1) % 3]]
+    b = pos[faces[f, (k + 2) % 3]]
     t = tau[f]
     w = energy.weight[f]
     cot = np.stack([energy.cot[f, k], energy.cot[f, (k + 1) % 3], energy.cot[f, (k + 2) % 3]], axis=1)
     n = len(verts)
-    a = pos[ia]
-    b = pos[ib]
     starts = np.r_[0, np.flatnonzero(np.diff(owner)) + 1]
+
+    def trial_energy(p0: np.ndarray, d: np.ndarray, step: np.ndarray, sel: np.ndarray) -> np.ndarray:
+        """Energies at ``p0 + step d`` (projected onto the sphere) of the vertices ``sel``."""
+        out = np.full(n, np.inf)
+        rows = sel[owner]
+        trial = unit(p0[sel] + step[sel, None] * d[sel])
+        where = np.full(n, -1)
+        where[np.flatnonzero(sel)] = np.arange(int(sel.sum()))
+        e = corner_terms(trial[where[owner[rows]]], a[rows], b[rows], t[rows], w[rows], energy, cot[rows]).energy
+        out[sel] = np.bincount(where[owner[rows]], weights=e, minlength=int(sel.sum()))
+        return out
+
     accepted = 0
     for _ in range(iterations):
         p0 = pos[verts]
         P = p0[owner]
-        ring = np.maximum(np.linalg.norm(a - P, axis=1), np.linalg.norm(b - P, axis=1))
-        terms = corner_terms(P, a, b, t, w, energy.kind, energy.guard, cot, energy.conformal, energy.small, energy.penalty, gradient=True)
+        ring = np.sqrt(np.maximum(np.einsum("ij,ij->i", a - P, a - P), np.einsum("ij,ij->i", b - P, b - P)))
+        terms = corner_terms(P, a, b, t, w, energy, cot, gradient=True)
         e0 = np.bincount(owner, weights=terms.energy, minlength=n)
         e1, e2 = tangent_frames(p0)
         E1, E2 = e1[owner], e2[owner]
@@ -161,41 +166,46 @@ def newton_moves(
         dy = -(Hxx * Gy - Hxy * Gx) / dethess
         slope = Gx * dx + Gy * dy  # negative for a descent step
         d = dx[:, None] * e1 + dy[:, None] * e2
-        length = np.linalg.norm(d, axis=1)
+        length = np.sqrt(np.einsum("ij,ij->i", d, d))
         cap = STEP_CAP * np.maximum.reduceat(ring, starts)
         scale = np.minimum(1.0, cap / np.maximum(length, 1e-300))
         d *= scale[:, None]
         slope *= scale
+        dlen = length * scale
         step = np.ones(n)
+        # a vertex whose energy is already infinite may take any step to a valid point
         active = (np.isfinite(slope) & (slope < 0)) | ~np.isfinite(e0)
         done = np.zeros(n, dtype=bool)
-        new = p0.copy()
-        e_best = e0.copy()
+        best = e0.copy()
         for _h in range(MAX_HALVINGS):
             if not active.any():
                 break
-            e_new = _trial_energy(p0, d, step, owner, a, b, t, w, cot, energy, n)
-            # an infinite current energy (a triangle already too large) accepts any valid point
+            e_new = trial_energy(p0, d, step, active)
             good = active & np.isfinite(e_new) & ((e_new <= e0 + ARMIJO * step * slope) | ~np.isfinite(e0))
-            new[good] = _unit(p0[good] + step[good, None] * d[good])
-            e_best[good] = e_new[good]
+            best[good] = e_new[good]
             done |= good
             active &= ~good
             step[active] *= 0.5
-        # a full step that was accepted may be too short (Newton on a barrier far from its
-        # minimum only doubles the smallest area): try longer ones while the energy falls
-        dlen = np.linalg.norm(d, axis=1)
         grow = done & (step >= 1.0)
         for _g in range(MAX_EXTENSIONS):
             grow &= 2.0 * step * dlen <= cap
             if not grow.any():
                 break
-            step[grow] *= 2.0
-            e_new = _trial_energy(p0, d, step, owner, a, b, t, w, cot, energy, n)
-            better = grow & np.isfinite(e_new) & (e_new < e_best)
-            new[better] = _unit(p0[better] + step[better, None] * d[better])
-            e_best[better] = e_new[better]
+            step2 = np.where(grow, 2.0 * step, step)
+            e_new = trial_energy(p0, d, step2, grow)
+            better = grow & np.isfinite(e_new) & (e_new < best)
+            step[better] = step2[better]
+            best[better] = e_new[better]
             grow = better
-        pos[verts[done]] = new[done]
+        if done.any():
+            pos[verts[done]] = unit(p0[done] + step[done, None] * d[done])
         accepted += int(done.sum())
     return accepted
+
+
+def relax(pos: np.ndarray, stars: Stars, energy: Energy, sweeps: int) -> None:
+    """Nonlinear Gauss-Seidel sweeps over the colour classes of ``stars``, in place."""
+    for _ in range(sweeps):
+        tau = energy.targets * energy.total_measure(pos, stars.faces)
+        for cls in stars.classes:
+            newton_moves(pos, stars, cls, energy, tau)

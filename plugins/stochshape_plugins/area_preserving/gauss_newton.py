@@ -1,0 +1,161 @@
+"""Gauss-Newton steps of the area energy for all vertices at once, never folding a triangle.
+
+A vertex-by-vertex sweep (:mod:`.local`) moves area only between neighbouring triangles, so a
+deficit that has to travel far (a thin limb that needs more of the sphere) takes many sweeps.
+A Gauss-Newton step couples every vertex through one sparse linear system and moves area
+across the whole mesh at once.
+
+Each step: the gradient ``g`` and the Gauss-Newton Hessian ``H = sum_f sum_t c_ft J_ft^T J_ft``
+(``J_ft`` the gradient of the logarithm of one term's ratio in the tangent coordinates of the
+triangle's three corners, see :mod:`.energy`) give, with Levenberg-Marquardt damping, the
+displacement ``(H + lambda diag(H)) d = -g``. ``H + lambda diag(H)`` is symmetric positive
+definite, so it is factored by SuperLU in a minimum-degree order of ``A + A^T`` without pivoting
+(a Cholesky factorisation in all but name). The step ``s d`` (each vertex moved in its tangent
+plane, then projected back onto the sphere) is halved from ``s = 1`` until the energy decreases;
+the energy is infinite if any triangle is not positively oriented, so an accepted step keeps the
+map an embedding. The sparsity pattern of ``H`` is that of the mesh's vertex adjacency (2 x 2
+blocks), computed once per mesh level and reused.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .energy import Energy, corner_terms
+from .local import tangent_frames, unit
+
+__all__ = ["Assembler", "gauss_newton"]
+
+#: The Levenberg-Marquardt damping, relative to the diagonal of the Gauss-Newton Hessian.
+DAMPING = 1e-4
+#: Smallest step fraction tried before giving up.
+MIN_STEP = 1e-3
+#: Stop when a step lowers the energy by less than this fraction.
+RELATIVE_DECREASE = 1e-4
+
+
+class Assembler:
+    """Gradient and Gauss-Newton Hessian of the energy of one mesh, with a cached sparsity pattern.
+
+    Parameters
+    ----------
+    faces : (F, 3) triangles; n_vertices : V.
+    """
+
+    def __init__(self, faces: np.ndarray, n_vertices: int) -> None:
+        self.faces = faces
+        self.n = n_vertices
+        F = len(faces)
+        dof = (2 * faces[:, :, None] + np.arange(2)[None, None, :]).reshape(F, 6)
+        rows = np.repeat(dof, 6, axis=1).ravel()
+        cols = np.tile(dof, (1, 6)).ravel()
+        key = rows * (2 * n_vertices) + cols
+        unique, self.slot = np.unique(key, return_inverse=True)
+        self.rows = unique // (2 * n_vertices)
+        self.cols = unique % (2 * n_vertices)
+        self.indptr = np.r_[0, np.cumsum(np.bincount(self.rows, minlength=2 * n_vertices))]
+        self.diag_slot = np.flatnonzero(self.rows == self.cols)
+        self.diag_dof = self.rows[self.diag_slot]
+
+    def __call__(self, pos: np.ndarray, energy: Energy, tau: np.ndarray):
+        """Energy, gradient ``(2V,)``, Hessian (CSC, ``(2V, 2V)``) and the tangent frames used."""
+        faces = self.faces
+        F = len(faces)
+        e1, e2 = tangent_frames(pos)
+        J = None
+        grad = np.zeros((F, 6))
+        iso = np.zeros((F, 3))
+        total = 0.0
+        coefs: list[np.ndarray] = []
+        for k in range(3):
+            order = [k, (k + 1) % 3, (k + 2) % 3]
+            p, a, b = (pos[faces[:, i]] for i in order)
+            t = corner_terms(p, a, b, tau, energy.weight, energy, energy.cot[:, order], gradient=True)
+            if k == 0:
+                total = float(t.energy.sum())
+                J = np.zeros((len(t.hess), F, 6))
+                coefs = [c for c, _ in t.hess]
+            v = faces[:, k]
+            E1, E2 = e1[v], e2[v]
+            grad[:, 2 * k] = np.einsum("ij,ij->i", t.grad, E1)
+            grad[:, 2 * k + 1] = np.einsum("ij,ij->i", t.grad, E2)
+            for j, (_, vec) in enumerate(t.hess):
+                J[j, :, 2 * k] = np.einsum("ij,ij->i", vec, E1)
+                J[j, :, 2 * k + 1] = np.einsum("ij,ij->i", vec, E2)
+            iso[:, k] = np.broadcast_to(t.iso, (F,))
+        n2 = 2 * self.n
+        dof = (2 * faces[:, :, None] + np.arange(2)[None, None, :]).reshape(F, 6)
+        g = np.bincount(dof.ravel(), weights=grad.ravel(), minlength=n2)
+        local = np.zeros((F, 6, 6))
+        for c, Jt in zip(coefs, J):
+            local += c[:, None, None] * Jt[:, :, None] * Jt[:, None, :]
+        data = np.bincount(self.slot, weights=local.ravel(), minlength=len(self.rows))
+        diag_iso = np.bincount(dof[:, 0::2].ravel(), weights=iso.ravel(), minlength=n2)
+        diag_iso += np.bincount(dof[:, 1::2].ravel(), weights=iso.ravel(), minlength=n2)
+        data[self.diag_slot] += diag_iso[self.diag_dof]
+        H = sp.csr_matrix((data, self.cols, self.indptr), shape=(n2, n2))
+        return total, g, H, e1, e2
+
+
+def gauss_newton(
+    pos: np.ndarray,
+    faces: np.ndarray,
+    energy: Energy,
+    *,
+    iterations: int = 10,
+    assembler: Assembler | None = None,
+    info: dict | None = None,
+) -> np.ndarray:
+    """Gauss-Newton steps on the whole map; returns the new positions (an embedding, if ``pos`` is).
+
+    Parameters
+    ----------
+    pos : (V, 3) unit vectors, an embedding of ``faces``; vertices used by no face stay.
+    faces : (F, 3); energy : the level's energy.
+    iterations : the most steps (it stops earlier when a step gains less than
+        :data:`RELATIVE_DECREASE` or no step lowers the energy).
+    assembler : a cached :class:`Assembler` of ``faces``.
+    info : filled with ``"steps"``: ``(energy before, energy after, step fraction)`` per step.
+    """
+    pos = pos.copy()
+    used = np.zeros(len(pos), dtype=bool)
+    used[faces.ravel()] = True
+    assemble = assembler if assembler is not None else Assembler(faces, len(pos))
+    steps = []
+    for _ in range(iterations):
+        tau = energy.targets * energy.total_measure(pos, faces)
+        e0, g, H, e1, e2 = assemble(pos, energy, tau)
+        if not np.isfinite(e0):
+            break
+        diag = H.diagonal()
+        diag = np.where(used.repeat(2) & (diag > 0), diag, max(float(diag.max()), 1.0))
+        A = (H + sp.diags(DAMPING * diag)).tocsc()
+        try:
+            lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+            d = lu.solve(-g)
+        except RuntimeError:
+            break
+        if not np.all(np.isfinite(d)):
+            break
+        disp = d[0::2, None] * e1 + d[1::2, None] * e2
+        disp[~used] = 0.0
+        step = 1.0
+        e_new = np.inf
+        while step >= MIN_STEP:
+            trial = pos.copy()
+            trial[used] = unit(pos[used] + step * disp[used])
+            e_new = float(energy.face_energy(trial, faces, tau).sum())
+            if e_new < e0:
+                break
+            step *= 0.5
+        if not e_new < e0:
+            break
+        steps.append((e0, e_new, step))
+        pos = trial
+        if e0 - e_new < RELATIVE_DECREASE * e0:
+            break
+    if info is not None:
+        info["steps"] = steps
+    return pos

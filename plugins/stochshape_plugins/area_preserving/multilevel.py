@@ -1,0 +1,158 @@
+"""The coarse-to-fine schedule: from the base tetrahedron to the input mesh, level by level.
+
+Levels are undone one round at a time (:mod:`.insertion`); the map is relaxed whenever the number
+of vertices has grown by :data:`GROWTH` since the last relaxation (after every round on small
+meshes), and at the finest level. A relaxation of a level with fewer than :data:`GLOBAL_BELOW`
+triangles starts with Gauss-Newton steps of the whole map (:mod:`.gauss_newton`), which are cheap
+there; every relaxation ends with sweeps of vertex-by-vertex Newton steps (:mod:`.local`).
+
+Energies per level (:mod:`.energy`): targets from the hierarchy's masses (the input's triangle
+areas at the finest level); the solid-angle energy while triangles are large (fewer than
+:data:`FLAT_FROM` of them), the chord-area energy after; the conformal term measured against
+equilateral triangles on coarse levels and against the input's triangles at the finest.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from .energy import Energy, reference_cotangents
+from .density_step import log_ratios, density_step
+from .gauss_newton import Assembler, gauss_newton
+from .hierarchy import Hierarchy
+from .insertion import insert_round, place_tetrahedron
+from .local import Stars, relax
+
+__all__ = ["coarse_to_fine", "level_energy", "GROWTH", "GLOBAL_BELOW", "FLAT_FROM"]
+
+#: Relax when the vertex count has grown by this factor since the last relaxation.
+GROWTH = 1.6
+#: ... and after every round while the mesh has fewer triangles than this.
+RELAX_EVERY_BELOW = 200
+#: Levels with fewer triangles than this start each relaxation with Gauss-Newton steps.
+GLOBAL_BELOW = 6000
+#: Gauss-Newton steps per relaxation of a coarse level.
+COARSE_ITERATIONS = 3
+#: Levels with at least this many triangles use the chord-area energy.
+FLAT_FROM = 100
+#: Weight of the flat energy's guard term on the intermediate levels and at the finest level.
+GUARD = 1.0
+FINAL_GUARD = 0.1
+#: Factor on the conformal weight during the finest level's global corrections.
+FINAL_CONFORMAL = 0.0
+#: Gauss-Newton steps and smooth corrections per cycle at the finest level.
+CYCLE_ITERATIONS = 10
+CYCLE_DENSITY_STEPS = 3
+#: Cycles stop when one lowers the mean |log ratio| by less than this fraction.
+MIN_GAIN = 0.005
+
+
+def quantised(x: np.ndarray) -> np.ndarray:
+    """``x`` rounded to 30 significant bits: the same numbers whatever round-off a rigid motion of
+    the input brought, so that the optimisation on the sphere repeats bit for bit."""
+    mantissa, exponent = np.frexp(x)
+    return np.ldexp(np.round(mantissa * 2.0**30) / 2.0**30, exponent)
+
+
+def level_energy(
+    targets: np.ndarray, faces: np.ndarray, reference: np.ndarray | None, conformal: float, *, final: bool
+) -> Energy:
+    """The energy of one level: normalised targets, kind, guard and conformal term."""
+    t = quantised(targets / targets.sum())
+    t = t / t.sum()
+    cot = quantised(reference_cotangents(reference, faces))
+    kind = "flat" if final or len(faces) >= FLAT_FROM else "solid"
+    return Energy(targets=t, kind=kind, guard=GUARD, conformal=conformal, cot=cot)
+
+
+def coarse_to_fine(
+    hierarchy: Hierarchy,
+    vertices: np.ndarray,
+    areas: np.ndarray,
+    *,
+    conformal: float,
+    iterations: int,
+    sweeps: int,
+    tolerance: float,
+    callback: Callable[[int, np.ndarray, np.ndarray], None] | None = None,
+) -> np.ndarray:
+    """Embed the hierarchy on the sphere, level by level, and return the points ``(V, 3)``.
+
+    Parameters
+    ----------
+    hierarchy : the input mesh's hierarchy (:func:`.hierarchy.build_hierarchy`).
+    vertices : (V, 3) the input (unit area), for the finest level's reference triangles.
+    areas : (F,) the input's triangle areas, the finest level's targets.
+    conformal : weight of the conformal term.
+    iterations : the most Gauss-Newton steps at the finest level.
+    sweeps : vertex-by-vertex sweeps per relaxation.
+    tolerance : the finest level stops its global corrections once the mean ``|log(area ratio)|``
+        is at most this.
+    callback : called as ``callback(round index, points, faces)`` after each relaxation.
+
+    Every step keeps the map an embedding of the current level, so the result is one of the
+    input (each accepted move and placement keeps all incident triangles positively oriented).
+    """
+    n = len(vertices)
+    pos = np.zeros((n, 3))
+    pos[:, 2] = 1.0  # a placeholder until each vertex is inserted
+    place_tetrahedron(pos, hierarchy.base_faces)
+    rounds = hierarchy.rounds
+    if not rounds:  # the input is a tetrahedron
+        energy = level_energy(areas, hierarchy.base_faces, vertices, conformal, final=True)
+        _finish(pos, hierarchy.base_faces, energy, iterations, sweeps, tolerance)
+        return pos
+    last = count = 4
+    for j in range(len(rounds) - 1, -1, -1):
+        rnd = rounds[j]
+        final = j == 0
+        energy = level_energy(areas if final else rnd.targets, rnd.faces, vertices if final else None, conformal,
+                              final=final)
+        insert_round(pos, rnd, energy, n)
+        count += len(rnd.removed)
+        if final:
+            _finish(pos, rnd.faces, energy, iterations, sweeps, tolerance)
+        elif count >= GROWTH * last or len(rnd.faces) < RELAX_EVERY_BELOW:
+            if len(rnd.faces) < GLOBAL_BELOW:
+                pos[:] = gauss_newton(pos, rnd.faces, energy, iterations=COARSE_ITERATIONS)
+            relax(pos, Stars.of(rnd.faces, n), energy, sweeps)
+            last = count
+        else:
+            continue
+        if callback is not None:
+            callback(j, pos, rnd.faces)
+    return pos
+
+
+def _finish(pos: np.ndarray, faces: np.ndarray, energy: Energy, iterations: int, sweeps: int, tolerance: float) -> None:
+    """The finest level: sweeps, then cycles of global corrections until the areas are close enough.
+
+    A cycle is up to :data:`CYCLE_ITERATIONS` Gauss-Newton steps, :data:`CYCLE_DENSITY_STEPS` smooth
+    corrections (:mod:`.density_step`) and two sweeps. Cycles stop when the mean ``|log ratio|``
+    is at most ``tolerance``, when a cycle gains less than :data:`MIN_GAIN`, or when ``iterations`` Gauss-Newton
+    steps have been spent; a last round of sweeps follows.
+    """
+    stars = Stars.of(faces, len(pos))
+    relax(pos, stars, energy, max(1, sweeps // 2))
+    energy.guard = FINAL_GUARD
+    energy.conformal *= FINAL_CONFORMAL
+    assembler = Assembler(faces, len(pos))
+    current = float(np.abs(log_ratios(pos, faces, energy.targets)).mean())
+    budget = iterations
+    while budget > 0 and current > tolerance:
+        steps = min(CYCLE_ITERATIONS, budget)
+        budget -= steps
+        pos[:] = gauss_newton(pos, faces, energy, iterations=steps, assembler=assembler)
+        for _ in range(CYCLE_DENSITY_STEPS):
+            new, _value = density_step(pos, faces, energy)
+            pos[:] = new
+        relax(pos, stars, energy, 2)
+        value = float(np.abs(log_ratios(pos, faces, energy.targets)).mean())
+        gained = current - value
+        current = value
+        if gained < MIN_GAIN * current:
+            break
+    relax(pos, stars, energy, sweeps)
