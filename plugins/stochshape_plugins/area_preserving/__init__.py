@@ -74,7 +74,7 @@ class AreaPreserving(Parameterisation):
     def __init__(
         self,
         *,
-        conformal_weight: float = 0.003,
+        conformal_weight: float = 0.1,
         iterations: int = 150,
         sweeps: int = 5,
         tolerance: float = 0.05,

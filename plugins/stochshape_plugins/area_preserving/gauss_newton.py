@@ -30,6 +30,8 @@ __all__ = ["Assembler", "gauss_newton"]
 
 #: The Levenberg-Marquardt damping, relative to the diagonal of the Gauss-Newton Hessian.
 DAMPING = 1e-4
+#: A new factorisation every this many steps; the steps between reuse the last one.
+REFACTOR_EVERY = 2
 #: Smallest step fraction tried before giving up.
 MIN_STEP = 1e-3
 #: Stop when a step lowers the energy by less than this fraction.
@@ -99,6 +101,15 @@ class Assembler:
         return total, g, H, e1, e2
 
 
+def _reframe(x: np.ndarray, source: tuple[np.ndarray, np.ndarray], target: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Tangent coordinates ``(2V,)`` in frames ``source`` rewritten in frames ``target``."""
+    vec = x[0::2, None] * source[0] + x[1::2, None] * source[1]
+    out = np.empty_like(x)
+    out[0::2] = np.einsum("ij,ij->i", vec, target[0])
+    out[1::2] = np.einsum("ij,ij->i", vec, target[1])
+    return out
+
+
 def gauss_newton(
     pos: np.ndarray,
     faces: np.ndarray,
@@ -124,19 +135,30 @@ def gauss_newton(
     used[faces.ravel()] = True
     assemble = assembler if assembler is not None else Assembler(faces, len(pos))
     steps = []
-    for _ in range(iterations):
+    lu = None
+    frames = None
+    for it in range(iterations):
         tau = energy.targets * energy.total_measure(pos, faces)
         e0, g, H, e1, e2 = assemble(pos, energy, tau)
         if not np.isfinite(e0):
             break
-        diag = H.diagonal()
-        diag = np.where(used.repeat(2) & (diag > 0), diag, max(float(diag.max()), 1.0))
-        A = (H + sp.diags(DAMPING * diag)).tocsc()
-        try:
-            lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-            d = lu.solve(-g)
-        except RuntimeError:
-            break
+        if lu is None or it % REFACTOR_EVERY == 0:
+            diag = H.diagonal()
+            diag = np.where(used.repeat(2) & (diag > 0), diag, max(float(diag.max()), 1.0))
+            A = (H + sp.diags(DAMPING * diag)).tocsc()
+            try:
+                lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+            except RuntimeError:
+                break
+            frames = (e1, e2)
+        else:
+            # the factor of an earlier Hessian, in that step's tangent frames: rotate the gradient
+            # into them and the step back (frames change with the points; for a small move the
+            # vertex keeps its frame axis, so both stay close)
+            g = _reframe(g, (e1, e2), frames)
+        d = lu.solve(-g)
+        if frames is not None and lu is not None and it % REFACTOR_EVERY != 0:
+            d = _reframe(d, frames, (e1, e2))
         if not np.all(np.isfinite(d)):
             break
         disp = d[0::2, None] * e1 + d[1::2, None] * e2

@@ -41,11 +41,13 @@ FLAT_FROM = 100
 #: Weight of the flat energy's guard term on the intermediate levels and at the finest level.
 GUARD = 1.0
 FINAL_GUARD = 0.1
-#: Factor on the conformal weight during the finest level's global corrections.
-FINAL_CONFORMAL = 0.0
+#: Weight of the conformal term on the levels below the finest.
+COARSE_CONFORMAL = 0.03
 #: Gauss-Newton steps and smooth corrections per cycle at the finest level.
 CYCLE_ITERATIONS = 10
 CYCLE_DENSITY_STEPS = 3
+#: Factor by which the conformal weight falls from one cycle to the next.
+WEIGHT_DECAY = 3.0
 #: Cycles stop when one lowers the mean |log ratio| by less than this fraction.
 MIN_GAIN = 0.005
 
@@ -86,7 +88,8 @@ def coarse_to_fine(
     hierarchy : the input mesh's hierarchy (:func:`.hierarchy.build_hierarchy`).
     vertices : (V, 3) the input (unit area), for the finest level's reference triangles.
     areas : (F,) the input's triangle areas, the finest level's targets.
-    conformal : weight of the conformal term.
+    conformal : weight of the conformal term at the start of the finest level's corrections (the
+        coarser levels use :data:`COARSE_CONFORMAL`).
     iterations : the most Gauss-Newton steps at the finest level.
     sweeps : vertex-by-vertex sweeps per relaxation.
     tolerance : the finest level stops its global corrections once the mean ``|log(area ratio)|``
@@ -103,18 +106,18 @@ def coarse_to_fine(
     rounds = hierarchy.rounds
     if not rounds:  # the input is a tetrahedron
         energy = level_energy(areas, hierarchy.base_faces, vertices, conformal, final=True)
-        _finish(pos, hierarchy.base_faces, energy, iterations, sweeps, tolerance)
+        _finish(pos, hierarchy.base_faces, energy, iterations, sweeps, tolerance, conformal)
         return pos
     last = count = 4
     for j in range(len(rounds) - 1, -1, -1):
         rnd = rounds[j]
         final = j == 0
-        energy = level_energy(areas if final else rnd.targets, rnd.faces, vertices if final else None, conformal,
-                              final=final)
+        energy = level_energy(areas if final else rnd.targets, rnd.faces, vertices if final else None,
+                              conformal if final else COARSE_CONFORMAL, final=final)
         insert_round(pos, rnd, energy, n)
         count += len(rnd.removed)
         if final:
-            _finish(pos, rnd.faces, energy, iterations, sweeps, tolerance)
+            _finish(pos, rnd.faces, energy, iterations, sweeps, tolerance, conformal)
         elif count >= GROWTH * last or len(rnd.faces) < RELAX_EVERY_BELOW:
             if len(rnd.faces) < GLOBAL_BELOW:
                 pos[:] = gauss_newton(pos, rnd.faces, energy, iterations=COARSE_ITERATIONS)
@@ -127,32 +130,43 @@ def coarse_to_fine(
     return pos
 
 
-def _finish(pos: np.ndarray, faces: np.ndarray, energy: Energy, iterations: int, sweeps: int, tolerance: float) -> None:
+def _finish(
+    pos: np.ndarray, faces: np.ndarray, energy: Energy, iterations: int, sweeps: int, tolerance: float, conformal: float
+) -> None:
     """The finest level: sweeps, then cycles of global corrections until the areas are close enough.
 
     A cycle is up to :data:`CYCLE_ITERATIONS` Gauss-Newton steps, :data:`CYCLE_DENSITY_STEPS` smooth
-    corrections (:mod:`.density_step`) and two sweeps. Cycles stop when the mean ``|log ratio|``
-    is at most ``tolerance``, when a cycle gains less than :data:`MIN_GAIN`, or when ``iterations`` Gauss-Newton
-    steps have been spent; a last round of sweeps follows.
+    corrections (:mod:`.density_step`) and two sweeps, with the conformal term at weight
+    ``conformal * min(1, tolerance / error)`` in the first cycle (``error`` the mean ``|log ratio|``
+    when the level starts) and a third of the previous weight in each next one (0 once it falls
+    below 3e-4): the map keeps as much conformality as the area tolerance allows. Cycles stop
+    when the mean ``|log ratio|`` is at most ``tolerance``, when a cycle without conformal term gains
+    less than :data:`MIN_GAIN`, or when ``iterations`` Gauss-Newton steps have been spent; a last
+    round of sweeps follows.
     """
     stars = Stars.of(faces, len(pos))
     relax(pos, stars, energy, max(1, sweeps // 2))
     energy.guard = FINAL_GUARD
-    energy.conformal *= FINAL_CONFORMAL
     assembler = Assembler(faces, len(pos))
     current = float(np.abs(log_ratios(pos, faces, energy.targets)).mean())
     budget = iterations
-    while budget > 0 and current > tolerance:
+    # far from the tolerance, start with a proportionally lighter conformal term
+    weight = conformal * min(1.0, tolerance / current) if current > 0 else conformal
+    while budget > 0:
+        energy.conformal = weight
         steps = min(CYCLE_ITERATIONS, budget)
         budget -= steps
         pos[:] = gauss_newton(pos, faces, energy, iterations=steps, assembler=assembler)
         for _ in range(CYCLE_DENSITY_STEPS):
-            new, _value = density_step(pos, faces, energy)
-            pos[:] = new
+            pos[:] = density_step(pos, faces, energy)[0]
         relax(pos, stars, energy, 2)
         value = float(np.abs(log_ratios(pos, faces, energy.targets)).mean())
         gained = current - value
         current = value
-        if gained < MIN_GAIN * current:
+        if value <= tolerance:
+            break
+        if weight > 0:
+            weight = weight / WEIGHT_DECAY if weight > 3e-4 else 0.0
+        elif gained < MIN_GAIN * current:
             break
     relax(pos, stars, energy, sweeps)

@@ -66,7 +66,7 @@ def area_preserving_map(
     vertices: np.ndarray,
     faces: np.ndarray,
     *,
-    conformal_weight: float = 0.003,
+    conformal_weight: float = 0.1,
     iterations: int = 150,
     sweeps: int = 5,
     tolerance: float = 0.05,

@@ -1,0 +1,279 @@
+"""The area-preserving parameterisation: bijectivity, area accuracy, invariance, error paths and its parts."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from stochshape import FoldedMapError, InvalidParameterError, Registry, SphericalMap
+from stochshape.geometry import face_areas, solid_angles, vertex_areas
+from stochshape.meshcheck import GenusError, OpenMeshError, check_mesh
+from stochshape.meshio import load_mesh
+from stochshape.quality import map_quality
+from stochshape.shapes import blob, ellipsoid, sphere, torus
+from stochshape.testing.data import rigid_motion
+from stochshape_plugins.area_preserving import AreaPreserving, area_preserving_map
+from stochshape_plugins.area_preserving.energy import MIN_DET, Energy, corner_terms, reference_cotangents
+from stochshape_plugins.area_preserving.hierarchy import build_hierarchy
+from stochshape_plugins.area_preserving.pipeline import verify_embedding
+from stochshape_plugins.area_preserving.topology import adjacency, greedy_colouring
+
+#: The requirement on every closed genus-0 shared mesh: mean |log(area ratio)| (the quality
+#: report's ``area_log_mean``) at most 0.1.
+AREA_BOUND = 0.1
+
+#: The closed genus-0 shared meshes (``data/meshes/README.md``), the three hard cases included.
+CLOSED_GENUS0 = (
+    "spot.obj",
+    "blub.obj",
+    "bunny_closed.obj",
+    "armadillo.obj",
+    "hand_closed.obj",
+    "goathead.obj",
+    "human_man.obj",
+    "scorpion.obj",
+    "stuffedtoy.obj",
+)
+
+#: Fewer steps for the tests of properties other than accuracy.
+FAST = {"iterations": 10, "sweeps": 2}
+
+
+def assert_bijective(smap: SphericalMap, v: np.ndarray, label: str) -> None:
+    assert smap.points.shape == v.shape, label
+    assert np.abs(np.linalg.norm(smap.points, axis=1) - 1).max() < 1e-12, label
+    q = smap.quality
+    assert q.n_flipped == 0, f"{label}: {q.n_flipped} flipped triangles"
+    assert q.bijective and abs(q.solid_angle - 4 * math.pi) < 1e-8, f"{label}: {q.summary()}"
+    assert smap.update == "additive"
+
+
+@pytest.fixture(scope="module")
+def spot(mesh_dir):
+    path = mesh_dir / "spot.obj"
+    if not path.is_file():
+        pytest.skip(f"shared mesh spot.obj not found in {mesh_dir}")
+    return load_mesh(path)
+
+
+@pytest.mark.parametrize("name", CLOSED_GENUS0)
+def test_every_closed_genus0_shared_mesh_maps_bijectively_and_preserves_area(mesh_dir, name):
+    path = mesh_dir / name
+    if not path.is_file():
+        pytest.skip(f"shared mesh {name} not found in {mesh_dir}")
+    v, f = load_mesh(path)
+    smap = AreaPreserving().fit(v, f)
+    assert_bijective(smap, v, name)
+    q = smap.quality
+    assert q.area_log_mean <= AREA_BOUND, f"{name}: {q.summary()}"
+    assert q.area_ratio_min > 0
+
+
+@pytest.mark.parametrize("shape", ["sphere", "ellipsoid", "blob"])
+def test_builtin_shapes_map_with_low_area_distortion(shape):
+    v, f = {"sphere": sphere, "ellipsoid": ellipsoid, "blob": blob}[shape]()
+    p = AreaPreserving()
+    smap = p.fit(v, f)
+    assert_bijective(smap, v, shape)
+    # the finest level corrects areas until they are within the tolerance; the sweeps after only
+    # lower the energy further
+    assert smap.quality.area_log_mean <= p.tolerance, smap.quality.summary()
+
+
+def test_less_area_distortion_than_the_conformal_and_radial_maps():
+    v, f = ellipsoid()
+    registry = Registry()
+    ours = AreaPreserving().fit(v, f).quality.area_log_mean
+    for name in ("conformal", "radial"):
+        other = registry.create("parameterisation", name).fit(v, f).quality.area_log_mean
+        assert ours < other, (name, ours, other)
+
+
+def test_the_conformal_term_keeps_triangles_well_shaped():
+    """A near-sphere can be mapped almost conformally within the area tolerance; without the
+    conformal term the map fits the areas and lets the triangles shear."""
+    v, f = blob()
+    with_term = AreaPreserving().fit(v, f).quality
+    without = AreaPreserving(conformal_weight=0.0).fit(v, f).quality
+    assert with_term.angle_mean < without.angle_mean
+    assert max(with_term.area_log_mean, without.area_log_mean) <= AreaPreserving().tolerance
+
+
+def test_registered_and_built_from_the_registry():
+    p = Registry().create("parameterisation", "area-preserving", iterations=5)
+    assert isinstance(p, AreaPreserving) and p.iterations == 5
+    assert type(p)(**p.get_params()).get_params() == p.get_params()
+
+
+@pytest.mark.parametrize("params", AreaPreserving.invalid_params)
+def test_invalid_parameters(params):
+    with pytest.raises(InvalidParameterError):
+        AreaPreserving(**params)
+
+
+def test_parameters_stored_as_given_and_no_work_in_init():
+    p = AreaPreserving(conformal_weight=0.2, iterations=7, sweeps=3, tolerance=0.02, align=False)
+    assert p.get_params() == {"conformal_weight": 0.2, "iterations": 7, "sweeps": 3, "tolerance": 0.02,
+                              "align": False}
+    assert set(vars(p)) == set(p.get_params())
+
+
+def test_genus_one_and_open_meshes_raise_mesh_errors(mesh_dir):
+    p = AreaPreserving(**FAST)
+    with pytest.raises(GenusError, match="genus 1"):
+        p.fit(*torus())
+    v, f = sphere(2)
+    with pytest.raises(OpenMeshError, match="boundary"):
+        p.fit(v, f[1:])
+    for name, error in (("bob.obj", GenusError), ("bunny_holes.ply", OpenMeshError)):
+        path = mesh_dir / name
+        if path.is_file():
+            with pytest.raises(error, match="area-preserving"):
+                p.fit(*load_mesh(path))
+
+
+def test_quality_invariant_and_points_equivariant_under_a_similarity(spot):
+    v, f = spot
+    p = AreaPreserving(**FAST)
+    a = p.fit(v, f)
+    moved = rigid_motion(v)
+    b = p.fit(moved, f)
+    qa, qb = a.quality.as_dict(), b.quality.as_dict()
+    for key, x in qa.items():
+        if isinstance(x, float):
+            assert abs(x - qb[key]) <= 1e-7 * (1 + abs(x)), key
+        else:
+            assert x == qb[key], key
+    # the points turn with the mesh: the rotation part of the similarity
+    rng = np.random.default_rng(1)
+    q, r = np.linalg.qr(rng.standard_normal((3, 3)))
+    q *= np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[:, 0] = -q[:, 0]
+    assert np.abs(b.points - a.points @ q.T).max() < 1e-8
+
+
+def test_deterministic():
+    v, f = blob(subdivisions=3)
+    p = AreaPreserving(**FAST)
+    assert np.array_equal(p.fit(v, f).points, p.fit(v.copy(), f.copy()).points)
+
+
+def test_inward_wound_mesh_maps_bijectively_relative_to_its_orientation():
+    v, f = ellipsoid(subdivisions=3)
+    smap = AreaPreserving(**FAST).fit(v, f[:, [0, 2, 1]])
+    assert smap.quality.bijective and smap.quality.n_flipped == 0
+
+
+def test_a_tetrahedron_maps_bijectively():
+    """The smallest closed surface is its own base level: no collapses, straight to the finest level."""
+    v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    smap = AreaPreserving().fit(v, f)
+    assert_bijective(smap, v, "tetrahedron")
+    # four triangles spanning a quarter of the sphere each: the areas are fitted, loosely
+    assert smap.quality.area_ratio_min > 0.5
+
+
+def test_info_reports_the_levels_and_the_final_check():
+    v, f = blob(subdivisions=3)
+    points, info = area_preserving_map(v, f, return_info=True, **FAST)
+    assert info["levels"] > 10 and info["volume_sign"] == 1
+    assert abs(info["solid_angle"] - 4 * math.pi) < 1e-9
+    assert set(info["seconds"]) == {"hierarchy", "embedding"}
+
+
+def test_a_folded_map_is_never_returned():
+    v, f = sphere(2)
+    folded = v.copy()
+    folded[f[0, 0]] = -folded[f[0, 0]]  # one vertex to the antipode: its triangles turn over
+    with pytest.raises(FoldedMapError, match=r"folds \d+ of"):
+        verify_embedding(folded, f)
+    verify_embedding(v, f)  # the icosphere itself is an embedding
+
+
+# -- the parts ----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kind", ["solid", "flat"])
+@pytest.mark.parametrize("conformal", [0.0, 0.3])
+@pytest.mark.parametrize("robust", [False, True])
+def test_energy_gradient_matches_finite_differences(kind, conformal, robust):
+    rng = np.random.default_rng(3)
+    unit = lambda x: x / np.linalg.norm(x, axis=-1, keepdims=True)  # noqa: E731
+    m = 8
+    centre = unit(rng.standard_normal(3))
+    # corners spread enough that some triangles fall under the height barrier's floor
+    p, a, b = (unit(centre + 0.6 * rng.standard_normal((m, 3))) for _ in range(3))
+    swap = np.einsum("ij,ij->i", p, np.cross(a, b)) < 0
+    a[swap], b[swap] = b[swap].copy(), a[swap].copy()
+    tau = np.full(m, 0.2)
+    w = rng.random(m) + 0.5
+    cot = rng.random((m, 3)) + 0.2
+    energy = Energy(targets=tau, kind=kind, guard=0.7, conformal=conformal, cot=cot, robust=robust)
+    terms = corner_terms(p, a, b, tau, w, energy, cot, gradient=True)
+    assert np.all(np.isfinite(terms.energy))
+    h = 1e-6
+    numeric = np.zeros((m, 3))
+    for i in range(3):
+        dp = np.zeros(3)
+        dp[i] = h
+        plus = corner_terms(p + dp, a, b, tau, w, energy, cot).energy
+        minus = corner_terms(p - dp, a, b, tau, w, energy, cot).energy
+        numeric[:, i] = (plus - minus) / (2 * h)
+    scale = np.abs(numeric).max(axis=1, keepdims=True) + 1e-12
+    assert np.abs((numeric - terms.grad) / scale).max() < 1e-5
+
+
+def test_energy_is_infinite_for_reversed_triangles_and_zero_at_the_target():
+    p = np.array([[0.0, 0.0, 1.0]])
+    a = np.array([[0.1, 0.0, 1.0]]) / np.linalg.norm([0.1, 0.0, 1.0])
+    b = np.array([[0.0, 0.1, 1.0]]) / np.linalg.norm([0.0, 0.1, 1.0])
+    tau = np.array([0.5 * np.linalg.norm(np.cross(a - p, b - p))])
+    cot = reference_cotangents(np.vstack([p, a, b]), np.array([[0, 1, 2]]))
+    energy = Energy(targets=tau, kind="flat", guard=0.0, conformal=1.0, cot=cot)
+    exact = corner_terms(p, a, b, tau, np.ones(1), energy, cot).energy
+    assert abs(exact[0]) < 1e-6  # right area, right shape: only O(size^2) curvature effects remain
+    reversed_ = corner_terms(p, b, a, tau, np.ones(1), energy, cot)
+    assert reversed_.det[0] < -MIN_DET and np.isinf(reversed_.energy[0])
+
+
+def test_hierarchy_rounds_are_independent_and_keep_a_closed_genus0_surface():
+    v, f = blob(subdivisions=3)
+    mass = vertex_areas(v, f)
+    h = build_hierarchy(v, f, mass)
+    assert len(np.unique(h.base_faces)) == 4 and len(h.base_faces) == 4
+    for rnd in h.rounds:
+        # no two removed vertices within graph distance 2 of each other
+        adj = adjacency(rnd.faces, len(v))
+        near = (adj + adj @ adj)[rnd.removed][:, rnd.removed]
+        near.setdiag(0)
+        assert near.count_nonzero() == 0
+        assert adj[rnd.removed, rnd.partner].min() == 1  # each merged into a neighbour
+        used = np.unique(rnd.faces)
+        report = check_mesh(v[used], np.searchsorted(used, rnd.faces))
+        assert report.euler_characteristic == 2 and report.boundary_edges == 0
+        assert report.non_manifold_edges == 0 and report.winding_consistent
+        assert abs(rnd.targets.sum() - mass.sum()) < 1e-12 * mass.sum()
+    assert abs(h.base_targets.sum() - mass.sum()) < 1e-12 * mass.sum()
+
+
+def test_greedy_colouring_is_proper():
+    v, f = sphere(3)
+    adj = adjacency(f, len(v))
+    colour = greedy_colouring(adj)
+    rows, cols = adj.nonzero()
+    assert np.all(colour[rows] != colour[cols])
+    assert colour.max() < 12
+
+
+def test_solid_angles_of_the_result_sum_to_4pi_with_positive_triangles():
+    v, f = ellipsoid(subdivisions=3)
+    points = area_preserving_map(v, f, **FAST)
+    omega = solid_angles(points, f)
+    assert omega.min() > 0 and abs(omega.sum() - 4 * math.pi) < 1e-9
+    # areas as fractions of the total, against the mesh's
+    a0 = face_areas(v, f)
+    assert np.corrcoef(np.abs(omega), a0)[0, 1] > 0.9
