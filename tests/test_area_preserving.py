@@ -199,8 +199,7 @@ def test_a_folded_map_is_never_returned():
 
 @pytest.mark.parametrize("kind", ["solid", "flat"])
 @pytest.mark.parametrize("conformal", [0.0, 0.3])
-@pytest.mark.parametrize("robust", [False, True])
-def test_energy_gradient_matches_finite_differences(kind, conformal, robust):
+def test_energy_gradient_matches_finite_differences(kind, conformal):
     rng = np.random.default_rng(3)
     unit = lambda x: x / np.linalg.norm(x, axis=-1, keepdims=True)  # noqa: E731
     m = 8
@@ -212,7 +211,7 @@ def test_energy_gradient_matches_finite_differences(kind, conformal, robust):
     tau = np.full(m, 0.2)
     w = rng.random(m) + 0.5
     cot = rng.random((m, 3)) + 0.2
-    energy = Energy(targets=tau, kind=kind, guard=0.7, conformal=conformal, cot=cot, robust=robust)
+    energy = Energy(targets=tau, kind=kind, guard=0.7, conformal=conformal, cot=cot)
     terms = corner_terms(p, a, b, tau, w, energy, cot, gradient=True)
     assert np.all(np.isfinite(terms.energy))
     h = 1e-6

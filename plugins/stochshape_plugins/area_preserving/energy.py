@@ -129,11 +129,6 @@ class Energy:
     conformal : weight ``c`` of the conformal term (0 switches it off).
     cot : (F, 3) cotangents of the reference triangles' angles, for the conformal term.
     weight : (F,) weight of each triangle (ones by default).
-    robust : fit the area ratio with ``log cosh(log x)`` (``~ |log x|`` far from 1) instead of
-        ``chi(x) = cosh(log x) - 1``: the mean of ``|log x|`` is then what is minimised, and a few
-        triangles far off cost no more than they weigh in that mean. Its curvature is the
-        iteratively-reweighted-least-squares weight ``tanh(s) / s`` (``s = log x``), which
-        majorises the function.
     """
 
     targets: np.ndarray
@@ -142,7 +137,6 @@ class Energy:
     conformal: float
     cot: np.ndarray
     weight: np.ndarray | None = None
-    robust: bool = False
 
     def __post_init__(self) -> None:
         if self.weight is None:
@@ -216,10 +210,7 @@ def corner_terms(
         else:
             x1 = area / tau
             x2 = omega / area
-        if energy.robust:
-            e = np.log(0.5 * (x1 + 1.0 / x1))
-        else:
-            e = chi(x1)
+        e = chi(x1)
         if energy.kind == "flat":
             e = e + energy.guard * chi(x2)
         height = np.minimum(safe_det / np.where(ok, twice, 1.0) / HEIGHT_FLOOR, 1.0)
@@ -235,12 +226,7 @@ def corner_terms(
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         la = cross(n / np.where(ok, twice, 1.0)[:, None], b - a) / np.where(ok, twice, 1.0)[:, None]  # grad log A
         lo = ((2.0 / (den * den + det * det))[:, None] * (den[:, None] * axb - det[:, None] * (a + b))) / omega[:, None]
-        if energy.robust:
-            s1 = (x1 - 1.0 / x1) / (x1 + 1.0 / x1)  # tanh(log x)
-            log_x = np.log(x1)
-            h1 = np.where(np.abs(log_x) > 1e-8, s1 / np.where(log_x == 0, 1.0, log_x), 1.0)
-        else:
-            s1, h1 = 0.5 * (x1 - 1.0 / x1), 0.5 * (x1 + 1.0 / x1)
+        s1, h1 = 0.5 * (x1 - 1.0 / x1), 0.5 * (x1 + 1.0 / x1)
         if energy.kind == "solid":
             grad = (weight * s1)[:, None] * lo
             hess = [(weight * h1, lo)]

@@ -42,6 +42,8 @@ __all__ = ["Round", "Hierarchy", "build_hierarchy", "corner_targets", "MAX_TURN"
 
 #: Collapses that turn a surviving triangle's normal by more than this (degrees) are avoided.
 MAX_TURN = 78.0
+#: How many of a vertex's cheapest collapses are tried against :data:`MAX_TURN` in one round.
+TURN_ATTEMPTS = 3
 
 #: Costs are rounded to this resolution (for a unit-area surface), and ties broken by vertex index,
 #: so that the order of the collapses does not change under a rigid motion, whose round-off
@@ -102,38 +104,33 @@ def _common_neighbours(adj: sp.csr_matrix, src: np.ndarray, dst: np.ndarray) -> 
     return np.where(keys[pos] == want, c.data[pos], 0)
 
 
-def _normal_turn(vertices: np.ndarray, fc: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """The smallest cosine between a surviving triangle's normal before and after each collapse.
+def _normal_turn(vertices: np.ndarray, fc: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The smallest cosine between a surviving triangle's normal before and after each collapse ``u -> w``.
 
-    Half-edge ``h = 3 f + k`` runs from corner ``k`` of face ``f`` to the next corner, and its
-    collapse moves ``fc[f, k]`` onto ``dst[h]``. Returns ``(3F,)``: 1 when no triangle turns, -1 for
-    a reversal or a triangle that becomes degenerate.
+    Returns ``(len(u),)``: 1 when no triangle turns, -1 for a reversal or a triangle that becomes
+    degenerate.
     """
     n = len(vertices)
     corner_vertex = fc.ravel()
-    order = np.argsort(corner_vertex, kind="stable")  # corners (and half-edges) grouped by vertex
+    order = np.argsort(corner_vertex, kind="stable")  # corners grouped by vertex
     counts = np.bincount(corner_vertex, minlength=n)
     start = np.r_[0, np.cumsum(counts)][:-1]
-    slot_u = corner_vertex[order]
-    d = counts[slot_u]
-    first = np.cumsum(d) - d
-    pair_h = np.repeat(order, d)
-    pair_c = order[np.repeat(start[slot_u], d) + np.arange(int(d.sum())) - np.repeat(first, d)]
-    f, k = pair_c // 3, pair_c % 3
-    u = corner_vertex[pair_c]
+    deg = counts[u]
+    first = np.cumsum(deg) - deg
+    pair = np.repeat(np.arange(len(u)), deg)
+    corner = order[np.repeat(start[u], deg) + np.arange(int(deg.sum())) - np.repeat(first, deg)]
+    f, k = corner // 3, corner % 3
     a = fc[f, (k + 1) % 3]
     b = fc[f, (k + 2) % 3]
-    w = dst[pair_h]
-    keep = (a != w) & (b != w)
-    xu, xw, xa, xb = vertices[u], vertices[w], vertices[a], vertices[b]
+    wp = w[pair]
+    keep = (a != wp) & (b != wp)
+    xu, xw, xa, xb = vertices[u[pair]], vertices[wp], vertices[a], vertices[b]
     n_old = cross(xa - xu, xb - xu)
     n_new = cross(xa - xw, xb - xw)
-    norm = np.linalg.norm(n_old, axis=1) * np.linalg.norm(n_new, axis=1)
+    norm = np.sqrt(np.einsum("ij,ij->i", n_old, n_old) * np.einsum("ij,ij->i", n_new, n_new))
     cos = np.einsum("ij,ij->i", n_old, n_new) / np.maximum(norm, 1e-300)
     cos = np.where(keep, np.where(norm > 0, cos, -1.0), 1.0)
-    out = np.empty(len(dst))
-    out[order] = np.minimum.reduceat(cos, first)
-    return out
+    return np.minimum.reduceat(cos, first) if len(u) else np.ones(0)
 
 
 def _quadrics(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -184,26 +181,35 @@ def build_hierarchy(vertices: np.ndarray, faces: np.ndarray, mass: np.ndarray) -
         adj = adjacency(fc, n)
         src = fc.ravel()
         dst = fc[:, [1, 2, 0]].ravel()
-        ok = _common_neighbours(adj, src, dst) == 2
-        flat = ok & (_normal_turn(vertices, fc, dst) >= min_cos)
-        if flat.any():
-            ok = flat
-        cand = np.flatnonzero(ok)
-        if cand.size == 0:
+        link = np.flatnonzero(_common_neighbours(adj, src, dst) == 2)
+        if link.size == 0:
             raise NumericalError(
                 f"mesh simplification stalled at {int(alive.sum())} vertices: no edge satisfies the link "
                 "condition; is the mesh a closed genus-0 manifold?"
             )
-        xw = np.concatenate([vertices[dst[cand]], np.ones((cand.size, 1))], axis=1)
-        error = np.maximum(np.einsum("ij,ijk,ik->i", xw, quadric[src[cand]], xw), 0.0)
-        length = np.linalg.norm(vertices[src[cand]] - vertices[dst[cand]], axis=1)
+        xw = np.concatenate([vertices[dst[link]], np.ones((link.size, 1))], axis=1)
+        error = np.maximum(np.einsum("ij,ijk,ik->i", xw, quadric[src[link]], xw), 0.0)
+        length = np.linalg.norm(vertices[src[link]] - vertices[dst[link]], axis=1)
         q_err = np.round(error / COST_QUANTUM).astype(np.int64)
         q_len = np.round(length / COST_QUANTUM**0.5).astype(np.int64)
-        # the best collapse of each vertex: lowest error, then shortest edge, then lowest partner
-        by_vertex = np.lexsort((dst[cand], q_len, q_err, src[cand]))
-        sorted_src = src[cand][by_vertex]
-        best = by_vertex[np.r_[True, sorted_src[1:] != sorted_src[:-1]]]
-        u_all, w_all = src[cand][best], dst[cand][best]
+        # each vertex's collapses in order of cost (error, then length, then partner); the first
+        # that turns no triangle too far is its collapse; a vertex without one has none, unless no
+        # vertex has one (then the cheapest collapses are taken as they are)
+        by_vertex = np.lexsort((dst[link], q_len, q_err, src[link]))
+        sorted_src = src[link][by_vertex]
+        rank_in_vertex = np.arange(len(by_vertex)) - np.searchsorted(sorted_src, sorted_src)
+        chosen = np.full(n, -1, dtype=np.int64)
+        for attempt in range(TURN_ATTEMPTS):
+            trial = by_vertex[(rank_in_vertex == attempt) & (chosen[sorted_src] < 0)]
+            if trial.size == 0:
+                break
+            flat = _normal_turn(vertices, fc, src[link][trial], dst[link][trial]) >= min_cos
+            chosen[src[link][trial[flat]]] = trial[flat]
+        if not (chosen >= 0).any():
+            firsts = by_vertex[rank_in_vertex == 0]
+            chosen[src[link][firsts]] = firsts
+        best = chosen[chosen >= 0]
+        u_all, w_all = src[link][best], dst[link][best]
         rank = np.empty(len(u_all), dtype=np.int64)
         rank[np.lexsort((u_all, q_len[best], q_err[best]))] = np.arange(len(u_all))
         prio = np.full(n, big, dtype=np.int64)
