@@ -14,7 +14,8 @@ definite, so it is factored by SuperLU in a minimum-degree order of ``A + A^T`` 
 plane, then projected back onto the sphere) is halved from ``s = 1`` until the energy decreases;
 the energy is infinite if any triangle is not positively oriented, so an accepted step keeps the
 map an embedding. The sparsity pattern of ``H`` is that of the mesh's vertex adjacency (2 x 2
-blocks), computed once per mesh level and reused.
+blocks), computed once per mesh level and reused, and so is every factorisation, for
+:data:`REFACTOR_EVERY` steps (with the gradient rotated into the tangent frames it was made in).
 """
 
 from __future__ import annotations

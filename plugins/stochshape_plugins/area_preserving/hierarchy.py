@@ -13,8 +13,10 @@ reverse step can place all their vertices at once (:mod:`.insertion`). Within th
 vertex's collapse is chosen by the quadric error of Garland & Heckbert (1997): the area-weighted
 squared distance from its partner to the planes of the triangles merged into it so far, which
 removes vertices from flat regions first and keeps the ones that carry the shape (the rims of
-thin parts); edge length breaks ties. Collapses that would turn a surviving triangle's normal
-by more than :data:`MAX_TURN` are avoided while others remain.
+thin parts); edge length breaks ties. Of a vertex's :data:`TURN_ATTEMPTS` cheapest collapses,
+the first that turns no surviving triangle's normal by more than :data:`MAX_TURN` is taken; a
+vertex without one waits for a later round (unless no vertex has one, when the cheapest are
+taken as they are).
 
 Each vertex carries a *mass*, its share of the surface area; a removed vertex's mass goes to
 its partner, so a coarse vertex's mass is the area of the cluster of fine vertices merged into

@@ -48,9 +48,17 @@ def insert_round(pos: np.ndarray, rnd: Round, energy: Energy, n_vertices: int, *
     Each removed vertex ``u`` is tried at the centroid of its ring, half-way between it and the
     partner ``w``, and at points ``w + eps d`` with ``d`` the bisector of the inward normals of the
     two triangles on the edge ``u w`` and ``eps`` shrinking by 4 from a quarter of the nearest
-    neighbour's distance; it takes the valid point (every triangle around ``u`` positively oriented) of lowest
-    energy, then moves towards the analytic centre of its kernel (:func:`centre_in_kernel`) and
-    takes Newton steps on its energy (:func:`.local.newton_moves`).
+    neighbour's distance; it takes the valid point (every triangle around ``u`` positively
+    oriented, so of finite energy) of lowest energy, then moves towards the analytic centre of its
+    kernel (:func:`centre_in_kernel`) and takes Newton steps on its energy
+    (:func:`.local.newton_moves`).
+
+    Parameters
+    ----------
+    pos : (V, 3) unit vectors, updated in place: an embedding of the coarser mesh on entry, of
+        ``rnd.faces`` on return.
+    rnd : the round to undo; energy : the finer level's energy; n_vertices : V.
+    iterations : Newton steps per inserted vertex.
 
     Returns
     -------
@@ -105,13 +113,8 @@ def insert_round(pos: np.ndarray, rnd: Round, energy: Energy, n_vertices: int, *
     ok = margin > MIN_DET
     group = (np.arange(C)[:, None] * n + owner[None, :]).ravel()
     e = np.bincount(group, weights=terms.energy, minlength=C * n).reshape(C, n)
-    e = np.where(ok, e, np.inf)
-    # lowest energy; among valid points of infinite energy, the widest orientation margin
-    score = np.where(np.isfinite(e), e, np.where(ok, np.inf, np.nan))
-    finite = np.isfinite(score).any(axis=0)
-    best_finite = np.argmin(np.where(np.isfinite(score), score, np.inf), axis=0)
-    best_margin = np.argmax(np.where(ok, margin, -np.inf), axis=0)
-    choice = np.where(finite, best_finite, best_margin)
+    e = np.where(ok, e, np.inf)  # the energy is finite exactly where every triangle is oriented
+    choice = np.argmin(e, axis=0)
     valid = ok.any(axis=0)
     pos[u[valid]] = cands[choice[valid], np.flatnonzero(valid)]
     if not valid.all():

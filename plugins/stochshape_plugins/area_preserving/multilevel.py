@@ -14,13 +14,12 @@ equilateral triangles on coarse levels and against the input's triangles at the 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import numpy as np
 
+from .density_step import density_step, log_ratios
 from .energy import Energy, reference_cotangents
-from .density_step import log_ratios, density_step
 from .gauss_newton import Assembler, gauss_newton
 from .hierarchy import Hierarchy
 from .insertion import insert_round, place_tetrahedron
@@ -38,7 +37,8 @@ GLOBAL_BELOW = 6000
 COARSE_ITERATIONS = 3
 #: Levels with at least this many triangles use the chord-area energy.
 FLAT_FROM = 100
-#: Weight of the flat energy's guard term on the intermediate levels and at the finest level.
+#: Weight of the flat energy's guard term on the intermediate levels, and during the finest level's
+#: global corrections (lighter there: it would otherwise hold back the long triangles where limbs join).
 GUARD = 1.0
 FINAL_GUARD = 0.1
 #: Weight of the conformal term on the levels below the finest.
