@@ -146,13 +146,12 @@ def test_quality_invariant_and_points_equivariant_under_a_similarity(spot):
             assert abs(x - qb[key]) <= 1e-7 * (1 + abs(x)), key
         else:
             assert x == qb[key], key
-    # the points turn with the mesh: the rotation part of the similarity
-    rng = np.random.default_rng(1)
-    q, r = np.linalg.qr(rng.standard_normal((3, 3)))
-    q *= np.sign(np.diag(r))
-    if np.linalg.det(q) < 0:
-        q[:, 0] = -q[:, 0]
-    assert np.abs(b.points - a.points @ q.T).max() < 1e-8
+    # the points turn with the mesh: by the rotation part of the similarity (Procrustes, exact here)
+    x, y = v - v.mean(axis=0), moved - moved.mean(axis=0)
+    U, _, Vt = np.linalg.svd(y.T @ x)
+    rotation = U @ Vt
+    assert np.abs(y - (np.linalg.norm(y) / np.linalg.norm(x)) * x @ rotation.T).max() < 1e-9
+    assert np.abs(b.points - a.points @ rotation.T).max() < 1e-8
 
 
 def test_deterministic():

@@ -49,7 +49,7 @@ CYCLE_DENSITY_STEPS = 3
 #: Factor by which the conformal weight falls from one cycle to the next.
 WEIGHT_DECAY = 3.0
 #: Cycles stop when one lowers the mean |log ratio| by less than this fraction.
-MIN_GAIN = 0.005
+MIN_GAIN = 0.01
 
 
 def quantised(x: np.ndarray) -> np.ndarray:
