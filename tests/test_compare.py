@@ -99,7 +99,10 @@ def test_a_folding_map_is_measured_when_folds_are_allowed():
                                     surface_samples=200)
     assert by(result.rows, parameterisation="radial", K=4)
     assert not by(result.skipped, parameterisation="radial")
-    assert [s.cause for s in result.skipped] == ["map-refused"]
+    # the maps of closed genus-0 surfaces refuse the torus: every other registered map
+    refusing = sorted(set(Registry().names("parameterisation")) - {"radial"})
+    assert sorted(s.parameterisation for s in result.skipped) == refusing
+    assert {s.cause for s in result.skipped} == {"map-refused"}
 
 
 class _Sizeless(SphericalHarmonics):
@@ -314,8 +317,9 @@ def test_figures_have_one_legend_and_one_colour_per_basis(result):
 
 def test_mesh_figure_has_a_row_per_map_and_a_column_per_measure(result):
     fig = input_figure(result, BLOB)
-    assert [ax.get_title() for ax in fig.axes] == list(MEASURES.values()) * 2
-    assert [ax.get_ylabel().split("\n")[0] for ax in fig.axes[::4]] == ["conformal map", "radial map"]
+    maps = sorted({r.parameterisation for r in by(result.rows, input=BLOB)})
+    assert [ax.get_title() for ax in fig.axes] == list(MEASURES.values()) * len(maps)
+    assert [ax.get_ylabel().split("\n")[0] for ax in fig.axes[::4]] == [f"{m} map" for m in maps]
     assert all(ax.get_xscale() == ax.get_yscale() == "log" for ax in fig.axes)
     with pytest.raises(InvalidParameterError, match="torus"):
         input_figure(result, "torus")
@@ -365,7 +369,9 @@ def test_cli_compare_writes_and_names_every_output(tmp_path, capsys):
     assert not (out / "errors.pdf").exists() and not (out / "figures" / "torus.png").exists()
     with open(out / "skipped.csv") as fh:
         causes = {(s["input"], s["parameterisation"]): s["cause"] for s in csv.DictReader(fh)}
-    assert causes == {("torus", "conformal"): "map-refused", ("torus", "radial"): "map-folds"}
+    expected = {("torus", name): "map-refused" for name in Registry().names("parameterisation")}
+    expected[("torus", "radial")] = "map-folds"
+    assert causes == expected
 
 
 def test_cli_compare_refuses_an_unknown_format_before_comparing(tmp_path, capsys):
