@@ -79,7 +79,7 @@ class Radial(Parameterisation):
         c = self.centre_of(v, f)
         d = v - c
         r = np.linalg.norm(d, axis=1)
-        scale = np.linalg.norm(np.ptp(v, axis=0))
+        scale = np.linalg.norm(v.max(axis=0) - v.min(axis=0))
         at_centre = np.flatnonzero(r <= 1e-12 * scale)
         if at_centre.size:
             raise MeshError(

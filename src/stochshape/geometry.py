@@ -24,15 +24,35 @@ __all__ = [
 ]
 
 
+def _corner_columns(points: np.ndarray, faces: np.ndarray) -> tuple[tuple[np.ndarray, ...], ...]:
+    """The three corners of every triangle as coordinate columns: ``((ax, ay, az), (bx, ...), (cx, ...))``.
+
+    Gathering and combining ``(F,)`` columns is several times faster than ``(F, 3)`` rows
+    with ``numpy.cross`` on large meshes.
+    """
+    cols = [np.ascontiguousarray(points[:, k]) for k in range(3)]
+    return tuple(tuple(col[faces[:, i]] for col in cols) for i in range(3))
+
+
+def _cross(u: tuple[np.ndarray, ...], v: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    return (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
+
+
+def _dot(u: tuple[np.ndarray, ...], v: tuple[np.ndarray, ...]) -> np.ndarray:
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Un-normalised face normals ``(b - a) x (c - a)``, shape ``(F, 3)``; their norm is twice the area."""
-    a, b, c = (vertices[faces[:, i]] for i in range(3))
-    return np.cross(b - a, c - a)
+    a, b, c = _corner_columns(vertices, faces)
+    return np.stack(_cross([bb - aa for aa, bb in zip(a, b)], [cc - aa for aa, cc in zip(a, c)]), axis=1)
 
 
 def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Area of each triangle, shape ``(F,)``."""
-    return 0.5 * np.linalg.norm(face_normals(vertices, faces), axis=1)
+    a, b, c = _corner_columns(vertices, faces)
+    n = _cross([bb - aa for aa, bb in zip(a, b)], [cc - aa for aa, cc in zip(a, c)])
+    return 0.5 * np.sqrt(_dot(n, n))
 
 
 def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -46,7 +66,8 @@ def spread_to_vertices(faces: np.ndarray, face_values: np.ndarray, n_vertices: i
     With face areas this is the lumped mass matrix; with solid angles, the spherical area
     each vertex of a spherical map stands for.
     """
-    return np.bincount(faces.ravel(), weights=np.repeat(face_values / 3.0, 3), minlength=n_vertices)
+    third = face_values / 3.0
+    return sum(np.bincount(faces[:, i], weights=third, minlength=n_vertices) for i in range(3))
 
 
 def corner_angles(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -87,9 +108,9 @@ def solid_angles(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
     Van Oosterom & Strackee (1983): ``tan(Omega / 2) = det[a, b, c] / (1 + a.b + b.c + c.a)``;
     positive for counter-clockwise triangles seen from outside.
     """
-    a, b, c = (points[faces[:, i]] for i in range(3))
-    det = np.einsum("ij,ij->i", a, np.cross(b, c))
-    den = 1.0 + np.einsum("ij,ij->i", a, b) + np.einsum("ij,ij->i", b, c) + np.einsum("ij,ij->i", c, a)
+    a, b, c = _corner_columns(points, faces)
+    det = _dot(a, _cross(b, c))
+    den = 1.0 + _dot(a, b) + _dot(b, c) + _dot(c, a)
     return 2.0 * np.arctan2(det, den)
 
 
@@ -100,9 +121,8 @@ def count_folded(points: np.ndarray, faces: np.ndarray) -> int:
 
 def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Signed volume enclosed by a closed mesh (positive for outward-facing normals)."""
-    centre = vertices.mean(axis=0)
-    a, b, c = (vertices[faces[:, i]] - centre for i in range(3))
-    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+    a, b, c = _corner_columns(vertices - vertices.mean(axis=0), faces)
+    return float(_dot(a, _cross(b, c)).sum() / 6.0)
 
 
 def to_angles(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -9,8 +9,10 @@ system's available memory and the cgroup limit of a container); a job may use
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
+import time
 from pathlib import Path
 
 from .errors import ResourceError
@@ -31,7 +33,22 @@ def format_bytes(n: float) -> str:
 
 
 def available_memory() -> int:
-    """Bytes of memory this process may still allocate (system and container limits)."""
+    """Bytes of memory this process may still allocate (system and container limits).
+
+    Read from the system at most every :data:`READ_INTERVAL` seconds (a run asks often).
+    """
+    now = time.monotonic()
+    if now - _LAST[0] > READ_INTERVAL:
+        _LAST[:] = [now, _read_available_memory()]
+    return _LAST[1]
+
+
+#: How long a reading of the available memory is reused, in seconds.
+READ_INTERVAL = 0.5
+_LAST: list = [-math.inf, 0]
+
+
+def _read_available_memory() -> int:
     limits = []
     try:
         with open("/proc/meminfo") as fh:

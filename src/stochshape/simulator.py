@@ -565,10 +565,11 @@ class Simulator:
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             path_generators(seed, 0)  # raises the seed's error
         allow = bool_parameter(allow_folds, "allow_folds")
-        frame = self.measure(mesh, scale)
         method = choose_method(synthesis, self.basis)
         smap, rows = self.map(mesh, hold_basis=hold_basis and method == "matrix")
         additive = smap.update == "additive"  # the radial rule's shape function is the sphere: no inversion
+        # the radial rule deforms the unit sphere around its centre, with each vertex's own gain
+        frame = self.measure(mesh, scale) if additive else ShapeFrame(smap.centre, 1.0)
         lazy = self.process.state_independent and additive
         self.check_map(smap, inverted=additive and not lazy, allow_folds=allow)
 

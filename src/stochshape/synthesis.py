@@ -356,14 +356,24 @@ def _run(threads: int, tasks: list[Callable[[], None]]) -> None:
         for task in tasks:
             task()
         return
-    pool = ThreadPoolExecutor(threads)
+    pool = _pool(threads)
+    futures = [pool.submit(task) for task in tasks]
     try:
-        for future in [pool.submit(task) for task in tasks]:
+        for future in futures:
             future.result()
-    except BaseException:  # an interrupt or a failure: drop the tasks not yet started
-        pool.shutdown(wait=True, cancel_futures=True)
+    except BaseException:  # an interrupt or a failure: drop the tasks not yet started, wait for the others
+        for future in futures:
+            future.cancel()
+        for future in futures:
+            if not future.cancelled():
+                future.exception()
         raise
-    pool.shutdown(wait=True)
+
+
+@functools.cache
+def _pool(threads: int) -> ThreadPoolExecutor:
+    """One pool of ``threads`` worker threads per process, kept for the next synthesis."""
+    return ThreadPoolExecutor(threads, thread_name_prefix="stochshape-synthesis")
 
 
 @functools.cache
