@@ -297,6 +297,6 @@ def test_the_fast_transform_equals_the_matrix_product_to_its_tolerance():
     assert 0 < err < TRANSFORM_TOLERANCE, err
     np.testing.assert_array_equal(transform.frames(4, 17), transform.vertices[:, 4:17])  # chunked: the same bits
     high = Simulator.from_config({"basis": {"name": "spherical-harmonics", "max_degree": 48}})
-    assert high.run(v, f, steps=1).config["run"]["synthesis"] == "transform"  # auto, from degree 48
+    assert high.run(v, f, steps=1).config["run"]["synthesis"] == "transform"  # auto, from degree 40
     with pytest.raises(InvalidParameterError, match="has none: use synthesis='matrix'"):
         Simulator.from_config({"basis": {"name": "healpix-haar", "level": 1}}).run(v, f, steps=1, synthesis="transform")

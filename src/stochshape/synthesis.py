@@ -69,7 +69,7 @@ PRECISIONS: tuple[str, ...] = ("float64", "float32")
 #: Methods of the synthesis.
 METHODS: tuple[str, ...] = ("auto", "matrix", "transform")
 #: The smallest largest level at which ``"auto"`` takes a basis' fast transform.
-TRANSFORM_DEGREE = 48
+TRANSFORM_DEGREE = 40
 #: How far a transform's synthesis may lie from the matrix product, relative to the shape's size.
 TRANSFORM_TOLERANCE = 1e-10
 #: Vertices per block with the transform (no operator is held, so blocks can be large).
