@@ -3,9 +3,8 @@
 Arrays given by a user or read from a file are checked when a :class:`Mesh` is made
 (finite float64 vertices ``(V, 3)``, integer faces ``(F, 3)`` indexing them); inside the
 package the mesh travels as this value, whose arrays are read-only, so no layer needs to
-check them again. Derived quantities (face areas, the lumped vertex masses, the
-area-weighted centroid, the RMS radius, the bounding-box diagonal) are computed once, on
-first use.
+check them again. Derived quantities (the area-weighted centroid, the RMS radius, the
+bounding-box diagonal) are computed once, on first use.
 """
 
 from __future__ import annotations
@@ -91,21 +90,6 @@ class Mesh:
     def n_faces(self) -> int:
         """``F``."""
         return len(self.faces)
-
-    @cached_property
-    def face_areas(self) -> np.ndarray:
-        """``(F,)`` area of each triangle."""
-        return _frozen(face_areas(self.vertices, self.faces))
-
-    @cached_property
-    def vertex_areas(self) -> np.ndarray:
-        """``(V,)`` lumped mass: a third of the area of the triangles around each vertex."""
-        return _frozen(spread_to_vertices(self.faces, self.face_areas, self.n_vertices))
-
-    @cached_property
-    def area(self) -> float:
-        """Total surface area."""
-        return float(self.face_areas.sum())
 
     @cached_property
     def centroid(self) -> np.ndarray:
