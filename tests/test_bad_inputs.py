@@ -155,4 +155,4 @@ def test_a_basis_too_large_for_memory_is_refused(monkeypatch):
     monkeypatch.setattr(stochshape.resources, "available_memory", lambda: 10 * 2**20)  # a 10 MiB machine
     sim = Simulator.from_config({"basis": {"name": "spherical-harmonics", "max_degree": 40}})
     with pytest.raises(ResourceError, match=r"the 1681 elements of .* at 2562 vertices needs 32.9 MiB .*use fewer coefficients"):
-        sim.run(*blob(), steps=2)
+        sim.run(*blob(), steps=2, synthesis="matrix")
