@@ -2,7 +2,9 @@
 
 For each job, from the config to all the vertices in memory, against the same work done
 by hand with the fewest operations (evaluating the basis at the mapped points, then one
-bare GEMM of the whole ``(3 frames, K) @ (K, V)`` product), in one run, best of ``--repeat``:
+bare GEMM of the whole ``(3 frames, K) @ (K, V)`` product), in one run, best of ``--repeat``
+rounds that run the two in turn (``ratio``; ``ratio_own_loops`` times each in a loop of its
+own, where the two small operations of the bare work repeat on warm memory):
 
 * **paper**: the paper's own job, the 34 834-vertex Stanford bunny (``bunny_holes.ply`` of
   the shared set, repaired: its 1 113 unreferenced vertices dropped), radial projection
@@ -22,7 +24,7 @@ import argparse
 import warnings
 
 import numpy as np
-from common import MESH_DIR, best_of, dgemm_peak, table, write_json
+from common import MESH_DIR, best_in_turn, best_of, dgemm_peak, table, write_json
 
 from stochshape import Mesh, Simulator
 from stochshape.meshio import load_mesh
@@ -54,11 +56,12 @@ def job(name: str, config: dict, mesh: Mesh, steps: int, repeat: int) -> dict:
         rows = np.ascontiguousarray(sim.basis.evaluate(smap.points).T)  # (K, V)
         return lhs @ rows
 
-    t_whole, t_bare = best_of(whole, repeat), best_of(bare, repeat)
-    t_eval = best_of(lambda: sim.basis.evaluate(smap.points), repeat)
+    t_whole, t_bare, t_eval = best_in_turn([whole, bare, lambda: sim.basis.evaluate(smap.points)], repeat)
+    alone_whole, alone_bare = best_of(whole, repeat), best_of(bare, repeat)
     return {
         "job": name, "vertices": V, "K": K, "frames": T1, "whole_s": t_whole, "bare_s": t_bare,
         "basis_s": t_eval, "gemm_s": t_bare - t_eval, "ratio": t_whole / t_bare,
+        "ratio_own_loops": alone_whole / alone_bare,
     }
 
 
@@ -110,12 +113,13 @@ def main() -> None:
     warnings.simplefilter("ignore")  # the bunny's radial map folds; that is not what is measured here
     bunny = load_mesh(MESH_DIR / "bunny_holes.ply", repair=True)
     fine = Mesh(*sphere(7))
-    jobs = [job("paper", PAPER, bunny, 40, args.repeat), job("fine", FINE, fine, 100, args.repeat)]
+    jobs = [job("paper", PAPER, bunny, 40, 6 * args.repeat), job("fine", FINE, fine, 100, args.repeat)]  # the paper's is short
     rates = synthesis_rates(args.repeat)
     by_method = methods(max(1, args.repeat // 2))
     peak = dgemm_peak()
     print(f"float64 matrix-multiply peak of this machine: {peak:.0f} GFLOP/s\n")
-    print(table(jobs, ["job", "vertices", "K", "frames", "whole_s", "basis_s", "gemm_s", "bare_s", "ratio"]))
+    print(table(jobs, ["job", "vertices", "K", "frames", "whole_s", "basis_s", "gemm_s", "bare_s", "ratio",
+                       "ratio_own_loops"]))
     print()
     print(table(rates, ["vertices", "degree", "frames", "synthesis_s", "gemm_s", "GFLOP/s", "share_of_gemm"]))
     print()

@@ -59,6 +59,23 @@ def best_of(func: Callable[[], object], repeat: int = 5) -> float:
     return min(times)
 
 
+def best_in_turn(funcs: list[Callable[[], object]], repeat: int = 5) -> list[float]:
+    """The best wall time of each function over ``repeat`` rounds that call each in turn, in seconds.
+
+    Functions compared in a ratio see the same machine this way: a drift of its speed
+    during the measurement (other tenants, memory bandwidth) reaches all of them alike.
+    """
+    for func in funcs:
+        func()
+    times = [[] for _ in funcs]
+    for _ in range(repeat):
+        for func, kept in zip(funcs, times):
+            start = time.perf_counter()
+            func()
+            kept.append(time.perf_counter() - start)
+    return [min(kept) for kept in times]
+
+
 def dgemm_peak(n: int = 2000) -> float:
     """This machine's float64 matrix-multiply throughput in GFLOP/s (best of a few n x n products)."""
     a = np.random.default_rng(0).standard_normal((n, n))

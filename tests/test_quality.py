@@ -5,7 +5,16 @@ import math
 import numpy as np
 import pytest
 
-from stochshape.geometry import corner_angles, signed_volume, solid_angles, vertex_areas
+from stochshape.geometry import (
+    area_centroid,
+    bounds,
+    corner_angles,
+    face_areas,
+    row_norms,
+    signed_volume,
+    solid_angles,
+    vertex_areas,
+)
 from stochshape.quality import map_quality
 from stochshape.shapes import sphere
 
@@ -49,3 +58,37 @@ def test_flipped_triangles_and_inward_winding_are_counted():
     pts[0] = -pts[0]  # fold one vertex over to the far side
     folded = map_quality(v, f, pts)
     assert folded.n_flipped > 0 and not folded.bijective
+
+
+def test_a_reflection_of_the_sphere_is_a_bijection_and_a_double_cover_is_not():
+    v, f = sphere(2)
+    mirrored = map_quality(v, f, v * [-1.0, 1.0, 1.0])  # reverses every triangle: a bijection all the same
+    assert mirrored.n_flipped == 0 and mirrored.bijective
+    assert mirrored.solid_angle == pytest.approx(4 * math.pi)
+    # two spheres, the second mapped by the same points: every triangle positive, the sphere covered twice
+    twice = map_quality(np.vstack([v, v + 3.0]), np.vstack([f, f + len(v)]), np.vstack([v, v]))
+    assert twice.n_flipped == 0 and not twice.bijective
+    assert twice.solid_angle == pytest.approx(8 * math.pi)
+
+
+def test_an_open_mesh_is_measured_against_the_orientation_of_its_image():
+    v, f = sphere(2)
+    cap = f[(v[f][:, :, 2] > 0.2).all(axis=1)]  # a cap of the sphere, flattened: a plane disk encloses no volume
+    for faces in (cap, cap[:, ::-1]):
+        q = map_quality(v * [1.0, 1.0, 0.0], faces, v)
+        assert q.n_flipped == 0 and not q.bijective and 0 < q.solid_angle < 2 * math.pi
+
+
+def test_the_fast_geometry_helpers_agree_with_plain_numpy():
+    v, f = sphere(3)
+    v = v * np.random.default_rng(0).uniform(0.5, 1.5, (len(v), 1)) + [3.0, -1.0, 2.0]
+    np.testing.assert_allclose(row_norms(v), np.linalg.norm(v, axis=1), rtol=1e-15)
+    lo, hi = bounds(v)
+    np.testing.assert_array_equal(lo, v.min(axis=0))
+    np.testing.assert_array_equal(hi, v.max(axis=0))
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    areas = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    np.testing.assert_allclose(face_areas(v, f), areas, rtol=1e-12)
+    centroid, total = area_centroid(v, f)
+    np.testing.assert_allclose(centroid, areas @ ((a + b + c) / 3) / areas.sum(), rtol=1e-12)
+    assert total == pytest.approx(areas.sum(), rel=1e-12)

@@ -17,6 +17,7 @@ from stochshape import (
 )
 from stochshape.config import load_config
 from stochshape.shapes import blob, sphere
+from stochshape.synthesis import BLOCK_MULTIPLE, OPERATOR_BYTES, BlockLayout
 
 SMALL = {
     "basis": {"name": "spherical-harmonics", "max_degree": 6},
@@ -61,6 +62,30 @@ def test_chunked_frames_are_bit_identical(sim, mesh):
     for size in (1, 7, 32, 45):
         parts = np.concatenate([traj.frames(a, min(a + size, 101)) for a in range(0, 101, size)])
         assert np.array_equal(parts, whole), size
+
+
+@pytest.mark.parametrize("n_vertices,size", [(100, 25), (34834, 25), (163842, 1024), (1005362, 1024)])
+def test_block_layout_covers_the_mesh_in_blocks_that_threads_share_evenly(n_vertices, size):
+    for method in ("matrix", "transform"):
+        layout = BlockLayout.for_run(101, n_vertices, size, method)
+        ranges = layout.vertex_ranges()
+        assert ranges[0][0] == 0 and ranges[-1][1] == n_vertices
+        assert all(a[1] == b[0] for a, b in zip(ranges, ranges[1:]))
+        assert len(ranges) == 1 or len(ranges) % BLOCK_MULTIPLE == 0
+        assert max(b - a for a, b in ranges) - min(b - a for a, b in ranges) <= layout.vertex_block // 2
+        if method == "matrix":
+            assert layout.vertex_block <= max(1024, OPERATOR_BYTES // (8 * (size + 3)))
+
+
+def test_vertex_blocks_give_the_same_bits_on_any_number_of_threads(sim):
+    v, f = sphere(6)
+    traj = sim.run(v, f, steps=20, seed=4)
+    assert len(traj.synthesis.layout.vertex_ranges()) > 1
+    whole = traj.vertices
+    for threads in (1, 3):
+        traj.synthesis.threads = threads
+        np.testing.assert_array_equal(traj.frames(0, 21), whole)
+        np.testing.assert_array_equal(traj.frames(5, 9), whole[5:9])
 
 
 def test_path_is_the_same_in_any_batch(sim, mesh):

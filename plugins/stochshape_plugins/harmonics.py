@@ -35,7 +35,7 @@ from stochshape.geometry import gauss_legendre_grid, to_angles
 from stochshape.validation import int_parameter
 
 #: Points are processed in blocks of this many so the recurrence's working set stays in cache.
-POINT_BLOCK = 2048
+POINT_BLOCK = 8192
 
 
 class SphericalHarmonics(Basis):

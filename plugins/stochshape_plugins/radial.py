@@ -12,7 +12,7 @@ import numpy as np
 
 from stochshape import MeshError, Parameterisation, SphericalMap, hookimpl
 from stochshape.errors import InvalidParameterError
-from stochshape.geometry import face_normals, vertex_areas
+from stochshape.geometry import area_centroid, bounds, face_normals, row_norms
 from stochshape.parameterisation import UPDATE_RULES
 from stochshape.validation import as_array, as_faces, as_vertices, choice_parameter
 
@@ -57,11 +57,11 @@ class Radial(Parameterisation):
             return np.asarray(self.centre, dtype=np.float64)
         if self.centre == "vertices":
             return vertices.mean(axis=0)
-        if self.centre == "centroid":  # sum_f A_f (a + b + c) / 3 = sum_i (lumped mass of i) v_i
-            mass = vertex_areas(vertices, faces)
-            if mass.sum() <= 0:
+        if self.centre == "centroid":
+            centroid, area = area_centroid(vertices, faces)
+            if not area > 0:
                 raise MeshError("the mesh has zero area; radial projection needs a non-degenerate surface")
-            return mass @ vertices / mass.sum()
+            return centroid
         tri = vertices[faces]  # (F, 3, 3)
         # volume: signed tetrahedra from the origin, each with centroid at 1/4 of the sum
         o = vertices.mean(axis=0)
@@ -78,8 +78,9 @@ class Radial(Parameterisation):
         f = as_faces(faces, len(v))
         c = self.centre_of(v, f)
         d = v - c
-        r = np.linalg.norm(d, axis=1)
-        scale = np.linalg.norm(v.max(axis=0) - v.min(axis=0))
+        r = row_norms(d)
+        lo, hi = bounds(v)
+        scale = np.linalg.norm(hi - lo)
         at_centre = np.flatnonzero(r <= 1e-12 * scale)
         if at_centre.size:
             raise MeshError(

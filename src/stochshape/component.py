@@ -16,6 +16,7 @@ or a process. Its contract:
 
 from __future__ import annotations
 
+import functools
 import inspect
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -26,6 +27,12 @@ __all__ = ["Component", "KINDS"]
 
 #: The four kinds of component, in the order a simulator composes them.
 KINDS: tuple[str, ...] = ("basis", "parameterisation", "covariance", "process")
+
+
+@functools.cache
+def _keyword_only(init: Any) -> tuple[inspect.Parameter, ...]:
+    """The keyword-only parameters of a constructor (read once: components are built often)."""
+    return tuple(p for p in inspect.signature(init).parameters.values() if p.kind is inspect.Parameter.KEYWORD_ONLY)
 
 
 class Component:
@@ -39,18 +46,12 @@ class Component:
     @classmethod
     def parameter_names(cls) -> tuple[str, ...]:
         """Names of the keyword-only constructor parameters, in declaration order."""
-        sig = inspect.signature(cls.__init__)
-        return tuple(p.name for p in sig.parameters.values() if p.kind is inspect.Parameter.KEYWORD_ONLY)
+        return tuple(p.name for p in _keyword_only(cls.__init__))
 
     @classmethod
     def required_parameters(cls) -> tuple[str, ...]:
         """Names of the keyword-only constructor parameters without a default."""
-        sig = inspect.signature(cls.__init__)
-        return tuple(
-            p.name
-            for p in sig.parameters.values()
-            if p.kind is inspect.Parameter.KEYWORD_ONLY and p.default is inspect.Parameter.empty
-        )
+        return tuple(p.name for p in _keyword_only(cls.__init__) if p.default is inspect.Parameter.empty)
 
     def get_params(self) -> dict[str, Any]:
         """The constructor parameters of this component, as given."""

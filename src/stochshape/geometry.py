@@ -1,4 +1,4 @@
-"""Small geometric helpers on triangle meshes and the sphere (numpy only)."""
+"""Small geometric helpers on triangle meshes and the sphere (numpy, and libigl for triangle areas)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,10 @@ import math
 import numpy as np
 
 __all__ = [
+    "row_norms",
+    "bounds",
     "face_normals",
+    "area_centroid",
     "face_areas",
     "vertex_areas",
     "spread_to_vertices",
@@ -31,7 +34,8 @@ def _corner_columns(points: np.ndarray, faces: np.ndarray) -> tuple[tuple[np.nda
     with ``numpy.cross`` on large meshes.
     """
     cols = [np.ascontiguousarray(points[:, k]) for k in range(3)]
-    return tuple(tuple(col[faces[:, i]] for col in cols) for i in range(3))
+    corners = np.ascontiguousarray(faces.T)
+    return tuple(tuple(col.take(corner) for col in cols) for corner in corners)
 
 
 def _cross(u: tuple[np.ndarray, ...], v: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
@@ -42,6 +46,25 @@ def _dot(u: tuple[np.ndarray, ...], v: tuple[np.ndarray, ...]) -> np.ndarray:
     return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
 
 
+def row_norms(x: np.ndarray) -> np.ndarray:
+    """Euclidean norm of each row of ``x (n, 3)``, shape ``(n,)``.
+
+    ``numpy.linalg.norm(x, axis=1)`` to rounding, several times faster on long arrays.
+    """
+    cols = (x[:, 0], x[:, 1], x[:, 2])
+    return np.sqrt(_dot(cols, cols))
+
+
+def bounds(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The smallest and largest coordinates of the rows of ``x (n, d)``: two ``(d,)`` arrays.
+
+    ``numpy`` reduces a long ``(n, 3)`` array over its first axis about ten times more
+    slowly than its contiguous columns, so the columns are reduced.
+    """
+    cols = np.ascontiguousarray(x.T)
+    return cols.min(axis=1), cols.max(axis=1)
+
+
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Un-normalised face normals ``(b - a) x (c - a)``, shape ``(F, 3)``; their norm is twice the area."""
     a, b, c = _corner_columns(vertices, faces)
@@ -49,10 +72,28 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area of each triangle, shape ``(F,)``."""
-    a, b, c = _corner_columns(vertices, faces)
-    n = _cross([bb - aa for aa, bb in zip(a, b)], [cc - aa for aa, cc in zip(a, c)])
-    return 0.5 * np.sqrt(_dot(n, n))
+    """Area of each triangle of a mesh in space (``vertices (V, 3)``), shape ``(F,)``.
+
+    libigl's ``doublearea`` (a compiled loop, three to four times faster than numpy's
+    column arithmetic on large meshes), halved.
+    """
+    import igl  # a core dependency, already loaded by the plugins; imported here to keep this module light
+
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    f = np.ascontiguousarray(faces, dtype=np.int64)
+    return 0.5 * igl.doublearea(v, f).reshape(len(f))
+
+
+def area_centroid(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, float]:
+    """Area-weighted centroid ``(3,)`` of the surface and its total area.
+
+    ``sum_f A_f (a + b + c) / 3 / sum_f A_f``: the vertices weighted by their lumped mass
+    (:func:`vertex_areas`). The centroid is ``nan`` for a surface of zero area.
+    """
+    mass = vertex_areas(vertices, faces)
+    total = float(mass.sum())
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return mass @ vertices / total, total
 
 
 def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -121,7 +162,7 @@ def count_folded(points: np.ndarray, faces: np.ndarray) -> int:
 
 def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Signed volume enclosed by a closed mesh (positive for outward-facing normals)."""
-    a, b, c = _corner_columns(vertices - vertices.mean(axis=0), faces)
+    a, b, c = _corner_columns(vertices - np.ascontiguousarray(vertices.T).mean(axis=1), faces)
     return float(_dot(a, _cross(b, c)).sum() / 6.0)
 
 

@@ -9,7 +9,7 @@ from typing import ClassVar, Literal
 import numpy as np
 
 from .component import Component
-from .geometry import is_closed
+from .geometry import is_closed, row_norms
 from .quality import MapQuality, map_quality, orientation_report
 
 __all__ = ["Parameterisation", "SphericalMap", "UPDATE_RULES"]
@@ -72,7 +72,7 @@ class SphericalMap:
 
     @cached_property
     def _orientation(self) -> tuple[int, float, bool]:
-        return orientation_report(self.vertices, self.faces, self.points)
+        return orientation_report(self.points, self.faces)
 
     @cached_property
     def folding(self) -> str | None:
@@ -92,7 +92,7 @@ class SphericalMap:
         """Per-vertex factor ``r_i`` of the radial rule, ``(V,)``; ``None`` for the additive rule."""
         if self.update == "additive":
             return None
-        return np.linalg.norm(vertices - self.centre, axis=1)
+        return row_norms(vertices - self.centre)
 
     def __repr__(self) -> str:
         return f"SphericalMap({len(self.points)} points, update={self.update!r})"
@@ -129,7 +129,7 @@ class Parameterisation(Component, abc.ABC):
     ) -> SphericalMap:
         """Normalise ``points`` onto the sphere and wrap them in a :class:`SphericalMap`."""
         pts = np.asarray(points, dtype=np.float64)
-        pts = pts / np.linalg.norm(pts, axis=1, keepdims=True)
+        pts = pts / row_norms(pts)[:, None]
         return SphericalMap(
             pts,
             vertices,

@@ -56,7 +56,7 @@ from .process import Process, Reference
 from .random import path_generators
 from .registry import INTERFACES, Registry, default_registry
 from .resources import require_memory
-from .synthesis import BasisRows, BlockLayout, Synthesis, choose_method
+from .synthesis import BasisRows, BlockLayout, Synthesis, choose_method, side_by_side
 from .validation import as_times, bool_parameter, int_parameter, real_parameter
 
 __all__ = ["Simulator", "PreparedRun", "Trajectory", "ShapeFrame", "run_config", "PATH_BLOCK", "NOISE_BLOCK"]
@@ -457,7 +457,11 @@ class Simulator:
             )
         smap = self.parameterisation.fit(mesh.vertices, mesh.faces)
         rows = BasisRows(self.basis, smap.points)
-        return smap, (rows(0, mesh.n_vertices) if hold_basis else rows)
+        if not hold_basis:
+            return smap, rows
+        # the map's folds, which the next step reads, are counted beside the evaluation
+        _, held = side_by_side(lambda: smap.folding, lambda: rows(0, mesh.n_vertices))
+        return smap, held
 
     def check_map(self, smap: SphericalMap, *, inverted: bool, allow_folds: bool) -> None:
         """Step 3: report a map that folds; refuse it where the run inverts it (``inverted``).

@@ -58,6 +58,7 @@ __all__ = [
     "Synthesis",
     "choose_method",
     "default_threads",
+    "side_by_side",
 ]
 
 #: The most frames of one path in one product (``3 * FRAME_BLOCK`` rows).
@@ -77,7 +78,10 @@ TRANSFORM_BLOCK = 65536
 #: A mesh is cut into at least this many vertex blocks (of at least :data:`MIN_VERTEX_BLOCK`
 #: vertices), so that small runs keep several cores busy; fixed, so results do not depend on it.
 VERTEX_BLOCKS = 16
-MIN_VERTEX_BLOCK = 4096
+MIN_VERTEX_BLOCK = 8192
+#: A mesh cut at all is cut into a multiple of this many vertex blocks, which 1, 2 and 4
+#: threads share evenly.
+BLOCK_MULTIPLE = 4
 
 
 def default_threads() -> int:
@@ -106,7 +110,8 @@ class BlockLayout:
         :data:`FRAME_BLOCK`, chosen so the blocks are as even as possible.
     vertex_block : vertices per block (the last may be shorter), at most about
         :data:`OPERATOR_BYTES` of operator each, and small enough for :data:`VERTEX_BLOCKS`
-        blocks when the mesh is large enough.
+        blocks when the mesh is large enough; a mesh cut at all has a multiple of
+        :data:`BLOCK_MULTIPLE` blocks, as even as possible.
     """
 
     n_frames: int
@@ -119,10 +124,10 @@ class BlockLayout:
     def for_run(cls, n_frames: int, n_vertices: int, size: int, method: str = "matrix") -> BlockLayout:
         """The layout of a run; a function of the three sizes and the method alone."""
         most_vertices = TRANSFORM_BLOCK if method == "transform" else max(1024, OPERATOR_BYTES // (8 * (size + 3)))
-        most_vertices = min(most_vertices, max(MIN_VERTEX_BLOCK, math.ceil(n_vertices / VERTEX_BLOCKS)))
-        return cls(
-            n_frames, n_vertices, size, _balanced(n_frames, FRAME_BLOCK), _balanced(n_vertices, most_vertices)
-        )
+        count = max(1, math.ceil(n_vertices / most_vertices), min(VERTEX_BLOCKS, n_vertices // MIN_VERTEX_BLOCK))
+        if count > 1:
+            count = BLOCK_MULTIPLE * math.ceil(count / BLOCK_MULTIPLE)
+        return cls(n_frames, n_vertices, size, _balanced(n_frames, FRAME_BLOCK), math.ceil(n_vertices / count))
 
     def frame_ranges(self, start: int = 0, stop: int | None = None) -> list[tuple[int, int]]:
         """The frame blocks ``(first, end)`` that meet ``[start, stop)``."""
@@ -348,6 +353,21 @@ class Synthesis:
                 for a, b in vblocks:
                     op = self.operator(a, b)
                     _run(self.threads, [functools.partial(region, op, a, b, fa, fb) for fa, fb in fblocks])
+
+
+def side_by_side(*tasks: Callable[[], object]) -> list[object]:
+    """Run independent tasks in the synthesis pool, the first ones first; their results, in order.
+
+    For numpy work on large arrays (which releases the GIL), such as a map's fold count
+    beside the basis evaluation. The first failure is raised.
+    """
+    results: list[object] = [None] * len(tasks)
+
+    def keep(i: int) -> None:
+        results[i] = tasks[i]()
+
+    _run(default_threads(), [functools.partial(keep, i) for i in range(len(tasks))])
+    return results
 
 
 def _run(threads: int, tasks: list[Callable[[], None]]) -> None:

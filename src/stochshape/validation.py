@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError, InvalidParameterError
+from .geometry import row_norms
 
 __all__ = [
     "as_array",
@@ -80,7 +81,7 @@ def as_unit_points(points: Any, name: str = "points", *, atol: float = 1e-8) -> 
     """Return ``points`` as ``(n, 3)`` unit vectors; raise if any is off the sphere by more than ``atol``."""
     pts = as_points(points, name)
     if pts.size:
-        err = np.abs(np.linalg.norm(pts, axis=1) - 1.0).max()
+        err = np.abs(row_norms(pts) - 1.0).max()
         if err > atol:
             raise InputError(
                 f"{name} must be unit vectors (points of the sphere); the largest | |x| - 1 | is {err:.3g}. "
