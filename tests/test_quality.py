@@ -16,7 +16,7 @@ from stochshape.geometry import (
     vertex_areas,
 )
 from stochshape.quality import map_quality
-from stochshape.shapes import sphere
+from stochshape.shapes import sphere, torus
 
 OCTANT = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]])
 
@@ -92,3 +92,13 @@ def test_the_fast_geometry_helpers_agree_with_plain_numpy():
     centroid, total = area_centroid(v, f)
     np.testing.assert_allclose(centroid, areas @ ((a + b + c) / 3) / areas.sum(), rtol=1e-12)
     assert total == pytest.approx(areas.sum(), rel=1e-12)
+
+
+def test_a_closed_mesh_mapped_with_degree_zero_is_judged_by_its_own_winding():
+    v, f = torus()  # projected from the centre of its hole, which lies outside the body: degree 0
+    pts = v / np.linalg.norm(v, axis=1, keepdims=True)
+    outward = solid_angles(pts, f)
+    assert signed_volume(v, f) > 0 and abs(outward.sum()) < 1e-9
+    for faces in (f, f[:, ::-1]):  # the count is the same against either winding
+        q = map_quality(v, faces, pts)
+        assert q.n_flipped == np.count_nonzero(outward <= 0) and not q.bijective

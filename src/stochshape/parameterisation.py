@@ -72,7 +72,7 @@ class SphericalMap:
 
     @cached_property
     def _orientation(self) -> tuple[int, float, bool]:
-        return orientation_report(self.points, self.faces)
+        return orientation_report(self.vertices, self.faces, self.points)
 
     @cached_property
     def folding(self) -> str | None:

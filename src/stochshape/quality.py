@@ -7,7 +7,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .geometry import corner_angles, face_areas, local_frames, solid_angles, unit_scale
+from .geometry import corner_angles, face_areas, is_closed, local_frames, signed_volume, solid_angles, unit_scale
 
 __all__ = ["MapQuality", "map_quality", "orientation_report"]
 
@@ -76,7 +76,7 @@ def map_quality(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> 
     points : (V, 3) unit vectors, the image of each vertex.
     """
     vertices = unit_scale(np.asarray(vertices, dtype=np.float64))  # exact: nothing measured depends on the scale
-    n_flipped, total, bijective = orientation_report(points, faces)
+    n_flipped, total, bijective = orientation_report(vertices, faces, points)
 
     d = np.degrees(np.abs(corner_angles(points, faces) - corner_angles(vertices, faces))).ravel()
 
@@ -102,19 +102,26 @@ def map_quality(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> 
     )
 
 
-def orientation_report(points: np.ndarray, faces: np.ndarray) -> tuple[int, float, bool]:
+def orientation_report(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> tuple[int, float, bool]:
     """Flipped triangles, total solid angle and bijectivity of a spherical map (cheap).
 
-    The map's orientation is the sign of the total signed solid angle of its triangles
-    (for a closed mesh, ``4 pi`` times the map's degree; its sign is the mesh's winding
-    for a map of degree one, so inward-wound meshes are measured against their own
-    winding). A triangle whose solid angle, taken with that orientation, is at most 0 is
-    flipped (or degenerate). The map is bijective when none is flipped and the total is
-    ``4 pi`` to ``1e-6`` relative: a reflection of the sphere is a bijection too.
+    The map's orientation is the sign of the total signed solid angle of its triangles:
+    for a closed mesh ``4 pi`` times the map's degree, whose sign is the mesh's winding for
+    a map of degree one (so inward-wound meshes are measured against their own winding,
+    and a reflection of the sphere is a bijection like any other). A closed mesh whose
+    image has degree 0 (radial projection from a centre outside the body, say) has no
+    orientation of its own: the mesh's winding, the sign of its signed volume, decides.
+    A triangle whose solid angle, taken with that orientation, is at most 0 is flipped (or
+    degenerate). The map is bijective when none is flipped and the total is ``4 pi`` to
+    ``1e-6`` relative.
     """
     omega = solid_angles(points, faces)
     total = float(omega.sum())
-    if total < 0:
+    if abs(total) < 2 * math.pi and is_closed(faces, len(points)):
+        negative = signed_volume(vertices, faces) < 0
+    else:
+        negative = total < 0
+    if negative:
         omega, total = -omega, -total
     n_flipped = int(np.count_nonzero(omega <= 0))
     return n_flipped, total, n_flipped == 0 and abs(total - 4 * math.pi) < 1e-6 * 4 * math.pi
