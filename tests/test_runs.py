@@ -110,6 +110,49 @@ def test_sigint_ends_with_one_line_and_status_130_leaving_nothing(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == [".run.lock"]
 
 
+class _Stop(BaseException):
+    """A stand-in for the command line's stop, asked for by a signal."""
+
+
+def test_a_stop_that_an_extension_swallowed_while_a_plugin_loaded_still_stops(monkeypatch):
+    from stochshape import interrupts, registry
+
+    class Swallower:  # a plugin whose compiled module turns the stop raised in it into an ImportError
+        name, value, dist = "swallower", "swallower:plugin", None
+
+        def load(self):
+            interrupts.request(_Stop())
+            raise ImportError("std::bad_cast")
+
+    monkeypatch.setattr(registry.importlib.metadata, "entry_points", lambda group: [Swallower()])
+    registry._installed.cache_clear()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # not reported as a broken plugin: the stop is raised
+            with pytest.raises(_Stop):
+                registry._installed(("a path",))
+    finally:
+        interrupts.clear()
+        registry._installed.cache_clear()
+
+
+def test_a_stop_asked_for_is_raised_by_the_next_batch_of_work():
+    from stochshape import interrupts
+    from stochshape.synthesis import side_by_side
+
+    assert side_by_side(lambda: 1, lambda: 2) == [1, 2]
+    interrupts.request(_Stop())
+    try:
+        with pytest.raises(_Stop):
+            side_by_side(lambda: 1, lambda: 2)
+        with pytest.raises(_Stop):
+            run_paths(Simulator.from_config({"basis": {"name": "spherical-harmonics", "max_degree": 2}}).prepare(
+                *blob(2), steps=2, n_paths=4), n_paths=4, summary_only=True, memory=2**28, progress=False)
+    finally:
+        interrupts.clear()
+    assert side_by_side(lambda: 3) == [3]
+
+
 def test_the_leftovers_of_a_killed_run_are_removed_by_the_next(tmp_path):
     out = tmp_path / "run"
     proc = _background_run(out)

@@ -325,3 +325,18 @@ def test_the_fast_transform_equals_the_matrix_product_to_its_tolerance():
     assert high.run(v, f, steps=1).config["run"]["synthesis"] == "transform"  # auto, from degree 40
     with pytest.raises(InvalidParameterError, match="has none: use synthesis='matrix'"):
         Simulator.from_config({"basis": {"name": "healpix-haar", "level": 1}}).run(v, f, steps=1, synthesis="transform")
+
+
+def test_tasks_started_from_the_synthesis_pool_run_there_without_waiting_on_it():
+    import threading
+
+    from stochshape.synthesis import default_threads, side_by_side
+
+    n = max(2, default_threads())  # as many nested calls as the pool has threads: each would wait on a full pool
+    inner = lambda: side_by_side(*(lambda i=i: i for i in range(8)))  # noqa: E731
+    results = []
+    caller = threading.Thread(target=lambda: results.append(side_by_side(*(inner for _ in range(n)))), daemon=True)
+    caller.start()
+    caller.join(60)
+    assert not caller.is_alive(), "nested tasks wait for ever on the synthesis pool"
+    assert results == [[list(range(8))] * n]

@@ -24,6 +24,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from . import interrupts
 from .component import KINDS
 from .config import DEFAULT_CONFIG, load_config, merge_config
 from .ensemble import DEFAULT_MEMORY
@@ -356,7 +357,7 @@ class Terminated(Stopped):
 
 
 def _stop(signum: int, frame: object) -> None:
-    raise Terminated() if signum == signal.SIGTERM else Stopped()
+    raise interrupts.request(Terminated() if signum == signal.SIGTERM else Stopped())
 
 
 def _handle_signals() -> None:
@@ -398,6 +399,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         warnings.showwarning = shown
         _restore_signals()
+        interrupts.clear()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from . import interrupts
 from .errors import InvalidParameterError
 from .resources import format_bytes, require_memory
 from .simulator import PATH_BLOCK, PreparedRun
@@ -259,6 +260,7 @@ def run_paths(
     try:
         if client is None:
             for a in starts:
+                interrupts.check()
                 part = run_block(
                     prepared, first_path + a, min(block, P - a), store=store,
                     offset=None if n_paths is None else a, summary_only=summary_only,
@@ -290,6 +292,7 @@ def _run_on_cluster(client, prepared, starts, block, P, first_path, n_paths, sto
     per_block = len(prepared.layout.frame_ranges()) * len(prepared.layout.vertex_ranges())
     parts = {}
     for future in as_completed(futures):
+        interrupts.check()
         i = futures.index(future)
         parts[i] = future.result()
         if bar is not None:

@@ -27,7 +27,7 @@ from typing import Any, Literal, overload
 
 import pluggy
 
-from . import hookspecs
+from . import hookspecs, interrupts
 from .basis import Basis
 from .component import KINDS, Component
 from .covariance import Covariance
@@ -97,7 +97,9 @@ def _installed(path: tuple[str, ...]) -> tuple[PluginRecord, ...]:
         try:
             records.append(PluginRecord(ep.name, ep.value, dist, ep.load()))
         except Exception as exc:  # noqa: BLE001 - a broken third-party plugin must not stop the others
+            interrupts.check()  # a stop that an extension module turned into this failure
             records.append(PluginRecord(ep.name, ep.value, dist, None, f"{type(exc).__name__}: {exc}"))
+        interrupts.check()
     return tuple(records)
 
 

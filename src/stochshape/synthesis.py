@@ -36,12 +36,14 @@ from __future__ import annotations
 import functools
 import math
 import os
+import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
+from . import interrupts
 from .errors import InvalidParameterError, StochShapeError
 from .validation import choice_parameter
 
@@ -371,10 +373,15 @@ def side_by_side(*tasks: Callable[[], object]) -> list[object]:
 
 
 def _run(threads: int, tasks: list[Callable[[], None]]) -> None:
-    """Run the tasks, ``threads`` at a time; re-raise the first failure."""
-    if threads == 1:
+    """Run the tasks, ``threads`` at a time; re-raise the first failure.
+
+    Tasks started from a thread of the pool itself run there, one after the other: a pool
+    thread that waited on others of the pool could wait for ever.
+    """
+    if threads == 1 or threading.current_thread().name.startswith(_POOL_NAME):
         for task in tasks:
             task()
+        interrupts.check()
         return
     pool = _pool(threads)
     futures = [pool.submit(task) for task in tasks]
@@ -387,13 +394,18 @@ def _run(threads: int, tasks: list[Callable[[], None]]) -> None:
         for future in futures:
             if not future.cancelled():
                 future.exception()
+        interrupts.check()  # a stop asked for takes precedence over a failure it caused
         raise
+    interrupts.check()
+
+
+_POOL_NAME = "stochshape-synthesis"
 
 
 @functools.cache
 def _pool(threads: int) -> ThreadPoolExecutor:
     """One pool of ``threads`` worker threads per process, kept for the next synthesis."""
-    return ThreadPoolExecutor(threads, thread_name_prefix="stochshape-synthesis")
+    return ThreadPoolExecutor(threads, thread_name_prefix=_POOL_NAME)
 
 
 @functools.cache
