@@ -11,6 +11,7 @@ __all__ = [
     "bounds",
     "face_normals",
     "area_centroid",
+    "normalised_copy",
     "face_areas",
     "vertex_areas",
     "spread_to_vertices",
@@ -94,6 +95,25 @@ def area_centroid(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, 
     total = float(mass.sum())
     with np.errstate(invalid="ignore", divide="ignore"):
         return mass @ vertices / total, total
+
+
+def normalised_copy(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The mesh centred on its area-weighted centroid and scaled to unit area, safely for any scale.
+
+    The vertices are first scaled by the power of two that brings the largest coordinate
+    into ``[0.5, 1)`` (:func:`unit_scale`), which is exact (it changes no bit of the result)
+    and keeps areas from overflowing or underflowing for coordinates anywhere in double range.
+
+    Returns
+    -------
+    x : (V, 3) the normalised vertices; face_area : (F,) the face areas of the scaled
+    copy (proportional to the mesh's); vertex_area : (V,) its lumped vertex areas.
+    """
+    v = unit_scale(np.asarray(vertices, dtype=np.float64))
+    face_area = face_areas(v, faces)
+    vertex_area = spread_to_vertices(faces, face_area, len(v))
+    x = (v - vertex_area @ v / vertex_area.sum()) / math.sqrt(face_area.sum())
+    return x, face_area, vertex_area
 
 
 def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from stochshape.errors import FoldedMapError
-from stochshape.geometry import face_areas, solid_angles, vertex_areas
+from stochshape.geometry import normalised_copy, solid_angles
 from stochshape.meshcheck import check_mesh
 
 from .hierarchy import build_hierarchy
@@ -120,9 +120,7 @@ def area_preserving_map(
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     outward = f if report.volume_sign >= 0 else f[:, [0, 2, 1]]
-    areas = face_areas(v, outward)
-    mass = vertex_areas(v, outward)
-    x = (v - mass @ v / mass.sum()) / math.sqrt(areas.sum())
+    x, areas, mass = normalised_copy(v, outward)
     t0 = time.perf_counter()
     hierarchy = build_hierarchy(x, outward, mass / mass.sum())
     t1 = time.perf_counter()

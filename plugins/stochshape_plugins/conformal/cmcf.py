@@ -24,17 +24,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from stochshape.errors import NumericalError
-from stochshape.geometry import corner_angles, count_folded, face_areas, solid_angles, vertex_areas
+from stochshape.geometry import corner_angles, count_folded, normalised_copy, solid_angles, vertex_areas
 
 from .laplacian import factorise, mesh_order, stiffness
 
 __all__ = ["cmcf_map"]
-
-
-def _unit_area(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    w = vertex_areas(x, faces)
-    centre = w @ x / w.sum()
-    return (x - centre) / np.sqrt(face_areas(x, faces).sum())
 
 
 def cmcf_map(
@@ -64,7 +58,7 @@ def cmcf_map(
     (V, 3) unit vectors, the radial projection of the flowed surface from its centroid.
     """
     info = {} if info is None else info
-    x = _unit_area(np.asarray(vertices, dtype=np.float64), faces)
+    x = normalised_copy(vertices, faces)[0]
     K = stiffness(x, faces, laplacian)
     order = mesh_order(x, faces)  # the sparsity pattern of every step's matrix is that of K
     previous = None
@@ -80,7 +74,7 @@ def cmcf_map(
             raise NumericalError(f"conformalized mean-curvature flow: step {it} is singular ({exc})") from None
         if not np.all(np.isfinite(x_new)):
             raise NumericalError(f"conformalized mean-curvature flow: step {it} gave non-finite positions")
-        x = _unit_area(x_new, faces)
+        x = normalised_copy(x_new, faces)[0]
         points = x / np.linalg.norm(x, axis=1, keepdims=True)
         angles = corner_angles(points, faces)
         if previous is not None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import warnings
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
@@ -11,7 +10,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from stochshape.geometry import corner_angles, face_areas, solid_angles, spread_to_vertices, unit_scale
+from stochshape.geometry import corner_angles, normalised_copy, solid_angles
 from stochshape.meshcheck import check_mesh
 
 from .cmcf import cmcf_map
@@ -22,7 +21,7 @@ from .mobius import align as align_rotation
 from .mobius import balance as mobius_balance
 from .untangle import untangle
 
-__all__ = ["conformal_map", "normalised_copy", "METHODS", "LAPLACIAN_CHOICES"]
+__all__ = ["conformal_map", "METHODS", "LAPLACIAN_CHOICES"]
 
 #: Methods of :func:`conformal_map`.
 METHODS: tuple[str, ...] = ("choi", "cmcf")
@@ -48,25 +47,6 @@ class _Candidate:
     iterations: int
     count: FoldCount
     repaired: tuple[int, int] | None = None  # (folded triangles repaired, patch width in edges)
-
-
-def normalised_copy(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The mesh centred on its area-weighted centroid and scaled to unit area, safely for any scale.
-
-    The vertices are first scaled by the power of two that brings the largest coordinate
-    into ``[0.5, 1)``, which is exact (it changes no bit of the rounding) and keeps areas
-    from overflowing or underflowing for coordinates anywhere in double range.
-
-    Returns
-    -------
-    x : (V, 3) the normalised vertices; face_area : (F,) the face areas of the scaled
-    copy (proportional to the mesh's); vertex_area : (V,) its lumped vertex areas.
-    """
-    v = unit_scale(np.asarray(vertices, dtype=np.float64))
-    face_area = face_areas(v, faces)
-    vertex_area = spread_to_vertices(faces, face_area, len(v))
-    x = (v - vertex_area @ v / vertex_area.sum()) / math.sqrt(face_area.sum())
-    return x, face_area, vertex_area
 
 
 def conformal_map(
