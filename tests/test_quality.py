@@ -95,10 +95,21 @@ def test_the_fast_geometry_helpers_agree_with_plain_numpy():
 
 
 def test_a_closed_mesh_mapped_with_degree_zero_is_judged_by_its_own_winding():
-    v, f = torus()  # projected from the centre of its hole, which lies outside the body: degree 0
+    # two spheres, the second wound inward, each mapped onto the unit sphere by its own points:
+    # the image has degree 0 (total solid angle 0), so only the mesh's winding can say which
+    # triangles are reversed, and the larger sphere's volume decides it
+    va, fa = sphere(2)
+    vb, fb = sphere(1)
+    faces = np.vstack([fa, fb[:, ::-1] + len(va)])
+    points = np.vstack([va, vb])
+    for scale_a, scale_b, reversed_faces in ((1.0, 0.5, len(fb)), (0.5, 1.0, len(fa))):
+        vertices = np.vstack([va * scale_a, vb * scale_b + [3.0, 0.0, 0.0]])
+        q = map_quality(vertices, faces, points)
+        assert abs(q.solid_angle) < 1e-9 and not q.bijective
+        assert q.n_flipped == reversed_faces
+
+    v, f = torus()  # a torus projected from the centre of its hole, outside the body
     pts = v / np.linalg.norm(v, axis=1, keepdims=True)
     outward = solid_angles(pts, f)
-    assert signed_volume(v, f) > 0 and abs(outward.sum()) < 1e-9
-    for faces in (f, f[:, ::-1]):  # the count is the same against either winding
-        q = map_quality(v, faces, pts)
-        assert q.n_flipped == np.count_nonzero(outward <= 0) and not q.bijective
+    for winding in (f, f[:, ::-1]):
+        assert map_quality(v, winding, pts).n_flipped == np.count_nonzero(outward <= 0)
