@@ -97,9 +97,8 @@ def _installed(path: tuple[str, ...]) -> tuple[PluginRecord, ...]:
         try:
             records.append(PluginRecord(ep.name, ep.value, dist, ep.load()))
         except Exception as exc:  # noqa: BLE001 - a broken third-party plugin must not stop the others
-            interrupts.check()  # a stop that an extension module turned into this failure
             records.append(PluginRecord(ep.name, ep.value, dist, None, f"{type(exc).__name__}: {exc}"))
-        interrupts.check()
+        interrupts.check()  # a stop that an extension module swallowed, or turned into a failure above
     return tuple(records)
 
 
