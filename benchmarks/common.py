@@ -59,17 +59,37 @@ def best_of(func: Callable[[], object], repeat: int = 5) -> float:
     return min(times)
 
 
+def settle(quiet: float = 0.001, step: float = 0.01, most: float = 2.0) -> None:
+    """Wait until this process stops using the CPU (at most ``most`` seconds).
+
+    OpenBLAS's worker threads busy-wait for about 0.1 s after each multi-threaded product
+    before they sleep (measured here: 106 ms of CPU time during a 300 ms sleep after one
+    bare product of the paper's job). On two cores that spinning takes a core from
+    whatever runs next, so a timing started right after a product would charge the
+    product's leftover to the next function.
+    """
+    deadline = time.perf_counter() + most
+    while time.perf_counter() < deadline:
+        used = time.process_time()
+        time.sleep(step)
+        if time.process_time() - used < quiet:
+            return
+
+
 def best_in_turn(funcs: list[Callable[[], object]], repeat: int = 5) -> list[float]:
     """The best wall time of each function over ``repeat`` rounds that call each in turn, in seconds.
 
     Functions compared in a ratio see the same machine this way: a drift of its speed
     during the measurement (other tenants, memory bandwidth) reaches all of them alike.
+    Each is timed in its steady state, as in a loop of its own: on a settled process
+    (:func:`settle`, so none pays for the BLAS threads another left spinning), right after
+    an untimed call of itself (so each finds its own data, memory and threads warm).
     """
-    for func in funcs:
-        func()
     times = [[] for _ in funcs]
     for _ in range(repeat):
         for func, kept in zip(funcs, times):
+            settle()
+            func()
             start = time.perf_counter()
             func()
             kept.append(time.perf_counter() - start)

@@ -113,3 +113,43 @@ def test_a_closed_mesh_mapped_with_degree_zero_is_judged_by_its_own_winding():
     outward = solid_angles(pts, f)
     for winding in (f, f[:, ::-1]):
         assert map_quality(v, winding, pts).n_flipped == np.count_nonzero(outward <= 0)
+
+
+def test_the_solid_angle_of_a_triangle_of_unit_vectors_is_bounded_below_by_its_determinant():
+    # the bound orientation_report's fold count stands on: |Omega| >= 2 atan(1/4) |det| >= SOLID_ANGLE_PER_DET |det|,
+    # for triangles of every size, the largest (corners spread over the sphere) included
+    from stochshape.geometry import SphericalTriangles
+    from stochshape.quality import SOLID_ANGLE_PER_DET
+
+    rng = np.random.default_rng(5)
+    for spread in (1e-6, 1e-2, 0.3, 1.0, 10.0):
+        centre = rng.standard_normal((20000, 1, 3))
+        corners = centre + spread * rng.standard_normal((20000, 3, 3))
+        pts = (corners / np.linalg.norm(corners, axis=2, keepdims=True)).reshape(-1, 3)
+        tri = SphericalTriangles(pts, np.arange(len(pts)).reshape(-1, 3))
+        ratio = np.abs(tri.solid_angles()) / np.abs(tri.det)
+        assert ratio.min() >= 2 * math.atan(0.25) * (1 - 1e-9) > SOLID_ANGLE_PER_DET, spread
+
+
+def test_the_fold_count_settled_by_the_bound_is_the_exact_one(registry, mesh):
+    from stochshape.quality import orientation_report
+
+    radial = registry.create("parameterisation", "radial")
+    cases = []
+    for name in ("spot.obj", "bob.obj"):  # folds under radial projection; Bob's image has degree 0
+        v, f = mesh(name)
+        cases += [(v, f, radial.fit(v, f).points), (v, f[:, ::-1], radial.fit(v, f).points)]
+    v, f = sphere(3)
+    rng = np.random.default_rng(0)
+    pts = v + 0.2 * rng.standard_normal(v.shape)  # many small folds
+    cases += [(v, f, pts / row_norms(pts)[:, None]), (v, f, -pts / row_norms(pts)[:, None])]
+    patch = f[np.all(v[f][:, :, 2] > 0.8, axis=1)]  # an open cap, total below 2 pi: the bound cannot settle it
+    cases.append((v, patch, pts / row_norms(pts)[:, None]))
+    settled = 0
+    for vertices, faces, points in cases:
+        n, total, bijective = orientation_report(vertices, faces, points)
+        quick = orientation_report(vertices, faces, points, exact_total=False)
+        assert quick[0] == n and quick[2] == bijective
+        assert quick[1] is None or quick[1] == total
+        settled += quick[1] is None
+    assert settled >= 4  # the quick path was taken, not only the exact one

@@ -138,19 +138,20 @@ def test_a_stop_that_an_extension_swallowed_while_a_plugin_loaded_still_stops(mo
 
 def test_a_stop_asked_for_is_raised_by_the_next_batch_of_work():
     from stochshape import interrupts
-    from stochshape.synthesis import side_by_side
 
-    assert side_by_side(lambda: 1, lambda: 2) == [1, 2]
+    sim = Simulator.from_config({"basis": {"name": "spherical-harmonics", "max_degree": 2}})
+    traj = sim.run(*blob(2), steps=2)
+    expected = traj.frames(0, 3)
     interrupts.request(_Stop())
     try:
         with pytest.raises(_Stop):
-            side_by_side(lambda: 1, lambda: 2)
+            traj.frames(0, 3)
         with pytest.raises(_Stop):
-            run_paths(Simulator.from_config({"basis": {"name": "spherical-harmonics", "max_degree": 2}}).prepare(
-                *blob(2), steps=2, n_paths=4), n_paths=4, summary_only=True, memory=2**28, progress=False)
+            run_paths(sim.prepare(*blob(2), steps=2, n_paths=4), n_paths=4, summary_only=True, memory=2**28,
+                      progress=False)
     finally:
         interrupts.clear()
-    assert side_by_side(lambda: 3) == [3]
+    np.testing.assert_array_equal(traj.frames(0, 3), expected)
 
 
 def test_the_leftovers_of_a_killed_run_are_removed_by_the_next(tmp_path):

@@ -330,13 +330,65 @@ def test_the_fast_transform_equals_the_matrix_product_to_its_tolerance():
 def test_tasks_started_from_the_synthesis_pool_run_there_without_waiting_on_it():
     import threading
 
-    from stochshape.synthesis import default_threads, side_by_side
+    from stochshape.synthesis import _run, default_threads
 
     n = max(2, default_threads())  # as many nested calls as the pool has threads: each would wait on a full pool
-    inner = lambda: side_by_side(*(lambda i=i: i for i in range(8)))  # noqa: E731
     results = []
-    caller = threading.Thread(target=lambda: results.append(side_by_side(*(inner for _ in range(n)))), daemon=True)
+
+    def inner(i: int) -> None:
+        _run(n, [lambda j=j: results.append((i, j)) for j in range(8)])
+
+    caller = threading.Thread(target=lambda: _run(n, [lambda i=i: inner(i) for i in range(n)]), daemon=True)
     caller.start()
     caller.join(60)
     assert not caller.is_alive(), "nested tasks wait for ever on the synthesis pool"
-    assert results == [[list(range(8))] * n]
+    assert sorted(results) == [(i, j) for i in range(n) for j in range(8)]
+
+
+def test_an_output_prefetched_while_the_mesh_is_mapped_gives_the_same_bits(sim, mesh, monkeypatch):
+    from stochshape import synthesis
+
+    v, f = mesh
+    with_prefetch = sim.run(v, f, steps=5, seed=3, n_paths=2).vertices
+    monkeypatch.setattr(synthesis, "PREFETCH_BYTES", 0)  # nothing is allocated ahead
+    without = sim.run(v, f, steps=5, seed=3, n_paths=2).vertices
+    np.testing.assert_array_equal(with_prefetch, without)
+
+
+def test_a_prefetched_array_is_taken_once_by_its_own_shape_and_one_is_held_at_a_time(monkeypatch):
+    from stochshape import synthesis
+
+    monkeypatch.setattr(synthesis, "default_threads", lambda: 2)  # a pool thread touches it, also on one CPU
+    synthesis.prefetch((2, 3, 4), "float64")
+    ahead = synthesis._SPARE[1].result()
+    other = synthesis.take_prefetched((2, 3, 5), np.dtype("float64"))  # another shape: a new array
+    first = synthesis.take_prefetched((2, 3, 4), np.dtype("float64"))
+    again = synthesis.take_prefetched((2, 3, 4), np.dtype("float64"))  # taken already: a new array
+    assert other.shape == (2, 3, 5) and first is ahead and again is not ahead and again.shape == (2, 3, 4)
+    synthesis.prefetch((6,), "float32")
+    synthesis.prefetch((7,), "float32")  # replaces the one before
+    ahead = synthesis._SPARE[1].result()
+    assert synthesis.take_prefetched((6,), np.dtype("float32")) is not ahead
+    assert synthesis.take_prefetched((7,), np.dtype("float32")) is ahead
+    assert synthesis._SPARE == [None, None]
+    monkeypatch.setattr(synthesis, "PREFETCH_BYTES", 64)
+    synthesis.prefetch((9,), "float64")  # 72 bytes: too large
+    assert synthesis._SPARE == [None, None]
+
+
+def test_frames_written_into_a_given_array_equal_new_ones(sim, mesh):
+    v, f = mesh
+    traj = sim.run(v, f, steps=4, seed=1)
+    paths = traj.paths[None]
+    expected = traj.synthesis.frames(paths, traj.origin)
+    out = np.full(expected.shape, np.nan)
+    assert traj.synthesis.frames(paths, traj.origin, out=out) is out
+    np.testing.assert_array_equal(out, expected)
+    with pytest.raises(InvalidParameterError, match="out must be"):
+        traj.synthesis.frames(paths, traj.origin, out=np.empty(expected.shape, dtype=np.float32))
+
+
+def test_a_mesh_holds_read_only_arrays_laid_out_by_column():
+    m = Mesh(*sphere(1))
+    for a in m:
+        assert a.flags.f_contiguous and not a.flags.writeable

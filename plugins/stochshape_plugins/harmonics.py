@@ -131,14 +131,7 @@ class SphericalHarmonics(Basis):
 
     def quadrature(self) -> tuple[np.ndarray, np.ndarray]:
         """Gauss–Legendre grid: ``(L+1) (2L+2)`` points, exact for products of two elements."""
-        return self._grid
-
-    @cached_property
-    def _grid(self) -> tuple[np.ndarray, np.ndarray]:
-        pts, w = gauss_legendre_grid(self.max_degree)
-        pts.setflags(write=False)
-        w.setflags(write=False)
-        return pts, w
+        return gauss_legendre_grid(self.max_degree)  # read-only, computed once per degree
 
     def check_transform(self) -> None:
         try:

@@ -87,7 +87,8 @@ class Radial(Parameterisation):
                 f"{at_centre.size} vertex(es) (first: {int(at_centre[0])}) lie at the projection centre "
                 f"{c.tolist()}; choose another centre"
             )
-        return self.make_map(v, f, d / r[:, None], update=self.update, centre=c)
+        # unit vectors by construction: make_map would normalise them a second time
+        return SphericalMap(d / r[:, None], v, f, update=self.update, centre=c, radii=r)
 
 
 @hookimpl

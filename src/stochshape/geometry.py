@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -17,6 +18,7 @@ __all__ = [
     "spread_to_vertices",
     "corner_angles",
     "local_frames",
+    "SphericalTriangles",
     "solid_angles",
     "count_folded",
     "signed_volume",
@@ -45,6 +47,23 @@ def _cross(u: tuple[np.ndarray, ...], v: tuple[np.ndarray, ...]) -> tuple[np.nda
 
 def _dot(u: tuple[np.ndarray, ...], v: tuple[np.ndarray, ...]) -> np.ndarray:
     return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+def _triple(a: tuple[np.ndarray, ...], b: tuple[np.ndarray, ...], c: tuple[np.ndarray, ...]) -> np.ndarray:
+    """``a . (b x c)`` of coordinate columns, in place: the bits of ``_dot(a, _cross(b, c))``, in fewer passes."""
+    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = a, b, c
+    det = by * cz
+    det -= bz * cy
+    det *= ax
+    term = bz * cx
+    term -= bx * cz
+    term *= ay
+    det += term
+    np.multiply(bx, cy, out=term)
+    term -= by * cx
+    term *= az
+    det += term
+    return det
 
 
 def row_norms(x: np.ndarray) -> np.ndarray:
@@ -80,8 +99,8 @@ def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """
     import igl  # a core dependency, already loaded by the plugins; imported here to keep this module light
 
-    v = np.ascontiguousarray(vertices, dtype=np.float64)
-    f = np.ascontiguousarray(faces, dtype=np.int64)
+    v = np.asarray(vertices, dtype=np.float64)  # either memory layout: the bindings take both
+    f = np.asarray(faces, dtype=np.int64)
     return 0.5 * igl.doublearea(v, f).reshape(len(f))
 
 
@@ -163,16 +182,40 @@ def local_frames(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return m
 
 
+class SphericalTriangles:
+    """The triangles ``points[faces]`` of a map to the unit sphere, their corners gathered once.
+
+    Attributes
+    ----------
+    det : (F,) ``det[a, b, c] = a . (b x c)`` of each triangle's corners, the numerator of
+        the solid angle (:meth:`solid_angles`); its sign is the triangle's orientation for a
+        triangle smaller than a hemisphere.
+    """
+
+    def __init__(self, points: np.ndarray, faces: np.ndarray) -> None:
+        self._corners = _corner_columns(points, faces)
+        self.det = _triple(*self._corners)
+
+    def solid_angles(self, index: np.ndarray | None = None) -> np.ndarray:
+        """Signed solid angles of the triangles, or of those at ``index`` (for unit vectors).
+
+        Van Oosterom & Strackee (1983): ``tan(Omega / 2) = det[a, b, c] / (1 + a.b + b.c + c.a)``;
+        positive for counter-clockwise triangles seen from outside.
+        """
+        (a, b, c), det = self._corners, self.det
+        if index is not None:
+            a, b, c = (tuple(col[index] for col in corner) for corner in (a, b, c))
+            det = det[index]
+        den = 1.0 + _dot(a, b) + _dot(b, c) + _dot(c, a)
+        return 2.0 * np.arctan2(det, den)
+
+
 def solid_angles(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Signed solid angle of each spherical triangle with vertices ``points[faces]`` (unit vectors).
 
-    Van Oosterom & Strackee (1983): ``tan(Omega / 2) = det[a, b, c] / (1 + a.b + b.c + c.a)``;
-    positive for counter-clockwise triangles seen from outside.
+    See :meth:`SphericalTriangles.solid_angles`.
     """
-    a, b, c = _corner_columns(points, faces)
-    det = _dot(a, _cross(b, c))
-    den = 1.0 + _dot(a, b) + _dot(b, c) + _dot(c, a)
-    return 2.0 * np.arctan2(det, den)
+    return SphericalTriangles(points, faces).solid_angles()
 
 
 def count_folded(points: np.ndarray, faces: np.ndarray) -> int:
@@ -182,8 +225,8 @@ def count_folded(points: np.ndarray, faces: np.ndarray) -> int:
 
 def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Signed volume enclosed by a closed mesh (positive for outward-facing normals)."""
-    a, b, c = _corner_columns(vertices - np.ascontiguousarray(vertices.T).mean(axis=1), faces)
-    return float(_dot(a, _cross(b, c)).sum() / 6.0)
+    corners = _corner_columns(vertices - np.ascontiguousarray(vertices.T).mean(axis=1), faces)
+    return float(_triple(*corners).sum() / 6.0)
 
 
 def to_angles(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -200,12 +243,14 @@ def from_angles(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
     return np.stack([st * np.cos(phi), st * np.sin(phi), np.cos(theta)], axis=-1)
 
 
+@functools.lru_cache(maxsize=16)
 def gauss_legendre_grid(degree: int) -> tuple[np.ndarray, np.ndarray]:
     """Points ``(Q, 3)`` and weights ``(Q,)`` exact for polynomials of degree ``2 degree + 1`` on the sphere.
 
     ``degree + 1`` Gauss–Legendre nodes in ``z = cos theta`` times ``2 degree + 2``
     equispaced azimuths; the weights sum to ``4 pi``. Products of two spherical harmonics
-    of degree at most ``degree`` integrate exactly.
+    of degree at most ``degree`` integrate exactly. The arrays are read-only, computed
+    once per degree (the last few are kept).
     """
     z, wz = np.polynomial.legendre.leggauss(degree + 1)
     n_phi = 2 * degree + 2
@@ -214,7 +259,10 @@ def gauss_legendre_grid(degree: int) -> tuple[np.ndarray, np.ndarray]:
     pts = np.stack(
         [np.outer(s, np.cos(phi)), np.outer(s, np.sin(phi)), np.repeat(z[:, None], n_phi, axis=1)], axis=-1
     ).reshape(-1, 3)
-    return pts, np.repeat(wz * (2.0 * np.pi / n_phi), n_phi)
+    weights = np.repeat(wz * (2.0 * np.pi / n_phi), n_phi)
+    pts.setflags(write=False)
+    weights.setflags(write=False)
+    return pts, weights
 
 
 def is_closed(faces: np.ndarray, n_vertices: int) -> bool:

@@ -27,7 +27,9 @@ class Mesh:
     """A triangle mesh: vertex positions and the triangles over them.
 
     A mesh unpacks as ``vertices, faces = mesh``. Its arrays are read-only float64 and
-    int64 copies, so the value cannot change after it was checked.
+    int64 copies, so the value cannot change after it was checked. They are laid out by
+    column (Fortran order: each coordinate, and each corner of the triangles, contiguous),
+    the layout in which the vectorised geometry reads them.
 
     Parameters
     ----------
@@ -53,8 +55,8 @@ class Mesh:
         sha256: str | None = None,
         repairs: tuple[str, ...] = (),
     ) -> None:
-        v = np.array(as_vertices(vertices), dtype=np.float64, order="C")
-        f = np.array(as_faces(faces, len(v)), dtype=np.int64, order="C")
+        v = np.array(as_vertices(vertices), dtype=np.float64, order="F")
+        f = np.array(as_faces(faces, len(v)), dtype=np.int64, order="F")
         v.setflags(write=False)
         f.setflags(write=False)
         self.vertices = v

@@ -36,6 +36,8 @@ class SphericalMap:
           sphere scaled by its distance to :attr:`centre`:
           ``v_i(t) = v_i + r_i sum_k E[i, k] D_k`` with ``r_i = |v_i - centre|``.
     centre : (3,) centre of the radial rule, or ``None`` for the additive rule.
+    radii : (V,) ``|v_i - centre|`` of the map's own vertices, if the parameterisation
+        measured them (then :meth:`gains` of those vertices reuses them), else ``None``.
     """
 
     def __init__(
@@ -46,12 +48,14 @@ class SphericalMap:
         *,
         update: Literal["additive", "radial"] = "additive",
         centre: np.ndarray | None = None,
+        radii: np.ndarray | None = None,
     ) -> None:
         self.points = points
         self.vertices = vertices
         self.faces = faces
         self.update = update
         self.centre = centre
+        self.radii = radii
 
     @cached_property
     def quality(self) -> MapQuality:
@@ -71,8 +75,8 @@ class SphericalMap:
         return self._orientation[2]
 
     @cached_property
-    def _orientation(self) -> tuple[int, float, bool]:
-        return orientation_report(self.vertices, self.faces, self.points)
+    def _orientation(self) -> tuple[int, float | None, bool]:
+        return orientation_report(self.vertices, self.faces, self.points, exact_total=False)
 
     @cached_property
     def folding(self) -> str | None:
@@ -92,6 +96,8 @@ class SphericalMap:
         """Per-vertex factor ``r_i`` of the radial rule, ``(V,)``; ``None`` for the additive rule."""
         if self.update == "additive":
             return None
+        if self.radii is not None and vertices is self.vertices:
+            return self.radii
         return row_norms(vertices - self.centre)
 
     def __repr__(self) -> str:

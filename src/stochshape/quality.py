@@ -7,7 +7,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .geometry import corner_angles, face_areas, is_closed, local_frames, signed_volume, solid_angles, unit_scale
+from .geometry import SphericalTriangles, corner_angles, face_areas, is_closed, local_frames, signed_volume, unit_scale
 
 __all__ = ["MapQuality", "map_quality", "orientation_report"]
 
@@ -102,7 +102,16 @@ def map_quality(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> 
     )
 
 
-def orientation_report(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> tuple[int, float, bool]:
+#: A lower bound on ``|Omega| / |det[a, b, c]|`` for a spherical triangle of unit vectors
+#: (below ``2 atan(1/4) = 0.4900``, see :func:`orientation_report`).
+SOLID_ANGLE_PER_DET = 0.48
+#: Triangles with ``|det| <= TINY_DET`` (and NaNs) are never classified by the sign of ``det`` alone.
+TINY_DET = 1e-280
+
+
+def orientation_report(
+    vertices: np.ndarray, faces: np.ndarray, points: np.ndarray, *, exact_total: bool = True
+) -> tuple[int, float | None, bool]:
     """Flipped triangles, total solid angle and bijectivity of a spherical map (cheap).
 
     The map's orientation is the sign of the total signed solid angle of its triangles:
@@ -114,8 +123,22 @@ def orientation_report(vertices: np.ndarray, faces: np.ndarray, points: np.ndarr
     A triangle whose solid angle, taken with that orientation, is at most 0 is flipped (or
     degenerate). The map is bijective when none is flipped and the total is ``4 pi`` to
     ``1e-6`` relative.
+
+    With ``exact_total=False`` (a fold count), a map whose triangles disagree in sign may
+    return ``None`` for the total: its orientation is then settled without the solid angle
+    of every triangle. Each triangle of the majority sign has ``|Omega| >= 2 atan(|det| / 4)
+    >= 2 atan(1/4) |det|``, since ``|det| <= 1`` and the denominator of
+    :meth:`~stochshape.geometry.SphericalTriangles.solid_angles` is at most 4 (and
+    ``atan`` is concave); when these bounds and the exact angles of the others put the
+    total at ``2 pi`` or more with the majority's sign, that is the orientation, and only
+    the others can be flipped. The counts are those of the exact report.
     """
-    omega = solid_angles(points, faces)
+    triangles = SphericalTriangles(points, faces)
+    if not exact_total:
+        quick = _flips_by_bound(triangles)
+        if quick is not None:
+            return quick
+    omega = triangles.solid_angles()
     total = float(omega.sum())
     if abs(total) < 2 * math.pi and is_closed(faces, len(points)):
         negative = signed_volume(vertices, faces) < 0
@@ -125,6 +148,23 @@ def orientation_report(vertices: np.ndarray, faces: np.ndarray, points: np.ndarr
         omega, total = -omega, -total
     n_flipped = int(np.count_nonzero(omega <= 0))
     return n_flipped, total, n_flipped == 0 and abs(total - 4 * math.pi) < 1e-6 * 4 * math.pi
+
+
+def _flips_by_bound(triangles: SphericalTriangles) -> tuple[int, None, bool] | None:
+    """The flip count of :func:`orientation_report` from the majority's bound, or ``None`` if it does not settle it."""
+    det = triangles.det
+    n_positive = int(np.count_nonzero(det > TINY_DET))
+    n_negative = int(np.count_nonzero(det < -TINY_DET))
+    if max(n_positive, n_negative) == len(det):  # all agree: bijectivity needs the exact total
+        return None
+    sign = 1.0 if n_positive >= n_negative else -1.0
+    others = np.flatnonzero(~(sign * det > TINY_DET))  # the minority, the degenerate and NaNs
+    omega = sign * triangles.solid_angles(others)  # with the majority's orientation
+    majority = sign * (float(det.sum()) - float(det[others].sum()))
+    if not float(omega.sum()) + SOLID_ANGLE_PER_DET * majority >= 2 * math.pi:
+        return None
+    n_flipped = int(np.count_nonzero(omega <= 0))
+    return (n_flipped, None, False) if n_flipped else None
 
 
 def _beltrami(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:

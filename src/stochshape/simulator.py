@@ -56,7 +56,7 @@ from .process import Process, Reference
 from .random import path_generators
 from .registry import INTERFACES, Registry, default_registry
 from .resources import require_memory
-from .synthesis import BasisRows, BlockLayout, Synthesis, choose_method, side_by_side
+from .synthesis import PRECISIONS, BasisRows, BlockLayout, Synthesis, choose_method, prefetch
 from .validation import as_times, bool_parameter, int_parameter, real_parameter
 
 __all__ = ["Simulator", "PreparedRun", "Trajectory", "ShapeFrame", "run_config", "PATH_BLOCK", "NOISE_BLOCK"]
@@ -457,11 +457,7 @@ class Simulator:
             )
         smap = self.parameterisation.fit(mesh.vertices, mesh.faces)
         rows = BasisRows(self.basis, smap.points)
-        if not hold_basis:
-            return smap, rows
-        # the map's folds, which the next step reads, are counted beside the evaluation
-        _, held = side_by_side(lambda: smap.folding, lambda: rows(0, mesh.n_vertices))
-        return smap, held
+        return (smap, rows(0, mesh.n_vertices)) if hold_basis else (smap, rows)
 
     def check_map(self, smap: SphericalMap, *, inverted: bool, allow_folds: bool) -> None:
         """Step 3: report a map that folds; refuse it where the run inverts it (``inverted``).
@@ -650,9 +646,13 @@ class Simulator:
         """
         P = 1 if n_paths is None else int_parameter(n_paths, "n_paths", low=1)
         first = int_parameter(first_path, "first_path", low=0)
-        self._require_paths(P, len(times) if times is not None else self._steps(steps) + 1)
+        n_frames = len(times) if times is not None else self._steps(steps) + 1
+        self._require_paths(P, n_frames)
+        mesh = Mesh.of(vertices, faces)
+        if precision in PRECISIONS:  # the vertices' memory is made ready while the mesh is mapped
+            prefetch((P, n_frames, 3, mesh.n_vertices), precision)
         prepared = self.prepare(
-            vertices, faces, steps=steps, t_end=t_end, times=times, seed=seed, scale=scale,
+            mesh, steps=steps, t_end=t_end, times=times, seed=seed, scale=scale,
             allow_folds=allow_folds, precision=precision, synthesis=synthesis, n_paths=n_paths,
         )
         if first:

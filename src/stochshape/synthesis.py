@@ -17,6 +17,14 @@ another worker, and BLAS (whose rounding may depend on a product's shape and on 
 thread count) gives the same bits. Products run on one BLAS thread each, several at a
 time in a thread pool, so the result does not depend on the number of threads either.
 
+**Output memory.** The kernel hands out a fresh array's memory page by page when it is
+first written, zeroing each page: for the 34 MB of the paper's job (34 834 vertices,
+41 frames) that takes about as long as the products that fill it. :func:`prefetch`
+allocates an output ahead and touches its pages on a thread of the pool while the run
+maps the mesh, and :meth:`Synthesis.frames` takes it (:func:`take_prefetched`). One such
+array is held at a time, of at most :data:`PREFETCH_BYTES` and of what the machine can
+give, so an output that is never asked for costs no more than that.
+
 **Precision.** ``"float64"`` (the default) or ``"float32"``: the operator, the increments
 and the output in single precision, faster for large bases, with relative errors of about
 ``1e-7`` of the shape's size (``docs/benchmarks.md`` gives the measurements).
@@ -45,6 +53,7 @@ import numpy as np
 
 from . import interrupts
 from .errors import InvalidParameterError, StochShapeError
+from .resources import available_memory
 from .validation import choice_parameter
 
 __all__ = [
@@ -55,12 +64,14 @@ __all__ = [
     "TRANSFORM_DEGREE",
     "TRANSFORM_TOLERANCE",
     "TRANSFORM_BLOCK",
+    "PREFETCH_BYTES",
     "BasisRows",
     "BlockLayout",
     "Synthesis",
     "choose_method",
     "default_threads",
-    "side_by_side",
+    "prefetch",
+    "take_prefetched",
 ]
 
 #: The most frames of one path in one product (``3 * FRAME_BLOCK`` rows).
@@ -81,6 +92,8 @@ TRANSFORM_BLOCK = 65536
 #: vertices), so that small runs keep several cores busy; fixed, so results do not depend on it.
 VERTEX_BLOCKS = 16
 MIN_VERTEX_BLOCK = 8192
+#: The largest output :func:`prefetch` allocates ahead, in bytes.
+PREFETCH_BYTES = 2**28
 #: A mesh cut at all is cut into a multiple of this many vertex blocks, which 1, 2 and 4
 #: threads share evenly.
 BLOCK_MULTIPLE = 4
@@ -254,6 +267,7 @@ class Synthesis:
         origin: np.ndarray,
         frames: tuple[int, int] | None = None,
         vertices: tuple[int, int] | None = None,
+        out: np.ndarray | None = None,
     ) -> np.ndarray:
         """Positions of a range of frames and vertices of several paths.
 
@@ -265,6 +279,7 @@ class Synthesis:
             zeros for a process whose increments do not depend on it).
         frames : ``(start, stop)``, all frames by default.
         vertices : ``(start, stop)``, all vertices by default.
+        out : a C-ordered array of the result's shape and dtype to write into (by default a new one).
 
         Returns
         -------
@@ -274,7 +289,11 @@ class Synthesis:
         """
         f0, f1 = (0, self.layout.n_frames) if frames is None else frames
         v0, v1 = (0, self.layout.n_vertices) if vertices is None else vertices
-        out = np.empty((paths.shape[0], f1 - f0, 3, v1 - v0), dtype=self.dtype)
+        shape = (paths.shape[0], f1 - f0, 3, v1 - v0)
+        if out is None:
+            out = take_prefetched(shape, self.dtype)
+        elif out.shape != shape or out.dtype != self.dtype or not out.flags.c_contiguous:
+            raise InvalidParameterError(f"out must be a C-ordered {self.dtype} array of shape {shape}")
 
         def keep(p: int, fa: int, fb: int, a: int, b: int, block: np.ndarray) -> None:
             lo, hi, ca, cb = max(fa, f0), min(fb, f1), max(a, v0), min(b, v1)  # the wanted part
@@ -357,19 +376,42 @@ class Synthesis:
                     _run(self.threads, [functools.partial(region, op, a, b, fa, fb) for fa, fb in fblocks])
 
 
-def side_by_side(*tasks: Callable[[], object]) -> list[object]:
-    """Run independent tasks in the synthesis pool, the first ones first; their results, in order.
+def prefetch(shape: tuple[int, ...], dtype: np.dtype | str) -> None:
+    """Allocate an output of ``shape`` and ``dtype`` ahead, its pages touched on a pool thread.
 
-    For numpy work on large arrays (which releases the GIL), such as a map's fold count
-    beside the basis evaluation. The first failure is raised.
+    For :meth:`Synthesis.frames` (see the module docstring), which takes it through
+    :func:`take_prefetched`. Nothing is done for an array larger than
+    :data:`PREFETCH_BYTES` or than a quarter of the memory this process may use, nor on
+    one CPU; a later prefetch replaces one that was not taken.
     """
-    results: list[object] = [None] * len(tasks)
+    dtype = np.dtype(dtype)
+    nbytes = math.prod(shape) * dtype.itemsize
+    threads = default_threads()
+    if threads == 1 or nbytes > min(PREFETCH_BYTES, available_memory() / 4):
+        return
 
-    def keep(i: int) -> None:
-        results[i] = tasks[i]()
+    def touched() -> np.ndarray:
+        out = np.empty(shape, dtype=dtype)
+        out.reshape(-1)[:: max(1, 4096 // dtype.itemsize)] = 0  # one write per page of memory
+        return out
 
-    _run(default_threads(), [functools.partial(keep, i) for i in range(len(tasks))])
-    return results
+    future = _pool(threads).submit(touched)
+    with _SPARE_LOCK:
+        _SPARE[:] = [(tuple(shape), dtype), future]
+
+
+def take_prefetched(shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
+    """The array :func:`prefetch` allocated for ``shape`` and ``dtype``, once; else a new one (``numpy.empty``)."""
+    with _SPARE_LOCK:
+        key, future = _SPARE
+        if key != (tuple(shape), np.dtype(dtype)):
+            return np.empty(shape, dtype=dtype)
+        _SPARE[:] = [None, None]
+    return future.result()
+
+
+_SPARE_LOCK = threading.Lock()
+_SPARE: list = [None, None]  # (shape, dtype) and the future of its array
 
 
 def _run(threads: int, tasks: list[Callable[[], None]]) -> None:

@@ -134,7 +134,7 @@ def as_faces(faces: Any, n_vertices: int, name: str = "faces") -> np.ndarray:
     if not np.issubdtype(f.dtype, np.integer):
         if not np.issubdtype(f.dtype, np.floating) or not np.all(np.isfinite(f)) or np.any(f != np.round(f)):
             raise InputError(f"{name} must hold integer vertex indices, got dtype {f.dtype}")
-    f = f.astype(np.int64)
+    f = f.astype(np.int64, copy=False)
     lo, hi = int(f.min()), int(f.max())
     if lo < 0 or hi >= n_vertices:
         bad = int(np.count_nonzero((f < 0).any(axis=1) | (f >= n_vertices).any(axis=1)))
