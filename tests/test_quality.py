@@ -116,9 +116,10 @@ def test_a_closed_mesh_mapped_with_degree_zero_is_judged_by_its_own_winding():
 
 
 def test_the_solid_angle_of_a_triangle_of_unit_vectors_is_bounded_below_by_its_determinant():
-    # the bound orientation_report's fold count stands on: |Omega| >= 2 atan(1/4) |det| >= SOLID_ANGLE_PER_DET |det|,
-    # for triangles of every size, the largest (corners spread over the sphere) included
-    from stochshape.geometry import SphericalTriangles
+    # what orientation_report's fold count stands on: |Omega| >= 2 atan(1/4) |det| >= SOLID_ANGLE_PER_DET |det|,
+    # for triangles of every size, the largest (corners spread over the sphere) included, and libigl's triple
+    # products within TRIPLE_PRODUCT_ERROR of the solid angle's numerator
+    from stochshape.geometry import TRIPLE_PRODUCT_ERROR, triple_products
     from stochshape.quality import SOLID_ANGLE_PER_DET
 
     rng = np.random.default_rng(5)
@@ -126,8 +127,12 @@ def test_the_solid_angle_of_a_triangle_of_unit_vectors_is_bounded_below_by_its_d
         centre = rng.standard_normal((20000, 1, 3))
         corners = centre + spread * rng.standard_normal((20000, 3, 3))
         pts = (corners / np.linalg.norm(corners, axis=2, keepdims=True)).reshape(-1, 3)
-        tri = SphericalTriangles(pts, np.arange(len(pts)).reshape(-1, 3))
-        ratio = np.abs(tri.solid_angles()) / np.abs(tri.det)
+        faces = np.arange(len(pts)).reshape(-1, 3)
+        a, b, c = pts[0::3], pts[1::3], pts[2::3]
+        det = np.einsum("ij,ij->i", a, np.cross(b, c))
+        approx = triple_products(pts, faces)
+        assert np.abs(approx - det).max() < TRIPLE_PRODUCT_ERROR / 10, spread
+        ratio = np.abs(solid_angles(pts, faces)) / np.abs(det)
         assert ratio.min() >= 2 * math.atan(0.25) * (1 - 1e-9) > SOLID_ANGLE_PER_DET, spread
 
 

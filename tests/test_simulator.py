@@ -371,6 +371,13 @@ def test_a_prefetched_array_is_taken_once_by_its_own_shape_and_one_is_held_at_a_
     assert synthesis.take_prefetched((6,), np.dtype("float32")) is not ahead
     assert synthesis.take_prefetched((7,), np.dtype("float32")) is ahead
     assert synthesis._SPARE == [None, None]
+    from concurrent.futures import Future
+
+    touching = Future()  # still being touched: a new array, and the slot keeps it for later
+    monkeypatch.setattr(synthesis, "_SPARE", [((3,), np.dtype("float64")), touching])
+    assert synthesis.take_prefetched((3,), np.dtype("float64")).shape == (3,)
+    touching.set_result(ready := np.zeros(3))
+    assert synthesis.take_prefetched((3,), np.dtype("float64")) is ready
     monkeypatch.setattr(synthesis, "PREFETCH_BYTES", 64)
     synthesis.prefetch((9,), "float64")  # 72 bytes: too large
     assert synthesis._SPARE == [None, None]

@@ -18,8 +18,8 @@ __all__ = [
     "spread_to_vertices",
     "corner_angles",
     "local_frames",
-    "SphericalTriangles",
     "solid_angles",
+    "triple_products",
     "count_folded",
     "signed_volume",
     "to_angles",
@@ -182,40 +182,49 @@ def local_frames(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return m
 
 
-class SphericalTriangles:
-    """The triangles ``points[faces]`` of a map to the unit sphere, their corners gathered once.
-
-    Attributes
-    ----------
-    det : (F,) ``det[a, b, c] = a . (b x c)`` of each triangle's corners, the numerator of
-        the solid angle (:meth:`solid_angles`); its sign is the triangle's orientation for a
-        triangle smaller than a hemisphere.
-    """
-
-    def __init__(self, points: np.ndarray, faces: np.ndarray) -> None:
-        self._corners = _corner_columns(points, faces)
-        self.det = _triple(*self._corners)
-
-    def solid_angles(self, index: np.ndarray | None = None) -> np.ndarray:
-        """Signed solid angles of the triangles, or of those at ``index`` (for unit vectors).
-
-        Van Oosterom & Strackee (1983): ``tan(Omega / 2) = det[a, b, c] / (1 + a.b + b.c + c.a)``;
-        positive for counter-clockwise triangles seen from outside.
-        """
-        (a, b, c), det = self._corners, self.det
-        if index is not None:
-            a, b, c = (tuple(col[index] for col in corner) for corner in (a, b, c))
-            det = det[index]
-        den = 1.0 + _dot(a, b) + _dot(b, c) + _dot(c, a)
-        return 2.0 * np.arctan2(det, den)
-
-
 def solid_angles(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Signed solid angle of each spherical triangle with vertices ``points[faces]`` (unit vectors).
 
-    See :meth:`SphericalTriangles.solid_angles`.
+    Van Oosterom & Strackee (1983): ``tan(Omega / 2) = det[a, b, c] / (1 + a.b + b.c + c.a)``;
+    positive for counter-clockwise triangles seen from outside.
     """
-    return SphericalTriangles(points, faces).solid_angles()
+    a, b, c = _corner_columns(points, faces)
+    den = 1.0 + _dot(a, b) + _dot(b, c) + _dot(c, a)
+    return 2.0 * np.arctan2(_triple(a, b, c), den)
+
+
+#: How far :func:`triple_products` may lie from the ``det`` of :func:`solid_angles` for unit
+#: vectors: both are within a few rounding errors (``2e-16`` each) of the exact value.
+TRIPLE_PRODUCT_ERROR = 1e-14
+
+
+def triple_products(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """``det[a, b, c] = a . (b x c)`` of each triangle's corners ``points[faces]``, ``(F,)``.
+
+    Six times the signed volume of the tetrahedron the triangle makes with the origin, by
+    libigl's ``volume`` (a compiled loop, three times faster than gathering the corners in
+    numpy); for unit vectors within :data:`TRIPLE_PRODUCT_ERROR` of the numerator of
+    :func:`solid_angles`, whose sign is the triangle's orientation.
+    """
+    import igl
+
+    n = len(points)
+    ends = np.empty((n + 1, 3), order="F")
+    ends[:n] = points
+    ends[n] = 0.0
+    tets = np.empty((len(faces), 4), dtype=np.int64, order="F")
+    tets[:, :3] = faces
+    tets[:, 3] = n
+    return (6.0 * _volume_sign()) * igl.volume(ends, tets)
+
+
+@functools.cache
+def _volume_sign() -> float:
+    """The sign relating libigl's tetrahedron volume to ``det``, read from one tetrahedron."""
+    import igl
+
+    corners = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
+    return float(np.sign(igl.volume(corners, np.array([[0, 1, 2, 3]]))[0]))
 
 
 def count_folded(points: np.ndarray, faces: np.ndarray) -> int:

@@ -7,7 +7,17 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .geometry import SphericalTriangles, corner_angles, face_areas, is_closed, local_frames, signed_volume, unit_scale
+from .geometry import (
+    TRIPLE_PRODUCT_ERROR,
+    corner_angles,
+    face_areas,
+    is_closed,
+    local_frames,
+    signed_volume,
+    solid_angles,
+    triple_products,
+    unit_scale,
+)
 
 __all__ = ["MapQuality", "map_quality", "orientation_report"]
 
@@ -105,8 +115,6 @@ def map_quality(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> 
 #: A lower bound on ``|Omega| / |det[a, b, c]|`` for a spherical triangle of unit vectors
 #: (below ``2 atan(1/4) = 0.4900``, see :func:`orientation_report`).
 SOLID_ANGLE_PER_DET = 0.48
-#: Triangles with ``|det| <= TINY_DET`` (and NaNs) are never classified by the sign of ``det`` alone.
-TINY_DET = 1e-280
 
 
 def orientation_report(
@@ -126,19 +134,20 @@ def orientation_report(
 
     With ``exact_total=False`` (a fold count), a map whose triangles disagree in sign may
     return ``None`` for the total: its orientation is then settled without the solid angle
-    of every triangle. Each triangle of the majority sign has ``|Omega| >= 2 atan(|det| / 4)
-    >= 2 atan(1/4) |det|``, since ``|det| <= 1`` and the denominator of
-    :meth:`~stochshape.geometry.SphericalTriangles.solid_angles` is at most 4 (and
-    ``atan`` is concave); when these bounds and the exact angles of the others put the
-    total at ``2 pi`` or more with the majority's sign, that is the orientation, and only
-    the others can be flipped. The counts are those of the exact report.
+    of every triangle. The signs come from
+    :func:`~stochshape.geometry.triple_products`, trusted only farther than
+    :data:`~stochshape.geometry.TRIPLE_PRODUCT_ERROR` from 0. Each triangle of the
+    majority sign has ``|Omega| >= 2 atan(|det| / 4) >= 2 atan(1/4) |det|``, since
+    ``|det| <= 1`` and the denominator of :func:`~stochshape.geometry.solid_angles` is at
+    most 4 (and ``atan`` is concave); when these bounds and the exact angles of the others
+    put the total at ``2 pi`` or more with the majority's sign, that is the orientation,
+    and only the others can be flipped. The counts are those of the exact report.
     """
-    triangles = SphericalTriangles(points, faces)
     if not exact_total:
-        quick = _flips_by_bound(triangles)
+        quick = _flips_by_bound(points, faces)
         if quick is not None:
             return quick
-    omega = triangles.solid_angles()
+    omega = solid_angles(points, faces)
     total = float(omega.sum())
     if abs(total) < 2 * math.pi and is_closed(faces, len(points)):
         negative = signed_volume(vertices, faces) < 0
@@ -150,16 +159,16 @@ def orientation_report(
     return n_flipped, total, n_flipped == 0 and abs(total - 4 * math.pi) < 1e-6 * 4 * math.pi
 
 
-def _flips_by_bound(triangles: SphericalTriangles) -> tuple[int, None, bool] | None:
+def _flips_by_bound(points: np.ndarray, faces: np.ndarray) -> tuple[int, None, bool] | None:
     """The flip count of :func:`orientation_report` from the majority's bound, or ``None`` if it does not settle it."""
-    det = triangles.det
-    n_positive = int(np.count_nonzero(det > TINY_DET))
-    n_negative = int(np.count_nonzero(det < -TINY_DET))
+    det = triple_products(points, faces)
+    n_positive = int(np.count_nonzero(det > TRIPLE_PRODUCT_ERROR))
+    n_negative = int(np.count_nonzero(det < -TRIPLE_PRODUCT_ERROR))
     if max(n_positive, n_negative) == len(det):  # all agree: bijectivity needs the exact total
         return None
     sign = 1.0 if n_positive >= n_negative else -1.0
-    others = np.flatnonzero(~(sign * det > TINY_DET))  # the minority, the degenerate and NaNs
-    omega = sign * triangles.solid_angles(others)  # with the majority's orientation
+    others = np.flatnonzero(~(sign * det > TRIPLE_PRODUCT_ERROR))  # the minority, the near-degenerate, NaNs
+    omega = sign * solid_angles(points, faces[others])  # exactly, with the majority's orientation
     majority = sign * (float(det.sum()) - float(det[others].sum()))
     if not float(omega.sum()) + SOLID_ANGLE_PER_DET * majority >= 2 * math.pi:
         return None

@@ -21,9 +21,11 @@ time in a thread pool, so the result does not depend on the number of threads ei
 first written, zeroing each page: for the 34 MB of the paper's job (34 834 vertices,
 41 frames) that takes about as long as the products that fill it. :func:`prefetch`
 allocates an output ahead and touches its pages on a thread of the pool while the run
-maps the mesh, and :meth:`Synthesis.frames` takes it (:func:`take_prefetched`). One such
-array is held at a time, of at most :data:`PREFETCH_BYTES` and of what the machine can
-give, so an output that is never asked for costs no more than that.
+maps the mesh, and :meth:`Synthesis.frames` takes it if it is ready
+(:func:`take_prefetched`; one still being touched, which the kernel can stall for tens of
+milliseconds while it compacts memory into huge pages, is not waited for). One such array
+is held at a time, of at most :data:`PREFETCH_BYTES` and of what the machine can give, so
+an output that is never asked for costs no more than that.
 
 **Precision.** ``"float64"`` (the default) or ``"float32"``: the operator, the increments
 and the output in single precision, faster for large bases, with relative errors of about
@@ -401,10 +403,10 @@ def prefetch(shape: tuple[int, ...], dtype: np.dtype | str) -> None:
 
 
 def take_prefetched(shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
-    """The array :func:`prefetch` allocated for ``shape`` and ``dtype``, once; else a new one (``numpy.empty``)."""
+    """The array :func:`prefetch` allocated for ``shape`` and ``dtype``, once, if it is ready; else a new one."""
     with _SPARE_LOCK:
         key, future = _SPARE
-        if key != (tuple(shape), np.dtype(dtype)):
+        if key != (tuple(shape), np.dtype(dtype)) or not future.done():
             return np.empty(shape, dtype=dtype)
         _SPARE[:] = [None, None]
     return future.result()
