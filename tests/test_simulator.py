@@ -378,6 +378,10 @@ def test_a_prefetched_array_is_taken_once_by_its_own_shape_and_one_is_held_at_a_
     assert synthesis.take_prefetched((3,), np.dtype("float64")).shape == (3,)
     touching.set_result(ready := np.zeros(3))
     assert synthesis.take_prefetched((3,), np.dtype("float64")) is ready
+    failed = Future()  # could not be allocated ahead: a new array now
+    failed.set_exception(MemoryError())
+    monkeypatch.setattr(synthesis, "_SPARE", [((3,), np.dtype("float64")), failed])
+    assert synthesis.take_prefetched((3,), np.dtype("float64")).shape == (3,)
     monkeypatch.setattr(synthesis, "PREFETCH_BYTES", 64)
     synthesis.prefetch((9,), "float64")  # 72 bytes: too large
     assert synthesis._SPARE == [None, None]

@@ -409,6 +409,8 @@ def take_prefetched(shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
         if key != (tuple(shape), np.dtype(dtype)) or not future.done():
             return np.empty(shape, dtype=dtype)
         _SPARE[:] = [None, None]
+    if future.exception() is not None:  # it could not be allocated then: try again now
+        return np.empty(shape, dtype=dtype)
     return future.result()
 
 
