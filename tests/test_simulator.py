@@ -387,18 +387,6 @@ def test_a_prefetched_array_is_taken_once_by_its_own_shape_and_one_is_held_at_a_
     assert synthesis._SPARE == [None, None]
 
 
-def test_frames_written_into_a_given_array_equal_new_ones(sim, mesh):
-    v, f = mesh
-    traj = sim.run(v, f, steps=4, seed=1)
-    paths = traj.paths[None]
-    expected = traj.synthesis.frames(paths, traj.origin)
-    out = np.full(expected.shape, np.nan)
-    assert traj.synthesis.frames(paths, traj.origin, out=out) is out
-    np.testing.assert_array_equal(out, expected)
-    with pytest.raises(InvalidParameterError, match="out must be"):
-        traj.synthesis.frames(paths, traj.origin, out=np.empty(expected.shape, dtype=np.float32))
-
-
 def test_a_mesh_holds_read_only_arrays_laid_out_by_column():
     m = Mesh(*sphere(1))
     for a in m:

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .errors import MeshError
-from .geometry import face_areas, spread_to_vertices
+from .geometry import bounds, vertex_areas
 from .validation import as_faces, as_vertices
 
 __all__ = ["Mesh"]
@@ -117,13 +117,13 @@ class Mesh:
     @cached_property
     def _moments(self) -> tuple[np.ndarray, float]:
         """Centroid and RMS radius, computed in coordinates scaled to a unit bounding box (no overflow)."""
-        lo, hi = self.vertices.min(axis=0), self.vertices.max(axis=0)
+        lo, hi = bounds(self.vertices)
         mid = lo + 0.5 * (hi - lo)
         size = float(np.max(hi - lo))
         if not (size > 0 and math.isfinite(size)):
             return mid, 0.0 if size == 0 else math.inf
         u = (self.vertices - mid) / size
-        w = spread_to_vertices(self.faces, face_areas(u, self.faces), self.n_vertices)
+        w = vertex_areas(u, self.faces)
         w = w / w.sum() if w.sum() > 0 else np.full(self.n_vertices, 1.0 / self.n_vertices)
         c = w @ u
         r = math.sqrt(float(w @ ((u - c) ** 2).sum(axis=1)))

@@ -457,7 +457,7 @@ class Simulator:
             )
         smap = self.parameterisation.fit(mesh.vertices, mesh.faces)
         rows = BasisRows(self.basis, smap.points)
-        return (smap, rows(0, mesh.n_vertices)) if hold_basis else (smap, rows)
+        return smap, (rows(0, mesh.n_vertices) if hold_basis else rows)
 
     def check_map(self, smap: SphericalMap, *, inverted: bool, allow_folds: bool) -> None:
         """Step 3: report a map that folds; refuse it where the run inverts it (``inverted``).

@@ -269,7 +269,6 @@ class Synthesis:
         origin: np.ndarray,
         frames: tuple[int, int] | None = None,
         vertices: tuple[int, int] | None = None,
-        out: np.ndarray | None = None,
     ) -> np.ndarray:
         """Positions of a range of frames and vertices of several paths.
 
@@ -281,7 +280,6 @@ class Synthesis:
             zeros for a process whose increments do not depend on it).
         frames : ``(start, stop)``, all frames by default.
         vertices : ``(start, stop)``, all vertices by default.
-        out : a C-ordered array of the result's shape and dtype to write into (by default a new one).
 
         Returns
         -------
@@ -291,11 +289,7 @@ class Synthesis:
         """
         f0, f1 = (0, self.layout.n_frames) if frames is None else frames
         v0, v1 = (0, self.layout.n_vertices) if vertices is None else vertices
-        shape = (paths.shape[0], f1 - f0, 3, v1 - v0)
-        if out is None:
-            out = take_prefetched(shape, self.dtype)
-        elif out.shape != shape or out.dtype != self.dtype or not out.flags.c_contiguous:
-            raise InvalidParameterError(f"out must be a C-ordered {self.dtype} array of shape {shape}")
+        out = take_prefetched((paths.shape[0], f1 - f0, 3, v1 - v0), self.dtype)
 
         def keep(p: int, fa: int, fb: int, a: int, b: int, block: np.ndarray) -> None:
             lo, hi, ca, cb = max(fa, f0), min(fb, f1), max(a, v0), min(b, v1)  # the wanted part
