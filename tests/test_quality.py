@@ -150,6 +150,18 @@ def test_the_fold_count_settled_by_the_bound_is_the_exact_one(registry, mesh):
     cases += [(v, f, pts / row_norms(pts)[:, None]), (v, f, -pts / row_norms(pts)[:, None])]
     patch = f[np.all(v[f][:, :, 2] > 0.8, axis=1)]  # an open cap, total below 2 pi: the bound cannot settle it
     cases.append((v, patch, pts / row_norms(pts)[:, None]))
+    # the coarse upper half of a sphere beside a fine patch wound the other way: most triangles are the
+    # patch's, but the half sphere's solid angle decides the orientation, so counting signs is not enough
+    vc, fc = sphere(1)
+    vf, ff = sphere(4)
+    fine = ff[np.all(vf[ff][:, :, 2] < -0.9, axis=1)][:, ::-1]
+    upper = fc[np.all(vc[fc][:, :, 2] > -1e-9, axis=1)]
+    assert len(fine) > len(upper)
+    both = np.vstack([vc, vf])
+    cases.append((both, np.vstack([upper, fine + len(vc)]), both))
+    # degenerate triangles (a corner repeated: det exactly 0, flipped) among many good ones
+    degenerate = np.vstack([f, f[:50, [0, 0, 1]]])
+    cases.append((v, degenerate, pts / row_norms(pts)[:, None]))
     settled = 0
     for vertices, faces, points in cases:
         n, total, bijective = orientation_report(vertices, faces, points)
@@ -158,3 +170,19 @@ def test_the_fold_count_settled_by_the_bound_is_the_exact_one(registry, mesh):
         assert quick[1] is None or quick[1] == total
         settled += quick[1] is None
     assert settled >= 4  # the quick path was taken, not only the exact one
+
+
+def test_the_fold_count_does_not_trust_signs_within_the_rounding_of_the_triple_products(monkeypatch):
+    # libigl's triple products may differ from the exact report's in the last bits: shifted by less than
+    # TRIPLE_PRODUCT_ERROR, degenerate triangles (det exactly 0, flipped) must still be counted
+    from stochshape import quality
+    from stochshape.geometry import TRIPLE_PRODUCT_ERROR, triple_products
+
+    v, f = sphere(3)
+    pts = v + 0.2 * np.random.default_rng(0).standard_normal(v.shape)
+    pts /= row_norms(pts)[:, None]
+    faces = np.vstack([f, f[:50, [0, 0, 1]]])
+    exact = quality.orientation_report(v, faces, pts)
+    for shift in (0.5, -0.5):
+        monkeypatch.setattr(quality, "triple_products", lambda p, t: triple_products(p, t) + shift * TRIPLE_PRODUCT_ERROR)
+        assert quality.orientation_report(v, faces, pts, exact_total=False)[0] == exact[0]
