@@ -210,6 +210,15 @@ class Run:
         return self._group["points"][...]
 
     @cached_property
+    def conditioned(self) -> dict[str, np.ndarray]:
+        """The conditioned mean and pointwise spread of a conditioned run (:mod:`stochshape.conditioning`)."""
+        path = self.folder / "conditioned.npz"
+        if not path.is_file():
+            raise InputError(f"the run in {str(self.folder)!r} has no conditioned.npz (it was not conditioned)")
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}
+
+    @cached_property
     def summary(self) -> dict[str, np.ndarray]:
         """The ensemble summaries (``mean``, ``variance``, ...), for runs with ``--summary-only``."""
         path = self.folder / SUMMARY
