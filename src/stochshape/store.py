@@ -227,6 +227,21 @@ class Run:
         with np.load(path) as data:
             return {k: data[k] for k in data.files}
 
+    @property
+    def nodes(self) -> list[str]:
+        """The node names of a run along a tree (:mod:`stochshape.trees`), in preorder."""
+        if "nodes" not in self._group.attrs:
+            raise InputError(f"the run in {str(self.folder)!r} is not a run along a tree (stochshape simulate --tree)")
+        return list(self._group.attrs["nodes"])
+
+    def node(self, name: str) -> np.ndarray:
+        """(V, 3) the vertices at the tree node ``name`` (``(P, V, 3)`` for an ensemble)."""
+        nodes = self.nodes
+        if name not in nodes:
+            raise InputError(f"the tree has no node {name!r}; its nodes are {', '.join(nodes)}")
+        i = nodes.index(name)
+        return np.asarray(self.vertices[i] if self.n_paths is None else self.vertices[:, i])
+
     def frame(self, index: int, path: int | None = None) -> np.ndarray:
         """(V, 3) the vertices of one frame (of path ``path`` for an ensemble)."""
         if self.n_paths is None:

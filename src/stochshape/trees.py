@@ -1,0 +1,880 @@
+"""Shapes on a phylogeny: a process run along a rooted tree, its exact likelihood, fits and ancestral shapes.
+
+A tree is read from Newick with ``treeswift`` (:func:`read_tree`); branch lengths are
+times. The process runs from the root's state, and **each branch continues its parent
+node's state**: the value at a child is drawn from the process's transition over the
+branch, given the value at the parent. Everything is written against
+:meth:`Process.law <stochshape.Process.law>` alone; the transition of branch ``p -> c`` is
+read off the law of the process started at the root on the grid
+``[0, depth(p), depth(c)]``::
+
+    x_c = a_c + b_c x_p + sqrt(v_c) z,    b_c = C12 / C11,  v_c = C22 - C12^2 / C11,
+                                          a_c = mean2 - b_c mean1
+
+(for a child of a root without variance, ``b_c`` is the slope of the mean in the start
+``x0``, found by evaluating the law at ``x0`` and at ``x0 + 1``). So the parameters of the
+process, an Ornstein–Uhlenbeck optimum ``mean="start"`` included, are the **root's**, not
+each branch's start. This is exact for a Markov process whose law on a grid does not
+depend on where the grid ends; both are checked on the law (:func:`tree_law`), so a
+fractional Brownian motion with ``H != 1/2`` or a bridge is refused in one line.
+
+Per coefficient (and coordinate) the node values are then a linear Gaussian model on the
+tree, and:
+
+* :func:`tree_loglik`: the exact log-likelihood of the leaves by Felsenstein's pruning, one
+  pass from the leaves to the root, vectorised over coefficients and over the nodes of one
+  height; the root is known, drawn from the law (a stationary start), or integrated out
+  under a flat prior (``root="flat"``);
+* :func:`reconstruct`: the posterior mean and standard deviation of every node given the
+  leaves (a downward pass after the pruning);
+* :func:`fit_tree`: maximum-likelihood estimates of process parameters, with standard errors
+  from the observed information;
+* :func:`simulate_tree` and :func:`run_tree`: coefficient values at every node, and a
+  simulator's run on a mesh along a tree (:class:`TreeRun`), saved into a run folder read
+  by ``stochshape.load(DIR).node(NAME)``.
+
+See ``docs/trees.md``.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .errors import InputError, InvalidParameterError, NumericalError
+from .process import Process
+from .random import path_generators
+
+if TYPE_CHECKING:
+    from .simulator import Simulator
+
+__all__ = [
+    "Tree",
+    "read_tree",
+    "TreeLaw",
+    "tree_law",
+    "simulate_tree",
+    "tree_loglik",
+    "Reconstruction",
+    "reconstruct",
+    "TreeFit",
+    "fit_tree",
+    "TreeRun",
+    "run_tree",
+]
+
+_LOG2PI = math.log(2.0 * math.pi)
+#: Numbers of one law evaluation along a tree (coefficients x grid times squared).
+_LAW_BUDGET = 200_000
+
+
+# -- the tree ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Tree:
+    """A rooted tree with branch lengths, its nodes in preorder (file order), root first.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Node names: the Newick labels; an unnamed root is ``"root"``, an unnamed internal
+        node ``"n<i>"`` with ``i`` its preorder index (stable for a given file).
+    parent : (N,) int array
+        Index of each node's parent, ``-1`` for the root.
+    length : (N,) float array
+        Length of the branch above each node, ``0`` for the root.
+    """
+
+    names: tuple[str, ...]
+    parent: np.ndarray
+    length: np.ndarray
+
+    @cached_property
+    def depth(self) -> np.ndarray:
+        """(N,) time from the root to each node."""
+        d = np.zeros(len(self.names))
+        for i in range(1, len(d)):
+            d[i] = d[self.parent[i]] + self.length[i]
+        return d
+
+    @cached_property
+    def children(self) -> tuple[tuple[int, ...], ...]:
+        """The children of each node, in file order."""
+        kids: list[list[int]] = [[] for _ in self.names]
+        for i, p in enumerate(self.parent):
+            if p >= 0:
+                kids[p].append(i)
+        return tuple(tuple(k) for k in kids)
+
+    @cached_property
+    def leaves(self) -> np.ndarray:
+        """Indices of the leaves, in file order."""
+        return np.array([i for i, k in enumerate(self.children) if not k], dtype=np.intp)
+
+    @cached_property
+    def internal(self) -> np.ndarray:
+        """Indices of the internal nodes (the root included), in preorder."""
+        return np.array([i for i, k in enumerate(self.children) if k], dtype=np.intp)
+
+    @property
+    def leaf_names(self) -> list[str]:
+        return [self.names[i] for i in self.leaves]
+
+    def index(self, name: str) -> int:
+        """The index of the node called ``name``."""
+        try:
+            return self._index[name]
+        except KeyError:
+            raise InputError(f"the tree has no node {name!r}; its nodes are {', '.join(self.names)}") from None
+
+    @cached_property
+    def _index(self) -> dict[str, int]:
+        return {n: i for i, n in enumerate(self.names)}
+
+    @cached_property
+    def _up_levels(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Pruning order: per height ``h >= 1``, (parents, their children grouped by parent, group starts)."""
+        N = len(self.names)
+        height = np.zeros(N, dtype=np.intp)
+        for i in range(N - 1, 0, -1):  # preorder reversed: children before parents
+            p = self.parent[i]
+            height[p] = max(height[p], height[i] + 1)
+        levels = []
+        for h in range(1, int(height[0]) + 1):
+            nodes = np.nonzero(height == h)[0]
+            kids = [np.asarray(self.children[n], dtype=np.intp) for n in nodes]
+            starts = np.cumsum([0] + [len(k) for k in kids[:-1]]).astype(np.intp)
+            levels.append((nodes, np.concatenate(kids), starts))
+        return levels
+
+    @cached_property
+    def _down_levels(self) -> list[np.ndarray]:
+        """Preorder by generations: the nodes at 1, 2, ... branches from the root."""
+        N = len(self.names)
+        gen = np.zeros(N, dtype=np.intp)
+        for i in range(1, N):
+            gen[i] = gen[self.parent[i]] + 1
+        return [np.nonzero(gen == g)[0] for g in range(1, int(gen.max()) + 1)]
+
+    def shared_time(self) -> np.ndarray:
+        """(N, N) depth of the most recent common ancestor of each pair of nodes."""
+        N = len(self.names)
+        anc = np.zeros((N, N), dtype=bool)  # anc[i, j]: j is i or an ancestor of i
+        for i in range(N):
+            anc[i, i] = True
+            if i:
+                anc[i] |= anc[self.parent[i]]
+        d = self.depth
+        return np.max(np.where(anc[:, None, :] & anc[None, :, :], d[None, None, :], 0.0), axis=2)
+
+    def to_newick(self) -> str:
+        """The tree in Newick, with every node named and every branch length given."""
+
+        def write(i: int) -> str:
+            kids = self.children[i]
+            inner = "(" + ",".join(write(c) for c in kids) + ")" if kids else ""
+            return inner + self.names[i] + (f":{float(self.length[i])!r}" if i else "")
+
+        return write(0) + ";"
+
+    @classmethod
+    def from_newick(cls, text: str, *, source: str = "the Newick text") -> Tree:
+        """Parse Newick text (with ``treeswift``) and check it; see :func:`read_tree`."""
+        import treeswift
+
+        text = text.strip()
+        if not text.endswith(";"):
+            raise InputError(f"{source} is not a Newick tree (it must end with ';'); fix the file or give another")
+        try:
+            parsed = treeswift.read_tree_newick(text)
+        except Exception as exc:  # treeswift raises RuntimeError, IndexError, ... on bad text
+            raise InputError(f"{source} does not parse as Newick ({type(exc).__name__}); fix the file") from None
+        if isinstance(parsed, list):
+            raise InputError(f"{source} holds {len(parsed)} trees; give a file with one tree")
+        names: list[str | None] = []
+        parent: list[int] = []
+        length: list[float] = []
+        stack = [(parsed.root, -1)]
+        while stack:
+            node, up = stack.pop()
+            i = len(names)
+            label = None if node.label is None or str(node.label).strip() == "" else str(node.label).strip()
+            names.append(label)
+            parent.append(up)
+            length.append(node.edge_length if up >= 0 else 0.0)
+            stack.extend((c, i) for c in reversed(node.children))  # file order
+        leaves = {i for i in range(len(names))} - set(parent)
+        for i, (name, ell) in enumerate(zip(names, length)):
+            what = repr(name) if name is not None else f"node {i} (unnamed)"
+            if i in leaves and name is None:
+                raise InputError(f"leaf number {i} of {source} has no name; name every leaf (its shape's file name)")
+            if i == 0:
+                continue
+            if ell is None:
+                raise InputError(
+                    f"the branch to {what} in {source} has no length; give every branch a length (NAME:LENGTH)"
+                )
+            ell = float(ell)
+            if not math.isfinite(ell) or ell <= 0:
+                raise InputError(
+                    f"the branch to {what} in {source} has length {ell!r}; branch lengths must be positive times "
+                    "(collapse zero-length branches into their parent)"
+                )
+            length[i] = ell
+        if len(names) < 2:
+            raise InputError(f"{source} has a single node; a tree needs at least one branch")
+        given = {n for n in names if n is not None}
+        out = []
+        for i, n in enumerate(names):
+            if n is None:
+                n = "root" if i == 0 else f"n{i}"
+                while n in given:
+                    n = "_" + n
+            out.append(n)
+        seen: set[str] = set()
+        for n in out:
+            if n in seen:
+                raise InputError(f"{source} names two nodes {n!r}; give every node a distinct name")
+            seen.add(n)
+        return cls(tuple(out), np.asarray(parent, dtype=np.intp), np.asarray(length, dtype=np.float64))
+
+
+def read_tree(tree: str | os.PathLike | Tree) -> Tree:
+    """A :class:`Tree` from a Newick file path, Newick text, or a tree (returned as is).
+
+    Raises :class:`~stochshape.errors.InputError` for text that does not parse, a leaf
+    without a name, two nodes of one name, and a missing, zero or negative branch length.
+    The length of a branch above the root, if given, is ignored.
+    """
+    if isinstance(tree, Tree):
+        return tree
+    text = str(tree)
+    if isinstance(tree, os.PathLike) or not text.strip().endswith(";"):
+        path = Path(tree)
+        if not path.is_file():
+            raise InputError(f"no tree file {text!r}; give the path of a Newick file (.nwk) or Newick text")
+        return Tree.from_newick(path.read_text(), source=f"tree file {text!r}")
+    return Tree.from_newick(text)
+
+
+# -- the law along the tree ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TreeLaw:
+    """The linear Gaussian model of a process along a tree, for each coefficient and coordinate.
+
+    Node ``c`` with parent ``p``: ``x_c = offset[c] + gain[c] x_p + sqrt(variance[c]) z``;
+    the root ``x_0 ~ N(root_mean, root_variance)`` (``root_variance = 0`` for a known start).
+
+    Attributes
+    ----------
+    tree : Tree
+    offset : (N, K, 3); row 0 unused.
+    gain : (N, K); row 0 unused.
+    variance : (N, K); row 0 unused.
+    root_mean : (K, 3).
+    root_variance : (K,).
+    start_free : whether the transitions do not depend on the start ``x0`` (needed to
+        integrate the root out, ``root="flat"``).
+    """
+
+    tree: Tree
+    offset: np.ndarray
+    gain: np.ndarray
+    variance: np.ndarray
+    root_mean: np.ndarray
+    root_variance: np.ndarray
+    start_free: bool = True
+
+    def dense(self) -> tuple[np.ndarray, np.ndarray]:
+        """The joint law of all nodes, per coefficient: mean ``(N, K, 3)`` and covariance ``(K, N, N)``.
+
+        Built by unrolling the recursion (``O(N^2 K)``); for checks and small trees.
+        """
+        N, K = self.gain.shape
+        par = self.tree.parent
+        mean = np.empty((N, K, 3))
+        mean[0] = self.root_mean
+        A = np.zeros((K, N, N))  # x = A z, z standard normal per node
+        A[:, 0, 0] = np.sqrt(self.root_variance)
+        for c in range(1, N):
+            p = par[c]
+            mean[c] = self.offset[c] + self.gain[c][:, None] * mean[p]
+            A[:, c, :] = self.gain[c][:, None] * A[:, p, :]
+            A[:, c, c] = np.sqrt(self.variance[c])
+        return mean, A @ A.transpose(0, 2, 1)
+
+
+def _check_law_on_tree(process: Process, x0: np.ndarray, lam: np.ndarray, span: float) -> None:
+    """Refuse a law that is not Markov or that depends on where its grid ends."""
+    g4 = np.linspace(0.0, span, 4)
+    law4 = process.law(x0, g4, lam)
+    if law4 is None:
+        raise InputError(
+            f"{process.describe()} declares no Gaussian law, so it cannot run on a tree exactly; use brownian or ou"
+        )
+    law3 = process.law(x0, g4[:3], lam)
+    C4, C3 = np.asarray(law4.covariance), np.asarray(law3.covariance)
+    scale = max(float(np.max(np.abs(C4))), 1e-300)
+    if np.max(np.abs(C4[:, :3, :3] - C3)) > 1e-9 * scale or np.max(np.abs(law4.mean[:3] - law3.mean)) > 1e-9 * (
+        1.0 + float(np.max(np.abs(law4.mean)))
+    ):
+        raise InputError(
+            f"the law of {process.describe()} depends on where its time grid ends (a bridge), so it has no "
+            "transition along a branch; use brownian or ou on a tree"
+        )
+    lhs = C4[:, 1, 3] * C4[:, 2, 2]
+    rhs = C4[:, 1, 2] * C4[:, 2, 3]
+    if np.max(np.abs(lhs - rhs)) > 1e-9 * scale**2:
+        raise InputError(
+            f"{process.describe()} is not Markov (its covariance in time does not factor), so a branch cannot "
+            "continue its parent's state alone; use brownian or ou on a tree"
+        )
+
+
+def tree_law(process: Process, tree: Tree | str, x0: Any, eigenvalues: Any, *, check: bool = True) -> TreeLaw:
+    """The :class:`TreeLaw` of a (bound) process started at ``x0`` at the root of ``tree``.
+
+    Parameters
+    ----------
+    process : Process
+        A Gaussian Markov process (checked on its law unless ``check=False``).
+    tree : Tree or Newick
+    x0 : (K, 3) the root's start coefficients.
+    eigenvalues : (K,)
+
+    Raises
+    ------
+    InputError
+        The process has no Gaussian law, is not Markov (fBM with ``H != 1/2``) or its law
+        depends on the grid's end (a bridge).
+    """
+    tr = read_tree(tree)
+    d = tr.depth
+    lam, x, _ = process.validate(x0, np.array([0.0, float(d.max())]), eigenvalues)
+    if check:
+        _check_law_on_tree(process, x, lam, float(d.max()))
+    N, K = len(tr.names), lam.size
+    offset = np.zeros((N, K, 3))
+    gain = np.zeros((N, K))
+    var = np.zeros((N, K))
+    first = process.law(x, np.array([0.0, float(d.max())]), lam)
+    root_mean = np.array(first.mean[0], dtype=np.float64)
+    root_var = np.array(first.covariance[:, 0, 0], dtype=np.float64)
+    tiny = 1e-12 * max(float(np.max(first.covariance)), 1e-300)
+    start_free = True
+    shifted = x + 1.0
+    # the branches in chunks, each chunk's depths on one grid from the root: a few law
+    # evaluations per chunk, of at most about _LAW_BUDGET numbers each
+    per_chunk = max(1, int(math.sqrt(_LAW_BUDGET / K) / 2))
+    edges = np.arange(1, N)
+    for e0 in range(0, N - 1, per_chunk):
+        c = edges[e0 : e0 + per_chunk]
+        p = tr.parent[c]
+        grid = np.unique(np.concatenate([[0.0], d[p], d[c]]))
+        ip, ic = np.searchsorted(grid, d[p]), np.searchsorted(grid, d[c])
+        law = process.law(x, grid, lam)
+        moved = process.law(shifted, grid, lam).mean
+        cov, mean = np.asarray(law.covariance), np.asarray(law.mean)
+        C11, C12, C22 = cov[:, ip, ip].T, cov[:, ip, ic].T, cov[:, ic, ic].T  # (E, K)
+        mu1, mu2 = mean[ip], mean[ic]  # (E, K, 3)
+        random = C11 > tiny
+        # a parent without variance (a known root): the slope of the mean in the start
+        slope = (moved[ic] - mu2)[:, :, 0]
+        b = np.where(random, C12 / np.where(random, C11, 1.0), slope)
+        offset[c] = mu2 - b[..., None] * mu1
+        gain[c] = b
+        var[c] = np.maximum(C22 - b * C12, 0.0)
+        if start_free:
+            other = moved[ic] - b[..., None] * moved[ip]
+            start_free = bool(np.allclose(other, offset[c], rtol=1e-9, atol=1e-9 * (1.0 + float(np.max(np.abs(offset[c]))))))
+    return TreeLaw(tr, offset, gain, var, root_mean, root_var, start_free)
+
+
+# -- simulation ------------------------------------------------------------------------------------------
+
+
+def simulate_tree(law: TreeLaw, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+    """Coefficients ``(P, N, K, 3)`` at every node, path ``p`` drawn from ``rngs[p]`` alone (``(N, K, 3)`` draws)."""
+    N, K = law.gain.shape
+    P = len(rngs)
+    z = np.empty((P, N, K, 3))
+    for p, rng in enumerate(rngs):
+        z[p] = rng.standard_normal((N, K, 3))
+    x = np.empty((P, N, K, 3))
+    x[:, 0] = law.root_mean + np.sqrt(law.root_variance)[:, None] * z[:, 0]
+    for nodes in law.tree._down_levels:
+        par = law.tree.parent[nodes]
+        x[:, nodes] = (
+            law.offset[nodes] + law.gain[nodes][..., None] * x[:, par] + np.sqrt(law.variance[nodes])[..., None] * z[:, nodes]
+        )
+    return x
+
+
+# -- pruning ---------------------------------------------------------------------------------------------
+
+
+def _leaf_data(law: TreeLaw, leaves: Any) -> np.ndarray:
+    tr = law.tree
+    K = law.gain.shape[1]
+    if isinstance(leaves, Mapping):
+        missing = [n for n in tr.leaf_names if n not in leaves]
+        extra = sorted(set(leaves) - set(tr.leaf_names))
+        if missing or extra:
+            parts = []
+            if missing:
+                parts.append(f"leaves without a shape: {', '.join(missing)}")
+            if extra:
+                parts.append(f"shapes without a leaf: {', '.join(extra)}")
+            raise InputError("; ".join(parts) + "; give one shape per leaf, named as the leaf")
+        y = np.stack([np.asarray(leaves[n], dtype=np.float64) for n in tr.leaf_names])
+    else:
+        y = np.asarray(leaves, dtype=np.float64)
+    if y.shape != (len(tr.leaves), K, 3) or not np.all(np.isfinite(y)):
+        raise InputError(
+            f"leaf coefficients have shape {y.shape}; need finite ({len(tr.leaves)}, {K}, 3), in the tree's leaf order"
+        )
+    return y
+
+
+@dataclass
+class _Pruned:
+    mean: np.ndarray  # (N, K, 3) message means
+    var: np.ndarray  # (N, K) message variances
+    logc: float  # log normaliser of the root's message
+
+
+def _prune(law: TreeLaw, y: np.ndarray, noise: float) -> _Pruned:
+    tr = law.tree
+    N, K = law.gain.shape
+    m = np.empty((N, K, 3))
+    p = np.empty((N, K))
+    m[tr.leaves] = y
+    p[tr.leaves] = noise**2
+    logc = 0.0
+    for nodes, kids, starts in tr._up_levels:
+        s = law.variance[kids] + p[kids]  # (nc, K)
+        if np.any(s <= 0):
+            raise NumericalError(
+                "a branch and the data below it have no variance in some coefficient; leave out coefficients with "
+                "a zero eigenvalue, or give the leaves noise"
+            )
+        inv_s = 1.0 / s
+        r = m[kids] - law.offset[kids]  # (nc, K, 3)
+        w = law.gain[kids] * inv_s
+        J = np.add.reduceat(law.gain[kids] * w, starts, axis=0)  # (np, K)
+        h = np.add.reduceat(w[..., None] * r, starts, axis=0)  # (np, K, 3)
+        inv_J = 1.0 / J
+        mn = h * inv_J[..., None]
+        m[nodes] = mn
+        p[nodes] = inv_J
+        logc += (
+            -1.5 * float(np.sum(np.log(s)))
+            - 0.5 * float(np.einsum("ikc,ikc,ik->", r, r, inv_s))
+            + 0.5 * float(np.einsum("ikc,ikc,ik->", mn, mn, J))
+            - 1.5 * float(np.sum(np.log(J)))
+            - 1.5 * _LOG2PI * (len(kids) - len(nodes)) * K
+        )
+    return _Pruned(m, p, logc)
+
+
+def tree_loglik(law: TreeLaw, leaves: Any, *, root: str = "law", noise: float = 0.0) -> float:
+    """The exact log-likelihood of the leaf coefficients, by Felsenstein's pruning.
+
+    Parameters
+    ----------
+    law : TreeLaw
+    leaves : (L, K, 3) array in the tree's leaf order, or a mapping leaf name -> (K, 3)
+    root : ``"law"`` (the root as the law says: the start ``x0``, or the stationary law)
+        or ``"flat"`` (integrated out under a flat prior: the restricted likelihood, which
+        needs transitions that do not depend on the start, :attr:`TreeLaw.start_free`)
+    noise : standard deviation of an observation error of the leaves (coefficient units)
+
+    Returns
+    -------
+    float, summed over coefficients and coordinates. Cost ``O(N K)``.
+    """
+    y = _leaf_data(law, leaves)
+    pr = _prune(law, y, float(noise))
+    return _root_term(law, pr, root)
+
+
+def _root_term(law: TreeLaw, pr: _Pruned, root: str) -> float:
+    K = law.gain.shape[1]
+    if root == "flat":
+        if not law.start_free:
+            raise InputError(
+                "the process's transitions depend on the root's shape (e.g. an optimum mean='start'), so the root "
+                "cannot be integrated out; give the root shape, or a fixed optimum (mean='sphere' or a mesh)"
+            )
+        return pr.logc
+    if root != "law":
+        raise InvalidParameterError(f"root must be 'law' or 'flat', got {root!r}")
+    v = pr.var[0] + law.root_variance
+    d = law.root_mean - pr.mean[0]
+    return pr.logc - 1.5 * K * _LOG2PI - 1.5 * float(np.sum(np.log(v))) - 0.5 * float(np.sum(d * d / v[:, None]))
+
+
+# -- ancestral reconstruction ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Reconstruction:
+    """The posterior law of every node given the leaves.
+
+    Attributes
+    ----------
+    tree : Tree
+    mean : (N, K, 3) posterior means (the leaves' own values where they are exact).
+    sd : (N, K) posterior standard deviations of each coordinate of each coefficient.
+    loglik : the log-likelihood of the leaves.
+    """
+
+    tree: Tree
+    mean: np.ndarray
+    sd: np.ndarray
+    loglik: float
+
+    def node(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """``(mean (K, 3), sd (K,))`` of the node called ``name``."""
+        i = self.tree.index(name)
+        return self.mean[i], self.sd[i]
+
+
+def reconstruct(law: TreeLaw, leaves: Any, *, root: str = "law", noise: float = 0.0) -> Reconstruction:
+    """Ancestral states: the posterior mean and sd at every node, by pruning then one pass down.
+
+    The root's posterior combines its law (or a flat prior) with the pruned message; a
+    child's is ``g (a + b mean_parent) + (1 - g) m`` with variance ``v g + (g b)^2 var_parent``,
+    ``g = p / (v + p)``, where ``N(m, p)`` is the message of the data below the child.
+    """
+    y = _leaf_data(law, leaves)
+    pr = _prune(law, y, float(noise))
+    ll = _root_term(law, pr, root)
+    N, K = law.gain.shape
+    mean = np.empty((N, K, 3))
+    var = np.empty((N, K))
+    if root == "flat":
+        mean[0], var[0] = pr.mean[0], pr.var[0]
+    else:
+        pv, rv = pr.var[0], law.root_variance
+        fixed = rv <= 0
+        prec = np.where(fixed, 1.0, 1.0 / np.where(fixed, 1.0, rv) + 1.0 / pv)
+        var[0] = np.where(fixed, 0.0, 1.0 / prec)
+        mix = np.where(fixed, 1.0, var[0] / np.where(fixed, 1.0, rv))  # weight of the law's mean
+        mean[0] = mix[:, None] * law.root_mean + (1.0 - mix)[:, None] * pr.mean[0]
+    for nodes in law.tree._down_levels:
+        par = law.tree.parent[nodes]
+        v, pm = law.variance[nodes], pr.var[nodes]
+        total = v + pm
+        g = np.where(total > 0, pm / np.where(total > 0, total, 1.0), 0.0)
+        b = law.gain[nodes]
+        mean[nodes] = g[..., None] * (law.offset[nodes] + b[..., None] * mean[par]) + (1.0 - g)[..., None] * pr.mean[nodes]
+        var[nodes] = v * g + (g * b) ** 2 * var[par]
+    return Reconstruction(law.tree, mean, np.sqrt(np.maximum(var, 0.0)), ll)
+
+
+# -- fitting ------------------------------------------------------------------------------------------------
+
+
+def _real_params(process: Process) -> list[str]:
+    return [
+        k for k, v in process.get_params().items()
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and float(v) > 0
+    ]
+
+
+def _with_params(process: Process, values: Mapping[str, float]) -> tuple[Process, float]:
+    """A copy of a bound process with new parameter values (checked by its constructor), and the rate."""
+    vals = dict(values)
+    rate = float(vals.pop("rate", 1.0))
+    if vals:
+        type(process)(**{**process.get_params(), **vals})  # raises InvalidParameterError when out of range
+        process = copy.copy(process)
+        for k, v in vals.items():
+            setattr(process, k, v)
+    return process, rate
+
+
+@dataclass(frozen=True)
+class TreeFit:
+    """Maximum-likelihood estimates of process parameters on a tree.
+
+    Attributes
+    ----------
+    estimates, standard_errors : dict name -> float (``"rate"`` multiplies the eigenvalues).
+    intervals : dict name -> (low, high), 95 % intervals, symmetric on the log scale.
+    loglik, aic, bic : float; ``n_obs`` is the number of leaf values ``L K 3``.
+    process : the process with the estimates.
+    rate : the fitted rate (1 unless estimated).
+    root : ``"law"`` or ``"flat"``.
+    """
+
+    estimates: dict[str, float]
+    standard_errors: dict[str, float]
+    intervals: dict[str, tuple[float, float]]
+    loglik: float
+    aic: float
+    bic: float
+    n_obs: int
+    process: Process
+    rate: float
+    root: str
+    converged: bool = True
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "process": self.process.to_config(),
+            "estimates": self.estimates,
+            "standard_errors": self.standard_errors,
+            "intervals_95": {k: list(v) for k, v in self.intervals.items()},
+            "loglik": self.loglik,
+            "aic": self.aic,
+            "bic": self.bic,
+            "n_obs": self.n_obs,
+            "root": self.root,
+            "converged": self.converged,
+        }
+
+
+def fit_tree(
+    tree: Tree | str,
+    leaves: Any,
+    process: Process,
+    eigenvalues: Any,
+    *,
+    x0: Any = None,
+    root: str = "law",
+    estimate: Sequence[str] | None = None,
+    noise: float = 0.0,
+) -> TreeFit:
+    """Fit process parameters to leaf coefficients by the exact tree likelihood.
+
+    Parameters
+    ----------
+    tree : Tree or Newick
+    leaves : (L, K, 3) in the tree's leaf order, or a mapping leaf name -> (K, 3)
+    process : a bound Gaussian Markov process; its current parameters start the search.
+    eigenvalues : (K,)
+    x0 : (K, 3) the root's shape (``root="law"``); by default the mean of the leaves, which
+        only matters through a process's parameters that name the start (with ``"flat"``).
+    root : ``"law"`` (root known: ``x0``) or ``"flat"`` (integrated out: restricted likelihood)
+    estimate : names of the parameters to estimate: positive real parameters of the process
+        and ``"rate"`` (a factor of the eigenvalues). By default every positive real
+        parameter of the process, or ``("rate",)`` if it has none.
+    noise : observation noise of the leaves (coefficient units).
+
+    Returns
+    -------
+    TreeFit
+        Estimates on the log scale, standard errors from the observed information (a
+        central finite-difference Hessian) by the delta method.
+    """
+    from scipy.optimize import minimize
+
+    tr = read_tree(tree)
+    lam = np.asarray(eigenvalues, dtype=np.float64)
+    K = lam.size
+    probe = TreeLaw(tr, np.zeros((len(tr.names), K, 3)), np.ones((len(tr.names), K)), np.ones((len(tr.names), K)),
+                    np.zeros((K, 3)), np.zeros(K))
+    y = _leaf_data(probe, leaves)
+    start = y.mean(axis=0) if x0 is None else np.asarray(x0, dtype=np.float64)
+    names = list(estimate) if estimate is not None else (_real_params(process) or ["rate"])
+    allowed = set(_real_params(process)) | {"rate"}
+    bad = [n for n in names if n not in allowed]
+    if bad or not names:
+        raise InvalidParameterError(
+            f"cannot estimate {', '.join(map(repr, bad)) or 'nothing'}; choose among {', '.join(sorted(allowed))}"
+        )
+    current = process.get_params()
+    u0 = np.log([float(current[n]) if n != "rate" else 1.0 for n in names])
+    _check_law_on_tree(process, start, lam, float(tr.depth.max()))
+    active = lam > 0
+
+    if root not in ("law", "flat"):
+        raise InvalidParameterError(f"root must be 'law' or 'flat', got {root!r}")
+    if root == "flat" and not tree_law(process, tr, start, lam, check=False).start_free:
+        _root_term(TreeLaw(tr, probe.offset, probe.gain, probe.variance, probe.root_mean, probe.root_variance, False),
+                   _Pruned(probe.offset, probe.gain, 0.0), "flat")  # raises the refusal
+
+    def loglik(u: np.ndarray) -> float:
+        try:
+            proc, rate = _with_params(process, dict(zip(names, np.exp(u))))
+            law = tree_law(proc, tr, start, rate * lam, check=False)
+            with np.errstate(all="raise"):
+                return tree_loglik(_restrict(law, active), y[:, active], root=root, noise=noise)
+        except (InvalidParameterError, NumericalError, FloatingPointError, OverflowError):
+            return -np.inf
+
+    base = loglik(u0)
+    if not np.isfinite(base):
+        raise NumericalError("the tree likelihood is not finite at the starting parameters; start elsewhere")
+    if len(u0) > 1:
+        res = minimize(lambda u: -loglik(u) / abs(base), u0, method="Nelder-Mead",
+                       options={"xatol": 1e-5, "fatol": 1e-11, "maxiter": 4000})
+    else:
+        from scipy.optimize import minimize_scalar
+
+        res = minimize_scalar(lambda v: -loglik(np.array([v])) / abs(base), bracket=(u0[0] - 0.5, u0[0] + 0.5),
+                              method="brent", options={"xtol": 1e-9})
+    u = np.asarray(res.x, dtype=np.float64).reshape(-1)
+    ll = loglik(u)
+    H = _hessian(loglik, u)
+    try:
+        cov_u = np.linalg.inv(-H)
+        se_u = np.sqrt(np.maximum(np.diag(cov_u), 0.0))
+    except np.linalg.LinAlgError:
+        se_u = np.full(len(u), np.nan)
+    est = {n: float(np.exp(v)) for n, v in zip(names, u)}
+    se = {n: float(np.exp(v) * s) for n, v, s in zip(names, u, se_u)}
+    ci = {n: (float(np.exp(v - 1.959964 * s)), float(np.exp(v + 1.959964 * s))) for n, v, s in zip(names, u, se_u)}
+    proc, rate = _with_params(process, est)
+    n_obs = int(y[:, active].size)
+    k = len(names)
+    return TreeFit(est, se, ci, ll, 2 * k - 2 * ll, k * math.log(n_obs) - 2 * ll, n_obs, proc, rate, root,
+                   bool(res.success))
+
+
+def _restrict(law: TreeLaw, active: np.ndarray) -> TreeLaw:
+    if np.all(active):
+        return law
+    return TreeLaw(law.tree, law.offset[:, active], law.gain[:, active], law.variance[:, active],
+                   law.root_mean[active], law.root_variance[active], law.start_free)
+
+
+def _hessian(f, u: np.ndarray) -> np.ndarray:
+    n = len(u)
+    h = 1e-3 * np.ones(n)
+    H = np.empty((n, n))
+    f0 = f(u)
+    for i in range(n):
+        for j in range(i, n):
+            if i == j:
+                e = np.zeros(n)
+                e[i] = h[i]
+                H[i, i] = (f(u + e) - 2 * f0 + f(u - e)) / h[i] ** 2
+            else:
+                ei, ej = np.zeros(n), np.zeros(n)
+                ei[i], ej[j] = h[i], h[j]
+                H[i, j] = H[j, i] = (f(u + ei + ej) - f(u + ei - ej) - f(u - ei + ej) + f(u - ei - ej)) / (4 * h[i] * h[j])
+    return H
+
+
+# -- runs of a simulator on a mesh -------------------------------------------------------------------------
+
+
+class TreeRun:
+    """A simulator's run along a tree: the coefficients and the mesh at every node.
+
+    Attributes
+    ----------
+    tree : Tree
+    paths : (N, K, 3) (or (P, N, K, 3)) coefficients at the nodes, in the units and from the
+        origin of the run's paths (:class:`~stochshape.Trajectory`).
+    origin : (K, 3)
+    law : the :class:`TreeLaw`
+    prepared : the :class:`~stochshape.PreparedRun` (its map, frame and bound process)
+    config : the run's configuration, with ``[tree]``.
+    """
+
+    def __init__(self, tree: Tree, paths: np.ndarray, law: TreeLaw, prepared: Any, config: dict[str, Any]) -> None:
+        from .synthesis import BlockLayout, Synthesis
+
+        self.tree = tree
+        self.paths = paths
+        self.law = law
+        self.prepared = prepared
+        self.origin = prepared.x0
+        self.config = config
+        mesh, smap = prepared.mesh, prepared.map
+        self.layout = BlockLayout.for_run(len(tree.names), mesh.n_vertices, prepared.simulator.basis.size,
+                                          prepared.synthesis.method)
+        gains = smap.gains(mesh.vertices)
+        self.synthesis = Synthesis(prepared.basis_rows, mesh.vertices, prepared.frame.scale if gains is None else gains,
+                                   self.layout, precision=prepared.synthesis.precision, method=prepared.synthesis.method)
+
+    @property
+    def nodes(self) -> list[str]:
+        return list(self.tree.names)
+
+    @property
+    def n_paths(self) -> int | None:
+        return None if self.paths.ndim == 3 else self.paths.shape[0]
+
+    @cached_property
+    def vertices(self) -> np.ndarray:
+        """(N, V, 3) (or (P, N, V, 3)) the mesh at every node, in node order."""
+        paths = self.paths if self.paths.ndim == 4 else self.paths[None]
+        out = self.synthesis.frames(paths, self.origin).transpose(0, 1, 3, 2)
+        return out if self.paths.ndim == 4 else out[0]
+
+    def node(self, name: str) -> np.ndarray:
+        """(V, 3) (or (P, V, 3)) the vertices of the node called ``name``."""
+        return self.vertices[..., self.tree.index(name), :, :]
+
+    def save(self, folder: str | os.PathLike, *, overwrite: bool = False) -> None:
+        """Write the run into a run folder: the nodes take the place of frames, their depths that of times."""
+        from .record import make_record
+        from .runfolder import RunFolder
+        from .store import create_store, write_description
+
+        p = self.prepared
+        with RunFolder(folder, overwrite=overwrite) as out:
+            group = create_store(
+                out.path, n_paths=self.n_paths, times=self.tree.depth, faces=p.mesh.faces, start=p.mesh.vertices,
+                points=p.map.points, origin=self.origin, frame_block=self.layout.frame_block,
+                vertex_block=self.layout.vertex_block, dtype=p.synthesis.precision, coefficients=False,
+                attributes={"nodes": list(self.tree.names), "tree": self.tree.to_newick(),
+                            "frame_centre": p.frame.centre.tolist(), "frame_scale": p.frame.scale},
+            )
+            group["vertices"][...] = self.vertices
+            group["paths"][...] = self.paths
+            config = {**self.config, "record": make_record(self.config, p.mesh)}
+            write_description(out.path, config, p.map.quality.as_dict())
+
+
+def run_tree(
+    simulator: Simulator,
+    vertices: Any,
+    faces: Any = None,
+    *,
+    tree: Tree | str | os.PathLike,
+    seed: int = 0,
+    n_paths: int | None = None,
+    scale: str | float = "rms-radius",
+    allow_folds: bool = False,
+    precision: str = "float64",
+    synthesis: str = "auto",
+) -> TreeRun:
+    """Run ``simulator``'s process along ``tree`` from the mesh's shape at the root.
+
+    Path ``i`` draws its ``(N, K, 3)`` normal numbers from its own generator (the seed's
+    child ``i``), so it is the same in any batch. See the module docstring for the law.
+    """
+    from .validation import int_parameter
+
+    tr = read_tree(tree)
+    P = 1 if n_paths is None else int_parameter(n_paths, "n_paths", low=1)
+    prepared = simulator.prepare(
+        vertices, faces, times=np.array([0.0, float(tr.depth.max())]), seed=seed, scale=scale,
+        allow_folds=allow_folds, precision=precision, synthesis=synthesis, n_paths=n_paths,
+    )
+    law = tree_law(prepared.process, tr, prepared.x0, simulator.eigenvalues)
+    x = simulate_tree(law, path_generators(seed, P))
+    config = dict(prepared.config)
+    run = dict(config["run"])
+    run.pop("times", None)
+    config["run"] = run
+    config["tree"] = {"newick": tr.to_newick()}
+    return TreeRun(tr, x if n_paths is not None else x[0], law, prepared, config)
