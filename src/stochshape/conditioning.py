@@ -423,8 +423,7 @@ def observations_of(prepared: PreparedRun, conditions: Sequence[Condition]) -> l
     sim = prepared.simulator
     allow = bool(prepared.config["run"].get("allow_folds", False))
     sim.check_map(smap, inverted=True, allow_folds=allow)
-    shift = prepared.x0 - prepared.start_coefficients()  # paths start at x0, the shape at its coefficients
-    out = []
+    meshes, noises = [], []
     for c in conditions:
         if not isinstance(c, Condition):
             raise InputError(f"conditions must be Condition objects (or MESH@TIME strings), got {type(c).__name__}")
@@ -439,16 +438,51 @@ def observations_of(prepared: PreparedRun, conditions: Sequence[Condition]) -> l
             what = f"vertices of shape {arr.shape}" if other is None else (
                 f"{other.n_vertices} vertices and {len(other.faces)} faces")
             raise InputError(
-                f"the observed shape at t={c.time:g} has {what}, not "
-                f"the run's connectivity ({mesh.n_vertices} vertices, {len(mesh.faces)} faces); give the run's mesh "
-                "with its vertices moved"
+                f"the observed shape at t={c.time:g} has {what}, not the run's connectivity ({mesh.n_vertices} "
+                f"vertices, {len(mesh.faces)} faces); give the run's mesh with its vertices moved"
             )
         noise = float(c.noise)
         if not math.isfinite(noise) or noise < 0:
             raise InputError(f"the observation noise at t={c.time:g} is {c.noise!r}; give a size >= 0")
-        coef = sim._shape_coefficients(other, prepared.frame, smap, prepared.basis_rows)
-        out.append(Observation(float(c.time), coef + shift, noise / prepared.frame.scale))
-    return out
+        meshes.append(other.vertices)
+        noises.append(noise)
+    # paths start at x0, the shape at its coefficients: observations move by the difference; a
+    # run that did not encode its start (a state-independent process) encodes it with the others
+    lazy = not prepared.encodes_start
+    coefs = _encode_many(prepared, meshes + ([mesh.vertices] if lazy else []))
+    shift = prepared.x0 - (coefs.pop() if lazy else prepared.start_coefficients())
+    return [Observation(float(c.time), coef + shift, noise / prepared.frame.scale)
+            for c, coef, noise in zip(conditions, coefs, noises)]
+
+
+def _encode_many(prepared: PreparedRun, shapes: list[np.ndarray]) -> list[np.ndarray]:
+    """Coefficients ``(K, 3)`` of several vertex sets through the run's map, with one Gram matrix.
+
+    The least squares of :meth:`Simulator.encode` (spherical-area weights, the ridge
+    :data:`~stochshape.leastsquares.RIDGE`), in the run's frame; the meshes share the
+    run's map and faces, so they share the normal equations' matrix.
+    """
+    from .encoding import vertex_weights
+    from .leastsquares import RIDGE, normal_equations, solve_normal_equations
+    from .synthesis import BlockLayout
+
+    if not shapes:
+        return []
+    sim, smap, mesh, rows = prepared.simulator, prepared.map, prepared.mesh, prepared.basis_rows
+    weights = vertex_weights(smap.points, mesh.faces)
+    values = np.concatenate([prepared.frame.to_shape(v) for v in shapes], axis=1)  # (V, 3 m)
+    K, V = sim.basis.size, mesh.n_vertices
+    gram, rhs = np.zeros((K, K)), np.zeros((K, values.shape[1]))
+    for a, b in BlockLayout.for_run(1, V, K).vertex_ranges():
+        block = rows(a, b) if callable(rows) else rows[:, a:b]
+        g, r = normal_equations(block.T, weights[a:b], values[a:b])
+        gram += g
+        rhs += r
+    gram[np.diag_indices_from(gram)] += RIDGE
+    coef = solve_normal_equations(
+        gram, rhs, what=f"{V} points do not determine the {K} coefficients of {sim.basis.describe()}"
+    )
+    return [coef[:, 3 * i : 3 * i + 3] for i in range(len(shapes))]
 
 
 def _as_conditions(conditions: Sequence[Condition | str | Mapping[str, Any]]) -> list[Condition]:

@@ -157,6 +157,25 @@ class Tree:
         return levels
 
     @cached_property
+    def _plan(self) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int, np.ndarray, np.ndarray]]]:
+        """The pruning layout: nodes reordered so that each height's children are one contiguous block.
+
+        Returns ``(order, position, levels)``: ``order[j]`` is the node at position ``j``
+        (the root last), ``position`` its inverse, and per height ``(lo, hi, starts, dest)``:
+        the block of children, the start of each parent's group in it, and the positions
+        of the parents.
+        """
+        blocks = [kids for _, kids, _ in self._up_levels]
+        order = np.concatenate(blocks + [np.array([0], dtype=np.intp)])
+        position = np.empty_like(order)
+        position[order] = np.arange(len(order))
+        levels, lo = [], 0
+        for (nodes, kids, starts) in self._up_levels:
+            levels.append((lo, lo + len(kids), starts, position[nodes]))
+            lo += len(kids)
+        return order, position, levels
+
+    @cached_property
     def _down_levels(self) -> list[np.ndarray]:
         """Preorder by generations: the nodes at 1, 2, ... branches from the root."""
         N = len(self.names)
@@ -295,6 +314,17 @@ class TreeLaw:
     root_mean: np.ndarray
     root_variance: np.ndarray
     start_free: bool = True
+
+    @cached_property
+    def planned(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``offset``, ``gain`` and ``variance`` in the pruning layout (:attr:`Tree._plan`)."""
+        order = self.tree._plan[0]
+        return self.offset[order], self.gain[order], self.variance[order]
+
+    @cached_property
+    def zero_offset(self) -> bool:
+        """Whether every branch's offset is zero (Brownian motion: the pruning skips it)."""
+        return not np.any(self.offset[1:])
 
     def dense(self) -> tuple[np.ndarray, np.ndarray]:
         """The joint law of all nodes, per coefficient: mean ``(N, K, 3)`` and covariance ``(K, N, N)``.
@@ -449,43 +479,74 @@ def _leaf_data(law: TreeLaw, leaves: Any) -> np.ndarray:
 
 @dataclass
 class _Pruned:
-    mean: np.ndarray  # (N, K, 3) message means
-    var: np.ndarray  # (N, K) message variances
+    mean: np.ndarray  # (N, K, 3) message means, in node order
+    var: np.ndarray  # (N, K) message variances, in node order
     logc: float  # log normaliser of the root's message
 
 
-def _prune(law: TreeLaw, y: np.ndarray, noise: float) -> _Pruned:
+def _group_sum(x: np.ndarray, starts: np.ndarray, n: int) -> np.ndarray:
+    """Sums of consecutive groups of rows of ``x`` starting at ``starts`` (``np.add.reduceat``, by slices)."""
+    sizes = np.diff(np.append(starts, n))
+    g = int(sizes[0])
+    if np.all(sizes == g):  # the common case of a binary tree: strided slices, no index arrays
+        out = x[0::g].copy()
+        for j in range(1, g):
+            out += x[j::g]
+        return out
+    out = x[starts].copy()
+    for j in range(1, int(sizes.max())):
+        sel = sizes > j
+        out[sel] += x[starts[sel] + j]
+    return out
+
+
+def _prune(law: TreeLaw, y: np.ndarray, noise: float, *, messages: bool = False) -> _Pruned:
+    """Felsenstein's pruning, from the leaves up, one height at a time.
+
+    The nodes are laid out so that the children of each height are one contiguous block
+    (:attr:`Tree._plan`): every step works on slices, and the data pass once through a
+    weighted sum per parent. With ``messages`` the means and variances of every node's
+    message come back in node order (for :func:`reconstruct`); otherwise only the root's.
+    """
     tr = law.tree
+    order, position, levels = tr._plan
+    off, gain, var = law.planned
     N, K = law.gain.shape
     m = np.empty((N, K, 3))
     p = np.empty((N, K))
-    m[tr.leaves] = y
-    p[tr.leaves] = noise**2
+    m[position[tr.leaves]] = y
+    p[position[tr.leaves]] = noise**2
     logc = 0.0
-    for nodes, kids, starts in tr._up_levels:
-        s = law.variance[kids] + p[kids]  # (nc, K)
+    zero_offset = law.zero_offset
+    for lo, hi, starts, dest in levels:
+        s = var[lo:hi] + p[lo:hi]  # (nc, K)
         if np.any(s <= 0):
             raise NumericalError(
                 "a branch and the data below it have no variance in some coefficient; leave out coefficients with "
                 "a zero eigenvalue, or give the leaves noise"
             )
         inv_s = 1.0 / s
-        r = m[kids] - law.offset[kids]  # (nc, K, 3)
-        w = law.gain[kids] * inv_s
-        J = np.add.reduceat(law.gain[kids] * w, starts, axis=0)  # (np, K)
-        h = np.add.reduceat(w[..., None] * r, starts, axis=0)  # (np, K, 3)
+        r = m[lo:hi] if zero_offset else m[lo:hi] - off[lo:hi]  # (nc, K, 3)
+        b = gain[lo:hi]
+        w = b * inv_s
+        J = _group_sum(b * w, starts, hi - lo)  # (np, K)
+        h = _group_sum(r * w[..., None], starts, hi - lo)  # (np, K, 3)
         inv_J = 1.0 / J
         mn = h * inv_J[..., None]
-        m[nodes] = mn
-        p[nodes] = inv_J
+        m[dest] = mn
+        p[dest] = inv_J
+        r2 = np.einsum("ikc,ikc->ik", r, r)
+        h2 = np.einsum("ikc,ikc->ik", h, h)
         logc += (
             -1.5 * float(np.sum(np.log(s)))
-            - 0.5 * float(np.einsum("ikc,ikc,ik->", r, r, inv_s))
-            + 0.5 * float(np.einsum("ikc,ikc,ik->", mn, mn, J))
+            - 0.5 * float(np.vdot(r2, inv_s))
+            + 0.5 * float(np.vdot(h2, inv_J))
             - 1.5 * float(np.sum(np.log(J)))
-            - 1.5 * _LOG2PI * (len(kids) - len(nodes)) * K
+            - 1.5 * _LOG2PI * ((hi - lo) - len(dest)) * K
         )
-    return _Pruned(m, p, logc)
+    if messages:
+        return _Pruned(m[position], p[position], logc)
+    return _Pruned(m[-1:], p[-1:], logc)
 
 
 def tree_loglik(law: TreeLaw, leaves: Any, *, root: str = "law", noise: float = 0.0) -> float:
@@ -559,7 +620,7 @@ def reconstruct(law: TreeLaw, leaves: Any, *, root: str = "law", noise: float = 
     ``g = p / (v + p)``, where ``N(m, p)`` is the message of the data below the child.
     """
     y = _leaf_data(law, leaves)
-    pr = _prune(law, y, float(noise))
+    pr = _prune(law, y, float(noise), messages=True)
     ll = _root_term(law, pr, root)
     N, K = law.gain.shape
     mean = np.empty((N, K, 3))
