@@ -139,6 +139,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--synthesis", choices=METHODS, help="matrix product, fast transform, or auto (default: transform from degree "
         f"{TRANSFORM_DEGREE} when available)",
     )
+    sim.add_argument(
+        "--condition", action="append", metavar="MESH@TIME[~NOISE]",
+        help="condition the run on a shape observed at a time of its grid, exactly or with noise of this size "
+        "(mesh units); repeatable",
+    )
+    sim.add_argument("--tree", type=Path, metavar="TREE.nwk", help="run along a rooted tree (Newick, branch lengths)")
     sim.add_argument("--out", type=Path, default=Path(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT})")
     sim.add_argument("--overwrite", action="store_true", help="replace a run already in --out (nothing of it is kept)")
     pictures = sim.add_argument_group("pictures")
@@ -195,6 +201,23 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--compare", action="store_true", help="also fit brownian, ou and fbm and rank them by AIC/BIC")
     fit.add_argument("--out", type=Path, default=Path("stochshape-fit"), help="output folder")
     fit.add_argument("--overwrite", action="store_true", help="replace a fit already in --out")
+    _tree_options(fit)
+
+    rec = sub.add_parser(
+        "reconstruct",
+        parents=[common],
+        help="ancestral shapes: posterior mean and sd at every internal node of a tree",
+        description="Reconstruct the shapes at the internal nodes of a tree from the leaf shapes (a folder of "
+        "meshes named as the leaves, or a tree run), with the process fitted unless its parameters are given "
+        "with --set; write reconstruction.npz, nodes/NAME.ply, reconstruction.json and tree.png.",
+    )
+    rec.add_argument("run", type=Path, help="a folder of meshes named as the leaves, or a tree run's folder")
+    rec.add_argument("--config", type=Path, help="for a folder of meshes: the basis, map and covariance")
+    rec.add_argument("--allow-folds", action="store_true", help="encode meshes through a map that folds")
+    rec.add_argument("--process", default="brownian", help="the process on the tree (default brownian)")
+    rec.add_argument("--out", type=Path, default=Path("stochshape-reconstruct"), help="output folder")
+    rec.add_argument("--overwrite", action="store_true", help="replace a reconstruction already in --out")
+    _tree_options(rec, required=True)
 
     from .compare import BUDGETS
 
@@ -222,6 +245,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     cmp.add_argument("--formats", default="png,pdf,svg", help="comma-separated figure formats (default png,pdf,svg)")
     return parser
+
+
+def _tree_options(parser: argparse.ArgumentParser, required: bool = False) -> None:
+    """The options of a fit or a reconstruction on a tree."""
+    parser.add_argument("--tree", type=Path, required=required, metavar="TREE.nwk",
+                        help="fit on this tree (Newick): the leaves are a folder of meshes named as them, or a tree run")
+    parser.add_argument("--set", dest="settings", action="append", default=[], metavar="process.KEY=VALUE",
+                        help="with --tree: a process parameter (fixed in a reconstruction, a start in a fit)")
+    parser.add_argument("--path", type=int, help="with --tree on a tree run of several paths: which path (default 0)")
 
 
 def _parse_value(text: str) -> Any:
@@ -279,6 +311,14 @@ def _simulate(args: argparse.Namespace) -> int:
 
     base = load_config(args.config) if args.config else load_config({})
     config = merge_config(base, _overrides(args))
+    if args.tree is not None or "tree" in config:
+        from .tree_commands import simulate_tree_command
+
+        return simulate_tree_command(config, args)
+    if args.condition or config.get("condition"):
+        from .tree_commands import simulate_conditioned_command
+
+        return simulate_conditioned_command(config, args)
     return simulate_command(config, args)
 
 
@@ -291,6 +331,10 @@ def _export(args: argparse.Namespace) -> int:
 def _fit(args: argparse.Namespace) -> int:
     from .commands import fit_command
 
+    if args.tree is not None:
+        from .tree_commands import fit_tree_command
+
+        return fit_tree_command(args)
     return fit_command(args)
 
 
@@ -329,7 +373,14 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"plugins": _plugins, "simulate": _simulate, "compare": _compare, "export": _export, "fit": _fit}
+def _reconstruct(args: argparse.Namespace) -> int:
+    from .tree_commands import reconstruct_command
+
+    return reconstruct_command(args)
+
+
+COMMANDS = {"plugins": _plugins, "simulate": _simulate, "compare": _compare, "export": _export, "fit": _fit,
+            "reconstruct": _reconstruct}
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

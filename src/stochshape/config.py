@@ -71,7 +71,9 @@ GRID_KEYS: dict[str, tuple[str, ...]] = {"times": ("steps", "t_end"), "steps": (
 
 #: The tables of a config: one per kind of component, ``[run]``, and ``[record]`` (what
 #: produced a run, written with it: :mod:`stochshape.record`; it does not change a run).
-SECTIONS: tuple[str, ...] = (*KINDS, "run", "record")
+SECTIONS: tuple[str, ...] = (*KINDS, "run", "condition", "tree", "record")
+#: Tables given as arrays (``[[condition]]``: shapes observed at times, :mod:`stochshape.conditioning`).
+ARRAY_SECTIONS: tuple[str, ...] = ("condition",)
 
 
 def load_config(source: str | os.PathLike | Mapping[str, Any]) -> dict[str, dict[str, Any]]:
@@ -123,6 +125,10 @@ def _relative_to(raw: dict[str, Any], folder: Path) -> None:
         shape = run.get("shape")
         if isinstance(shape, str) and shape and not shape.startswith(BUILTIN_PREFIX) and not Path(shape).is_absolute():
             run["shape"] = str(folder / shape)
+    for table in raw.get("condition", []) if isinstance(raw.get("condition"), list) else []:
+        shape = table.get("shape") if isinstance(table, Mapping) else None
+        if isinstance(shape, str) and shape and not shape.startswith(BUILTIN_PREFIX) and not Path(shape).is_absolute():
+            table["shape"] = str(folder / shape)
     for kind in KINDS:
         table = raw.get(kind)
         if not isinstance(table, Mapping):
@@ -151,8 +157,13 @@ def merge_config(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[s
         raise ConfigError(
             f"unknown config table(s) {', '.join(map(repr, unknown))}; tables are: {', '.join(SECTIONS)}"
         )
-    out = {k: dict(v) for k, v in copy.deepcopy(dict(base)).items()}
+    out = {k: (list(v) if k in ARRAY_SECTIONS else dict(v)) for k, v in copy.deepcopy(dict(base)).items()}
     for section, table in override.items():
+        if section in ARRAY_SECTIONS:
+            if not isinstance(table, list) or not all(isinstance(t, Mapping) for t in table):
+                raise ConfigError(f"[[{section}]] must be an array of tables, got {table!r}")
+            out[section] = [dict(t) for t in table]
+            continue
         if not isinstance(table, Mapping):
             raise ConfigError(f"config table [{section}] must be a table of keys, got {table!r}")
         table = dict(table)
@@ -177,7 +188,8 @@ def merge_config(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[s
 
 def write_config(path: str | os.PathLike, config: Mapping[str, Any]) -> None:
     """Write a config as TOML, atomically (tables in the order of :data:`SECTIONS`)."""
-    ordered = {k: dict(config[k]) for k in SECTIONS if k in config}
+    ordered = {k: ([dict(t) for t in config[k]] if k in ARRAY_SECTIONS else dict(config[k]))
+               for k in SECTIONS if k in config}
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
             tomli_w.dump(ordered, fh)

@@ -1,0 +1,345 @@
+"""The commands of conditioned runs and of shapes on trees, once :mod:`stochshape.cli` has read their options.
+
+* ``stochshape simulate --condition MESH@TIME[~NOISE]`` (or ``[[condition]]`` tables):
+  :func:`simulate_conditioned_command`;
+* ``stochshape simulate --tree TREE.nwk``: :func:`simulate_tree_command`;
+* ``stochshape fit LEAVES --tree TREE.nwk``: :func:`fit_tree_command`;
+* ``stochshape reconstruct LEAVES --tree TREE.nwk``: :func:`reconstruct_command`.
+
+``LEAVES`` is a folder of meshes of one connectivity named as the tree's leaves
+(``A.obj`` for leaf ``A``; any mesh format), or the folder of a tree run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError, StochShapeError
+from .meshio import load_shape
+from .process import Process, Reference
+from .registry import Registry
+from .runfolder import RunFolder
+from .simulator import Simulator, run_arguments
+
+__all__ = ["simulate_conditioned_command", "simulate_tree_command", "fit_tree_command", "reconstruct_command"]
+
+MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".vtk")
+
+
+def _mesh(run: dict[str, Any]):
+    mesh = load_shape(run["shape"], repair=run.get("repair", False))
+    for change in mesh.repairs:
+        print(f"repaired {mesh.source}: {change}", file=sys.stderr)
+    return mesh
+
+
+def simulate_conditioned_command(config: dict[str, Any], args: argparse.Namespace) -> int:
+    """``stochshape simulate`` with conditions: the run, ``conditioned.npz`` and the pictures."""
+    from .commands import _render
+    from .conditioning import Condition, run_conditioned, save_conditioned
+    from .config import shape_record
+    from .store import load
+
+    started = time.perf_counter()
+    sim = Simulator.from_config(config, Registry())
+    run = config["run"]
+    mesh = _mesh(run)
+    conds = [Condition.from_config(t) for t in config.get("condition", [])]
+    conds += [Condition.parse(text) for text in getattr(args, "condition", None) or []]
+    options = run_arguments(run)
+    traj = run_conditioned(sim, mesh, conditions=conds, **options)
+    traj.config["run"] = {"shape": shape_record(run["shape"]), **traj.config["run"]}
+    save_conditioned(traj, args.out, overwrite=args.overwrite)
+    written = ["trajectory.zarr", "conditioned.npz"]
+    if not args.no_render:
+        written += _render(load(args.out), Path(args.out), args, options.get("n_paths"))
+    print(
+        f"simulated {run['shape']} conditioned on {len(conds)} observed shape(s): {sim.basis.size} coefficients, "
+        f"{sim.process.name}, {len(traj.times) - 1} steps, in {time.perf_counter() - started:.2f} s"
+    )
+    print(f"wrote {', '.join(written)} to {args.out}")
+    return 0
+
+
+def simulate_tree_command(config: dict[str, Any], args: argparse.Namespace) -> int:
+    """``stochshape simulate --tree``: the shape at every node, and a picture of the nodes."""
+    from .config import shape_record
+    from .trees import read_tree, run_tree
+
+    started = time.perf_counter()
+    tree = read_tree(args.tree if getattr(args, "tree", None) else config["tree"]["newick"])
+    sim = Simulator.from_config(config, Registry())
+    run = config["run"]
+    mesh = _mesh(run)
+    options = {k: v for k, v in run_arguments(run).items() if k in ("seed", "n_paths", "scale", "allow_folds",
+                                                                   "precision", "synthesis")}
+    result = run_tree(sim, mesh, tree=tree, **options)
+    result.config["run"] = {"shape": shape_record(run["shape"]), **result.config["run"]}
+    result.save(args.out, overwrite=args.overwrite)
+    written = ["trajectory.zarr"]
+    if not args.no_render:
+        written += _render_nodes(result, Path(args.out), args)
+    print(
+        f"simulated {run['shape']} along a tree of {len(tree.leaves)} leaves ({len(tree.names)} nodes): "
+        f"{sim.basis.size} coefficients, {sim.process.name}, in {time.perf_counter() - started:.2f} s"
+    )
+    print(f"wrote {', '.join(written)} to {args.out}")
+    return 0
+
+
+def _render_nodes(result, folder: Path, args: argparse.Namespace) -> list[str]:
+    """``tree.png`` (the tree, with node names) and ``nodes.png`` (the shape of each node, path 0)."""
+    from .render import render_strip
+
+    _plot_tree(result.tree, folder / "tree.png")
+    verts = result.vertices if result.n_paths is None else result.vertices[0]
+    options = {"up": getattr(args, "up", None), "size": (getattr(args, "size", 320),) * 2}
+    render_strip(np.asarray(verts), result.prepared.mesh.faces, folder / "nodes.png", n=len(result.tree.names),
+                 labels=list(result.tree.names), **options)
+    return ["tree.png", "nodes.png"]
+
+
+def _plot_tree(tree, path: Path, values: dict[str, str] | None = None) -> None:
+    """A figure of the tree: depth across, leaves down, every node named (and annotated with ``values``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    y = np.zeros(len(tree.names))
+    for row, leaf in enumerate(tree.leaves):
+        y[leaf] = row
+    for i in range(len(tree.names) - 1, -1, -1):
+        if tree.children[i]:
+            y[i] = np.mean([y[c] for c in tree.children[i]])
+    d = tree.depth
+    fig, ax = plt.subplots(figsize=(6, 0.35 * len(tree.leaves) + 1.5))
+    for c in range(1, len(tree.names)):
+        p = tree.parent[c]
+        ax.plot([d[p], d[p], d[c]], [y[p], y[c], y[c]], color="0.3", lw=1)
+    for i, name in enumerate(tree.names):
+        label = name + (f"  {values[name]}" if values and name in values else "")
+        ax.annotate(label, (d[i], y[i]), xytext=(3, 2), textcoords="offset points", fontsize=8)
+    ax.set_xlabel("time from the root")
+    ax.set_yticks([])
+    ax.invert_yaxis()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+# -- leaves ---------------------------------------------------------------------------------------------
+
+
+class _Leaves:
+    """The leaf data a tree fit needs: coefficients, eigenvalues, a bound process, the root."""
+
+    def __init__(self, coefficients, eigenvalues, simulator, reference, root_x0, prepared=None, run=None):
+        self.coefficients = coefficients
+        self.eigenvalues = eigenvalues
+        self.simulator = simulator
+        self.reference = reference
+        self.root_x0 = root_x0
+        self.prepared = prepared
+        self.run = run
+
+
+def _process(args: argparse.Namespace, base: dict[str, Any], registry: Registry) -> Process:
+    from .cli import _parse_value
+
+    table = dict(base) if base.get("name") == args.process else {"name": args.process}
+    for item in getattr(args, "settings", None) or []:
+        key, sep, value = item.partition("=")
+        kind, dot, param = key.strip().partition(".")
+        if not sep or kind != "process" or not param:
+            raise StochShapeError(f"--set expects process.KEY=VALUE here (e.g. process.theta=2), got {item!r}")
+        table[param] = _parse_value(value.strip())
+    return registry.from_config("process", table)
+
+
+def _leaves(args: argparse.Namespace, tree, registry: Registry) -> _Leaves:
+    from .config import DEFAULT_CONFIG, load_config
+    from .store import CONFIG, load
+
+    folder = Path(args.run)
+    if (folder / CONFIG).is_file():
+        run = load(folder)
+        if "nodes" not in run._group.attrs:
+            raise InputError(f"{str(folder)!r} is a run but not along a tree; give a tree run or a folder of leaf meshes")
+        config = {k: v for k, v in run.config.items() if k in ("basis", "parameterisation", "covariance")}
+        sim = Simulator.from_config(load_config(config), registry)
+        nodes = run.nodes
+        missing = [n for n in tree.leaf_names if n not in nodes]
+        if missing:
+            raise InputError(f"leaves without a shape: {', '.join(missing)}; the run's nodes are {', '.join(nodes)}")
+        paths = np.asarray(run.paths[...])
+        if paths.ndim == 4:
+            paths = paths[int(getattr(args, "path", None) or 0)]
+        coef = np.stack([paths[nodes.index(n)] for n in tree.leaf_names])
+        root = paths[nodes.index(tree.names[0])] if tree.names[0] in nodes else None
+        start = root if root is not None else coef.mean(axis=0)
+        reference = Reference(start=start, sphere=sim.sphere_coefficients, encode=_no_encode)
+        return _Leaves(coef, sim.eigenvalues, sim, reference, root, run=run)
+    if not folder.is_dir():
+        raise InputError(f"{str(folder)!r} is not a folder; give a folder of leaf meshes or a tree run")
+    files = {p.stem: p for p in sorted(folder.iterdir()) if p.suffix.lower() in MESH_SUFFIXES}
+    missing = [n for n in tree.leaf_names if n not in files]
+    extra = sorted(set(files) - set(tree.leaf_names))
+    if missing or extra:
+        parts = ([f"leaves without a shape: {', '.join(missing)}"] if missing else []) + (
+            [f"shapes without a leaf: {', '.join(extra)}"] if extra else [])
+        raise InputError("; ".join(parts) + f" (in {str(folder)!r}); give one mesh per leaf, named as the leaf")
+    config = load_config(args.config) if getattr(args, "config", None) else load_config(DEFAULT_CONFIG)
+    sim = Simulator.from_config(config, registry)
+    meshes = [load_shape(str(files[n])) for n in tree.leaf_names]
+    first = meshes[0]
+    for name, m in zip(tree.leaf_names, meshes):
+        if m.n_vertices != first.n_vertices or not np.array_equal(m.faces, first.faces):
+            raise InputError(
+                f"the mesh of leaf {name!r} has another connectivity than leaf {tree.leaf_names[0]!r}'s; the leaves "
+                "are encoded through one map and must share their faces"
+            )
+    from .conditioning import _encode_many
+
+    prepared = sim.prepare(first, times=np.array([0.0, 1.0]), allow_folds=bool(getattr(args, "allow_folds", False)))
+    sim.check_map(prepared.map, inverted=True, allow_folds=bool(getattr(args, "allow_folds", False)))
+    coef = np.stack(_encode_many(prepared, [m.vertices for m in meshes]))
+    reference = Reference(start=coef.mean(axis=0), sphere=sim.sphere_coefficients, encode=_no_encode)
+    return _Leaves(coef, sim.eigenvalues, sim, reference, None, prepared=prepared)
+
+
+def _no_encode(vertices, faces):
+    raise InputError("a tree fit cannot encode a mesh named by a process parameter; give coefficients or 'sphere'")
+
+
+def _fit_one(tree, data: _Leaves, process: Process):
+    from .trees import fit_tree
+
+    bound = process.bind(data.reference)
+    x0 = data.root_x0 if data.root_x0 is not None else data.reference.start
+    root = "law" if data.root_x0 is not None else "flat"
+    return fit_tree(tree, data.coefficients, bound, data.eigenvalues, x0=x0, root=root), bound, x0, root
+
+
+def fit_tree_command(args: argparse.Namespace) -> int:
+    """``stochshape fit LEAVES --tree TREE.nwk``: ``fit.json`` and ``fit.md``, with ``--compare`` a ranking."""
+    from .trees import read_tree
+
+    tree = read_tree(args.tree)
+    registry = Registry()
+    data = _leaves(args, tree, registry)
+    base = data.run.config.get("process", {}) if data.run is not None else {}
+    names = [args.process] + ([n for n in ("brownian", "ou") if n != args.process] if args.compare else [])
+    fits = {}
+    for name in names:
+        ns = argparse.Namespace(**{**vars(args), "process": name})
+        fits[name] = _fit_one(tree, data, _process(ns, base, registry))[0]
+    result = fits[args.process]
+    with RunFolder(args.out, overwrite=args.overwrite) as folder:
+        report = {"tree": tree.to_newick(), "leaves": str(args.run), **result.as_dict()}
+        if args.compare:
+            report["comparison"] = sorted(
+                ({"process": n, "loglik": f.loglik, "aic": f.aic, "bic": f.bic, "parameters": len(f.estimates)}
+                 for n, f in fits.items()), key=lambda r: r["aic"])
+        (folder.path / "fit.json").write_text(json.dumps(report, indent=2) + "\n")
+        (folder.path / "fit.md").write_text(_markdown(args, result, report.get("comparison")))
+    params = ", ".join(f"{k} = {v:.4g} +/- {result.standard_errors[k]:.2g}" for k, v in result.estimates.items())
+    print(f"fitted {args.process} on the tree: {params}; loglik {result.loglik:.2f}, AIC {result.aic:.2f}, "
+          f"BIC {result.bic:.2f} (root: {result.root})")
+    print(f"wrote fit.json and fit.md to {args.out}")
+    return 0
+
+
+def _markdown(args, result, comparison) -> str:
+    lines = [f"# Fit of {args.process} to {args.run} on {args.tree}", "",
+             f"Exact tree likelihood (pruning); root {result.root!r}; {result.n_obs} leaf values.", "",
+             "| parameter | estimate | standard error | 95 % interval |", "|---|---|---|---|"]
+    for k, v in result.estimates.items():
+        lo, hi = result.intervals[k]
+        lines.append(f"| {k} | {v:.6g} | {result.standard_errors[k]:.3g} | [{lo:.4g}, {hi:.4g}] |")
+    lines += ["", f"loglik {result.loglik:.4f}, AIC {result.aic:.4f}, BIC {result.bic:.4f}", ""]
+    if comparison:
+        lines += ["| process | loglik | AIC | BIC |", "|---|---|---|---|"]
+        lines += [f"| {r['process']} | {r['loglik']:.3f} | {r['aic']:.3f} | {r['bic']:.3f} |" for r in comparison]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def reconstruct_command(args: argparse.Namespace) -> int:
+    """``stochshape reconstruct LEAVES --tree TREE.nwk``: posterior mean shapes and sds at the internal nodes."""
+    from .trees import read_tree, reconstruct, tree_law
+
+    tree = read_tree(args.tree)
+    registry = Registry()
+    data = _leaves(args, tree, registry)
+    base = data.run.config.get("process", {}) if data.run is not None else {}
+    process = _process(args, base, registry)
+    given = any(s.startswith("process.") for s in getattr(args, "settings", None) or [])
+    if given:
+        bound = process.bind(data.reference)
+        x0 = data.root_x0 if data.root_x0 is not None else data.reference.start
+        root, rate, fitted = ("law" if data.root_x0 is not None else "flat"), 1.0, None
+    else:
+        fitted, _, x0, root = _fit_one(tree, data, process)
+        bound, rate = fitted.process, fitted.rate
+    law = tree_law(bound, tree, x0, rate * data.eigenvalues)
+    rec = reconstruct(law, data.coefficients, root=root)
+    internal = [int(i) for i in tree.internal]
+    names = [tree.names[i] for i in internal]
+    arrays: dict[str, Any] = {"names": np.array(names), "mean": rec.mean[internal], "sd": rec.sd[internal]}
+    with RunFolder(args.out, overwrite=args.overwrite) as folder:
+        written = ["reconstruction.npz"]
+        if data.prepared is not None or data.run is not None:
+            verts, sd_v, faces = _node_meshes(data, rec.mean[internal], rec.sd[internal])
+            arrays["mean_vertices"], arrays["sd_vertices"] = verts, sd_v
+            import trimesh
+
+            (folder.path / "nodes").mkdir()
+            for name, v in zip(names, verts):
+                trimesh.Trimesh(v, faces, process=False).export(folder.path / "nodes" / f"{name}.ply")
+            written.append("nodes/")
+        from .atomic import save_npz
+
+        save_npz(folder.path / "reconstruction.npz", **arrays)
+        summary = {name: f"sd {float(np.sqrt(np.mean(rec.sd[i] ** 2))):.3g}" for name, i in zip(names, internal)}
+        _plot_tree(tree, folder.path / "tree.png", summary)
+        written.append("tree.png")
+        info = {"tree": tree.to_newick(), "root": root, "loglik": rec.loglik, "nodes": names,
+                "process": bound.to_config(), "rate": rate}
+        if fitted is not None:
+            info["fit"] = fitted.as_dict()
+        (folder.path / "reconstruction.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
+        written.append("reconstruction.json")
+    print(f"reconstructed {len(names)} internal node(s) of a tree of {len(tree.leaves)} leaves with {bound.name}"
+          + ("" if fitted is None else " (fitted)") + f"; loglik {rec.loglik:.2f}")
+    print(f"wrote {', '.join(written)} to {args.out}")
+    return 0
+
+
+def _node_meshes(data: _Leaves, mean: np.ndarray, sd: np.ndarray):
+    """Vertices ``(n, V, 3)`` of posterior mean shapes and vertex sds ``(n, V)``."""
+    if data.prepared is not None:
+        p = data.prepared
+        rows, faces, frame, base = p.basis_rows, p.mesh.faces, p.frame, p.mesh.vertices
+        start = p.start_coefficients()
+    else:
+        run = data.run
+        from .synthesis import BasisRows
+
+        rows = BasisRows(data.simulator.basis, run.points)(0, len(run.points))
+        faces, base = run.faces, run.start
+        from .simulator import ShapeFrame
+
+        frame = ShapeFrame(np.asarray(run._group.attrs["frame_centre"]), float(run._group.attrs["frame_scale"]))
+        start = run.origin
+    rows = rows if isinstance(rows, np.ndarray) else rows(0, len(base))
+    verts = base[None] + frame.scale * np.einsum("kv,nkc->nvc", rows, mean - start)
+    sd_v = frame.scale * np.sqrt(np.einsum("kv,nk->nv", rows * rows, sd * sd))
+    return verts, sd_v, faces

@@ -1,0 +1,73 @@
+"""The command line of conditioned runs and of shapes on trees: one short run of each command."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from stochshape import load
+from stochshape.cli import main
+
+SMALL = ["--set", "basis.max_degree=3", "--quiet"]
+
+
+@pytest.fixture()
+def tree_file(tmp_path):
+    path = tmp_path / "t.nwk"
+    path.write_text("((A:0.3,B:0.5):0.2,(C:0.4,D:0.4):0.3);\n")
+    return path
+
+
+def test_simulate_fit_reconstruct_on_a_tree(tmp_path, tree_file, capsys):
+    run = tmp_path / "run"
+    assert main(["simulate", "builtin:blob", *SMALL, "--tree", str(tree_file), "--seed", "2", "--out", str(run),
+                 "--no-render"]) == 0
+    r = load(run)
+    assert r.nodes == ["root", "n1", "A", "B", "n4", "C", "D"]
+    leaves = tmp_path / "leaves"
+    leaves.mkdir()
+    for name in "ABCD":
+        trimesh.Trimesh(r.node(name), r.faces, process=False).export(leaves / f"{name}.obj")
+    fit = tmp_path / "fit"
+    assert main(["fit", str(run), "--tree", str(tree_file), "--process", "brownian", "--compare", "--out",
+                 str(fit), "--quiet"]) == 0
+    report = json.loads((fit / "fit.json").read_text())
+    assert report["root"] == "law" and {r["process"] for r in report["comparison"]} == {"brownian", "ou"}
+    rec = tmp_path / "rec"
+    config = tmp_path / "c.toml"
+    config.write_text("[basis]\nmax_degree = 3\n")
+    assert main(["reconstruct", str(leaves), "--tree", str(tree_file), "--config", str(config), "--out", str(rec),
+                 "--quiet"]) == 0
+    with np.load(rec / "reconstruction.npz") as data:
+        assert list(data["names"]) == ["root", "n1", "n4"]
+        assert data["mean_vertices"].shape == (3, len(r.faces) // 2 + 2, 3)
+        assert np.all(data["sd"] > 0)
+    assert (rec / "nodes" / "root.ply").is_file() and (rec / "tree.png").is_file()
+    # a leaf without a mesh is refused in one line
+    (leaves / "D.obj").rename(leaves / "Z.obj")
+    assert main(["reconstruct", str(leaves), "--tree", str(tree_file), "--out", str(tmp_path / "x"), "--quiet"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "leaves without a shape: D; shapes without a leaf: Z" in err
+
+
+def test_simulate_conditioned(tmp_path, capsys):
+    from stochshape import Simulator
+    from stochshape.shapes import builtin
+
+    v, f = builtin("blob")
+    later = Simulator.from_config({"basis": {"name": "spherical-harmonics", "max_degree": 3}}).run(v, f, steps=4)
+    obs = tmp_path / "obs.obj"
+    trimesh.Trimesh(later.vertices[2], f, process=False).export(obs)
+    out = tmp_path / "c"
+    assert main(["simulate", "builtin:blob", *SMALL, "--steps", "4", "--n-paths", "2", "--condition",
+                 f"{obs}@0.5", "--condition", f"{obs}@1~0.01", "--out", str(out), "--no-render"]) == 0
+    c = load(out).conditioned
+    assert np.all(c["sd_vertices"][2] == 0) and np.all(c["sd_vertices"][4] > 0)
+    paths = load(out).paths[...]
+    np.testing.assert_array_equal(paths[0, 2], paths[1, 2])
+    assert main(["simulate", "builtin:blob", *SMALL, "--steps", "4", "--condition", f"{obs}@2", "--out",
+                 str(tmp_path / "d")]) == 1
+    assert "outside the run's times" in capsys.readouterr().err
