@@ -13,6 +13,8 @@ nav:
   - Wavelets: wavelets.md
   - Processes: processes.md
   - Fitting: fitting.md
+  - Conditioning: conditioning.md
+  - Shapes on a tree: trees.md
   - Rendering: rendering.md
   - Reconstruction comparison: compare.md
   - Comparison results: compare_results.md
