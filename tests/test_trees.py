@@ -329,3 +329,18 @@ def test_tree_run_saved_and_loaded(tmp_path):
     np.testing.assert_array_equal(single.paths, run.paths[0])
     with pytest.raises(InputError, match="no node 'Z'"):
         back.node("Z")
+
+
+def test_example_tree_of_shapes(tmp_path):
+    """examples/tree_of_shapes.py on the built-in blob: the rate's interval and the root's."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "tree_of_shapes.py"
+    spec = importlib.util.spec_from_file_location("tree_of_shapes", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = module.main([str(tmp_path / "ex"), "--mesh", "builtin:blob"])
+    assert out["rate_low"] < 1.0 < out["rate_high"]
+    assert out["root_inside"] > 0.8
+    assert (tmp_path / "ex" / "root.ply").is_file() and load(tmp_path / "ex" / "run").nodes[0] == "root"
