@@ -4,7 +4,9 @@ A random binary tree of 1 000 leaves (random joins, branch lengths uniform in [0
 768 coefficients per node (degree 27), Brownian motion and Ornstein–Uhlenbeck: the exact
 log-likelihood of the leaves (:func:`stochshape.trees.tree_loglik`, the transitions
 computed beforehand), against ``Y @ w`` for the leaves' ``(1000, 3 K)`` matrix ``Y``, one
-pass over the data. Target (issue 19): within 3x. Run::
+pass over the data, both on one thread. The transitions are computed beforehand; the
+likelihood is timed with the message variances (the data-free half of the pruning, cached
+per law) known, and computed afresh. Target (issue 19): within 3x. Run::
 
     .venv/bin/python benchmarks/bench_trees.py [--leaves 1000] [--coefficients 768]
 """
@@ -15,6 +17,7 @@ import argparse
 
 import numpy as np
 from common import best_in_turn, table, write_json
+from threadpoolctl import threadpool_limits
 
 from stochshape import Registry
 from stochshape.trees import read_tree, tree_law, tree_loglik
@@ -46,11 +49,18 @@ def main() -> None:
     rows = []
     for name in ("brownian", "ou"):
         law = tree_law(reg.create("process", name), tree, np.zeros((K, 3)), lam)
-        law.planned  # the layout, computed once per parameter set
-        t_ll, t_mv = best_in_turn([lambda: tree_loglik(law, y), lambda: Y @ w], repeat=args.repeats)
-        rows.append({"process": name, "levels": len(tree._up_levels), "loglik_s": t_ll, "matvec_s": t_mv,
-                     "ratio": t_ll / t_mv})
-    print(table(rows, ["process", "levels", "loglik_s", "matvec_s", "ratio"]))
+
+        def fresh():  # the data-free half again (message variances), as after a change of parameters
+            law.__dict__.pop("_passes", None)
+            return tree_loglik(law, y)
+
+        with threadpool_limits(1):  # one thread each: BLAS threads stall on a shared machine
+            t_ll, t_fresh, t_mv = best_in_turn([lambda: tree_loglik(law, y), fresh, lambda: Y @ w],
+                                               repeat=args.repeats)
+        rows.append({"process": name, "levels": len(tree._up_levels), "loglik_s": t_ll, "with_variances_s": t_fresh,
+                     "matvec_s": t_mv, "ratio": t_ll / t_mv, "ratio_with_variances": t_fresh / t_mv})
+    print(table(rows, ["process", "levels", "loglik_s", "with_variances_s", "matvec_s", "ratio",
+                       "ratio_with_variances"]))
     print(write_json("trees", {"leaves": args.leaves, "coefficients": K, "rows": rows}))
 
 

@@ -317,9 +317,51 @@ class TreeLaw:
 
     @cached_property
     def planned(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``offset``, ``gain`` and ``variance`` in the pruning layout (:attr:`Tree._plan`)."""
+        """``offset`` ``(N, 3, K)``, ``gain`` and ``variance`` in the pruning layout (:attr:`Tree._plan`).
+
+        The coordinates come before the coefficients there, so that every elementwise step
+        runs along the ``K`` coefficients.
+        """
         order = self.tree._plan[0]
-        return self.offset[order], self.gain[order], self.variance[order]
+        return np.ascontiguousarray(self.offset[order].transpose(0, 2, 1)), self.gain[order], self.variance[order]
+
+    @cached_property
+    def _workspace(self) -> np.ndarray:
+        """(N, 3, K) the pruning's message means, allocated once per law (a pruning writes all of it)."""
+        return np.empty((len(self.tree.names), 3, self.offset.shape[1]))
+
+    def _variance_pass(self, noise: float) -> tuple[list[tuple[np.ndarray, np.ndarray, bool, np.ndarray]], float, np.ndarray]:
+        """The data-free half of the pruning, per height: ``1/s``, the gains, whether they are 1, and ``1/J``.
+
+        The message variances do not depend on the leaves' values, only on the law and the
+        leaves' noise, so they are computed once per law and noise. Returns the per-height
+        tuples, ``sum log s + sum log J`` and the message variances ``(N, K)`` in the
+        pruning layout.
+        """
+        cache = self.__dict__.setdefault("_passes", {})
+        if noise in cache:
+            return cache[noise]
+        tr = self.tree
+        _, position, levels = tr._plan
+        _, gain, var = self.planned
+        p = np.empty(var.shape)
+        p[position[tr.leaves]] = noise**2
+        out, logdet = [], 0.0
+        for lo, hi, starts, dest in levels:
+            s = var[lo:hi] + p[lo:hi]
+            if np.any(s <= 0):
+                raise NumericalError(
+                    "a branch and the data below it have no variance in some coefficient; leave out coefficients "
+                    "with a zero eigenvalue, or give the leaves noise"
+                )
+            b = gain[lo:hi]
+            J = _group_sum(b * b / s, starts, hi - lo)
+            inv_J = 1.0 / J
+            p[dest] = inv_J
+            logdet += float(np.sum(np.log(s))) + float(np.sum(np.log(J)))
+            out.append((1.0 / s, b, bool(np.all(b == 1.0)), inv_J))
+        cache[noise] = (out, logdet, p)
+        return cache[noise]
 
     @cached_property
     def zero_offset(self) -> bool:
@@ -489,8 +531,10 @@ def _group_sum(x: np.ndarray, starts: np.ndarray, n: int) -> np.ndarray:
     sizes = np.diff(np.append(starts, n))
     g = int(sizes[0])
     if np.all(sizes == g):  # the common case of a binary tree: strided slices, no index arrays
-        out = x[0::g].copy()
-        for j in range(1, g):
+        if g == 1:
+            return x.copy()
+        out = np.add(x[0::g], x[1::g])
+        for j in range(2, g):
             out += x[j::g]
         return out
     out = x[starts].copy()
@@ -510,43 +554,31 @@ def _prune(law: TreeLaw, y: np.ndarray, noise: float, *, messages: bool = False)
     """
     tr = law.tree
     order, position, levels = tr._plan
-    off, gain, var = law.planned
+    off = law.planned[0]
     N, K = law.gain.shape
-    m = np.empty((N, K, 3))
-    p = np.empty((N, K))
-    m[position[tr.leaves]] = y
-    p[position[tr.leaves]] = noise**2
-    logc = 0.0
+    passes, logdet, p = law._variance_pass(float(noise))
+    m = law._workspace
+    m[position[tr.leaves]] = y.transpose(0, 2, 1)
     zero_offset = law.zero_offset
-    for lo, hi, starts, dest in levels:
-        s = var[lo:hi] + p[lo:hi]  # (nc, K)
-        if np.any(s <= 0):
-            raise NumericalError(
-                "a branch and the data below it have no variance in some coefficient; leave out coefficients with "
-                "a zero eigenvalue, or give the leaves noise"
-            )
-        inv_s = 1.0 / s
-        r = m[lo:hi] if zero_offset else m[lo:hi] - off[lo:hi]  # (nc, K, 3)
-        b = gain[lo:hi]
-        w = b * inv_s
-        J = _group_sum(b * w, starts, hi - lo)  # (np, K)
-        h = _group_sum(r * w[..., None], starts, hi - lo)  # (np, K, 3)
-        inv_J = 1.0 / J
-        mn = h * inv_J[..., None]
+    widest = max(hi - lo for lo, hi, _, _ in levels)
+    buf = np.empty((widest, 3, K))  # children divided by their variances, reused by every height
+    res = None if zero_offset else np.empty((widest, 3, K))
+    quad = 0.0  # sum of r^2 / s over children minus h^2 / J over parents
+    for (lo, hi, starts, dest), (inv_s, b, unit, inv_J) in zip(levels, passes):
+        nc = hi - lo
+        r = m[lo:hi] if zero_offset else np.subtract(m[lo:hi], off[lo:hi], out=res[:nc])
+        q = np.multiply(r, inv_s[:, None, :], out=buf[:nc])  # r / s
+        quad += float(np.einsum("ick,ick->", r, q))  # numpy's own loop: a BLAS dot's threads stall on busy cores
+        if not unit:
+            q *= b[:, None, :]
+        h = _group_sum(q, starts, nc)  # (np, 3, K): sum of b r / s
+        mn = h * inv_J[:, None, :]  # the parents' message means
+        quad -= float(np.einsum("ick,ick->", h, mn))  # h^2 / J
         m[dest] = mn
-        p[dest] = inv_J
-        r2 = np.einsum("ikc,ikc->ik", r, r)
-        h2 = np.einsum("ikc,ikc->ik", h, h)
-        logc += (
-            -1.5 * float(np.sum(np.log(s)))
-            - 0.5 * float(np.vdot(r2, inv_s))
-            + 0.5 * float(np.vdot(h2, inv_J))
-            - 1.5 * float(np.sum(np.log(J)))
-            - 1.5 * _LOG2PI * ((hi - lo) - len(dest)) * K
-        )
+    logc = -1.5 * logdet - 0.5 * quad - 1.5 * _LOG2PI * (N - 1 - len(tr.internal)) * K
     if messages:
-        return _Pruned(m[position], p[position], logc)
-    return _Pruned(m[-1:], p[-1:], logc)
+        return _Pruned(m[position].transpose(0, 2, 1), p[position], logc)
+    return _Pruned(m[-1:].transpose(0, 2, 1).copy(), p[-1:], logc)
 
 
 def tree_loglik(law: TreeLaw, leaves: Any, *, root: str = "law", noise: float = 0.0) -> float:
