@@ -472,16 +472,19 @@ def _encode_many(prepared: PreparedRun, shapes: list[np.ndarray]) -> list[np.nda
     weights = vertex_weights(smap.points, mesh.faces)
     values = np.concatenate([prepared.frame.to_shape(v) for v in shapes], axis=1)  # (V, 3 m)
     K, V = sim.basis.size, mesh.n_vertices
+    from threadpoolctl import threadpool_limits
+
     gram, rhs = np.zeros((K, K)), np.zeros((K, values.shape[1]))
-    for a, b in BlockLayout.for_run(1, V, K).vertex_ranges():
-        block = rows(a, b) if callable(rows) else rows[:, a:b]
-        g, r = normal_equations(block.T, weights[a:b], values[a:b])
-        gram += g
-        rhs += r
-    gram[np.diag_indices_from(gram)] += RIDGE
-    coef = solve_normal_equations(
-        gram, rhs, what=f"{V} points do not determine the {K} coefficients of {sim.basis.describe()}"
-    )
+    with threadpool_limits(1, user_api="blas"):  # small products: threads only wait for each other
+        for a, b in BlockLayout.for_run(1, V, K).vertex_ranges():
+            block = rows(a, b) if callable(rows) else rows[:, a:b]
+            g, r = normal_equations(block.T, weights[a:b], values[a:b])
+            gram += g
+            rhs += r
+        gram[np.diag_indices_from(gram)] += RIDGE
+        coef = solve_normal_equations(
+            gram, rhs, what=f"{V} points do not determine the {K} coefficients of {sim.basis.describe()}"
+        )
     return [coef[:, 3 * i : 3 * i + 3] for i in range(len(shapes))]
 
 
