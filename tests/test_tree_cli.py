@@ -71,3 +71,24 @@ def test_simulate_conditioned(tmp_path, capsys):
     assert main(["simulate", "builtin:blob", *SMALL, "--steps", "4", "--condition", f"{obs}@2", "--out",
                  str(tmp_path / "d")]) == 1
     assert "outside the run's times" in capsys.readouterr().err
+
+
+def test_conditions_and_tree_from_a_config(tmp_path):
+    from stochshape import Simulator
+    from stochshape.shapes import builtin
+
+    v, f = builtin("blob")
+    later = Simulator.from_config({"basis": {"name": "spherical-harmonics", "max_degree": 3}}).run(v, f, steps=4)
+    trimesh.Trimesh(later.vertices[4], f, process=False).export(tmp_path / "end.obj")
+    config = tmp_path / "run.toml"
+    config.write_text('[run]\nshape = "builtin:blob"\nsteps = 4\n[basis]\nmax_degree = 3\n'
+                      '[[condition]]\nshape = "end.obj"\ntime = 1.0\nnoise = 0.05\n')
+    out = tmp_path / "c"
+    assert main(["simulate", "--config", str(config), "--out", str(out), "--quiet", "--frames", "3"]) == 0
+    run = load(out)
+    assert run.config["condition"] == [{"shape": str(tmp_path / "end.obj"), "time": 1.0, "noise": 0.05}]
+    assert (out / "conditioned.png").is_file()
+    tree = tmp_path / "tree.toml"
+    tree.write_text('[run]\nshape = "builtin:blob"\n[basis]\nmax_degree = 3\n[tree]\nnewick = "(A:0.5,B:0.5);"\n')
+    assert main(["simulate", "--config", str(tree), "--out", str(tmp_path / "t"), "--quiet", "--no-render"]) == 0
+    assert load(tmp_path / "t").nodes == ["root", "A", "B"]

@@ -591,3 +591,43 @@ def save_conditioned(traj: Trajectory, folder: Any, *, overwrite: bool = False) 
 
     traj.save(folder, overwrite=overwrite)
     save_npz(Path(folder) / CONDITIONED, **conditioned_summary(traj))
+
+
+def render_conditioned(
+    summary: Mapping[str, np.ndarray], faces: Any, path: Any, *, n: int = 6, size: int = 240, up: Any = None
+) -> Any:
+    """A PNG strip of the conditioned mean shape at ``n`` times, coloured by the vertices' sd.
+
+    Parameters
+    ----------
+    summary : mapping
+        :func:`conditioned_summary` (or ``stochshape.load(DIR).conditioned``).
+    faces : (F, 3) the run's triangles.
+    path : the PNG to write.
+    n, size, up : panels, panel size in pixels, the up axis (:func:`stochshape.render.render_mesh`).
+
+    The colour map runs from 0 to the largest sd of the run (the same in every panel); an
+    exactly observed frame shows the map's low end everywhere.
+    """
+    from PIL import Image
+
+    from .atomic import atomic_path
+    from .render import _caption, _label, frame_bounds, frame_indices, render_mesh
+
+    mean, sd, times = summary["mean_vertices"], summary["sd_vertices"], summary["times"]
+    picks = frame_indices(len(times), min(n, len(times)))
+    bounds = frame_bounds(mean[picks])
+    high = float(sd.max()) if float(sd.max()) > 0 else 1.0
+    panels = []
+    for i in picks:
+        image = render_mesh(mean[i], faces, size=(size, size), up=up, bounds=bounds, values=sd[i],
+                            value_range=(0.0, high))
+        _label(image, f"t = {float(times[i]):.2f}")
+        panels.append(image)
+    strip = Image.new("RGB", (size * len(panels), size), (255, 255, 255))
+    for j, image in enumerate(panels):
+        strip.paste(image, (j * size, 0))
+    _caption(strip, f"conditioned mean, coloured by the sd of each vertex: 0 (dark) to {high:.3g} (light), mesh units")
+    with atomic_path(path) as tmp:
+        strip.save(tmp, format="PNG")
+    return path

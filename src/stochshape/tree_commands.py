@@ -59,7 +59,12 @@ def simulate_conditioned_command(config: dict[str, Any], args: argparse.Namespac
     save_conditioned(traj, args.out, overwrite=args.overwrite)
     written = ["trajectory.zarr", "conditioned.npz"]
     if not args.no_render:
+        from .conditioning import render_conditioned
+
         written += _render(load(args.out), Path(args.out), args, options.get("n_paths"))
+        render_conditioned(load(args.out).conditioned, mesh.faces, Path(args.out) / "conditioned.png",
+                           n=args.frames, size=args.size, up=args.up)
+        written.append("conditioned.png")
     print(
         f"simulated {run['shape']} conditioned on {len(conds)} observed shape(s): {sim.basis.size} coefficients, "
         f"{sim.process.name}, {len(traj.times) - 1} steps, in {time.perf_counter() - started:.2f} s"
