@@ -24,7 +24,8 @@ def tree_file(tmp_path):
 def test_simulate_fit_reconstruct_on_a_tree(tmp_path, tree_file, capsys):
     run = tmp_path / "run"
     assert main(["simulate", "builtin:blob", *SMALL, "--tree", str(tree_file), "--seed", "2", "--out", str(run),
-                 "--no-render"]) == 0
+                 "--no-render", "--export", "ply"]) == 0
+    assert sorted(p.name for p in (run / "meshes-ply").iterdir())[:2] == ["A.ply", "B.ply"]
     r = load(run)
     assert r.nodes == ["root", "n1", "A", "B", "n4", "C", "D"]
     leaves = tmp_path / "leaves"

@@ -127,7 +127,8 @@ def test_sampled_leaf_covariance_matches_tree(registry, x0, name):
     np.testing.assert_array_equal(simulate_tree(law, path_generators(5, 1, start=7))[0, tree.leaves], x[7])
 
 
-def _dense_loglik(law, y, noise, root):
+def _dense_loglik(law, y, noise):
+    """The multivariate-normal log-density of the leaves under the dense joint law of the nodes."""
     tree = law.tree
     mean, cov = law.dense()
     leaves = tree.leaves
@@ -135,11 +136,7 @@ def _dense_loglik(law, y, noise, root):
     for k in range(K):
         S = cov[k][np.ix_(leaves, leaves)] + noise**2 * np.eye(len(leaves))
         for c in range(3):
-            if root == "law":
-                total += multivariate_normal(mean[leaves, k, c], S).logpdf(y[:, k, c])
-            else:  # the root integrated out under a flat prior: leaves = mu0 + beta x_root + e
-                beta = law.dense_gain[leaves, k] if hasattr(law, "dense_gain") else None
-                raise AssertionError(beta)
+            total += multivariate_normal(mean[leaves, k, c], S).logpdf(y[:, k, c])
     return total
 
 
@@ -181,7 +178,7 @@ def test_pruning_equals_dense_loglik(registry, x0, name, noise):
     law = tree_law(_processes(registry, x0)[name], tree, x0, LAM)
     y = np.random.default_rng(7).normal(size=(20, K, 3))
     ll = tree_loglik(law, y, noise=noise)
-    dense = _dense_loglik(law, y, noise, "law")
+    dense = _dense_loglik(law, y, noise)
     assert abs(ll - dense) <= 1e-10 * abs(dense)
     if law.start_free:
         flat = tree_loglik(law, y, root="flat", noise=noise)

@@ -91,12 +91,29 @@ def simulate_tree_command(config: dict[str, Any], args: argparse.Namespace) -> i
     written = ["trajectory.zarr"]
     if not args.no_render:
         written += _render_nodes(result, Path(args.out), args)
+    if getattr(args, "export", None):
+        written.append(_export_nodes(result, Path(args.out), args.export))
     print(
         f"simulated {run['shape']} along a tree of {len(tree.leaves)} leaves ({len(tree.names)} nodes): "
         f"{sim.basis.size} coefficients, {sim.process.name}, in {time.perf_counter() - started:.2f} s"
     )
     print(f"wrote {', '.join(written)} to {args.out}")
     return 0
+
+
+def _export_nodes(result, folder: Path, fmt: str) -> str:
+    """One mesh file per node (path 0), named as the node: ``meshes-FMT/NAME.FMT``."""
+    from .export import write_obj, write_ply
+
+    if fmt not in ("ply", "obj"):
+        raise InputError(f"--export {fmt} writes time series; a tree run exports its nodes as ply or obj")
+    out = folder / f"meshes-{fmt}"
+    out.mkdir(exist_ok=True)
+    verts = result.vertices if result.n_paths is None else result.vertices[0]
+    write = write_ply if fmt == "ply" else write_obj
+    for name, v in zip(result.tree.names, verts):
+        write(out / f"{name}.{fmt}", np.asarray(v, dtype=np.float64), result.prepared.mesh.faces)
+    return f"meshes-{fmt}/"
 
 
 def _render_nodes(result, folder: Path, args: argparse.Namespace) -> list[str]:

@@ -72,6 +72,10 @@ __all__ = [
 ]
 
 _LOG2PI = math.log(2.0 * math.pi)
+_FLAT_REFUSAL = (
+    "the process's transitions depend on the root's shape (e.g. an optimum mean='start'), so the root cannot be "
+    "integrated out; give the root shape, or a fixed optimum (mean='sphere' or a mesh: --set process.mean=sphere)"
+)
 #: Numbers of one law evaluation along a tree (coefficients x grid times squared).
 _LAW_BUDGET = 200_000
 
@@ -606,10 +610,7 @@ def _root_term(law: TreeLaw, pr: _Pruned, root: str) -> float:
     K = law.gain.shape[1]
     if root == "flat":
         if not law.start_free:
-            raise InputError(
-                "the process's transitions depend on the root's shape (e.g. an optimum mean='start'), so the root "
-                "cannot be integrated out; give the root shape, or a fixed optimum (mean='sphere' or a mesh)"
-            )
+            raise InputError(_FLAT_REFUSAL)
         return pr.logc
     if root != "law":
         raise InvalidParameterError(f"root must be 'law' or 'flat', got {root!r}")
@@ -798,8 +799,7 @@ def fit_tree(
     if root not in ("law", "flat"):
         raise InvalidParameterError(f"root must be 'law' or 'flat', got {root!r}")
     if root == "flat" and not tree_law(process, tr, start, lam, check=False).start_free:
-        _root_term(TreeLaw(tr, probe.offset, probe.gain, probe.variance, probe.root_mean, probe.root_variance, False),
-                   _Pruned(probe.offset, probe.gain, 0.0), "flat")  # raises the refusal
+        raise InputError(_FLAT_REFUSAL)
 
     def loglik(u: np.ndarray) -> float:
         try:
