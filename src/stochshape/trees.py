@@ -189,7 +189,7 @@ class Tree:
         return [np.nonzero(gen == g)[0] for g in range(1, int(gen.max()) + 1)]
 
     def shared_time(self) -> np.ndarray:
-        """(N, N) depth of the most recent common ancestor of each pair of nodes."""
+        """(N, N) depth of the most recent common ancestor of each pair of nodes (``O(N^3)``: for checks)."""
         N = len(self.names)
         anc = np.zeros((N, N), dtype=bool)  # anc[i, j]: j is i or an ancestor of i
         for i in range(N):
@@ -197,7 +197,11 @@ class Tree:
             if i:
                 anc[i] |= anc[self.parent[i]]
         d = self.depth
-        return np.max(np.where(anc[:, None, :] & anc[None, :, :], d[None, None, :], 0.0), axis=2)
+        shared = np.zeros((N, N))
+        for j in range(N):  # preorder: a deeper common ancestor comes later and wins
+            below = anc[:, j]
+            shared[np.ix_(below, below)] = d[j]
+        return shared
 
     def to_newick(self) -> str:
         """The tree in Newick, with every node named and every branch length given."""
