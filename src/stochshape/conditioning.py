@@ -598,6 +598,9 @@ def render_conditioned(
 ) -> Any:
     """A PNG strip of the conditioned mean shape at ``n`` times, coloured by the vertices' sd.
 
+    The colour map runs from 0 to the largest sd of the run (the same in every panel); an
+    exactly observed frame shows the map's low end everywhere.
+
     Parameters
     ----------
     summary : mapping
@@ -605,9 +608,6 @@ def render_conditioned(
     faces : (F, 3) the run's triangles.
     path : the PNG to write.
     n, size, up : panels, panel size in pixels, the up axis (:func:`stochshape.render.render_mesh`).
-
-    The colour map runs from 0 to the largest sd of the run (the same in every panel); an
-    exactly observed frame shows the map's low end everywhere.
     """
     from PIL import Image
 
