@@ -210,6 +210,15 @@ class Run:
         return self._group["points"][...]
 
     @cached_property
+    def conditioned(self) -> dict[str, np.ndarray]:
+        """The conditioned mean and pointwise spread of a conditioned run (:mod:`stochshape.conditioning`)."""
+        path = self.folder / "conditioned.npz"
+        if not path.is_file():
+            raise InputError(f"the run in {str(self.folder)!r} has no conditioned.npz (it was not conditioned)")
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}
+
+    @cached_property
     def summary(self) -> dict[str, np.ndarray]:
         """The ensemble summaries (``mean``, ``variance``, ...), for runs with ``--summary-only``."""
         path = self.folder / SUMMARY
@@ -217,6 +226,21 @@ class Run:
             raise InputError(f"the run in {str(self.folder)!r} has no {SUMMARY} (it was not run with --summary-only)")
         with np.load(path) as data:
             return {k: data[k] for k in data.files}
+
+    @property
+    def nodes(self) -> list[str]:
+        """The node names of a run along a tree (:mod:`stochshape.trees`), in preorder."""
+        if "nodes" not in self._group.attrs:
+            raise InputError(f"the run in {str(self.folder)!r} is not a run along a tree (stochshape simulate --tree)")
+        return list(self._group.attrs["nodes"])
+
+    def node(self, name: str) -> np.ndarray:
+        """(V, 3) the vertices at the tree node ``name`` (``(P, V, 3)`` for an ensemble)."""
+        nodes = self.nodes
+        if name not in nodes:
+            raise InputError(f"the tree has no node {name!r}; its nodes are {', '.join(nodes)}")
+        i = nodes.index(name)
+        return np.asarray(self.vertices[i] if self.n_paths is None else self.vertices[:, i])
 
     def frame(self, index: int, path: int | None = None) -> np.ndarray:
         """(V, 3) the vertices of one frame (of path ``path`` for an ensemble)."""
