@@ -41,8 +41,8 @@ from stochshape.inference import (
     toeplitz_solve,
     write_report,
 )
-from stochshape.inference import likelihood as likelihood_module
-from stochshape.inference.likelihood import fgn_autocovariance
+from stochshape_plugins import fbm as fbm_module
+from stochshape_plugins.fbm import fgn_autocovariance
 from stochshape.process import Reference
 from stochshape.shapes import sphere
 
@@ -88,7 +88,7 @@ def simulate(reg, process: dict, *, steps: int, t_end: float, n_paths: int, seed
 @pytest.mark.parametrize("hurst", [0.05, 0.3, 0.5, 0.8, 0.97])
 @pytest.mark.parametrize("n", [1, 2, 17, 64])
 def test_durbin_levinson_matches_dense_solve(hurst, n):
-    gamma = fgn_autocovariance(n, hurst)
+    gamma = fgn_autocovariance(n - 1, hurst)  # gamma(0), ..., gamma(n - 1)
     R = scipy.linalg.toeplitz(gamma)
     b = np.random.default_rng(n).standard_normal((n, 3))
     factor = durbin_levinson(gamma)
@@ -520,7 +520,7 @@ def test_data_that_cannot_be_fitted(mutate, error, message, reg, basis):
 
 def test_models_that_cannot_be_fitted(reg, basis):
     coef, times = good_data()
-    with pytest.raises(InvalidParameterError, match="no likelihood here"):
+    with pytest.raises(InputError, match="fixes some observations"):  # random walks do not end at the sphere
         fit(coef, times, process={"name": "bridge", "target": "sphere"}, basis=basis, registry=reg)
     with pytest.raises(InvalidParameterError, match="no likelihood here"):
         fit(coef, times, process={"name": "ito", "drift": "stochshape_plugins.ito:ou_drift"}, basis=basis, registry=reg)
@@ -553,7 +553,7 @@ def test_models_that_cannot_be_fitted(reg, basis):
 
 
 def test_fbm_refuses_a_long_uneven_grid(reg, basis, monkeypatch):
-    monkeypatch.setattr(likelihood_module, "MAX_CHOLESKY_TIMES", 7)
+    monkeypatch.setattr(fbm_module, "MAX_CHOLESKY_TIMES", 7)
     with pytest.raises(InputError, match="even grid"):
         fit(
             np.cumsum(np.ones((UNEVEN.size, 16, 3)), axis=0) * np.arange(1, 17)[:, None] ** 0.5,

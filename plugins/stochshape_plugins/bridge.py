@@ -45,6 +45,11 @@ class BrownianBridge(Process):
 
     Notes
     -----
+    Likelihood: the default of :meth:`~stochshape.Process.path_statistics`, the dense
+    Gaussian density of :meth:`law` on the times between the two pinned ends (which must
+    equal the start and the target), ``O(T^3)``; the bridge has no estimable parameter,
+    so a fit estimates the covariance only.
+
     With the radial update rule every mesh is encoded as the unit sphere, so a mesh
     target equals the start; use the additive rule to bridge two meshes.
     Cost: one normal draw per coefficient, coordinate and step; ``O(P T K)``.
@@ -97,16 +102,21 @@ class BrownianBridge(Process):
         walk += (1.0 - w) * x0 + w * y
         return walk
 
+    def time_covariance(self, times):
+        t = np.asarray(times, dtype=np.float64)
+        tau = t - t[0]
+        span = t[-1] - t[0]
+        cov_t = np.minimum.outer(tau, tau) * (span - np.maximum.outer(tau, tau)) / span
+        cov_t[-1, :] = cov_t[:, -1] = 0.0
+        return cov_t
+
     def law(self, x0, times, eigenvalues):
         x0 = np.asarray(x0, dtype=np.float64)
         y = self.target_coefficients(x0)
         t = np.asarray(times, dtype=np.float64)
         w = self._weights(t)[:, None, None]
         mean = (1.0 - w) * x0 + w * y
-        tau = t - t[0]
-        span = t[-1] - t[0]
-        cov_t = np.minimum.outer(tau, tau) * (span - np.maximum.outer(tau, tau)) / span
-        cov_t[-1, :] = cov_t[:, -1] = 0.0
+        cov_t = self.time_covariance(t)
         return GaussianLaw(mean=mean, covariance=np.asarray(eigenvalues, dtype=np.float64)[:, None, None] * cov_t[None])
 
 

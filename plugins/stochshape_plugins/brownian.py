@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from stochshape import GaussianLaw, Process, hookimpl
+from stochshape.law import PathStatistics
 
 
 class BrownianMotion(Process):
@@ -17,6 +18,10 @@ class BrownianMotion(Process):
     ``Cov(x_k(s), x_k(t)) = lambda_k (min(s, t) - t_0)``.
 
     Cost: one normal draw per coefficient, coordinate and step; ``O(T K)``.
+
+    Likelihood (:meth:`path_statistics`): the increments are independent
+    ``N(0, lambda_k dt_i)`` on any grid, so the statistics are sums over the steps,
+    ``O(P T K)`` with no matrix.
     """
 
     name = "brownian"
@@ -30,11 +35,22 @@ class BrownianMotion(Process):
         paths[:, 1:] += x0
         return paths
 
+    def time_covariance(self, times):
+        t = np.asarray(times, dtype=np.float64) - times[0]
+        return np.minimum.outer(t, t)
+
     def law(self, x0, times, eigenvalues):
-        t = times - times[0]
+        x0 = np.asarray(x0, dtype=np.float64)
         mean = np.broadcast_to(x0, (len(times), *x0.shape)).copy()
-        cov = eigenvalues[:, None, None] * np.minimum.outer(t, t)[None]
+        cov = np.asarray(eigenvalues, dtype=np.float64)[:, None, None] * self.time_covariance(times)[None]
         return GaussianLaw(mean=mean, covariance=cov)
+
+    def path_statistics(self, paths, times):
+        dt = np.diff(times)
+        d = np.diff(paths, axis=1)
+        P, T = d.shape[:2]
+        quad = np.einsum("ptkc,t->k", d * d, 1.0 / dt)
+        return PathStatistics(quad=quad, logdet=3 * P * float(np.sum(np.log(dt))), count=3 * P * T)
 
 
 @hookimpl

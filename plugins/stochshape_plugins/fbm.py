@@ -25,17 +25,22 @@ A. T. A. Wood and G. Chan, "Simulation of stationary Gaussian processes in [0, 1
 J. Computational and Graphical Statistics 3(4), 409-432, 1994.
 J.-F. Coeurjolly, "Simulation and identification of the fractional Brownian motion: a
 bibliographical and comparative study", J. Statistical Software 5(7), 2000.
+J. Beran, *Statistics for Long-Memory Processes*, Chapman & Hall, 1994 (exact Gaussian
+likelihood of fractional Gaussian noise).
 """
 
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 import scipy.linalg
 
 from stochshape import GaussianLaw, Process, hookimpl
 from stochshape.errors import InputError, NumericalError
+from stochshape.law import Estimable, PathStatistics
+from stochshape.toeplitz import durbin_levinson
 from stochshape.validation import choice_parameter, real_parameter
 
 __all__ = [
@@ -47,6 +52,8 @@ __all__ = [
     "cholesky_fgn",
     "EIGENVALUE_RTOL",
     "GRID_RTOL",
+    "HURST_RANGE",
+    "MAX_CHOLESKY_TIMES",
 ]
 
 #: Embedding eigenvalues down to ``-EIGENVALUE_RTOL * max(Lambda)`` are rounding errors
@@ -57,6 +64,13 @@ EIGENVALUE_RTOL = 1e-12
 
 #: Relative tolerance on the steps of an even grid (``linspace`` grids pass).
 GRID_RTOL = 1e-9
+
+#: The search interval of the Hurst index in a fit (an estimate at its edge is on the boundary).
+HURST_RANGE = (0.005, 0.995)
+
+#: The largest number of time points for which the likelihood on an uneven grid (dense
+#: Cholesky, ``O(T^3)`` per evaluation) is computed.
+MAX_CHOLESKY_TIMES = 2001
 
 
 def fgn_autocovariance(n: int, hurst: float) -> np.ndarray:
@@ -190,6 +204,15 @@ class FractionalBrownianMotion(Process):
 
     Notes
     -----
+    Likelihood (:meth:`path_statistics`): on an even grid of step ``h`` the increments
+    are ``h^H sqrt(lambda_k)`` times fGn, a stationary sequence with a Toeplitz
+    covariance, factored by one Durbin–Levinson recursion per ``H``
+    (:func:`stochshape.toeplitz.durbin_levinson`, ``O(T^2)``) shared by every coefficient,
+    with the prediction errors of all series as one matrix product (Beran 1994). On an
+    uneven grid the dense covariance of the path from its start is factored by Cholesky
+    instead, ``O(T^3)`` per ``H``, refused above :data:`MAX_CHOLESKY_TIMES` time points.
+    The estimable parameter is ``hurst`` (logit scale, searched in :data:`HURST_RANGE`).
+
     Davies–Harte draws ``2T`` standard normals per coefficient and coordinate (twice the
     Brownian process), Cholesky ``T``. Cost ``O(P K T log T)``; most of it is drawing the
     normals. References: Davies & Harte (1987), Wood & Chan (1994), Coeurjolly (2000);
@@ -273,13 +296,59 @@ class FractionalBrownianMotion(Process):
         paths[:, 1:] += x0
         return paths
 
-    def law(self, x0, times, eigenvalues):
+    def time_covariance(self, times):
         two_h = 2.0 * float(self.hurst)
         tau = np.asarray(times, dtype=np.float64) - times[0]
+        return 0.5 * (tau[:, None] ** two_h + tau[None, :] ** two_h - np.abs(tau[:, None] - tau[None, :]) ** two_h)
+
+    def law(self, x0, times, eigenvalues):
         x0 = np.asarray(x0, dtype=np.float64)
-        mean = np.broadcast_to(x0, (len(tau), *x0.shape)).copy()
-        cov_t = 0.5 * (tau[:, None] ** two_h + tau[None, :] ** two_h - np.abs(tau[:, None] - tau[None, :]) ** two_h)
+        mean = np.broadcast_to(x0, (len(times), *x0.shape)).copy()
+        cov_t = self.time_covariance(times)
         return GaussianLaw(mean=mean, covariance=np.asarray(eigenvalues, dtype=np.float64)[:, None, None] * cov_t[None])
+
+    # -- likelihood ----------------------------------------------------------------------
+
+    def estimable(self, times):
+        return (Estimable("hurst", "logit", *HURST_RANGE, domain=(0.0, 1.0)),)
+
+    @staticmethod
+    def _even(times: np.ndarray) -> bool:
+        steps = np.diff(times)
+        h = (times[-1] - times[0]) / steps.size
+        return bool(np.max(np.abs(steps - h)) <= GRID_RTOL * h)
+
+    def path_statistics(self, paths, times):
+        H = float(self.hurst)
+        P, n_times, K, _ = paths.shape
+        T = n_times - 1
+        even = self._even(times)
+        if not even and n_times > MAX_CHOLESKY_TIMES:
+            raise InputError(
+                f"the fbm likelihood on an uneven grid uses a dense Cholesky factor, O(T^3) per evaluation; "
+                f"{n_times} time points exceed the limit of {MAX_CHOLESKY_TIMES}: resample the frames to an even grid"
+            )
+        if even:
+            h = float((times[-1] - times[0]) / T)
+            series = np.diff(paths, axis=1)  # (P, T, K, 3): fGn times h^H sqrt(lambda)
+        else:
+            series = paths[:, 1:] - paths[:, :1]  # values from the start
+        series = np.ascontiguousarray(series.transpose(1, 0, 2, 3).reshape(T, -1))  # (T, P K 3)
+        if even:
+            factor = durbin_levinson(fgn_autocovariance(T - 1, H))
+            per_series = factor.quadratic_forms(series) / h ** (2.0 * H)
+            logdet = factor.logdet + 2.0 * H * T * math.log(h)
+        else:
+            cov = self.time_covariance(times)[1:, 1:]
+            try:
+                chol = scipy.linalg.cholesky(cov, lower=True)
+            except np.linalg.LinAlgError as exc:
+                raise NumericalError(f"the fBM covariance (H={H}) on this grid is not positive definite: {exc}") from None
+            z = scipy.linalg.solve_triangular(chol, series, lower=True)
+            per_series = np.einsum("ij,ij->j", z, z)
+            logdet = 2.0 * float(np.sum(np.log(np.diag(chol))))
+        quad = per_series.reshape(P, K, 3).sum(axis=(0, 2))
+        return PathStatistics(quad, 3 * P * logdet, 3 * P * T, method="durbin-levinson" if even else "cholesky")
 
 
 @hookimpl

@@ -1,13 +1,24 @@
-"""The Ornstein–Uhlenbeck process on the coefficients, sampled with its exact transition."""
+"""The Ornstein–Uhlenbeck process on the coefficients, sampled with its exact transition.
+
+References
+----------
+G. E. Uhlenbeck and L. S. Ornstein, "On the theory of the Brownian motion", Physical
+Review 36, 823-841, 1930.
+D. T. Gillespie, "Exact numerical simulation of the Ornstein-Uhlenbeck process and its
+integral", Physical Review E 54(2), 2084-2091, 1996.
+"""
 
 from __future__ import annotations
 
 import copy
+import math
 from typing import Any
 
 import numpy as np
 
 from stochshape import GaussianLaw, Process, hookimpl
+from stochshape.errors import InputError
+from stochshape.law import Estimable, PathStatistics
 from stochshape.process import Reference
 from stochshape.validation import bool_parameter, real_parameter
 
@@ -55,12 +66,23 @@ class OrnsteinUhlenbeck(Process):
         figure, with the additive update rule), ``"builtin:NAME"`` or a mesh file path
         (encoded in the run's basis), or ``(K, 3)`` coefficients. Named shapes become
         coefficients when the simulator binds the process (see
-        :mod:`stochshape_plugins.shape_targets`).
+        :mod:`stochshape_plugins.shape_targets`). ``"free"`` is for fitting only: a
+        constant per coefficient and coordinate, unknown, estimated by generalised least
+        squares in :meth:`path_statistics` (a run with it raises).
     stationary : bool
         Start from the stationary law around ``m`` instead of at ``x0`` (see above).
 
     Notes
     -----
+    Likelihood (:meth:`path_statistics`): the process is a Markov chain with the Gaussian
+    transition above over each step of any grid (Uhlenbeck & Ornstein 1930; Gillespie
+    1996), so the density of a path is the product of the transition densities,
+    ``O(P T K)`` with no matrix; with ``stationary=True`` the stationary density of
+    ``x(t_0)`` is included. A free mean enters the transitions linearly,
+    ``x_{i+1} - e^{-theta dt} x_i = (1 - e^{-theta dt}) m + eps_i``, and is profiled in
+    closed form for each ``theta``. The estimable parameter is ``theta`` (log scale,
+    searched between ``1e-6`` per span and ``1e4`` per step); ``sigma`` is the amplitude.
+
     Cost: one normal draw per coefficient, coordinate and step, and a recursion over the
     ``T`` steps, each vectorised over all paths and coefficients; ``O(P T K)``.
     The paper (its section 4.3) writes the OU drift as ``b(t, x) = x``; the mean-reverting
@@ -68,6 +90,9 @@ class OrnsteinUhlenbeck(Process):
     """
 
     name = "ou"
+    amplitude = "sigma"
+    #: The mean keyword that a fit estimates (see ``mean``).
+    FREE = "free"
     check_params = (
         {},
         {"theta": 3.0, "sigma": 0.5},
@@ -96,7 +121,8 @@ class OrnsteinUhlenbeck(Process):
     ) -> None:
         real_parameter(theta, "theta", low=0.0, low_open=True)
         real_parameter(sigma, "sigma", low=0.0)
-        check_shape(mean, "mean")
+        if not (isinstance(mean, str) and mean == self.FREE):
+            check_shape(mean, "mean")
         bool_parameter(stationary, "stationary")
         self.theta = theta
         self.sigma = sigma
@@ -104,9 +130,15 @@ class OrnsteinUhlenbeck(Process):
         self.stationary = stationary
         self._mean = mean  # resolved by bind()
 
+    @property
+    def free_mean(self) -> bool:
+        """Whether the mean is unknown and estimated by a fit (``mean="free"``)."""
+        return isinstance(self.mean, str) and self.mean == self.FREE
+
     def bind(self, reference: Reference) -> OrnsteinUhlenbeck:
         bound = copy.copy(self)
-        bound._mean = bind_shape(self.mean, "mean", reference)
+        if not self.free_mean:
+            bound._mean = bind_shape(self.mean, "mean", reference)
         return bound
 
     def noise_shape(self, times, size):
@@ -114,11 +146,16 @@ class OrnsteinUhlenbeck(Process):
 
     def validate(self, x0, times, eigenvalues):
         lam, x, t = super().validate(x0, times, eigenvalues)
-        shape_coefficients(self._mean, "mean", x)
+        self.mean_coefficients(x)
         return lam, x, t
 
     def mean_coefficients(self, x0: np.ndarray) -> np.ndarray:
         """The coefficients ``m (K, 3)`` relaxed to, for a path starting at ``x0 (K, 3)``."""
+        if self.free_mean:
+            raise InputError(
+                "mean='free' is unknown and only a fit estimates it: give 'start', 'sphere', a shape or (K, 3) "
+                "coefficients to run or to evaluate the law"
+            )
         return shape_coefficients(self._mean, "mean", np.asarray(x0, dtype=np.float64))
 
     def drive(self, x0, times, eigenvalues, noise):
@@ -144,21 +181,95 @@ class OrnsteinUhlenbeck(Process):
             y[:, 0] = x0  # exactly, not (x0 - m) + m
         return y
 
+    def time_covariance(self, times):
+        theta = float(self.theta)
+        tau = np.asarray(times, dtype=np.float64) - times[0]
+        lag = np.exp(-theta * np.abs(tau[:, None] - tau[None, :]))
+        if self.stationary:
+            return lag / (2.0 * theta)
+        return lag * (-np.expm1(-2.0 * theta * np.minimum.outer(tau, tau)) / (2.0 * theta))
+
     def law(self, x0, times, eigenvalues):
         theta, sigma = float(self.theta), float(self.sigma)
         x0 = np.asarray(x0, dtype=np.float64)
         lam = np.asarray(eigenvalues, dtype=np.float64)
         m = self.mean_coefficients(x0)
         tau = np.asarray(times, dtype=np.float64) - times[0]
-        lag = np.exp(-theta * np.abs(tau[:, None] - tau[None, :]))
         if self.stationary:
             mean = np.broadcast_to(m, (len(tau), *m.shape)).copy()
-            base = lag / (2.0 * theta)
         else:
             mean = m + (x0 - m) * np.exp(-theta * tau)[:, None, None]
             mean[0] = x0
-            base = lag * (-np.expm1(-2.0 * theta * np.minimum.outer(tau, tau)) / (2.0 * theta))
+        base = self.time_covariance(times)
         return GaussianLaw(mean=mean, covariance=sigma**2 * lam[:, None, None] * base[None])
+
+    # -- likelihood ----------------------------------------------------------------------
+
+    def estimable(self, times):
+        t = np.asarray(times, dtype=np.float64)
+        span = float(t[-1] - t[0])
+        return (
+            Estimable(
+                "theta",
+                "log",
+                1e-6 / span,
+                1e4 / float(np.diff(t).min()),
+                note="the data look like Brownian motion (no mean reversion)",
+            ),
+        )
+
+    def _transition(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per step: the decay ``e^{-theta dt}`` and the unit variance ``(1 - e^{-2 theta dt}) / (2 theta)``."""
+        theta = float(self.theta)
+        dt = np.diff(times)
+        return np.exp(-theta * dt), -np.expm1(-2.0 * theta * dt) / (2.0 * theta)
+
+    def path_statistics(self, paths, times):
+        theta = float(self.theta)
+        a, w = self._transition(times)
+        P, n_times, K, _ = paths.shape
+        T = n_times - 1
+        w0 = 0.5 / theta  # the stationary unit variance
+        if self.stationary and isinstance(self._mean, str) and self._mean == "start":
+            raise InputError(
+                "a stationary OU process does not start at its mean, so mean='start' is not observed in the "
+                "paths: give mean='free' (estimated), 'sphere' or (K, 3) coefficients"
+            )
+        count = 3 * P * (T + (1 if self.stationary else 0))
+        logdet = 3 * P * (float(np.sum(np.log(w))) + (math.log(w0) if self.stationary else 0.0))
+        if self.free_mean:
+            y = paths[:, 1:] - a[None, :, None, None] * paths[:, :-1]  # (P, T, K, 3)
+            c = -np.expm1(-theta * np.diff(times))  # 1 - a
+            info = P * float(np.sum(c * c / w))
+            num = np.einsum("ptkc,t->kc", y, c / w)
+            if self.stationary:
+                info += P / w0
+                num += paths[:, 0].sum(axis=0) / w0
+            m = num / info
+            r = y - c[None, :, None, None] * m
+            quad = np.einsum("ptkc,t->k", r * r, 1.0 / w)
+            if self.stationary:
+                r0 = paths[:, 0] - m
+                quad += np.einsum("pkc->k", r0 * r0) / w0
+            return PathStatistics(
+                quad, logdet, count, mean=m, mean_information=np.full(K, info), mean_parameters=3
+            )
+        if isinstance(self._mean, str) and self._mean == "start":
+            dev = paths - paths[:, :1]
+        else:
+            dev = paths - shape_coefficients(self._mean, "mean", paths[0, 0])
+        r = dev[:, 1:] - a[None, :, None, None] * dev[:, :-1]
+        quad = np.einsum("ptkc,t->k", r * r, 1.0 / w)
+        if self.stationary:
+            quad = quad + np.einsum("pkc->k", dev[:, 0] ** 2) / w0
+        return PathStatistics(quad, logdet, count)
+
+    def profiled(self, statistics):
+        if not self.free_mean or statistics.mean is None:
+            return self
+        out = copy.copy(self)
+        out.mean = out._mean = np.asarray(statistics.mean, dtype=np.float64)
+        return out
 
 
 @hookimpl

@@ -4,17 +4,18 @@ from __future__ import annotations
 
 import abc
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from functools import cached_property
 from typing import ClassVar
 
 import numpy as np
 
 from .component import Component
+from .errors import InputError, StochShapeError
+from .law import Estimable, GaussianLaw, PathStatistics, gaussian_statistics
 from .random import as_generator
-from .validation import as_coefficients, as_eigenvalues, as_times
+from .validation import as_array, as_coefficients, as_eigenvalues, as_times
 
-__all__ = ["Process", "GaussianLaw", "Reference"]
+__all__ = ["Process", "GaussianLaw", "Estimable", "PathStatistics", "Reference"]
 
 
 class Reference:
@@ -53,23 +54,6 @@ class Reference:
         return self._sphere() if callable(self._sphere) else self._sphere
 
 
-@dataclass(frozen=True)
-class GaussianLaw:
-    """The exact law of a Gaussian coefficient process on a time grid.
-
-    Coefficients and coordinates are independent; coefficient ``k`` has the same law in
-    each of its three coordinates.
-
-    Attributes
-    ----------
-    mean : (T+1, K, 3) mean of ``x_k(t_i)``.
-    covariance : (K, T+1, T+1) covariance ``Cov(x_k(t_i), x_k(t_j))`` of each coordinate.
-    """
-
-    mean: np.ndarray
-    covariance: np.ndarray
-
-
 class Process(Component, abc.ABC):
     """A stochastic process on the coefficients, ``X_t = sum_k sqrt(lambda_k) x_k(t) e_k``.
 
@@ -89,6 +73,25 @@ class Process(Component, abc.ABC):
       it is known (the contract kit then tests the samples against it), else ``None``;
     * invalid constructor parameters raise
       :class:`~stochshape.errors.InvalidParameterError`.
+
+    **The law, for fitting, conditioning and trees.** A Gaussian process gives the
+    covariance of each coordinate of coefficient ``k`` as ``a^2 lambda_k S``: the
+    eigenvalue, the square of its :attr:`amplitude` parameter ``a`` (``1`` without one)
+    and a unit covariance in time ``S`` (:meth:`time_covariance`) that depends on the
+    other parameters only. Fitting (:mod:`stochshape.inference`) uses only this
+    interface and never names a process:
+
+    * :meth:`estimable` declares the parameters a fit may estimate, with their scale and
+      search interval;
+    * :meth:`path_statistics` computes the sufficient statistics of observed paths; the
+      default derives them from :meth:`law` by a dense Gaussian density, and a process
+      with a faster exact form overrides it (a Markov transition, a Toeplitz solver);
+    * :meth:`log_likelihood` combines them with the eigenvalues;
+    * :meth:`profiled` puts quantities the statistics estimate in closed form (a free
+      mean) back into the process.
+
+    So a third-party process becomes fittable by implementing :meth:`law` (and
+    :meth:`estimable` for its parameters), with no change to the core.
     """
 
     kind: ClassVar[str] = "process"
@@ -96,6 +99,10 @@ class Process(Component, abc.ABC):
     #: ``x0`` (Brownian motion, fractional Brownian motion). The simulator then moves a
     #: mesh without encoding its start shape, which it computes only when asked for.
     state_independent: ClassVar[bool] = False
+    #: The constructor parameter whose square multiplies every eigenvalue in the law
+    #: (Ornstein–Uhlenbeck's noise scale), or ``None``. A fit estimates it or the
+    #: covariance's scale, never both: they enter the likelihood only as a product.
+    amplitude: ClassVar[str | None] = None
 
     def noise_shape(self, times: np.ndarray, size: int) -> tuple[int, ...]:
         """Shape of the standard normal draws one path needs; default ``(T, K, 3)``."""
@@ -122,6 +129,138 @@ class Process(Component, abc.ABC):
     def law(self, x0: np.ndarray, times: np.ndarray, eigenvalues: np.ndarray) -> GaussianLaw | None:
         """The exact law on the grid, or ``None`` when the process does not declare one."""
         return None
+
+    # -- the law, for fitting ------------------------------------------------------------
+
+    @classmethod
+    def has_law(cls) -> bool:
+        """Whether the class declares a Gaussian law (overrides :meth:`law` or :meth:`path_statistics`)."""
+        return cls.law is not Process.law or cls.path_statistics is not Process.path_statistics
+
+    def amplitude_value(self) -> float:
+        """The value ``a`` of the :attr:`amplitude` parameter (``1.0`` without one)."""
+        return 1.0 if self.amplitude is None else float(getattr(self, self.amplitude))
+
+    def estimable(self, times: np.ndarray) -> tuple[Estimable, ...]:
+        """The parameters of the law a fit may estimate on ``times``, besides the amplitude.
+
+        Parameters
+        ----------
+        times : (T+1,) the observation times (a search interval may depend on the grid:
+            a rate between ``1e-6`` per span and ``1e4`` per step).
+
+        Returns
+        -------
+        tuple of Estimable
+            Empty by default: the process has no parameter a fit estimates.
+        """
+        return ()
+
+    def time_covariance(self, times: np.ndarray) -> np.ndarray | None:
+        """The unit covariance in time ``S (T+1, T+1)``, ``Cov(x_k(t_i), x_k(t_j)) = a^2 lambda_k S_ij``.
+
+        The default reads it from :meth:`law` for one coefficient with eigenvalue 1 and
+        start 0; override it when the law needs coefficients of the run (a given mean).
+        ``None`` when the process declares no law.
+        """
+        try:
+            law = self.law(np.zeros((1, 3)), np.asarray(times, dtype=np.float64), np.ones(1))
+        except StochShapeError as exc:
+            raise InputError(
+                f"{self.describe()} cannot give its covariance in time from law() for one coefficient ({exc}); "
+                "override Process.time_covariance"
+            ) from None
+        if law is None:
+            return None
+        a = self.amplitude_value()
+        return np.asarray(law.covariance[0], dtype=np.float64) / (a * a if a > 0 else 1.0)
+
+    def path_statistics(self, paths: np.ndarray, times: np.ndarray) -> PathStatistics | None:
+        """Sufficient statistics of observed paths for unit eigenvalues and unit amplitude.
+
+        Parameters
+        ----------
+        paths : (P, T+1, K, 3) independent paths on one grid, each starting at its own
+            ``x(t_0)`` (finite; checked by the caller).
+        times : (T+1,) strictly increasing times.
+
+        Returns
+        -------
+        PathStatistics or None
+            ``None`` when the process declares no law. The default builds the law of each
+            path from its start (:meth:`law` with unit eigenvalues, divided by ``a^2``)
+            and evaluates it densely (:func:`~stochshape.law.gaussian_statistics`,
+            ``O(T^3)``); the value of the amplitude does not enter.
+        """
+        paths = np.asarray(paths, dtype=np.float64)
+        t = np.asarray(times, dtype=np.float64)
+        K = paths.shape[2]
+        ones = np.ones(K)
+        means = np.empty_like(paths)
+        covariance = None
+        for p in range(paths.shape[0]):
+            law = self.law(paths[p, 0], t, ones)
+            if law is None:
+                return None
+            means[p] = law.mean
+            if covariance is None:
+                covariance = np.asarray(law.covariance, dtype=np.float64)
+        a = self.amplitude_value()
+        if a <= 0:
+            raise InputError(
+                f"{self.describe()} has amplitude {self.amplitude}=0: its law has no density; give a positive value"
+            )
+        return gaussian_statistics(means, covariance / (a * a), paths)
+
+    def log_likelihood(self, paths: np.ndarray, times: np.ndarray, eigenvalues: np.ndarray) -> float:
+        """The exact log-density of observed coefficient paths under this process.
+
+        Parameters
+        ----------
+        paths : (T+1, K, 3) one path or (P, T+1, K, 3) independent paths.
+        times : (T+1,) strictly increasing times.
+        eigenvalues : (K,) the covariance's eigenvalues.
+
+        Returns
+        -------
+        float
+            The natural log-density of the observations the law does not fix (for a path
+            that starts at a given ``x(t_0)``: of ``x(t_1), ..., x(t_T)`` given ``x(t_0)``);
+            ``-inf`` if a coefficient with eigenvalue zero moves. Coefficients with
+            eigenvalue zero that do not move are left out.
+
+        Raises
+        ------
+        InputError
+            For arrays of the wrong shape or a process without a law.
+        """
+        lam = as_eigenvalues(eigenvalues)
+        data = as_array(paths, "paths")
+        data = data[None] if data.ndim == 3 else data
+        t = as_times(times)
+        if data.ndim != 4 or data.shape[1:] != (t.size, lam.size, 3):
+            raise InputError(
+                f"paths must have shape (P, {t.size}, {lam.size}, 3) for these times and eigenvalues, got "
+                f"{np.shape(paths)}"
+            )
+        stats = self.path_statistics(data, t)
+        if stats is None:
+            raise InputError(f"{self.describe()} declares no Gaussian law: it has no likelihood")
+        a = self.amplitude_value()
+        scaled = a * a * lam
+        active = scaled > 0
+        moving = np.max(np.abs(np.diff(data, axis=1)), axis=(0, 1, 3)) > 0
+        if np.any(moving & ~active):
+            return -np.inf
+        return stats.log_likelihood(scaled, active)
+
+    def profiled(self, statistics: PathStatistics) -> Process:
+        """This process with the quantities ``statistics`` estimate in closed form put in.
+
+        A fit calls it at the estimate to write the fitted config (a free mean becomes its
+        coefficients). The default returns ``self``.
+        """
+        return self
 
     # -- sampling ------------------------------------------------------------------------
 

@@ -1,21 +1,25 @@
-"""Maximum-likelihood fits of ``brownian``, ``ou`` and ``fbm`` to coefficient paths, and model choice.
+"""Maximum-likelihood fits of any process with a Gaussian law to coefficient paths, and model choice.
 
 How a fit works (``docs/fitting.md`` has the assumptions):
 
 1. The covariance of every scalar series is ``a * g_k * S(psi)`` (:mod:`.likelihood`), with
    ``g_k`` the eigenvalues of the covariance family at its shape parameters (a decay
-   exponent) and ``a`` one multiplicative **amplitude**. Given everything else, the MLE
-   of ``a`` is closed-form, ``a = sum_k q_k / g_k / n``, so the optimiser only sees the
-   *profile* likelihood of the remaining parameters (``theta``, the Hurst index, the
-   decay exponent): one to three dimensions. A free OU mean is profiled in closed form too.
-2. The profile is minimised by Nelder–Mead on transformed parameters (``log theta``,
-   ``logit H``, the exponent as is), started from the best point of a coarse grid over
-   the process parameter, then polished by Newton steps on the full likelihood.
+   exponent), ``S(psi)`` the process's unit covariance in time at its estimable
+   parameters ``psi`` (:meth:`Process.estimable <stochshape.Process.estimable>`) and ``a``
+   one multiplicative **amplitude**. Given everything else, the MLE of ``a`` is
+   closed-form, ``a = sum_k q_k / g_k / n``, so the optimiser only sees the *profile*
+   likelihood of the remaining parameters (the process's estimable parameters and the
+   decay exponent). A mean that the process's statistics estimate in closed form is
+   profiled too.
+2. The profile is minimised by Nelder–Mead on transformed parameters (each estimable
+   parameter on the scale it declares: ``log``, ``logit`` or as is), started from the
+   best point of a coarse grid over each process parameter, then polished by Newton
+   steps on the full likelihood.
 3. Standard errors come from the **observed information** (Efron & Hinkley 1978): the
    Hessian of the negative log-likelihood at the optimum over all estimated parameters
    (the amplitude included), by central finite differences on the transformed scale with
    steps of a tenth of a standard error (a first pass at fixed steps sets them), then the
-   delta method back to the reported parameters. A free OU mean enters through the
+   delta method back to the reported parameters. A profiled mean enters through the
    profile: the curvature of a profile likelihood at its maximum equals the inverse of the
    corresponding block of the full inverse information, so these standard errors account
    for it.
@@ -23,16 +27,17 @@ How a fit works (``docs/fitting.md`` has the assumptions):
    with ``k`` the number of estimated scalars and ``n`` the number of scalar observations
    in the likelihood (:attr:`FitResult.n_obs`).
 
-Identifiability. The likelihood depends on the eigenvalues and the OU noise scale only
-through their product: ``sigma^2 * lambda_k = sigma^2 * scale * g_k``. A fit estimates
-**one** amplitude: ``"covariance.scale"`` when the covariance has a linear ``scale`` that
-is not fixed (``process.sigma`` is then *held* at the value in the process config, ``1``
-by default, and listed in :attr:`FitResult.fixed`; the product is
-``sigma_held^2 * covariance.scale``); otherwise ``"process.sigma"`` (OU only, when
-``covariance.scale`` is fixed or the family has none). For Brownian motion and fBM the
-amplitude is ``covariance.scale``, in units of squared coefficient per unit time (per
-unit time to the power ``2H`` for fBM): rescaling time by ``c`` multiplies it by ``c``
-(``c^{2H}``), so rates refer to the units of ``times``.
+Identifiability. The likelihood depends on the eigenvalues and the process's amplitude
+parameter (:attr:`Process.amplitude <stochshape.Process.amplitude>`, a noise scale
+``sigma``) only through their product: ``sigma^2 * lambda_k = sigma^2 * scale * g_k``. A
+fit estimates **one** amplitude: ``"covariance.scale"`` when the covariance has a linear
+``scale`` that is not fixed (the process's amplitude is then *held* at the value in the
+process config, its default otherwise, and listed in :attr:`FitResult.fixed`; the product
+is ``sigma_held^2 * covariance.scale``); otherwise ``"process.<amplitude>"`` (when
+``covariance.scale`` is fixed or the family has none). Without a process amplitude,
+``covariance.scale`` is in units of squared coefficient per unit of the process's time
+structure (per unit time for a Brownian law, per unit time to the power ``2H`` for a
+fractional one), so rates refer to the units of ``times``.
 
 References
 ----------
@@ -43,7 +48,7 @@ B. Efron and D. V. Hinkley, "Assessing the accuracy of the maximum likelihood es
 observed versus expected Fisher information", Biometrika 65(3), 457-483, 1978.
 S. G. Self and K.-Y. Liang, "Asymptotic properties of maximum likelihood estimators and
 likelihood ratio tests under nonstandard conditions", JASA 82(398), 605-610, 1987 (a
-parameter on the boundary, such as OU's ``theta -> 0`` for Brownian data).
+parameter on the boundary of its range).
 """
 
 from __future__ import annotations
@@ -59,26 +64,14 @@ import numpy as np
 from ..basis import Basis
 from ..component import _plain
 from ..errors import InputError, InvalidParameterError, NumericalError
+from ..law import PathStatistics
 from ..registry import Registry
 from ..validation import real_parameter
-from .likelihood import (
-    LIKELIHOODS,
-    OULikelihood,
-    ProcessLikelihood,
-    UnitStats,
-    component_config,
-    likelihood_class,
-    resolve_basis,
-    split_process_config,
-    unit_loglik,
-)
+from .likelihood import ProcessModel, component_config, fittable_processes, resolve_basis
 from .observations import Observations, as_observations
 from .parameters import CovarianceFamily, FreeParameter, from_natural, natural_slope, to_natural
 
-__all__ = ["FitResult", "ModelComparison", "fit", "compare_models", "DEFAULT_PROCESSES"]
-
-#: The processes :func:`compare_models` fits by default.
-DEFAULT_PROCESSES: tuple[str, ...] = tuple(LIKELIHOODS)
+__all__ = ["FitResult", "ModelComparison", "fit", "compare_models"]
 
 #: Grid points of the first search over a process parameter.
 GRID_POINTS = 11
@@ -255,20 +248,17 @@ class _Objective:
 
     def __init__(
         self,
-        obs: Observations,
-        lik: ProcessLikelihood,
+        model: ProcessModel,
         family: CovarianceFamily,
         free: list[FreeParameter],
         amp_key: str | None,
         held_factor: float,
         constant: Mapping[str, float],
     ) -> None:
-        self.obs, self.lik, self.family, self.free = obs, lik, family, free
+        self.model, self.family, self.free = model, family, free
         self.constant = dict(constant)  # fixed process parameters, in every evaluation
         self.amp_key = amp_key
         self.held_factor = held_factor
-        self.process_names = [p.key.split(".", 1)[1] for p in free if p.key.startswith("process.")]
-        self._stats: dict[tuple, UnitStats] = {}
         self._eig: dict[tuple, np.ndarray | None] = {}
         self.active = family.start_eigenvalues > 0
 
@@ -276,14 +266,10 @@ class _Objective:
         """Natural values of the free parameters at ``v``, with the fixed process parameters."""
         return {**self.constant, **{p.key: to_natural(p, float(x)) for p, x in zip(self.free, v)}}
 
-    def parts(self, values: Mapping[str, float]) -> tuple[UnitStats, np.ndarray | None]:
+    def parts(self, values: Mapping[str, float]) -> tuple[PathStatistics | None, np.ndarray | None]:
+        """The path statistics and the (held-scaled) eigenvalues at ``values``; ``None`` where invalid."""
         pv = {k.split(".", 1)[1]: x for k, x in values.items() if k.startswith("process.")}
         cv = {k.split(".", 1)[1]: x for k, x in values.items() if k.startswith("covariance.")}
-        pkey = tuple(sorted(pv.items()))
-        if pkey not in self._stats:
-            if len(self._stats) > 256:
-                self._stats.clear()
-            self._stats[pkey] = self.lik.stats(pv)
         ckey = tuple(sorted(cv.items()))
         if ckey not in self._eig:
             if len(self._eig) > 256:
@@ -294,9 +280,9 @@ class _Objective:
                 if not np.array_equal(g > 0, self.active):
                     g = None  # the set of coefficients in the likelihood must not change
             self._eig[ckey] = g
-        return self._stats[pkey], self._eig[ckey]
+        return self.model.statistics(pv), self._eig[ckey]
 
-    def amplitude_hat(self, stats: UnitStats, g: np.ndarray) -> float:
+    def amplitude_hat(self, stats: PathStatistics, g: np.ndarray) -> float:
         a = self.active
         return float(np.sum(stats.quad[a] / g[a]) / (stats.count * np.count_nonzero(a)))
 
@@ -307,14 +293,14 @@ class _Objective:
         except (OverflowError, ValueError, ZeroDivisionError):
             return math.inf
         stats, g = self.parts(values)
-        if g is None:
+        if g is None or stats is None:
             return math.inf
         if self.amp_key is None:
-            return _finite(-unit_loglik(stats, g, self.active))
+            return _finite(-stats.log_likelihood(g, self.active))
         amp = self.amplitude_hat(stats, g)
         if not (amp > 0 and math.isfinite(amp)):
             return math.inf
-        return _finite(-unit_loglik(stats, amp * g, self.active))
+        return _finite(-stats.log_likelihood(amp * g, self.active))
 
     def full(self, u: np.ndarray) -> float:
         """Negative log-likelihood at ``u = (log amplitude, v)`` (or ``v`` without an amplitude)."""
@@ -326,9 +312,9 @@ class _Objective:
         except (OverflowError, ValueError, ZeroDivisionError):
             return math.inf
         stats, g = self.parts(values)
-        if g is None:
+        if g is None or stats is None:
             return math.inf
-        return _finite(-unit_loglik(stats, amp * g, self.active))
+        return _finite(-stats.log_likelihood(amp * g, self.active))
 
 
 def _finite(value: float) -> float:
@@ -447,21 +433,20 @@ def fit(
     coefficients : (T+1, K, 3) one path or (P, T+1, K, 3) independent paths on one grid
         (``Simulator.run(...).coefficients``, or :func:`~stochshape.inference.encode_sequence`).
     times : (T+1,) strictly increasing observation times; rates are per unit of these.
-        ``brownian`` and ``ou`` take any grid; ``fbm`` uses the ``O(T^2)`` Toeplitz solver
-        on an even grid and an ``O(T^3)`` dense Cholesky factor on an uneven one.
-    process : ``"brownian"``, ``"ou"`` or ``"fbm"``, or a config table such as
-        ``{"name": "ou", "theta": 2.0, "mean": "free"}``: given numeric values start the
-        search (or are the values of fixed parameters). ``ou`` options: ``mean`` =
-        ``"start"`` (default; the path's first value, known), ``"free"`` (a constant per
-        coefficient and coordinate, estimated: ``3K`` more parameters), ``"sphere"`` or
-        ``(K, 3)`` coefficients (known); ``stationary`` (default false).
+        The grids a process's likelihood accepts, and its cost, are the process's own
+        (``docs/processes.md``).
+    process : any registered process with a Gaussian law (:meth:`~stochshape.Process.law`),
+        as a name or a config table ``{"name": ..., **params}``: given values of its
+        estimable parameters (:meth:`~stochshape.Process.estimable`) start the search (or
+        are the values of fixed ones); its other parameters are settings of the law
+        (such as a mean the process relaxes to, ``"free"`` for one the fit estimates).
     covariance : a registered covariance family, as a name or a config table
         (``{"name": "power-law", "alpha": 3.0}``); its eigenvalues are computed on ``basis``
         for each candidate parameter value, so any registered family works. Estimated by
         default: a linear ``scale`` (closed form) and the family's shape parameters
         (:data:`~stochshape.inference.parameters.DEFAULT_FREE`).
     basis : the basis of the coefficients (instance, or config table built with ``registry``).
-    fixed : ``{"process.theta": 2.0, "covariance.alpha": 3.0, ...}``: held at these values.
+    fixed : ``{"process.<name>": value, "covariance.<name>": value}``: held at these values.
     estimate : covariance parameter names to estimate instead of the default set
         (e.g. ``["alpha"]``; a linear ``scale`` is estimated unless fixed).
     select : the basis elements to fit, a boolean mask ``(K,)`` or indices (default: all);
@@ -482,14 +467,85 @@ def fit(
         a coefficient that moves although the covariance gives it eigenvalue zero, fewer
         observations than parameters.
     InvalidParameterError
-        A process without a likelihood here (``ito``, ``bridge``), unknown or invalid
-        parameters or ``fixed`` keys.
+        A process that declares no Gaussian law, unknown or invalid parameters or
+        ``fixed`` keys.
     NumericalError
         When the observed information is singular at an interior optimum (parameters not
         separately identifiable from these data; the message names them) or the optimiser
         does not reach a finite likelihood.
     """
     reg = registry if registry is not None else Registry()
+    setup = _set_up(coefficients, times, process, covariance, basis, fixed, estimate, select, reg)
+    obj = _Objective(setup.model, setup.family, setup.free, setup.amp_key, setup.held_factor, setup.constant)
+    v_hat, converged = _search(obj, setup)
+    u_hat, all_free = _with_amplitude(obj, setup, v_hat)
+    on_boundary = _boundary_estimates(setup, v_hat)
+    u_hat, cov_u, polished = _observed_information(obj, u_hat, all_free, on_boundary, setup.notes)
+    return _result(obj, setup, u_hat, cov_u, all_free, converged and polished)
+
+
+@dataclass
+class _Setup:
+    """What a fit estimates and holds, decided before the search.
+
+    ``free`` lists the process's free parameters, then the covariance's (the amplitude,
+    profiled, is not among them); ``constant`` holds the fixed process parameters as
+    ``{"process.<name>": value}``; ``held`` every parameter reported as held.
+    """
+
+    obs: Observations
+    basis: Basis
+    index: np.ndarray
+    model: ProcessModel
+    family: CovarianceFamily
+    free: list[FreeParameter]
+    constant: dict[str, float]
+    amp_key: str | None
+    held_factor: float
+    held: dict[str, Any]
+    notes: list[str]
+    n_active: int
+    n_params: int
+    n_obs: int
+
+
+def _set_up(coefficients, times, process, covariance, basis, fixed, estimate, select, reg: Registry) -> _Setup:
+    """Check the data, build the model and decide what is free, held and profiled."""
+    obs, b, idx = _data(coefficients, times, basis, select, reg)
+    proc_conf = component_config(process, "process")
+    cls = reg.get("process", proc_conf["name"])  # an unknown name lists the registered ones
+    fixed_proc, fixed_cov = _split_fixed(dict(fixed or {}), cls)
+    model = ProcessModel({**proc_conf, **fixed_proc}, reg, obs, b, idx)
+    family = CovarianceFamily(component_config(covariance, "covariance"), b, reg, fixed_cov, estimate, idx)
+    active = _active_coefficients(obs, family, idx, b)
+    notes: list[str] = []
+    held: dict[str, Any] = {}
+    free, constant = _process_parameters(model, fixed_proc, held)
+    amp_key, held_factor = _amplitude(model, family, fixed_proc, fixed_cov, held, notes)
+    free.extend(family.parameters())
+    for name in family.cls.parameter_names():
+        key = f"covariance.{name}"
+        if key not in held and name not in family.free and key != amp_key:
+            held[key] = _plain(family.values.get(name))
+    stats = model.start_statistics()
+    if not np.all(np.isfinite(stats.quad[active])):
+        raise InputError(
+            f"{model.base.describe()} fixes some observations (a given start, a pinned end) and the paths differ "
+            "there: its likelihood is zero for these data; check the process's settings or fit another process"
+        )
+    n_active = int(np.count_nonzero(active))
+    n_params = len(free) + (1 if amp_key else 0) + stats.mean_parameters * n_active
+    n_obs = stats.count * n_active
+    if n_obs <= n_params:
+        raise InputError(
+            f"{n_obs} scalar observations cannot determine {n_params} parameters; observe more times, paths or "
+            "coefficients, or fix parameters"
+        )
+    return _Setup(obs, b, idx, model, family, free, constant, amp_key, held_factor, held, notes, n_active, n_params, n_obs)
+
+
+def _data(coefficients, times, basis, select, reg: Registry) -> tuple[Observations, Basis, np.ndarray]:
+    """The observations (every coefficient), the basis and the indices of the fitted coefficients."""
     obs = as_observations(coefficients, times)
     b = resolve_basis(basis, reg)
     if b is None:
@@ -499,147 +555,150 @@ def fit(
             f"the coefficients have K = {obs.size} rows but {b.describe()} has {b.size} elements; "
             "give the basis the coefficients were computed in"
         )
-    idx = _selection(select, b.size)
-    if idx.size != b.size:
-        obs = as_observations(obs.paths[:, :, idx], obs.times)
-    proc_conf = component_config(process, "process")
-    reg.get("process", proc_conf["name"])  # an unknown name lists the registered ones
-    lik_cls = likelihood_class(proc_conf["name"])
-    numeric, options = split_process_config(proc_conf, lik_cls)
-    cov_conf = component_config(covariance, "covariance")
-    fixed = dict(fixed or {})
-    fixed_proc, fixed_cov = _split_fixed(fixed, lik_cls, proc_conf["name"])
-    family = CovarianceFamily(cov_conf, b, reg, fixed_cov, estimate, idx)
-    lik = lik_cls(obs, {**options, **{k: v for k, v in fixed_proc.items() if k in ("mean", "stationary")}}, b)
+    return obs, b, _selection(select, b.size)
 
-    # the coefficients in the likelihood: those with a positive eigenvalue
+
+def _active_coefficients(obs: Observations, family: CovarianceFamily, idx: np.ndarray, b: Basis) -> np.ndarray:
+    """The selected coefficients in the likelihood (a positive eigenvalue); data that contradict them raise."""
     active = family.start_eigenvalues > 0
+    moving = obs.moving[idx]
     if not active.any():
         raise InputError(f"{family.name!r} gives every coefficient eigenvalue 0 on {b.describe()}: nothing is random")
-    if np.any(obs.moving & ~active):
-        ks = idx[np.flatnonzero(obs.moving & ~active)]
+    if np.any(moving & ~active):
+        ks = idx[np.flatnonzero(moving & ~active)]
         raise InputError(
             f"coefficient(s) {ks[:8].tolist()} move but covariance {family.name!r} gives them eigenvalue 0, so the "
             "likelihood is zero; use a covariance that gives them variance (e.g. min_level=0) or leave them out "
             "with select="
         )
-    still = idx[np.flatnonzero(active & ~obs.moving)]
+    still = idx[np.flatnonzero(active & ~moving)]
     if still.size:
         raise InputError(
             f"coefficient(s) {still[:8].tolist()} are constant over every path although the covariance gives them a "
             "positive eigenvalue: a constant Gaussian series has no likelihood to fit. Leave them out with select= "
             "(a mask of the basis elements to fit) or check the encoding"
         )
+    return active
 
-    notes: list[str] = []
-    held: dict[str, Any] = {}
-    # process parameters: free unless fixed
+
+def _process_parameters(
+    model: ProcessModel, fixed_proc: Mapping[str, Any], held: dict[str, Any]
+) -> tuple[list[FreeParameter], dict[str, float]]:
+    """The process's free parameters (started inside their search intervals) and its fixed ones."""
     free: list[FreeParameter] = []
-    process_values: dict[str, float] = {}
-    for p in lik.parameters:
+    constant: dict[str, float] = {}
+    for p in model.parameters:
         key = f"process.{p.name}"
+        value = real_parameter(model.params[p.name], key)  # the constructor has checked its range
         if p.name in fixed_proc:
-            high = None if p.transform == "log" else 1.0
-            process_values[p.name] = real_parameter(
-                fixed_proc[p.name], key, low=0.0, high=high, low_open=True, high_open=True
-            )
-            held[key] = process_values[p.name]
+            constant[key] = held[key] = value
             continue
-        start = numeric.get(p.name, _process_default(proc_conf["name"], p.name, reg))
-        if p.transform == "log":
-            start = real_parameter(start, key, low=0.0, low_open=True)
-        else:
-            start = real_parameter(start, key, low=0.0, high=1.0, low_open=True, high_open=True)
-        start = min(max(start, p.lower), p.upper)  # inside the search range
-        free.append(FreeParameter(key, p.transform, p.lower, p.upper, start))
+        start = min(max(value, p.lower), p.upper)
+        free.append(FreeParameter(key, p.transform, p.lower, p.upper, start, logit_range=p.domain))
+    return free, constant
 
-    # the amplitude
-    amp_key: str | None = None
-    held_factor = 1.0
-    sigma_name = lik.amplitude
-    if family.scale_linear and "scale" not in fixed_cov:
-        amp_key = "covariance.scale"
-        if sigma_name is not None:
-            sigma = real_parameter(
-                fixed_proc.get(sigma_name, numeric.get(sigma_name, 1.0)),
-                f"process.{sigma_name}",
-                low=0.0,
-                low_open=True,
-            )
-            held[f"process.{sigma_name}"] = sigma
-            held_factor = sigma**2
-            if sigma_name not in fixed_proc:
-                notes.append(
-                    f"process.{sigma_name} and covariance.scale enter the likelihood only as {sigma_name}^2 * scale: "
-                    f"process.{sigma_name} is held at {sigma:g} and covariance.scale is estimated "
-                    f"({sigma_name}^2 * scale = {sigma:g}^2 * covariance.scale)"
-                )
-    elif sigma_name is not None and sigma_name not in fixed_proc:
-        amp_key = f"process.{sigma_name}"
-    elif sigma_name is not None:
-        sigma = real_parameter(fixed_proc[sigma_name], f"process.{sigma_name}", low=0.0, low_open=True)
-        held[f"process.{sigma_name}"] = sigma
-        held_factor = sigma**2
+
+def _amplitude(
+    model: ProcessModel,
+    family: CovarianceFamily,
+    fixed_proc: Mapping[str, Any],
+    fixed_cov: Mapping[str, Any],
+    held: dict[str, Any],
+    notes: list[str],
+) -> tuple[str | None, float]:
+    """The one amplitude a fit estimates (``None`` if none) and the held factor of the eigenvalues."""
+    name = model.amplitude
     if "scale" in fixed_cov:
         held["covariance.scale"] = fixed_cov["scale"]
-    free.extend(family.parameters())
-    for name in family.cls.parameter_names():
-        key = f"covariance.{name}"
-        if key not in held and name not in family.free and key != amp_key:
-            held[key] = _plain(family.values.get(name))
 
-    obj = _Objective(
-        obs, lik, family, free, amp_key, held_factor, {f"process.{k}": v for k, v in process_values.items()}
-    )
-    n_active = int(np.count_nonzero(active))
-    n_params = len(free) + (1 if amp_key else 0) + lik.mean_parameters * n_active
-    n_obs = lik.count * n_active
-    if n_obs <= n_params:
-        raise InputError(
-            f"{n_obs} scalar observations cannot determine {n_params} parameters; observe more times, paths or "
-            "coefficients, or fix parameters"
-        )
+    def held_value() -> float:
+        value = real_parameter(model.params[name], f"process.{name}", low=0.0, low_open=True)
+        held[f"process.{name}"] = value
+        return value
 
-    v0 = np.array([from_natural(p, p.start) for p in free])
-    bounds = [p.bounds_u() for p in free]
-    converged = True
-    if free:
-        v0 = _grid_start(obj, free, v0, bounds)
-        if not math.isfinite(obj.profile(v0)):
-            raise NumericalError(
-                f"the likelihood of {lik_cls.name!r} with {family.name!r} is zero at the starting values "
-                f"{ {p.key: p.start for p in free} }; give other starting values in the process or covariance config"
-            )
-        v_hat, converged = _optimise(obj, v0, bounds)
-    else:
-        v_hat = v0
-    stats, g = obj.parts(obj.natural(v_hat))
-    if g is None:
-        raise NumericalError("the optimiser left the region where the covariance is valid; give other starting values")
-    amp_hat = obj.amplitude_hat(stats, g) if amp_key else None
-    u_hat = np.concatenate([[math.log(amp_hat)], v_hat]) if amp_key else v_hat.copy()
-    all_free = ([FreeParameter(amp_key, "log", 0.0, math.inf, amp_hat)] if amp_key else []) + free
-
-    # boundary estimates: no standard error, the others conditional on them
-    on_boundary = np.zeros(u_hat.size, dtype=bool)
-    offset = 1 if amp_key else 0
-    for i, p in enumerate(free):
-        lo, hi = bounds[i]
-        x = v_hat[i]
-        if (lo is not None and x - lo < 1e-3) or (hi is not None and hi - x < 1e-3):
-            on_boundary[offset + i] = True
+    if family.scale_linear and "scale" not in fixed_cov:
+        if name is None:
+            return "covariance.scale", 1.0
+        sigma = held_value()
+        if name not in fixed_proc:
             notes.append(
+                f"process.{name} and covariance.scale enter the likelihood only as {name}^2 * scale: "
+                f"process.{name} is held at {sigma:g} and covariance.scale is estimated "
+                f"({name}^2 * scale = {sigma:g}^2 * covariance.scale)"
+            )
+        return "covariance.scale", sigma**2
+    if name is not None and name not in fixed_proc:
+        return f"process.{name}", 1.0
+    if name is not None:
+        return None, held_value() ** 2
+    return None, 1.0
+
+
+def _search(obj: _Objective, setup: _Setup) -> tuple[np.ndarray, bool]:
+    """The maximum of the profile likelihood on the transformed scale, and whether the optimiser converged."""
+    free = setup.free
+    v0 = np.array([from_natural(p, p.start) for p in free])
+    if not free:
+        return v0, True
+    bounds = [p.bounds_u() for p in free]
+    v0 = _grid_start(obj, free, v0, bounds)
+    if not math.isfinite(obj.profile(v0)):
+        raise NumericalError(
+            f"the likelihood of {setup.model.name!r} with {setup.family.name!r} is zero at the starting values "
+            f"{ {p.key: p.start for p in free} }; give other starting values in the process or covariance config"
+        )
+    return _optimise(obj, v0, bounds)
+
+
+def _with_amplitude(obj: _Objective, setup: _Setup, v_hat: np.ndarray) -> tuple[np.ndarray, list[FreeParameter]]:
+    """The estimate with the closed-form amplitude first, ``u = (log a, v)``, and its parameters."""
+    stats, g = obj.parts(obj.natural(v_hat))
+    if g is None or stats is None:
+        raise NumericalError("the optimiser left the region where the model is valid; give other starting values")
+    if not setup.amp_key:
+        return v_hat.copy(), list(setup.free)
+    amp_hat = obj.amplitude_hat(stats, g)
+    return (
+        np.concatenate([[math.log(amp_hat)], v_hat]),
+        [FreeParameter(setup.amp_key, "log", 0.0, math.inf, amp_hat)] + list(setup.free),
+    )
+
+
+def _boundary_estimates(setup: _Setup, v_hat: np.ndarray) -> np.ndarray:
+    """Which estimates sit at the edge of their search range (no standard error); notes say so."""
+    offset = 1 if setup.amp_key else 0
+    on_boundary = np.zeros(v_hat.size + offset, dtype=bool)
+    meaning = {f"process.{e.name}": e.note for e in setup.model.parameters if e.note}
+    for i, p in enumerate(setup.free):
+        lo, hi = p.bounds_u()
+        x = v_hat[i]
+        at_low = lo is not None and x - lo < 1e-3
+        if at_low or (hi is not None and hi - x < 1e-3):
+            on_boundary[offset + i] = True
+            setup.notes.append(
                 f"{p.key} = {to_natural(p, x):.4g} is at the edge of its search range "
                 f"({p.lower:.3g}, {p.upper:.3g}): the likelihood is largest at the boundary, the usual standard error "
                 "does not apply (reported as nan) and likelihood-ratio tests against the boundary are chi-bar-squared "
-                "(Self & Liang 1987)"
-                + ("; for theta this means the data look like Brownian motion" if p.key == "process.theta" else "")
+                "(Self & Liang 1987)" + (f"; at its lower edge {meaning[p.key]}" if at_low and p.key in meaning else "")
             )
+    return on_boundary
+
+
+def _observed_information(
+    obj: _Objective, u_hat: np.ndarray, all_free: list[FreeParameter], on_boundary: np.ndarray, notes: list[str]
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Newton-polished estimate, the inverse observed information of the inner estimates, convergence.
+
+    An estimate whose own finite-difference steps leave the valid region is at the edge of
+    the values its component accepts: it joins the boundary estimates and the rest are
+    polished again.
+    """
     cov_u = np.full((u_hat.size, u_hat.size), np.nan)
+    u_hat = u_hat.copy()
     while True:
         inner = np.flatnonzero(~on_boundary)
         if not inner.size:
-            break
+            return u_hat, cov_u, True
 
         def f_inner(w: np.ndarray, _inner=inner) -> float:
             u = u_hat.copy()
@@ -651,7 +710,6 @@ def fit(
         if not bad.any():
             bad = ~np.all(np.isfinite(hess), axis=1)
         if bad.any():
-            # a finite-difference step left the valid region: the estimate sits at its edge
             for i in inner[bad]:
                 on_boundary[i] = True
                 p = all_free[i]
@@ -663,80 +721,87 @@ def fit(
             continue
         u_hat[inner] = w
         cov_inner = _invert_information(hess, [all_free[i].key for i in inner])
+        cov_u[np.ix_(inner, inner)] = cov_inner
         decrement = float(grad @ cov_inner @ grad)
         if not decrement < 1e-4:
-            converged = False
             notes.append(f"the Newton decrement at the estimate is {decrement:.3g} (not converged)")
-        cov_u[np.ix_(inner, inner)] = cov_inner
-        break
-    loglik = -obj.full(u_hat)
-    if not math.isfinite(loglik):
-        raise NumericalError("the maximised likelihood is not finite; check the data and the starting values")
+            return u_hat, cov_u, False
+        return u_hat, cov_u, True
 
-    # back to the reported parameters
+
+def _reported(
+    all_free: list[FreeParameter], u_hat: np.ndarray, cov_u: np.ndarray, amp_key: str | None
+) -> tuple[dict[str, float], dict[str, float], np.ndarray]:
+    """Estimates, standard errors and covariance on the reported scale, in report order.
+
+    Report order: process parameters, covariance shape parameters, then the amplitude.
+    """
     names = [p.key for p in all_free]
     values = [to_natural(p, float(x)) for p, x in zip(all_free, u_hat)]
     slope = np.array([natural_slope(p, float(x)) for p, x in zip(all_free, u_hat)])
-    if amp_key == "process.sigma":
+    if amp_key is not None and amp_key.startswith("process."):
         # u = log(sigma^2): sigma = exp(u / 2)
         values[0] = math.sqrt(values[0])
         slope[0] = values[0] / 2.0
     vcov = slope[:, None] * cov_u * slope[None, :]
-    # report order: process parameters, covariance shape parameters, then the amplitude
     order = sorted(range(len(names)), key=lambda i: (names[i] == amp_key, not names[i].startswith("process."), i))
     names = [names[i] for i in order]
-    values = [values[i] for i in order]
     vcov = vcov[np.ix_(order, order)]
-    params = dict(zip(names, values))
+    params = dict(zip(names, [values[i] for i in order]))
     stderr = {
         k: float(math.sqrt(vcov[i, i])) if np.isfinite(vcov[i, i]) and vcov[i, i] >= 0 else math.nan
         for i, k in enumerate(names)
     }
+    return params, stderr, vcov
 
-    natural = obj.natural(u_hat[offset:])
+
+def _result(
+    obj: _Objective,
+    setup: _Setup,
+    u_hat: np.ndarray,
+    cov_u: np.ndarray,
+    all_free: list[FreeParameter],
+    converged: bool,
+) -> FitResult:
+    """The :class:`FitResult` at the estimate."""
+    loglik = -obj.full(u_hat)
+    if not math.isfinite(loglik):
+        raise NumericalError("the maximised likelihood is not finite; check the data and the starting values")
+    params, stderr, vcov = _reported(all_free, u_hat, cov_u, setup.amp_key)
+    natural = obj.natural(u_hat[1:] if setup.amp_key else u_hat)
     stats, g = obj.parts(natural)
-    amp = math.exp(float(u_hat[0])) if amp_key else 1.0
+    amp = math.exp(float(u_hat[0])) if setup.amp_key else 1.0
     mean = mean_se = None
+    notes = list(setup.notes)
     if stats.mean is not None:
         mean = stats.mean
-        mean_se = np.sqrt(amp * g / stats.mean_information)[:, None] * np.ones((1, 3))
-    aic = 2.0 * n_params - 2.0 * loglik
-    bic = n_params * math.log(n_obs) - 2.0 * loglik
-    if lik.mean_parameters:
+        mean_se = np.sqrt(amp * g / stats.mean_information)[:, None] * np.ones((1, mean.shape[1]))
+    if stats.mean_parameters:
         notes.append(
-            f"the free OU mean adds {3 * n_active} parameters (3 per coefficient) to k; with few time points the "
-            "scale is biased low by about a factor 1 - 1/(P T) (incidental parameters)"
+            f"the profiled mean adds {stats.mean_parameters * setup.n_active} parameters ({stats.mean_parameters} per "
+            "coefficient) to k; with few time points the scale is biased low by about a factor 1 - 1/(P T) "
+            "(incidental parameters)"
         )
-
-    config = _fitted_config(proc_conf, lik, family, params, held, natural, mean)
-    diag = _diagnostics(
-        obs,
-        lik,
-        np.asarray(b.levels)[idx],
-        np.asarray(b.frequencies, dtype=np.float64)[idx],
-        {k.split(".", 1)[1]: v for k, v in natural.items() if k.startswith("process.")},
-        amp * g,
-        stats,
-    )
+    process_values = {k.split(".", 1)[1]: v for k, v in natural.items() if k.startswith("process.")}
     return FitResult(
-        process=lik_cls.name,
-        covariance=family.name,
+        process=setup.model.name,
+        covariance=setup.family.name,
         params=params,
         stderr=stderr,
         vcov=vcov,
         loglik=float(loglik),
-        aic=float(aic),
-        bic=float(bic),
-        n_obs=int(n_obs),
-        n_params=int(n_params),
-        fixed=held,
+        aic=float(2.0 * setup.n_params - 2.0 * loglik),
+        bic=float(setup.n_params * math.log(setup.n_obs) - 2.0 * loglik),
+        n_obs=int(setup.n_obs),
+        n_params=int(setup.n_params),
+        fixed=setup.held,
         mean=mean,
         mean_stderr=mean_se,
-        config=config,
+        config=_fitted_config(setup, params, process_values),
         converged=converged,
         notes=tuple(notes),
-        diagnostics=diag,
-        method=lik.method,
+        diagnostics=_diagnostics(setup, process_values, amp * g, stats),
+        method=stats.method,
     )
 
 
@@ -744,7 +809,7 @@ def compare_models(
     coefficients: np.ndarray,
     times: np.ndarray,
     *,
-    processes: Sequence[str | Mapping[str, Any]] | Mapping[str, str | Mapping[str, Any]] = DEFAULT_PROCESSES,
+    processes: Sequence[str | Mapping[str, Any]] | Mapping[str, str | Mapping[str, Any]] | None = None,
     covariance: str | Mapping[str, Any] = "power-law",
     basis: Basis | Mapping[str, Any],
     fixed: Mapping[str, Any] | None = None,
@@ -757,7 +822,9 @@ def compare_models(
     ----------
     coefficients, times, covariance, basis, select, registry : as for :func:`fit`.
     processes : names or config tables (labels are the names, which must then be unique),
-        or ``{label: name or config}``; by default ``brownian``, ``ou`` and ``fbm``.
+        or ``{label: name or config}``; by default every registered process with a
+        Gaussian law and no required parameter
+        (:func:`~stochshape.inference.fittable_processes`).
     fixed : as for :func:`fit`; ``"covariance.*"`` keys apply to every model, ``"process.*"``
         keys to the models whose process has that parameter.
 
@@ -768,10 +835,12 @@ def compare_models(
     Raises
     ------
     InputError
-        If the models' likelihoods are not of the same observations (a stationary OU
-        start adds ``x(t_0)``): their AIC and BIC cannot be compared.
+        If the models' likelihoods are not of the same observations (a stationary start
+        adds ``x(t_0)``): their AIC and BIC cannot be compared.
     """
     reg = registry if registry is not None else Registry()
+    if processes is None:
+        processes = fittable_processes(reg)
     if isinstance(processes, Mapping):
         items = [(str(k), v) for k, v in processes.items()]
     else:
@@ -787,11 +856,11 @@ def compare_models(
     results: dict[str, FitResult] = {}
     for label, proc in items:
         conf = component_config(proc, "process")
-        lik_cls = likelihood_class(conf["name"])
+        names = reg.get("process", conf["name"]).parameter_names()
         keep = {}
         for k, v in (fixed or {}).items():
             table, _, name = k.partition(".")
-            if table == "covariance" or name in _process_keys(lik_cls):
+            if table == "covariance" or name in names:
                 keep[k] = v
         results[label] = fit(
             coefficients, times, process=conf, covariance=covariance, basis=b, fixed=keep, select=select, registry=reg
@@ -801,7 +870,7 @@ def compare_models(
         raise InputError(
             "the models' likelihoods use different observations ("
             + ", ".join(f"{k}: n = {r.n_obs}" for k, r in results.items())
-            + "): a stationary OU start includes x(t_0). Compare models conditioned alike"
+            + "): a stationary start includes x(t_0). Compare models conditioned alike"
         )
     best_aic = min(results, key=lambda k: results[k].aic)
     best_bic = min(results, key=lambda k: results[k].bic)
@@ -811,18 +880,10 @@ def compare_models(
 # -- pieces of fit ---------------------------------------------------------------------------
 
 
-def _process_keys(lik_cls: type[ProcessLikelihood]) -> set[str]:
-    keys = {p.name for p in lik_cls.parameters} | set(lik_cls.ignored)
-    if lik_cls.amplitude:
-        keys.add(lik_cls.amplitude)
-    if lik_cls is OULikelihood:
-        keys |= {"mean", "stationary"}
-    return keys
-
-
-def _split_fixed(fixed: Mapping[str, Any], lik_cls: type[ProcessLikelihood], name: str) -> tuple[dict, dict]:
+def _split_fixed(fixed: Mapping[str, Any], cls: type) -> tuple[dict, dict]:
+    """``fixed`` as (process parameters, covariance parameters); a key naming no parameter raises."""
     proc, cov = {}, {}
-    allowed = _process_keys(lik_cls)
+    allowed = cls.parameter_names()
     for key, value in fixed.items():
         table, _, param = str(key).partition(".")
         if table == "process" and param in allowed:
@@ -831,18 +892,10 @@ def _split_fixed(fixed: Mapping[str, Any], lik_cls: type[ProcessLikelihood], nam
             cov[param] = value
         else:
             raise InvalidParameterError(
-                f"fixed key {key!r} names no parameter: use 'process.<name>' (for {name!r}: "
+                f"fixed key {key!r} names no parameter: use 'process.<name>' (for {cls.name!r}: "
                 f"{', '.join(sorted(allowed)) or 'none'}) or 'covariance.<name>'"
             )
     return proc, cov
-
-
-def _process_default(name: str, param: str, reg: Registry) -> float:
-    import inspect
-
-    cls = reg.get("process", name)
-    default = inspect.signature(cls.__init__).parameters[param].default
-    return float(default)
 
 
 def _grid_start(obj: _Objective, free: list[FreeParameter], v0: np.ndarray, bounds) -> np.ndarray:
@@ -918,30 +971,30 @@ def _invert_information(hess: np.ndarray, names: list[str]) -> np.ndarray:
     return np.linalg.inv(corr) / np.outer(d, d)
 
 
-def _fitted_config(proc_conf, lik, family, params, held, natural, mean) -> dict[str, Any]:
-    proc = {"name": lik.name}
-    for k, v in {**held, **params}.items():
-        if k.startswith("process."):
-            proc[k.split(".", 1)[1]] = v
-    for k, v in natural.items():
-        if k.startswith("process."):
-            proc[k.split(".", 1)[1]] = v
-    for k in ("mean", "stationary"):
-        if k in proc_conf:
-            proc[k] = _plain(proc_conf[k])
-    if mean is not None:
-        proc["mean"] = mean.tolist()
-    cov_values = {k.split(".", 1)[1]: v for k, v in {**held, **params}.items() if k.startswith("covariance.")}
-    return {"process": proc, "covariance": family.config(cov_values)}
+def _fitted_config(setup: _Setup, params: Mapping[str, float], process_values: Mapping[str, float]) -> dict[str, Any]:
+    """``{"process": ..., "covariance": ...}`` tables of the fitted model (profiled quantities put in)."""
+    values = {
+        k.split(".", 1)[1]: v for k, v in {**setup.held, **params}.items() if k.startswith("process.")
+    }
+    model = setup.model
+    fitted = model.cls(**{**model.params, **values, **process_values})
+    full = model.full_statistics(process_values)
+    if full is not None:
+        fitted = fitted.profiled(full)
+    cov_values = {k.split(".", 1)[1]: v for k, v in {**setup.held, **params}.items() if k.startswith("covariance.")}
+    return {"process": fitted.to_config(), "covariance": setup.family.config(cov_values)}
 
 
 def _diagnostics(
-    obs: Observations, lik: ProcessLikelihood, levels: np.ndarray, freq: np.ndarray, values, eigenvalues, stats
+    setup: _Setup, process_values: Mapping[str, float], eigenvalues: np.ndarray, stats: PathStatistics
 ) -> dict[str, Any]:
     """Per level: empirical and fitted mean squared increment per unit time; the pooled lag-1 correlation."""
-    d = obs.increments  # (P, T, K, 3)
+    obs, idx = setup.obs, setup.index
+    levels = np.asarray(setup.basis.levels)[idx]
+    freq = np.asarray(setup.basis.frequencies, dtype=np.float64)[idx]
+    d = obs.increments[:, :, idx]  # (P, T, K', 3)
     dt = obs.steps
-    var, lag, mean = lik.increment_moments(values, stats)
+    var, lag, mean = setup.model.increment_moments(process_values, stats)
     lam = np.asarray(eigenvalues, dtype=np.float64)
     active = lam > 0
     ms = np.einsum("ptkc,t->k", d * d, 1.0 / dt) / (3 * obs.n_paths * obs.n_steps)
@@ -970,7 +1023,7 @@ def _diagnostics(
         m_first += float(np.einsum("ptkc,k->", mean[:, :-1] ** 2, w))
         m_second += float(np.einsum("ptkc,k->", mean[:, 1:] ** 2, w))
     out["lag1_empirical"] = cross / math.sqrt(first * second) if first > 0 and second > 0 else math.nan
-    out["lag1_fitted"] = m_cross / math.sqrt(m_first * m_second)
+    out["lag1_fitted"] = m_cross / math.sqrt(m_first * m_second) if m_first > 0 and m_second > 0 else math.nan
     return out
 
 

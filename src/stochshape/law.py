@@ -1,0 +1,247 @@
+"""The Gaussian law of a coefficient process, in the form fitting, conditioning and trees use.
+
+A :class:`~stochshape.Process` with a Gaussian law states it through its interface
+(:meth:`~stochshape.Process.law`, :meth:`~stochshape.Process.time_covariance`,
+:meth:`~stochshape.Process.path_statistics`); this module holds the values that
+interface returns and the generic computations built on them, so that nothing outside a
+process's own plugin repeats its formulas.
+
+The model: every coordinate of coefficient ``k`` of every observed path is an independent
+real Gaussian series whose covariance in time is ``a^2 lambda_k S_k``, with ``lambda_k``
+the covariance's eigenvalue, ``a`` the process's amplitude parameter (``1`` without one)
+and ``S_k`` a *unit* covariance in time that depends on the other process parameters
+only (the same for every ``k`` for the built-in processes). The log-likelihood of the
+paths is then a sum over coefficients of
+
+    -1/2 [ n log(2 pi a^2 lambda_k) + log det S_k + q_k / (a^2 lambda_k) ],
+
+with ``n`` scalars per coefficient and ``q_k`` the quadratic form of the residuals in
+``S_k^{-1}``, summed over paths and coordinates. :class:`PathStatistics` holds
+``(q_k, log det, n)``: a fit profiles a multiplicative scale in closed form and computes
+the time structure once for every coefficient.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .errors import InvalidParameterError, NumericalError
+
+__all__ = [
+    "GaussianLaw",
+    "Estimable",
+    "PathStatistics",
+    "TRANSFORMS",
+    "gaussian_statistics",
+    "increment_moments",
+]
+
+#: The scales on which an estimable parameter can be searched: ``log`` (positive),
+#: ``logit`` (inside an open interval, :attr:`Estimable.domain`), ``identity``.
+TRANSFORMS: tuple[str, ...] = ("log", "logit", "identity")
+
+
+@dataclass(frozen=True)
+class GaussianLaw:
+    """The exact law of a Gaussian coefficient process on a time grid.
+
+    Coefficients and coordinates are independent; coefficient ``k`` has the same law in
+    each of its three coordinates.
+
+    Attributes
+    ----------
+    mean : (T+1, K, 3) mean of ``x_k(t_i)``.
+    covariance : (K, T+1, T+1) covariance ``Cov(x_k(t_i), x_k(t_j))`` of each coordinate.
+    """
+
+    mean: np.ndarray
+    covariance: np.ndarray
+
+
+@dataclass(frozen=True)
+class Estimable:
+    """A parameter of a process's law that a fit may estimate.
+
+    Attributes
+    ----------
+    name : the constructor parameter (``"theta"``, ``"hurst"``).
+    transform : one of :data:`TRANSFORMS`: the scale the optimiser and the
+        finite-difference Hessian work on.
+    lower, upper : the search interval (natural scale); an estimate at its edge is reported
+        as on the boundary, without a standard error.
+    domain : the open interval a ``logit`` maps onto (ignored by the other transforms).
+    note : what an estimate at the lower edge means, added to the fit's notes (optional).
+    """
+
+    name: str
+    transform: str
+    lower: float
+    upper: float
+    domain: tuple[float, float] = (0.0, 1.0)
+    note: str = ""
+
+    def __post_init__(self) -> None:
+        if self.transform not in TRANSFORMS:
+            raise InvalidParameterError(
+                f"estimable parameter {self.name!r} has transform {self.transform!r}; use one of {', '.join(TRANSFORMS)}"
+            )
+        if not self.lower < self.upper:
+            raise InvalidParameterError(
+                f"estimable parameter {self.name!r} has the empty search interval ({self.lower}, {self.upper}): "
+                "give lower < upper"
+            )
+
+
+@dataclass(frozen=True)
+class PathStatistics:
+    """Sufficient statistics of observed paths for unit eigenvalues and unit amplitude.
+
+    Attributes
+    ----------
+    quad : (K,) ``q_k``: residual quadratic forms ``r^T S_k^{-1} r`` of coefficient ``k``,
+        summed over paths and coordinates (``inf`` where an observation the law fixes
+        differs from its value: the likelihood is zero).
+    logdet : ``log det S_k`` summed over the ``3 P`` series of one coefficient: a float
+        (the same for every coefficient) or ``(K,)``.
+    count : scalar observations per coefficient in the likelihood (``3 P T`` when the start
+        is given and every other time is random).
+    mean : (K, 3) a mean profiled out in closed form (generalised least squares), else ``None``.
+    mean_information : (K,) ``Var(mean[k, c]) = a^2 lambda_k / mean_information[k]``; with ``mean``.
+    mean_parameters : scalar mean parameters profiled per coefficient (counted in AIC/BIC).
+    method : how the statistics were computed, for reports (``"exact"``, ``"durbin-levinson"``, ...).
+    """
+
+    quad: np.ndarray
+    logdet: float | np.ndarray
+    count: int
+    mean: np.ndarray | None = None
+    mean_information: np.ndarray | None = None
+    mean_parameters: int = 0
+    method: str = "exact"
+
+    def select(self, index: np.ndarray) -> PathStatistics:
+        """The statistics of the coefficients ``index`` only."""
+        logdet = self.logdet if np.ndim(self.logdet) == 0 else np.asarray(self.logdet)[index]
+        return replace(
+            self,
+            quad=self.quad[index],
+            logdet=logdet,
+            mean=None if self.mean is None else self.mean[index],
+            mean_information=None if self.mean_information is None else self.mean_information[index],
+        )
+
+    def log_likelihood(self, variances: np.ndarray, active: np.ndarray | None = None) -> float:
+        """The log-likelihood for per-coefficient scales ``variances = a^2 lambda (K,)``.
+
+        Parameters
+        ----------
+        variances : (K,) the factor of ``S_k`` for each coefficient.
+        active : (K,) bool, the coefficients in the likelihood (default: all).
+
+        Returns
+        -------
+        float
+            ``-inf`` when an active coefficient has a non-positive or non-finite variance.
+        """
+        lam = np.asarray(variances, dtype=np.float64)
+        if active is None:
+            active = np.ones(lam.shape, dtype=bool)
+        lam = lam[active]
+        if not np.all(lam > 0) or not np.all(np.isfinite(lam)):
+            return -math.inf
+        n = self.count
+        if np.ndim(self.logdet) == 0:
+            logdet = lam.size * float(self.logdet)
+        else:
+            logdet = float(np.sum(np.asarray(self.logdet)[active]))
+        return -0.5 * float(
+            n * lam.size * math.log(2.0 * math.pi)
+            + n * np.sum(np.log(lam))
+            + logdet
+            + np.sum(self.quad[active] / lam)
+        )
+
+
+def gaussian_statistics(means: np.ndarray, covariance: np.ndarray, paths: np.ndarray) -> PathStatistics:
+    """Path statistics from a dense Gaussian law: the fallback for any process that has one.
+
+    Time points whose variance is zero (a given start, the pinned end of a bridge) are
+    fixed by the law: they leave the likelihood when the observations equal the law's
+    mean there (to ``1e-9`` of the data's size), and make it zero (``quad = inf``)
+    otherwise. The others are one Gaussian vector per series, factored by Cholesky:
+    ``O(T^3)`` per distinct covariance and ``O(T^2)`` per series.
+
+    Parameters
+    ----------
+    means : (P, T+1, K, 3) the law's mean for each path (its start given).
+    covariance : (K, T+1, T+1) unit covariance in time of each coefficient.
+    paths : (P, T+1, K, 3) observations.
+
+    Raises
+    ------
+    NumericalError
+        If a covariance is not positive definite on the random time points.
+    """
+    import scipy.linalg
+
+    P, n_times, K, _ = paths.shape
+    resid = np.asarray(paths, dtype=np.float64) - means
+    size = max(float(np.max(np.abs(paths))), np.finfo(float).tiny)
+    quad = np.empty(K)
+    logdet = np.empty(K)
+    counts = set()
+    same = bool(np.all(covariance == covariance[:1]))
+    factor: tuple | None = None
+    for k in range(K):
+        cov = covariance[k]
+        var = np.diag(cov)
+        free = var > 1e-12 * max(float(var.max()), np.finfo(float).tiny)
+        counts.add(int(free.sum()))
+        fixed_gap = np.abs(resid[:, ~free, k]).max(initial=0.0)
+        if factor is None or not same:
+            try:
+                chol = scipy.linalg.cholesky(cov[np.ix_(free, free)], lower=True)
+            except np.linalg.LinAlgError as exc:
+                raise NumericalError(
+                    f"the law's covariance in time of coefficient {k} is not positive definite on its random "
+                    f"times: {exc}; check the process's law"
+                ) from None
+            factor = (chol, 2.0 * float(np.sum(np.log(np.diag(chol)))))
+        chol, ld = factor
+        series = resid[:, free, k].transpose(1, 0, 2).reshape(int(free.sum()), -1)  # (n, P * 3)
+        z = scipy.linalg.solve_triangular(chol, series, lower=True)
+        quad[k] = math.inf if fixed_gap > 1e-9 * size else float(np.sum(z * z))
+        logdet[k] = 3 * P * ld
+    if len(counts) != 1:
+        raise NumericalError(
+            "the law fixes different time points for different coefficients; a fit needs the same observed "
+            "times for each: check the process's law"
+        )
+    count = 3 * P * counts.pop()
+    return PathStatistics(
+        quad=quad, logdet=float(logdet[0]) if same else logdet, count=count, method="dense-gaussian"
+    )
+
+
+def increment_moments(covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Variances and lag-1 covariances of the increments of a series with covariance ``S``.
+
+    Parameters
+    ----------
+    covariance : (T+1, T+1) covariance in time ``S``.
+
+    Returns
+    -------
+    variance : (T,) ``Var(x_{i+1} - x_i)``.
+    lag : (T-1,) ``Cov(x_{i+1} - x_i, x_{i+2} - x_{i+1})``.
+    """
+    S = np.asarray(covariance, dtype=np.float64)
+    d = np.diag(S)
+    off = np.diag(S, 1)
+    variance = d[1:] + d[:-1] - 2.0 * off
+    skip = np.diag(S, 2)
+    lag = off[1:] - d[1:-1] - skip + off[:-1]
+    return variance, lag
