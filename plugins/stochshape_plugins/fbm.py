@@ -341,10 +341,10 @@ class FractionalBrownianMotion(Process):
         else:
             cov = self.time_covariance(times)[1:, 1:]
             try:
-                chol = scipy.linalg.cholesky(cov, lower=True)
+                chol = np.linalg.cholesky(cov)
             except np.linalg.LinAlgError as exc:
                 raise NumericalError(f"the fBM covariance (H={H}) on this grid is not positive definite: {exc}") from None
-            z = scipy.linalg.solve_triangular(chol, series, lower=True)
+            z = np.linalg.solve(chol, series)  # numpy's LAPACK, as the rest of the evaluation
             per_series = np.einsum("ij,ij->j", z, z)
             logdet = 2.0 * float(np.sum(np.log(np.diag(chol))))
         quad = per_series.reshape(P, K, 3).sum(axis=(0, 2))

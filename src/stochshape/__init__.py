@@ -31,7 +31,7 @@ from .errors import (
 from .hookspecs import hookimpl
 from .mesh import Mesh
 from .parameterisation import Parameterisation, SphericalMap
-from .process import GaussianLaw, Process
+from .process import Estimable, GaussianLaw, PathStatistics, Process
 from .quality import MapQuality
 from .registry import Registry
 from .simulator import PreparedRun, Simulator, Trajectory, run_config
@@ -56,6 +56,7 @@ __all__ = [
     "ConfigError",
     "Covariance",
     "DuplicateComponentError",
+    "Estimable",
     "FoldedMapError",
     "FoldWarning",
     "GaussianLaw",
@@ -68,6 +69,7 @@ __all__ = [
     "MeshError",
     "NumericalError",
     "Parameterisation",
+    "PathStatistics",
     "PluginError",
     "RecordWarning",
     "ResourceError",

@@ -172,7 +172,8 @@ def gaussian_statistics(means: np.ndarray, covariance: np.ndarray, paths: np.nda
     fixed by the law: they leave the likelihood when the observations equal the law's
     mean there (to ``1e-9`` of the data's size), and make it zero (``quad = inf``)
     otherwise. The others are one Gaussian vector per series, factored by Cholesky:
-    ``O(T^3)`` per distinct covariance and ``O(T^2)`` per series.
+    ``O(T^3)`` per distinct covariance and ``O(T^2)`` per series, all series of one
+    covariance in one solve.
 
     Parameters
     ----------
@@ -185,36 +186,34 @@ def gaussian_statistics(means: np.ndarray, covariance: np.ndarray, paths: np.nda
     NumericalError
         If a covariance is not positive definite on the random time points.
     """
-    import scipy.linalg
-
     P, n_times, K, _ = paths.shape
     resid = np.asarray(paths, dtype=np.float64) - means
     size = max(float(np.max(np.abs(paths))), np.finfo(float).tiny)
+    same = bool(np.all(covariance == covariance[:1]))
+    groups = [np.arange(K)] if same else [np.array([k]) for k in range(K)]
     quad = np.empty(K)
     logdet = np.empty(K)
     counts = set()
-    same = bool(np.all(covariance == covariance[:1]))
-    factor: tuple | None = None
-    for k in range(K):
-        cov = covariance[k]
+    for ks in groups:
+        cov = covariance[ks[0]]
         var = np.diag(cov)
         free = var > 1e-12 * max(float(var.max()), np.finfo(float).tiny)
-        counts.add(int(free.sum()))
-        fixed_gap = np.abs(resid[:, ~free, k]).max(initial=0.0)
-        if factor is None or not same:
-            try:
-                chol = scipy.linalg.cholesky(cov[np.ix_(free, free)], lower=True)
-            except np.linalg.LinAlgError as exc:
-                raise NumericalError(
-                    f"the law's covariance in time of coefficient {k} is not positive definite on its random "
-                    f"times: {exc}; check the process's law"
-                ) from None
-            factor = (chol, 2.0 * float(np.sum(np.log(np.diag(chol)))))
-        chol, ld = factor
-        series = resid[:, free, k].transpose(1, 0, 2).reshape(int(free.sum()), -1)  # (n, P * 3)
-        z = scipy.linalg.solve_triangular(chol, series, lower=True)
-        quad[k] = math.inf if fixed_gap > 1e-9 * size else float(np.sum(z * z))
-        logdet[k] = 3 * P * ld
+        n_free = int(free.sum())
+        counts.add(n_free)
+        try:
+            chol = np.linalg.cholesky(cov[np.ix_(free, free)])
+        except np.linalg.LinAlgError as exc:
+            raise NumericalError(
+                f"the law's covariance in time of coefficient {int(ks[0])} is not positive definite on its random "
+                f"times: {exc}; check the process's law"
+            ) from None
+        # every series of these coefficients in one triangular solve: (n_free, P * |ks| * 3)
+        series = resid[:, free][:, :, ks].transpose(1, 0, 2, 3).reshape(n_free, -1)
+        z = np.linalg.solve(chol, series)  # numpy's LAPACK: no second thread pool beside numpy's own
+        quad[ks] = np.einsum("ij,ij->j", z, z).reshape(P, ks.size, 3).sum(axis=(0, 2))
+        gap = np.abs(resid[:, ~free][:, :, ks]).max(axis=(0, 1, 3), initial=0.0)  # (|ks|,)
+        quad[ks[gap > 1e-9 * size]] = math.inf
+        logdet[ks] = 3 * P * 2.0 * float(np.sum(np.log(np.diag(chol))))
     if len(counts) != 1:
         raise NumericalError(
             "the law fixes different time points for different coefficients; a fit needs the same observed "

@@ -36,8 +36,8 @@ process config, its default otherwise, and listed in :attr:`FitResult.fixed`; th
 is ``sigma_held^2 * covariance.scale``); otherwise ``"process.<amplitude>"`` (when
 ``covariance.scale`` is fixed or the family has none). Without a process amplitude,
 ``covariance.scale`` is in units of squared coefficient per unit of the process's time
-structure (per unit time for a Brownian law, per unit time to the power ``2H`` for a
-fractional one), so rates refer to the units of ``times``.
+structure ``S`` (per unit time when ``S`` grows like time, per unit time to the power
+``2H`` when it grows like ``t^{2H}``), so rates refer to the units of ``times``.
 
 References
 ----------
@@ -85,7 +85,7 @@ class FitResult:
     ----------
     process, covariance : the fitted families' names.
     params : ``{key: estimate}`` of the estimated scalar parameters only, keyed like config
-        entries (``"process.theta"``, ``"process.hurst"``, ``"covariance.alpha"``,
+        entries (``"process.<estimable parameter>"``, ``"covariance.alpha"``,
         ``"covariance.scale"``, ...).
     stderr : ``{key: standard error}`` for the same keys, from the observed information
         (``nan`` for a parameter on the boundary of its search range, see :attr:`notes`).
@@ -93,14 +93,14 @@ class FitResult:
     loglik : the maximised log-likelihood (natural log).
     aic, bic : ``2 k - 2 loglik`` and ``k log(n_obs) - 2 loglik``.
     n_obs : scalar observations in the likelihood: ``3 P T`` per coefficient (paths x
-        steps x coordinates; ``3 P (T + 1)`` for a stationary OU start), over the
+        steps x coordinates; ``3 P (T + 1)`` for a stationary start), over the
         coefficients with a non-zero eigenvalue.
     n_params : ``k``, estimated scalars: ``len(params)`` plus ``3`` per coefficient for a
-        free OU mean.
+        profiled mean (:attr:`PathStatistics.mean_parameters <stochshape.law.PathStatistics.mean_parameters>`).
     fixed : parameters held at a value: given in ``fixed``, held for identifiability
         (``"process.sigma"`` when ``covariance.scale`` is estimated), or not estimated.
-    mean, mean_stderr : (K, 3) the estimated OU mean and its standard errors given
-        ``theta`` (``mean="free"`` only), else ``None``.
+    mean, mean_stderr : (K, 3) a mean the process's statistics profile (a free mean) and its
+        standard errors given the other parameters, else ``None``.
     config : ``{"process": {...}, "covariance": {...}}`` tables that rebuild the fitted model.
     converged : whether the optimiser and the Newton polish met their tolerances.
     notes : what a reader of the numbers must know (identifiability, boundaries).
@@ -108,7 +108,7 @@ class FitResult:
         ``empirical`` and ``fitted`` mean of ``(x(t_{i+1}) - x(t_i))^2 / dt_i``; and
         ``lag1_empirical``, ``lag1_fitted``: the lag-1 correlation of the increments, pooled
         over coefficients weighted by ``1 / (a lambda_k)`` (what separates the processes:
-        0 for Brownian motion, negative for OU, ``2^{2H-1} - 1`` for fBM on an even grid).
+        0 for independent increments, negative for mean reversion, positive for persistence).
     method : how the likelihood was computed (``"exact"``, ``"durbin-levinson"``, ``"cholesky"``).
     """
 
@@ -418,7 +418,7 @@ def fit(
     coefficients: np.ndarray,
     times: np.ndarray,
     *,
-    process: str | Mapping[str, Any] = "ou",
+    process: str | Mapping[str, Any],
     covariance: str | Mapping[str, Any] = "power-law",
     basis: Basis | Mapping[str, Any],
     fixed: Mapping[str, Any] | None = None,

@@ -13,7 +13,7 @@ combines the statistics with the eigenvalues. It never names a process: any regi
 process with a law is fitted the same way.
 
 What the likelihood conditions on: the time points the law fixes (a path's given start,
-the pinned end of a bridge) are known, so the density is that of the other
+a pinned end point) are known, so the density is that of the other
 observations; a process whose start is random (a stationary start) includes it.
 """
 
@@ -217,7 +217,7 @@ def log_likelihood(
     coefficients: np.ndarray,
     times: np.ndarray,
     *,
-    process: str | Mapping[str, Any] | Process = "brownian",
+    process: str | Mapping[str, Any] | Process,
     covariance: str | Mapping[str, Any] | Covariance | None = None,
     basis: Basis | Mapping[str, Any] | None = None,
     eigenvalues: np.ndarray | None = None,

@@ -15,7 +15,7 @@ __all__ = ["Observations", "as_observations", "MIN_TIMES", "EVEN_GRID_RTOL"]
 #: The fewest time points a fit accepts: two increments per series.
 MIN_TIMES = 3
 
-#: Relative tolerance on the steps of an even grid (the one the ``fbm`` process uses).
+#: Relative tolerance on the steps of an even grid (:attr:`Observations.even`).
 EVEN_GRID_RTOL = 1e-9
 
 
@@ -28,7 +28,7 @@ class Observations:
     paths : (P, T+1, K, 3) coefficient paths: path ``p``, time ``i``, basis element ``k``,
         coordinate ``c``.
     times : (T+1,) strictly increasing observation times, in the units the fitted rates
-        (``theta``, ``scale`` per unit time) refer to.
+        (a rate, a ``scale`` per unit time) refer to.
     """
 
     paths: np.ndarray

@@ -1,11 +1,13 @@
 """Which parameters a fit estimates, on which scale, and how the covariance's eigenvalues follow.
 
 A fitted parameter is named like a config entry, ``"<table>.<parameter>"``:
-``"process.theta"``, ``"process.hurst"``, ``"process.sigma"``, ``"covariance.alpha"``,
-``"covariance.scale"``, ... The optimiser and the finite-difference Hessian work on a
-transformed, unbounded scale ``u``: ``log`` for positive parameters (``theta``, a scale,
-``sigma``), a logit for the Hurst index, the identity for the other covariance
-parameters (decay exponents); standard errors are carried back by the delta method.
+``"process.<name>"`` for a process's estimable parameters and its amplitude,
+``"covariance.alpha"``, ``"covariance.scale"``, ... The optimiser and the finite-difference
+Hessian work on a transformed, unbounded scale ``u``: the scale each process parameter
+declares (:class:`~stochshape.law.Estimable`: ``log`` for a positive rate, a logit for
+an index in an interval), ``log`` for a scale or an amplitude, the identity for the other
+covariance parameters (decay exponents); standard errors are carried back by the delta
+method.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ class FreeParameter:
 
     Attributes
     ----------
-    key : ``"process.theta"``, ``"covariance.alpha"``, ...
+    key : ``"process.<name>"``, ``"covariance.alpha"``, ...
     transform : ``"log"``, ``"logit"`` or ``"identity"``.
     lower, upper : natural bounds: the open interval of a logit, and the search interval
         (``-inf``/``inf`` when unbounded) where an estimate counts as on the boundary.

@@ -104,7 +104,7 @@ def write_report(
     ``fit.json`` holds :meth:`FitResult.as_dict`: ``process``, ``covariance``, ``params``,
     ``stderr``, ``vcov``, ``loglik``, ``aic``, ``bic``, ``n_obs``, ``n_params``, ``fixed``,
     ``config``, ``converged``, ``method``, ``notes``, ``diagnostics`` (and ``mean``,
-    ``mean_stderr`` for a free OU mean); ``nan`` is written as ``null``.
+    ``mean_stderr`` for a profiled mean); ``nan`` is written as ``null``.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

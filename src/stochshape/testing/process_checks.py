@@ -119,6 +119,56 @@ def check_exact_law(cls, params) -> None:
         assert np.all(np.abs(samples[k][:, fixed]) < 1e-9), "a time the law says is deterministic varies"
 
 
+@applies_when(_no_law)
+def check_likelihood_matches_law(cls, params) -> None:
+    """The law is linear in the eigenvalues, and the likelihood equals the law's dense density.
+
+    Checks that ``law()`` scales its covariance with the eigenvalues and not its mean, that
+    :meth:`~stochshape.Process.time_covariance` times ``a^2 lambda_k`` is the law's
+    covariance, and that :meth:`~stochshape.Process.log_likelihood` (through the process's
+    own :meth:`~stochshape.Process.path_statistics`, fast path or not) equals the sum of
+    multivariate normal log-densities of each series on the times the law leaves random,
+    to ``1e-9`` relative.
+    """
+    reason = _no_law(cls, params)
+    if reason:
+        raise CheckSkipped(reason)
+    proc = cls(**params)
+    t = _grid(proc)
+    x0 = _x0()
+    law = proc.law(x0, t, EIGENVALUES)
+    double = proc.law(x0, t, 2.0 * EIGENVALUES)
+    scale = np.abs(law.covariance).max()
+    assert np.allclose(double.covariance, 2.0 * law.covariance, rtol=1e-12, atol=1e-14 * scale), (
+        "law(): doubling the eigenvalues does not double the covariance; a fit assumes a^2 lambda_k S"
+    )
+    assert np.allclose(double.mean, law.mean, rtol=1e-12, atol=1e-14), "law(): the mean depends on the eigenvalues"
+    a = proc.amplitude_value()
+    S = proc.time_covariance(t)
+    assert S is not None and S.shape == (len(t), len(t)), "time_covariance() must return (T+1, T+1)"
+    expected = (a * a) * EIGENVALUES[:, None, None] * S[None]
+    assert np.allclose(law.covariance, expected, rtol=1e-10, atol=1e-14 * scale), (
+        "time_covariance() times a^2 lambda_k differs from law().covariance"
+    )
+    paths = proc.simulate_paths(x0, t, EIGENVALUES, path_generators(7, 2))
+    try:
+        ours = proc.log_likelihood(paths, t, EIGENVALUES)
+    except InputError as exc:
+        raise CheckSkipped(f"process {cls.name!r} with {dict(params)} has no likelihood of its own paths: {exc}") from None
+    dense = 0.0
+    for p in range(paths.shape[0]):
+        path_law = proc.law(paths[p, 0], t, EIGENVALUES)
+        for k in range(EIGENVALUES.size):
+            cov = path_law.covariance[k]
+            random = np.diag(cov) > 1e-12 * np.diag(cov).max()
+            mvn = scipy.stats.multivariate_normal(path_law.mean[random, k, 0] * 0.0, cov[np.ix_(random, random)])
+            for c in range(3):
+                dense += float(mvn.logpdf(paths[p, random, k, c] - path_law.mean[random, k, c]))
+    assert np.isclose(ours, dense, rtol=1e-9, atol=1e-9), (
+        f"log_likelihood() = {ours:.10g} but the law's dense density is {dense:.10g}"
+    )
+
+
 def _state_dependent(cls, params=None) -> str | None:
     if not cls.state_independent:
         return f"process {cls.name!r} is not declared state_independent"
@@ -164,4 +214,11 @@ def check_bad_input(cls, params) -> None:
             raise AssertionError(f"simulate() with {what} did not raise InputError")
 
 
-CHECKS = (check_paths_shape_and_start, check_reproducible, check_exact_law, check_state_independence, check_bad_input)
+CHECKS = (
+    check_paths_shape_and_start,
+    check_reproducible,
+    check_exact_law,
+    check_likelihood_matches_law,
+    check_state_independence,
+    check_bad_input,
+)
