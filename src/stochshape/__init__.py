@@ -7,6 +7,7 @@ interchangeable parts (:class:`Basis`, :class:`Parameterisation`, :class:`Covari
 :class:`Simulator`.
 """
 
+from ._version import __version__
 from .basis import Basis
 from .component import KINDS, Component
 from .covariance import Covariance
@@ -37,7 +38,6 @@ from .registry import Registry
 from .simulator import PreparedRun, Simulator, Trajectory, run_config
 from .store import Run, load
 
-__version__ = "0.1.0"
 
 
 def __getattr__(name: str):

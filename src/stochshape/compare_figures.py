@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .atomic import atomic_path
-from .compare import MEASURES, MODES, Comparison
+from .compare_results import MEASURES, MODES, Comparison
 from .errors import InvalidParameterError
 
 if TYPE_CHECKING:

@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 from .atomic import atomic_path
-from .compare import MEASURES, MODES, Comparison, ComparisonRow, SkippedRow
+from .compare_results import MEASURES, MODES, Comparison, ComparisonRow, SkippedRow
 from .errors import InvalidParameterError
 
 __all__ = [

@@ -22,15 +22,23 @@ a coefficient with ``lambda_k = 0`` has no prior variance and stays at ``m_k``.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
 from .errors import InputError, NumericalError
 from .validation import as_array, as_eigenvalues, as_unit_points, real_parameter
 
-if TYPE_CHECKING:
-    from .basis import Basis
+
+class Basis(Protocol):
+    """What a fit needs of a :class:`stochshape.Basis` (named structurally: ``basis`` imports this module)."""
+
+    @property
+    def size(self) -> int: ...
+
+    def evaluate(self, points: np.ndarray) -> np.ndarray: ...
+
+    def describe(self) -> str: ...
 
 __all__ = ["RIDGE", "GRAM_RCOND", "fit_coefficients", "normal_equations", "solve_normal_equations"]
 

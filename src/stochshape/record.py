@@ -28,7 +28,7 @@ __all__ = ["make_record", "check_record"]
 
 def make_record(config: Mapping[str, Any], mesh: Mesh, registry: Registry | None = None) -> dict[str, Any]:
     """The ``[record]`` table of a run of ``config`` on ``mesh``."""
-    from . import __version__
+    from ._version import __version__
 
     reg = registry if registry is not None else Registry()
     plugins = {}
@@ -52,7 +52,7 @@ def make_record(config: Mapping[str, Any], mesh: Mesh, registry: Registry | None
 
 def check_record(record: Mapping[str, Any], mesh: Mesh) -> None:
     """Warn when a rerun's mesh file or versions differ from a run's ``[record]``."""
-    from . import __version__
+    from ._version import __version__
 
     expected = record.get("mesh_sha256")
     if expected and mesh.sha256 and expected != mesh.sha256:

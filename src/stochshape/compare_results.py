@@ -1,0 +1,114 @@
+"""What a reconstruction comparison measured: its rows, its skips and the names of its measures.
+
+:mod:`stochshape.compare` computes a :class:`Comparison`; :mod:`stochshape.compare_report`
+and :mod:`stochshape.compare_figures` write it. The values live here, apart from both, so
+that neither writer imports the module that computes them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["ALL", "MEASURES", "MODES", "SKIP_CAUSES", "Comparison", "ComparisonRow", "SkippedRow"]
+
+#: How ``K`` coefficients are chosen.
+MODES: tuple[str, ...] = ("linear", "best")
+#: The error measures of a row, by field name; functions have ``rel_l2`` only.
+MEASURES: dict[str, str] = {
+    "rel_l2": "relative L2 error",
+    "rms": "RMS vertex distance",
+    "chamfer": "Chamfer distance",
+    "hausdorff": "Hausdorff distance",
+}
+#: Why a combination was not measured (:attr:`SkippedRow.cause`):
+#:
+#: * ``map-refused``: the parameterisation rejects the mesh (a
+#:   :class:`~stochshape.errors.MeshError`, such as a conformal map of a genus-1 mesh, or a
+#:   :class:`~stochshape.errors.NumericalError` of the map);
+#: * ``map-folds``: the map folds triangles (:class:`~stochshape.errors.FoldedMapError`),
+#:   and folds are not allowed;
+#: * ``too-few-vertices``: the basis holding the budget has more than ``V / 2`` elements;
+#: * ``no-size``: the basis cannot be built with that many elements (``with_size``
+#:   raises);
+#: * ``fit-singular``: the least-squares fit is singular.
+SKIP_CAUSES: tuple[str, ...] = ("map-refused", "map-folds", "too-few-vertices", "no-size", "fit-singular")
+#: Stands for every basis, budget or mode in a :class:`SkippedRow`.
+ALL = "all"
+
+@dataclass(frozen=True)
+class ComparisonRow:
+    """One measurement: an input, a map, a basis, a budget and a mode (module docstring)."""
+
+    input: str
+    kind: str  # "function" or "mesh"
+    parameterisation: str  # "-" for functions
+    basis: str
+    basis_size: int
+    K: int
+    mode: str
+    rel_l2: float
+    rms: float
+    chamfer: float
+    hausdorff: float
+    encode_s: float
+    decode_s: float
+
+
+@dataclass(frozen=True)
+class SkippedRow:
+    """Combinations that were not measured, and why.
+
+    Attributes
+    ----------
+    input, kind, parameterisation : as in :class:`ComparisonRow` (``"-"`` for functions).
+    basis, K, mode : the basis, budget and mode left out, or :data:`ALL` for every one.
+    cause : one of :data:`SKIP_CAUSES`.
+    reason : the reason in words (the message of the error that caused it).
+    """
+
+    input: str
+    kind: str
+    parameterisation: str
+    basis: str
+    K: int | str
+    mode: str
+    cause: str
+    reason: str
+
+    def covers(self, input: str, parameterisation: str, basis: str, K: int, mode: str) -> bool:
+        """Whether this skip leaves out the combination ``(input, parameterisation, basis, K, mode)``."""
+        return (
+            (self.input, self.parameterisation) == (input, parameterisation)
+            and self.basis in (ALL, basis)
+            and self.K in (ALL, K)
+            and self.mode in (ALL, mode)
+        )
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """What :func:`compare_reconstruction` measured, and what it left out.
+
+    Attributes
+    ----------
+    rows : one :class:`ComparisonRow` per measured input x map x basis x K x mode.
+    skipped : one :class:`SkippedRow` per combination (or group of them) not measured.
+    budgets : the budgets ``K``, increasing.
+    functions, meshes : the names of the inputs, in order.
+    bases, parameterisations : the registered names that took part.
+    """
+
+    rows: tuple[ComparisonRow, ...]
+    skipped: tuple[SkippedRow, ...]
+    budgets: tuple[int, ...]
+    functions: tuple[str, ...]
+    meshes: tuple[str, ...]
+    bases: tuple[str, ...]
+    parameterisations: tuple[str, ...]
+
+    def skip_for(self, input: str, parameterisation: str, basis: str, K: int, mode: str) -> SkippedRow | None:
+        """The record that leaves out a combination, or ``None`` if it was not skipped."""
+        for skip in self.skipped:
+            if skip.covers(input, parameterisation, basis, K, mode):
+                return skip
+        return None
