@@ -44,6 +44,10 @@ from .regions import region_weight
 
 __all__ = ["DEFAULT_BASE", "LevelDecay", "Localised"]
 
+class _ReadOnly(dict):
+    """A read-only config table on its way through pickle (restored as a ``MappingProxyType``)."""
+
+
 #: The default base covariance of :class:`Localised` (a read-only config table).
 DEFAULT_BASE: Mapping[str, Any] = MappingProxyType({"name": "level-decay"})
 
@@ -187,6 +191,18 @@ class Localised(Covariance):
         self.falloff = falloff
         self.inside = inside
         self.outside = outside
+
+    def __getstate__(self) -> dict[str, Any]:
+        # pickle cannot copy a read-only mapping (the default base): send it as a dict
+        state = dict(self.__dict__)
+        if isinstance(state["base"], MappingProxyType):
+            state["base"] = _ReadOnly(state["base"])
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        if isinstance(state["base"], _ReadOnly):
+            state["base"] = MappingProxyType(dict(state["base"]))
+        self.__dict__.update(state)
 
     @property
     def base_covariance(self) -> Covariance:

@@ -11,7 +11,8 @@ or a process. Its contract:
   :class:`~stochshape.errors.InvalidParameterError`) but does no heavy work;
 * ``check_params``: parameter sets, small and fast, on which the contract kit
   (:mod:`stochshape.testing`) runs its checks, and ``invalid_params``: parameter sets
-  that the constructor must reject.
+  that the constructor must reject; ``xfail_checks``: checks it is known to fail, each
+  with its reason.
 """
 
 from __future__ import annotations
@@ -42,6 +43,9 @@ class Component:
     name: ClassVar[str] = ""
     check_params: ClassVar[tuple[Mapping[str, Any], ...]] = ({},)
     invalid_params: ClassVar[tuple[Mapping[str, Any], ...]] = ()
+    #: Contract checks this component is known to fail, ``{check name: reason}``
+    #: (scikit-learn's ``_xfail_checks``): the kit runs them and reports a failure as expected.
+    xfail_checks: ClassVar[Mapping[str, str]] = {}
 
     @classmethod
     def parameter_names(cls) -> tuple[str, ...]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, StochShapeError
 from .data import random_unit_points
 from .skips import CheckSkipped, applies_when
 
@@ -136,7 +136,46 @@ def check_basis_with_size(cls, params) -> None:
         assert not smaller, f"with_size({n}) has {size} elements, but a member of {smaller[0]} elements exists"
 
 
+def _no_transform(cls, params=None) -> str | None:
+    if not cls.has_transform:
+        return f"basis {cls.name!r} has no fast transform (has_transform is False)"
+    return None
+
+
+@applies_when(_no_transform)
+def check_transform_matches_matrix(cls, params) -> None:
+    """A fast transform (``has_transform``) gives the matrix path's values, within the synthesis tolerance.
+
+    ``transform_synthesis(c, points)`` must equal ``c @ evaluate(points).T`` to
+    :data:`stochshape.synthesis.TRANSFORM_TOLERANCE` of the values' scale
+    (``sqrt(K)`` times the coefficients' largest entry), on scattered points, for several
+    functions at once (the simulator may take either path).
+    """
+    reason = _no_transform(cls)
+    if reason:
+        raise CheckSkipped(reason)
+    from ..synthesis import TRANSFORM_TOLERANCE
+
+    b = cls(**params)
+    try:
+        b.check_transform()
+    except StochShapeError as exc:
+        raise CheckSkipped(f"the transform of {b.describe()} cannot run here: {exc}") from None
+    pts = random_unit_points(97)
+    c = np.random.default_rng(5).standard_normal((4, b.size))
+    fast = np.asarray(b.transform_synthesis(c, pts))
+    assert fast.shape == (4, pts.shape[0]), f"transform_synthesis returned shape {fast.shape}, expected (4, 97)"
+    slow = c @ np.asarray(b.evaluate(pts)).T
+    err = float(np.max(np.abs(fast - slow)))
+    size = float(np.max(np.abs(c)))
+    assert err <= TRANSFORM_TOLERANCE * size * max(1.0, np.sqrt(b.size)), (
+        f"transform_synthesis differs from the matrix product by {err:.3g} "
+        f"(allowed {TRANSFORM_TOLERANCE:g} of the coefficients' size)"
+    )
+
+
 CHECKS = (
+    check_transform_matches_matrix,
     check_basis_shapes,
     check_basis_orthonormal,
     check_basis_analysis_synthesis,

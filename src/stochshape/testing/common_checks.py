@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import pickle
+
+import numpy as np
 import tomli_w
 
-from ..errors import InvalidParameterError
+from ..errors import InvalidParameterError, StochShapeError
 from ..registry import INTERFACES
+from .data import random_unit_points
 
 
 def check_declaration(cls) -> None:
@@ -45,5 +49,50 @@ def check_params_roundtrip(cls, params) -> None:
     tomli_w.dumps({cls.kind: config})  # raises if a value cannot be written to a config file
 
 
+def _behaviour(comp) -> np.ndarray | None:
+    """What a component computes on a small fixed input, to compare before and after pickling."""
+    kind = comp.kind
+    try:
+        if kind == "basis":
+            return np.asarray(comp.evaluate(random_unit_points(11)), dtype=np.float64)
+        if kind == "process":
+            x0 = np.random.default_rng(11).standard_normal((3, 3))
+            times = np.linspace(0.0, 1.0, 6)
+            return np.asarray(comp.simulate(x0, times, np.array([1.0, 0.3, 0.05]), 4), dtype=np.float64)
+        if kind == "parameterisation":
+            from ..shapes import sphere
+
+            return np.asarray(comp.fit(*sphere(1)).points, dtype=np.float64)
+    except (StochShapeError, NotImplementedError):
+        return None
+    return None  # a covariance computes only on a basis: its configuration is compared
+
+
+def check_pickle_roundtrip(cls, params) -> None:
+    """The component survives ``pickle`` after use (Dask ships components to its workers).
+
+    The copy has the same class and configuration and computes the same values on a small
+    fixed input (a basis its values at scattered points, a process a seeded path, a
+    parameterisation the map of a small sphere); lazily built tables must pickle too.
+    """
+    comp = cls(**params)
+    before = _behaviour(comp)  # builds lazy state, which then travels with the pickle
+    try:
+        data = pickle.dumps(comp)
+    except Exception as exc:  # noqa: BLE001 - any pickling error is the failure reported
+        raise AssertionError(
+            f"{comp.describe()} cannot be pickled ({type(exc).__name__}: {exc}); keep module-level callables, "
+            "no lambdas, open files or locks on the instance, or define __getstate__"
+        ) from None
+    again = pickle.loads(data)
+    assert type(again) is cls, f"unpickled a {type(again).__qualname__}, not a {cls.__qualname__}"
+    assert tomli_w.dumps({cls.kind: again.to_config()}) == tomli_w.dumps({cls.kind: comp.to_config()}), (
+        "the unpickled component has another configuration"
+    )
+    after = _behaviour(again)
+    if before is not None:
+        assert after is not None and np.array_equal(before, after), "the unpickled component computes other values"
+
+
 CLASS_CHECKS = (check_declaration, check_invalid_params)
-INSTANCE_CHECKS = (check_params_roundtrip,)
+INSTANCE_CHECKS = (check_params_roundtrip, check_pickle_roundtrip)

@@ -1,9 +1,9 @@
 """Contract checks of :class:`~stochshape.covariance.Covariance` implementations.
 
-A covariance is checked against every basis of the active registry
-(:func:`stochshape.registry.active_registry`: the one given to
-:func:`~stochshape.testing.check_component`, else the installed plugins) that it
-accepts (its ``check_compatible`` decides), each built with its first ``check_params`` set.
+A covariance is checked with the kit's reference bases (:mod:`.reference`: the levels of
+spherical harmonics, and of a located HEALPix hierarchy, each at two sizes) that it
+accepts (its ``check_compatible`` decides), never with the installed bases: the checks
+depend on the covariance under test alone.
 """
 
 from __future__ import annotations
@@ -13,22 +13,21 @@ import math
 import numpy as np
 
 from ..errors import IncompatibleComponentsError
+from .reference import reference_bases
 
 
 def _compatible_bases(cov) -> list:
-    from ..registry import active_registry
-
     bases = []
-    registry = active_registry()
-    for name in registry.names("basis"):
-        cls = registry.get("basis", name)
-        basis = cls(**dict(cls.check_params[0]))
+    for basis in reference_bases():
         try:
             cov.check_compatible(basis)
         except IncompatibleComponentsError:
             continue
         bases.append(basis)
-    assert bases, f"{cov.describe()} accepts none of the registered bases"
+    assert bases, (
+        f"{cov.describe()} accepts none of the kit's reference bases (levels of spherical harmonics, and of a "
+        "located HEALPix hierarchy): a covariance must work from a basis's levels, frequencies and locations"
+    )
     return bases
 
 
