@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from stochshape import Process, Registry, hookimpl
-from stochshape.testing import check_component, common_checks, expected_failure, parametrize_with_checks
+from stochshape.testing import CheckSkipped, check_component, common_checks, expected_failure, parametrize_with_checks
 from stochshape.testing.basis_checks import check_transform_matches_matrix
 from stochshape_plugins.covariances import PowerLaw
 from stochshape_plugins.harmonics import SphericalHarmonics
@@ -85,6 +85,12 @@ def test_pickling_is_checked():
     with pytest.raises(AssertionError, match="cannot be pickled"):
         common_checks.check_pickle_roundtrip(HoldsALambda, {})
     common_checks.check_pickle_roundtrip(SphericalHarmonics, {"max_degree": 3})
+
+    class Local(PowerLaw):
+        name = "local-power-law"
+
+    with pytest.raises(CheckSkipped, match="top level of a module"):
+        common_checks.check_pickle_roundtrip(Local, {})
 
 
 class WrongTransform(SphericalHarmonics):

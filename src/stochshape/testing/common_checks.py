@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pickle
+import sys
 
 import numpy as np
 import tomli_w
@@ -10,6 +11,7 @@ import tomli_w
 from ..errors import InvalidParameterError, StochShapeError
 from ..registry import INTERFACES
 from .data import random_unit_points
+from .skips import CheckSkipped, applies_when
 
 
 def check_declaration(cls) -> None:
@@ -68,6 +70,19 @@ def _behaviour(comp) -> np.ndarray | None:
     return None  # a covariance computes only on a basis: its configuration is compared
 
 
+def _not_importable(cls, params=None) -> str | None:
+    obj = sys.modules.get(cls.__module__)
+    for part in cls.__qualname__.split("."):
+        obj = getattr(obj, part, None)
+    if obj is not cls:
+        return (
+            f"{cls.__qualname__} is defined where pickle cannot find it by name (inside a function or in executed "
+            "code); define it at the top level of a module to have its pickling checked"
+        )
+    return None
+
+
+@applies_when(_not_importable)
 def check_pickle_roundtrip(cls, params) -> None:
     """The component survives ``pickle`` after use (Dask ships components to its workers).
 
@@ -75,6 +90,9 @@ def check_pickle_roundtrip(cls, params) -> None:
     fixed input (a basis its values at scattered points, a process a seeded path, a
     parameterisation the map of a small sphere); lazily built tables must pickle too.
     """
+    reason = _not_importable(cls)
+    if reason:
+        raise CheckSkipped(reason)
     comp = cls(**params)
     before = _behaviour(comp)  # builds lazy state, which then travels with the pickle
     try:
