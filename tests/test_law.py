@@ -16,6 +16,8 @@ with exact theory, with acceptance bands derived from the number of replicates:
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -190,3 +192,24 @@ def test_a_bridge_is_fitted_through_its_law(reg, basis):
         for c in range(3)
     )
     assert r.loglik == pytest.approx(dense, rel=1e-10)
+
+
+# -- where the formulas live ---------------------------------------------------------------
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_inference_package_names_no_process():
+    """Fitting reaches processes only through the interface: no registered name appears in its source."""
+    text = "\n".join(p.read_text(encoding="utf-8") for p in (ROOT / "src" / "stochshape" / "inference").rglob("*.py"))
+    for name in Registry().names("process"):
+        assert not re.search(rf"(?<![\w-]){re.escape(name)}(?![\w-])", text, re.IGNORECASE), (
+            f"stochshape.inference names the process {name!r}"
+        )
+
+
+def test_one_definition_of_the_fgn_autocovariance():
+    sources = [*(ROOT / "src").rglob("*.py"), *(ROOT / "plugins").rglob("*.py")]
+    defining = [p.relative_to(ROOT).as_posix() for p in sources if "def fgn_autocovariance" in p.read_text(encoding="utf-8")]
+    assert defining == ["plugins/stochshape_plugins/fbm.py"]

@@ -147,21 +147,20 @@ class PathStatistics:
             ``-inf`` when an active coefficient has a non-positive or non-finite variance.
         """
         lam = np.asarray(variances, dtype=np.float64)
-        if active is None:
-            active = np.ones(lam.shape, dtype=bool)
-        lam = lam[active]
-        if not np.all(lam > 0) or not np.all(np.isfinite(lam)):
+        quad = self.quad
+        logdet = self.logdet
+        if active is not None:
+            lam, quad = lam[active], quad[active]
+            if np.ndim(logdet):
+                logdet = np.asarray(logdet)[active]
+        if not lam.size:
+            return 0.0  # no coefficient in the likelihood
+        if not lam.min() > 0 or not math.isfinite(lam.max()):
             return -math.inf
         n = self.count
-        if np.ndim(self.logdet) == 0:
-            logdet = lam.size * float(self.logdet)
-        else:
-            logdet = float(np.sum(np.asarray(self.logdet)[active]))
+        total_logdet = lam.size * float(logdet) if np.ndim(logdet) == 0 else float(np.sum(logdet))
         return -0.5 * float(
-            n * lam.size * math.log(2.0 * math.pi)
-            + n * np.sum(np.log(lam))
-            + logdet
-            + np.sum(self.quad[active] / lam)
+            n * lam.size * math.log(2.0 * math.pi) + n * np.log(lam).sum() + total_logdet + (quad / lam).sum()
         )
 
 
