@@ -213,3 +213,26 @@ def test_one_definition_of_the_fgn_autocovariance():
     sources = [*(ROOT / "src").rglob("*.py"), *(ROOT / "plugins").rglob("*.py")]
     defining = [p.relative_to(ROOT).as_posix() for p in sources if "def fgn_autocovariance" in p.read_text(encoding="utf-8")]
     assert defining == ["plugins/stochshape_plugins/fbm.py"]
+
+
+class MisdeclaredScaledBrownian(ScaledBrownianMotion):
+    """Declares an estimable parameter its constructor does not have."""
+
+    name = "misdeclared"
+
+    def estimable(self, times):
+        return (Estimable("rate", "log", 0.1, 10.0),)
+
+
+def test_an_estimable_parameter_must_be_a_constructor_parameter(basis):
+    from stochshape.errors import InvalidParameterError
+
+    class Plugin:
+        @hookimpl
+        def register_processes(self):
+            return [MisdeclaredScaledBrownian]
+
+    registry = Registry([Plugin()])
+    coef = np.cumsum(np.random.default_rng(0).standard_normal((8, basis.size, 3)), axis=0)
+    with pytest.raises(InvalidParameterError, match="no such parameter"):
+        fit(coef, np.arange(8.0), process="misdeclared", basis=basis, registry=registry)

@@ -141,6 +141,13 @@ class ProcessModel:
         self.bound = self.base.bind(self.reference)
         self.parameters: tuple[Estimable, ...] = tuple(self.base.estimable(obs.times))
         self.amplitude: str | None = self.cls.amplitude
+        declared = [p.name for p in self.parameters] + ([self.amplitude] if self.amplitude else [])
+        unknown = [n for n in declared if n not in self.params]
+        if unknown:
+            raise InvalidParameterError(
+                f"process {self.name!r} declares {unknown} estimable or as its amplitude, but its constructor has no "
+                f"such parameter (it has {', '.join(self.params) or 'none'}): fix estimable() or amplitude"
+            )
         self._full: dict[tuple, PathStatistics | None] = {}
 
     def process(self, values: Mapping[str, float]) -> Process | None:
