@@ -7,6 +7,7 @@ interchangeable parts (:class:`Basis`, :class:`Parameterisation`, :class:`Covari
 :class:`Simulator`.
 """
 
+from ._version import __version__
 from .basis import Basis
 from .component import KINDS, Component
 from .covariance import Covariance
@@ -31,13 +32,12 @@ from .errors import (
 from .hookspecs import hookimpl
 from .mesh import Mesh
 from .parameterisation import Parameterisation, SphericalMap
-from .process import GaussianLaw, Process
+from .process import Estimable, GaussianLaw, PathStatistics, Process
 from .quality import MapQuality
 from .registry import Registry
 from .simulator import PreparedRun, Simulator, Trajectory, run_config
 from .store import Run, load
 
-__version__ = "0.1.0"
 
 
 def __getattr__(name: str):
@@ -56,6 +56,7 @@ __all__ = [
     "ConfigError",
     "Covariance",
     "DuplicateComponentError",
+    "Estimable",
     "FoldedMapError",
     "FoldWarning",
     "GaussianLaw",
@@ -68,6 +69,7 @@ __all__ = [
     "MeshError",
     "NumericalError",
     "Parameterisation",
+    "PathStatistics",
     "PluginError",
     "RecordWarning",
     "ResourceError",
