@@ -18,7 +18,6 @@ import json
 import signal
 import sys
 import threading
-import tomllib
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -26,7 +25,7 @@ from typing import Any
 
 from . import interrupts
 from .component import KINDS
-from .config import DEFAULT_CONFIG, load_config, merge_config
+from .config import DEFAULT_CONFIG, load_config, merge_config, parse_value
 from .ensemble import DEFAULT_MEMORY
 from .errors import ConfigError, StochShapeError, StochShapeWarning
 from .export import FORMATS
@@ -256,13 +255,6 @@ def _tree_options(parser: argparse.ArgumentParser, required: bool = False) -> No
     parser.add_argument("--path", type=int, help="with --tree on a tree run of several paths: which path (default 0)")
 
 
-def _parse_value(text: str) -> Any:
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
-
-
 def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     out: dict[str, dict[str, Any]] = {}
     for kind in KINDS:
@@ -274,7 +266,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         table, dot, param = key.strip().partition(".")
         if not sep or not dot or not param:
             raise ConfigError(f"--set expects TABLE.KEY=VALUE (e.g. basis.max_degree=20), got {item!r}")
-        out.setdefault(table, {})[param] = _parse_value(value.strip())
+        out.setdefault(table, {})[param] = parse_value(value.strip())
     run = {
         "shape": args.shape,
         "steps": args.steps,

@@ -37,7 +37,7 @@ from .errors import ConfigError
 from .atomic import atomic_path
 from .meshio import BUILTIN_PREFIX
 
-__all__ = ["DEFAULT_CONFIG", "RUN_KEYS", "load_config", "merge_config", "write_config", "shape_record"]
+__all__ = ["DEFAULT_CONFIG", "RUN_KEYS", "load_config", "merge_config", "write_config", "shape_record", "parse_value"]
 
 #: The documented default: a Q-Wiener process with a Bessel-potential covariance on the
 #: built-in blob, projected radially, in spherical harmonics up to degree 15.
@@ -140,6 +140,14 @@ def _relative_to(raw: dict[str, Any], folder: Path) -> None:
                 continue
             if (folder / value).is_file():
                 table[key] = str(folder / value)
+
+
+def parse_value(text: str) -> Any:
+    """A command-line value read as TOML (``20``, ``1e-3``, ``true``, ``[1, 2]``), else the string itself."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
 
 
 def merge_config(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, dict[str, Any]]:

@@ -17,6 +17,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -59,8 +60,6 @@ def simulate_conditioned_command(config: dict[str, Any], args: argparse.Namespac
     save_conditioned(traj, args.out, overwrite=args.overwrite)
     written = ["trajectory.zarr", "conditioned.npz"]
     if not args.no_render:
-        from .conditioning import render_conditioned
-
         written += _render(load(args.out), Path(args.out), args, options.get("n_paths"))
         render_conditioned(load(args.out).conditioned, mesh.faces, Path(args.out) / "conditioned.png",
                            n=args.frames, size=args.size, up=args.up)
@@ -174,7 +173,7 @@ class _Leaves:
 
 
 def _process(args: argparse.Namespace, base: dict[str, Any], registry: Registry) -> Process:
-    from .cli import _parse_value
+    from .config import parse_value
 
     table = dict(base) if base.get("name") == args.process else {"name": args.process}
     for item in getattr(args, "settings", None) or []:
@@ -182,7 +181,7 @@ def _process(args: argparse.Namespace, base: dict[str, Any], registry: Registry)
         kind, dot, param = key.strip().partition(".")
         if not sep or kind != "process" or not param:
             raise StochShapeError(f"--set expects process.KEY=VALUE here (e.g. process.theta=2), got {item!r}")
-        table[param] = _parse_value(value.strip())
+        table[param] = parse_value(value.strip())
     return registry.from_config("process", table)
 
 
@@ -365,3 +364,43 @@ def _node_meshes(data: _Leaves, mean: np.ndarray, sd: np.ndarray):
     verts = base[None] + frame.scale * np.einsum("kv,nkc->nvc", rows, mean - start)
     sd_v = frame.scale * np.sqrt(np.einsum("kv,nk->nv", rows * rows, sd * sd))
     return verts, sd_v, faces
+
+
+def render_conditioned(
+    summary: Mapping[str, np.ndarray], faces: Any, path: Any, *, n: int = 6, size: int = 240, up: Any = None
+) -> Any:
+    """A PNG strip of the conditioned mean shape at ``n`` times, coloured by the vertices' sd.
+
+    The colour map runs from 0 to the largest sd of the run (the same in every panel); an
+    exactly observed frame shows the map's low end everywhere.
+
+    Parameters
+    ----------
+    summary : mapping
+        :func:`conditioned_summary` (or ``stochshape.load(DIR).conditioned``).
+    faces : (F, 3) the run's triangles.
+    path : the PNG to write.
+    n, size, up : panels, panel size in pixels, the up axis (:func:`stochshape.render.render_mesh`).
+    """
+    from PIL import Image
+
+    from .atomic import atomic_path
+    from .render import _caption, _label, frame_bounds, frame_indices, render_mesh
+
+    mean, sd, times = summary["mean_vertices"], summary["sd_vertices"], summary["times"]
+    picks = frame_indices(len(times), min(n, len(times)))
+    bounds = frame_bounds(mean[picks])
+    high = float(sd.max()) if float(sd.max()) > 0 else 1.0
+    panels = []
+    for i in picks:
+        image = render_mesh(mean[i], faces, size=(size, size), up=up, bounds=bounds, values=sd[i],
+                            value_range=(0.0, high))
+        _label(image, f"t = {float(times[i]):.2f}")
+        panels.append(image)
+    strip = Image.new("RGB", (size * len(panels), size), (255, 255, 255))
+    for j, image in enumerate(panels):
+        strip.paste(image, (j * size, 0))
+    _caption(strip, f"conditioned mean, coloured by the sd of each vertex: 0 (dark) to {high:.3g} (light), mesh units")
+    with atomic_path(path) as tmp:
+        strip.save(tmp, format="PNG")
+    return path
