@@ -72,6 +72,7 @@ __all__ = [
     "Camera",
     "footprints",
     "upright",
+    "silhouette_view",
     "up_vector",
     "view_angles",
 ]
@@ -237,6 +238,60 @@ def upright(vertices: Any) -> np.ndarray:
     up = np.zeros(3)
     up[axis] = sign
     return up
+
+
+#: The elevation of the camera of :func:`silhouette_view`, degrees: a little from above, so the top shows too.
+SILHOUETTE_ELEVATION = 20.0
+#: The azimuths :func:`silhouette_view` tries, degrees apart.
+SILHOUETTE_STEP = 5.0
+#: Outlines within this fraction of the largest count as equal (the azimuth nearest 30 wins).
+SILHOUETTE_TIE = 0.005
+
+
+def silhouette_view(vertices: Any, up: Any = None) -> tuple[float, float]:
+    """The view that shows a shape's largest outline, upright: ``(elevation, azimuth)`` degrees.
+
+    The azimuth, tried every :data:`SILHOUETTE_STEP` degrees, is the one from which the
+    shape seen horizontally (elevation 0) has the largest convex outline; the camera
+    then looks from :data:`SILHOUETTE_ELEVATION` degrees above the horizon at that
+    azimuth, so the top shows too. Outlines within :data:`SILHOUETTE_TIE` of the largest
+    count as equal and the azimuth nearest the renderer's historical 30 degrees wins
+    among them, so a round shape keeps the camera it had. A long animal is seen from its
+    side, a bust from its front or back.
+
+    Parameters
+    ----------
+    vertices : array_like
+        ``(V, 3)`` positions (for a trajectory, its first frame).
+    up : str or array_like, optional
+        The up direction (see :func:`up_vector`); default :func:`upright` of the vertices.
+
+    Returns
+    -------
+    (float, float)
+        Elevation and azimuth in degrees, for :meth:`Camera.looking` about ``up``.
+
+    Raises
+    ------
+    InputError, InvalidParameterError
+        If the vertices or ``up`` are malformed.
+    """
+    v = as_array(vertices, "vertices", shape=(None, 3))
+    if v.shape[0] == 0:
+        raise InputError("vertices is empty; give at least one vertex")
+    direction = upright(v) if up is None else up_vector(up)
+    sample = v[:: max(1, v.shape[0] // 4000)]
+    centre = 0.5 * (sample.min(axis=0) + sample.max(axis=0))
+    azimuths = np.arange(-180.0, 180.0, SILHOUETTE_STEP)
+    areas = np.array([
+        _hull_area((sample - centre) @ Camera.looking(direction, (0.0, float(az)), centre, 1.0).rotation[:2].T)
+        for az in azimuths
+    ])  # fmt: skip
+    if not areas.max() > 0:
+        return SILHOUETTE_ELEVATION, 30.0
+    near = azimuths[areas >= (1.0 - SILHOUETTE_TIE) * areas.max()]
+    distance = np.abs((near - 30.0 + 180.0) % 360.0 - 180.0)
+    return SILHOUETTE_ELEVATION, float(near[np.argmin(distance)])
 
 
 @dataclass(frozen=True)

@@ -148,7 +148,10 @@ def build_parser() -> argparse.ArgumentParser:
     pictures.add_argument("--up", metavar="AXIS", help="the up axis: x, y, z, -x, -y or -z (default: from the shape)")
     pictures.add_argument("--size", type=_positive_int, default=320, metavar="PIXELS", help="panel size (default 320)")
     pictures.add_argument("--fps", type=float, default=10.0, help="frames per second of the animation (default 10)")
-    pictures.add_argument("--color-by", choices=("displacement",), help="colour by the distance moved from the start")
+    pictures.add_argument(
+        "--color-by", choices=("displacement", "std", "none"),
+        help="colour by the distance moved from the start, by the standard deviation across paths, or none",
+    )
     pictures.add_argument("--animation", choices=("gif", "mp4"), default="gif", help="animation format (default gif)")
     sim.add_argument("--export", choices=FORMATS, help="also write one mesh per frame (of path 0) in this format")
     big = sim.add_argument_group("large runs and ensembles")
@@ -195,6 +198,19 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--compare", action="store_true", help="also fit brownian, ou and fbm and rank them by AIC/BIC")
     fit.add_argument("--out", type=Path, default=Path("stochshape-fit"), help="output folder")
     fit.add_argument("--overwrite", action="store_true", help="replace a fit already in --out")
+
+    from .redraw import add_picture_arguments
+
+    ren = sub.add_parser(
+        "render",
+        parents=[common],
+        help="redraw the pictures of a finished run, without simulating",
+        description="Redraw the strip, the animation and (for an ensemble) the grid of paths of a finished run with "
+        "other picture options; a --summary-only run shows its mean shape, coloured by the standard deviation.",
+    )
+    ren.add_argument("run", type=Path, help="the run's folder (the --out of stochshape simulate)")
+    ren.add_argument("--out", type=Path, help="folder for the pictures (default: the run's folder, replacing them)")
+    add_picture_arguments(ren)
 
     from .compare import BUDGETS
 
@@ -279,6 +295,10 @@ def _simulate(args: argparse.Namespace) -> int:
 
     base = load_config(args.config) if args.config else load_config({})
     config = merge_config(base, _overrides(args))
+    if not args.no_render:  # every picture option, before any work
+        from .redraw import PictureOptions
+
+        PictureOptions.from_args(args).check(n_paths=config["run"].get("n_paths"), summary_only=args.summary_only)
     return simulate_command(config, args)
 
 
@@ -292,6 +312,12 @@ def _fit(args: argparse.Namespace) -> int:
     from .commands import fit_command
 
     return fit_command(args)
+
+
+def _render(args: argparse.Namespace) -> int:
+    from .redraw import render_command
+
+    return render_command(args)
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -329,7 +355,7 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"plugins": _plugins, "simulate": _simulate, "compare": _compare, "export": _export, "fit": _fit}
+COMMANDS = {"plugins": _plugins, "simulate": _simulate, "compare": _compare, "export": _export, "fit": _fit, "render": _render}
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

@@ -122,8 +122,10 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
         record_config["record"] = make_record(record_config, mesh, registry)
         written = write_description(folder.path, record_config, prepared.map.quality.as_dict())
         if summary is not None:
-            save_npz(folder.path / SUMMARY, **summary.arrays(mesh.vertices))
+            save_npz(folder.path / SUMMARY, **summary.arrays(mesh.vertices), times=prepared.times, faces=mesh.faces)
             written.append(SUMMARY)
+            if not args.no_render:
+                written += _render(load(folder.path), folder.path, args, n_paths)
         else:
             written.append(ARRAYS)
             if not args.no_render:
@@ -151,45 +153,10 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
 
 
 def _render(run, folder: Path, args: argparse.Namespace, n_paths: int | None) -> list[str]:
-    """The strip and the animation of path 0, and a grid of the first paths of an ensemble.
+    """The pictures of the run (:func:`stochshape.redraw.render_run`), the animation within half of ``--memory``."""
+    from .redraw import PictureOptions, render_run
 
-    The frames drawn are read from the run's arrays; on a large mesh the animation has
-    fewer frames, so that they fit in half the memory budget (said on standard error).
-    """
-    from .render import frame_indices, render_animation, render_paths_grid, render_strip
-
-    T1, V = len(run.times), len(run.start)
-    fits = max(2, int(args.memory / 2 // (V * 3 * 8)))
-    count = min(T1, GIF_FRAMES, fits)
-    if count < min(T1, GIF_FRAMES):
-        print(f"stochshape: the animation shows {count} frames, as many as fit in half of --memory", file=sys.stderr)
-    gif = frame_indices(T1, count)
-    strip = frame_indices(T1, min(args.frames, T1))
-    frames = np.stack([run.frame(int(i), None if n_paths is None else 0) for i in gif])
-    labels = [f"t = {run.times[int(i)]:.2f}" for i in gif]
-    caption = None if n_paths is None else f"path 0 of {n_paths}"
-    options = {"up": args.up, "color_by": args.color_by, "size": (args.size, args.size)}
-    if args.view is not None:
-        options["view"] = args.view
-    bar = _bar(2 + (n_paths is not None), "rendering", _progress(args))
-    keep = np.searchsorted(gif, strip)
-    render_strip(frames[keep], run.faces, folder / "trajectory.png", n=len(strip), labels=[labels[k] for k in keep],
-                 caption=caption, **options)
-    bar.update()
-    name = f"trajectory.{args.animation}"
-    render_animation(frames, run.faces, folder / name, n=len(gif), fps=args.fps, labels=labels, caption=caption,
-                     **options)
-    bar.update()
-    written = ["trajectory.png", name]
-    if n_paths is not None:
-        shown = min(n_paths, 8)
-        paths = np.stack([[run.frame(int(i), p) for i in strip] for p in range(shown)])
-        render_paths_grid(paths, run.faces, folder / "paths.png", n=len(strip), max_paths=shown,
-                          labels=[labels[k] for k in keep], **options)
-        bar.update()
-        written.append("paths.png")
-    bar.close()
-    return written
+    return render_run(run, folder, PictureOptions.from_args(args), memory=args.memory, progress=_progress(args))
 
 
 def _bar(total: int, what: str, show: bool):

@@ -64,6 +64,7 @@ __all__ = [
     "COLOR_BY",
     "VideoUnavailableError",
     "render_mesh",
+    "colorbar_text",
     "frame_bounds",
     "frame_indices",
     "render_strip",
@@ -460,8 +461,29 @@ def _caption(image: Image.Image, text: str, background: tuple[int, int, int] = _
     draw.text((4, image.height - top - 4), text, fill=_ink(background), font=font)
 
 
-def _colorbar(image: Image.Image, high: float, background: tuple[int, int, int] = _WHITE) -> None:
-    """A small colour bar at the bottom right, its ends labelled 0 and ``high``."""
+def colorbar_text(name: str, low: float, high: float) -> str:
+    """The text over a colour bar: what is shown and the values at its two ends, e.g. ``"displacement: 0 to 0.223"``.
+
+    Parameters
+    ----------
+    name : str
+        What the colours show.
+    low, high : float
+        The values at the two ends of the colour map.
+
+    Returns
+    -------
+    str
+        The text, the name and the range separated by a colon.
+    """
+    return f"{name}: {low:.3g} to {high:.3g}"
+
+
+def _colorbar(
+    image: Image.Image, high: float, background: tuple[int, int, int] = _WHITE, low: float = 0.0,
+    name: str = "displacement",
+) -> None:
+    """A small colour bar at the bottom right, under the text of :func:`colorbar_text`."""
     draw = ImageDraw.Draw(image)
     font = _font(image.height)
     bar_w, bar_h = max(24, image.width // 4), max(4, image.height // 40)
@@ -469,7 +491,7 @@ def _colorbar(image: Image.Image, high: float, background: tuple[int, int, int] 
     x0, y0 = x1 - bar_w, y1 - bar_h
     ramp = (255.0 * colormap(np.linspace(0.0, 1.0, bar_w))).round().astype(np.uint8)
     image.paste(Image.fromarray(np.repeat(ramp[None], bar_h, axis=0), "RGB"), (x0, y0))
-    text = f"displacement 0 - {high:.3g}"
+    text = colorbar_text(name, low, high)
     box = draw.textbbox((0, 0), text, font=font)
     draw.text((x1 - (box[2] - box[0]), y0 - (box[3] - box[1]) - 4), text, fill=_ink(background), font=font)
 
@@ -497,7 +519,10 @@ class _Scene:
     camera: Camera
     style: _Style
     color_by: str
-    high: float  # the displacement drawn at the top of the colour map (when colouring by it)
+    high: float  # the value drawn at the top of the colour map (when colouring by one)
+    low: float = 0.0  # the value drawn at the bottom
+    name: str = "displacement"  # what the colours show, over the colour bar
+    values: np.ndarray | None = None  # (T, V) given values per frame and vertex (color_by "values")
 
     def panels(self, frames: np.ndarray, faces: np.ndarray, indices: np.ndarray, size: tuple[int, int]):
         """The pictures of ``frames[indices]``, in order (drawn by a few threads at once)."""
@@ -505,9 +530,12 @@ class _Scene:
 
         def draw(i: int) -> Image.Image:
             values = None
-            if self.color_by == "displacement":
+            span = self.high - self.low
+            if self.values is not None:
+                values = (self.values[i] - self.low) / span
+            elif self.color_by == "displacement":
                 step = frames[i] - frames[0]
-                values = np.sqrt(np.einsum("ij,ij->i", step, step)) / self.high
+                values = (np.sqrt(np.einsum("ij,ij->i", step, step)) - self.low) / span
             return _draw(frames[i], mesh, size, self.camera, self.style, values)
 
         workers = min(len(indices), _WORKERS)
@@ -523,8 +551,8 @@ class _Scene:
             _label(image, label, bg)
         if caption is not None:
             _caption(image, caption, bg)
-        if bar and self.color_by == "displacement":
-            _colorbar(image, self.high, bg)
+        if bar and self.color_by != "none":
+            _colorbar(image, self.high, bg, self.low, self.name)
 
 
 def _scene(
@@ -539,15 +567,31 @@ def _scene(
     color: Any,
     background: Any,
     supersample: Any,
+    values: Any = None,
+    value_range: Any = None,
+    value_label: Any = None,
 ) -> _Scene:
     style = _Style.check(color, background, shading, supersample)
     mode = _color_by(color_by)
     camera = _camera(trajectories[0][0], [t.reshape(-1, 3) for t in trajectories], view, up, bounds)
+    given = _range(value_range) if value_range is not None else None
+    label = _text(value_label, "value_label")
+    if values is not None:
+        T, V = trajectories[0].shape[:2]
+        arr = as_array(values, "values", shape=(T, V))
+        if given is None:
+            shown = arr[np.unique(np.concatenate(picks))]
+            given = (float(shown.min()), float(shown.max()))
+            if not given[1] > given[0]:
+                given = (given[0], given[0] + 1.0)
+        return _Scene(camera, style, "values", given[1], given[0], label or "value", arr)
+    if given is not None and mode != "none":
+        return _Scene(camera, style, mode, given[1], given[0], label or "displacement")
     high = 1.0
     if mode == "displacement":
         largest = max(float(np.linalg.norm(t[p] - t[0], axis=2).max()) for t, p in zip(trajectories, picks))
         high = largest if largest > 0 else 1.0
-    return _Scene(camera, style, mode, high)
+    return _Scene(camera, style, mode, high, 0.0, label or "displacement")
 
 
 def render_strip(
@@ -567,6 +611,9 @@ def render_strip(
     color: tuple[float, float, float] = _DEFAULT_COLOR,
     background: tuple[int, int, int] = _WHITE,
     supersample: int = 2,
+    values: Any = None,
+    value_range: tuple[float, float] | None = None,
+    value_label: str | None = None,
 ) -> Path:
     """Write a PNG of ``n`` evenly spaced frames of a trajectory, side by side.
 
@@ -596,6 +643,18 @@ def render_strip(
         it, in the mesh's units).
     shading, color, background, supersample
         As for :func:`render_mesh`.
+    values : array_like, optional
+        ``(T, V)`` one number per frame and vertex (e.g. the standard deviation across
+        paths): the surface shows it on the colour map instead of ``color_by``, with a
+        colour bar.
+    value_range : (float, float), optional
+        The values at the two ends of the colour map, for ``values`` or for
+        ``"displacement"``: pass one range to several calls so that their colours agree.
+        Default: the smallest and largest value drawn (for displacement 0 and the
+        largest).
+    value_label : str, optional
+        What the colours show, written over the colour bar (default ``"displacement"``,
+        or ``"value"`` for ``values``); see :func:`colorbar_text`.
 
     Returns
     -------
@@ -605,7 +664,7 @@ def render_strip(
     Raises
     ------
     InputError
-        On malformed frames, faces, labels or bounds.
+        On malformed frames, faces, labels, bounds or values.
     InvalidParameterError
         On an out-of-range ``n``, ``size``, ``view``, ``up``, ``color_by`` or ``shading``.
     """
@@ -617,7 +676,8 @@ def render_strip(
     w, h = _size(size)
     scene = _scene(
         [arr], [indices], view=view, up=up, bounds=bounds, color_by=color_by, shading=shading,
-        color=color, background=background, supersample=supersample,
+        color=color, background=background, supersample=supersample, values=values,
+        value_range=value_range, value_label=value_label,
     )  # fmt: skip
     strip = Image.new("RGB", (w * len(indices), h), scene.style.background)
     for k, panel in enumerate(scene.panels(arr, tris, indices, (w, h))):
@@ -694,6 +754,9 @@ def render_grid(
     color: tuple[float, float, float] = _DEFAULT_COLOR,
     background: tuple[int, int, int] = _WHITE,
     supersample: int = 2,
+    values: Any = None,
+    value_range: tuple[float, float] | None = None,
+    value_label: str | None = None,
 ) -> Path:
     """Write a PNG with one row of evenly spaced frames per trajectory.
 
@@ -722,9 +785,10 @@ def render_grid(
     bounds : (array_like, float), optional
         Framing ``(centre, radius)``; defaults to :func:`frame_bounds` of every frame of
         every row.
-    color_by, shading, color, background, supersample
+    color_by, shading, color, background, supersample, values, value_range, value_label
         As for :func:`render_strip`; with ``"displacement"`` each row is measured from
-        its own first frame, all on one scale.
+        its own first frame, all on one scale; ``values`` (one ``(T, V)`` array) colour
+        every row alike.
 
     Returns
     -------
@@ -741,7 +805,8 @@ def render_grid(
     """
     options = dict(
         view=view, up=up, bounds=bounds, color_by=color_by, shading=shading, color=color,
-        background=background, supersample=supersample,
+        background=background, supersample=supersample, values=values, value_range=value_range,
+        value_label=value_label,
     )  # fmt: skip
     return _grid(_rows(rows), faces, path, n=n, size=size, row_labels=row_labels, labels=None, options=options)
 
@@ -753,6 +818,7 @@ def render_paths_grid(
     *,
     n: int = 6,
     max_paths: int = 8,
+    total: int | None = None,
     size: tuple[int, int] = (200, 200),
     view: tuple[float, float] = _DEFAULT_VIEW,
     up: Up = None,
@@ -763,6 +829,9 @@ def render_paths_grid(
     color: tuple[float, float, float] = _DEFAULT_COLOR,
     background: tuple[int, int, int] = _WHITE,
     supersample: int = 2,
+    values: Any = None,
+    value_range: tuple[float, float] | None = None,
+    value_label: str | None = None,
 ) -> Path:
     """Write a PNG of several sample paths of one trajectory: one row per path.
 
@@ -780,9 +849,12 @@ def render_paths_grid(
     max_paths : int, optional
         Rows drawn at most: the first ``min(P, max_paths)`` paths. Each row is labelled
         ``"path i of P"``, so a cut is stated in the picture.
+    total : int, optional
+        The number of paths of the run, when ``paths`` holds only the first of them
+        (the rows are then labelled ``"path i of total"``); default ``P``.
     size : (int, int), optional
         Size of one panel.
-    view, up, bounds, color_by, shading, color, background, supersample
+    view, up, bounds, color_by, shading, color, background, supersample, values, value_range, value_label
         As for :func:`render_grid`.
     labels : sequence of str, optional
         Texts for the columns (one per frame or one per panel, e.g. the times), drawn on
@@ -805,10 +877,12 @@ def render_paths_grid(
         raise InputError("paths is empty; give a (P, T, V, 3) array with at least one path")
     shown = int_parameter(max_paths, "max_paths", low=1)
     rows = [_frames(arr[p], f"paths[{p}]") for p in range(min(arr.shape[0], shown))]
-    row_labels = [f"path {p} of {arr.shape[0]}" for p in range(len(rows))]
+    count = arr.shape[0] if total is None else int_parameter(total, "total", low=arr.shape[0])
+    row_labels = [f"path {p} of {count}" for p in range(len(rows))]
     options = dict(
         view=view, up=up, bounds=bounds, color_by=color_by, shading=shading, color=color,
-        background=background, supersample=supersample,
+        background=background, supersample=supersample, values=values, value_range=value_range,
+        value_label=value_label,
     )  # fmt: skip
     return _grid(rows, faces, path, n=n, size=size, row_labels=row_labels, labels=labels, options=options)
 
@@ -886,6 +960,9 @@ def render_gif(
     color: tuple[float, float, float] = _DEFAULT_COLOR,
     background: tuple[int, int, int] = _WHITE,
     supersample: int = 2,
+    values: Any = None,
+    value_range: tuple[float, float] | None = None,
+    value_label: str | None = None,
 ) -> Path:
     """Write an animated GIF of a trajectory that loops forever.
 
@@ -923,6 +1000,8 @@ def render_gif(
         on one scale for all frames, with a colour bar in each frame.
     shading, color, background, supersample
         As for :func:`render_mesh`.
+    values, value_range, value_label
+        As for :func:`render_strip`.
 
     Returns
     -------
@@ -946,7 +1025,8 @@ def render_gif(
     rate = real_parameter(fps, "fps", low=0.0, low_open=True, high=100.0)
     options = dict(
         view=view, up=up, bounds=bounds, color_by=color_by, shading=shading, color=color,
-        background=background, supersample=supersample,
+        background=background, supersample=supersample, values=values, value_range=value_range,
+        value_label=value_label,
     )  # fmt: skip
     images = _animation_frames(frames, faces, n=n, size=size, labels=labels, caption=caption, options=options)
     bg = _background(background)
@@ -988,6 +1068,9 @@ def render_video(
     color: tuple[float, float, float] = _DEFAULT_COLOR,
     background: tuple[int, int, int] = _WHITE,
     supersample: int = 2,
+    values: Any = None,
+    value_range: tuple[float, float] | None = None,
+    value_label: str | None = None,
 ) -> Path:
     """Write an MP4 video (H.264) of a trajectory; needs the optional ``imageio-ffmpeg``.
 
@@ -1006,7 +1089,8 @@ def render_video(
     ffmpeg = _ffmpeg()
     options = dict(
         view=view, up=up, bounds=bounds, color_by=color_by, shading=shading, color=color,
-        background=background, supersample=supersample,
+        background=background, supersample=supersample, values=values, value_range=value_range,
+        value_label=value_label,
     )  # fmt: skip
     images = _animation_frames(frames, faces, n=n, size=size, labels=labels, caption=caption, options=options)
     w, h = images[0].size
