@@ -107,7 +107,7 @@ class Style:
 
 
 FULL = Style()
-SMALL = Style(panels=3, size=64, display_subdivisions=3, fine_level=7, quadrature_degree=48, map_width=90)
+SMALL = Style(panels=3, size=128, display_subdivisions=3, fine_level=7, quadrature_degree=48, map_width=90)
 
 
 # --------------------------------------------------------------------------- configs and runs
@@ -289,13 +289,13 @@ def ou_relax_to_sphere(out: Path, style: Style, seed: int | None) -> list[Path]:
 
 def fbm_hurst(out: Path, style: Style, seed: int | None) -> list[Path]:
     """Fractional Brownian motion from the sphere, one row per Hurst index, one framing (section 4.3)."""
-    rows, faces = [], None
+    rows, faces, times = [], None, None
     for hurst in FBM_HURSTS:
         traj = simulate(f"fbm_hurst_{hurst}", seed)
         rows.append(traj.vertices)
-        faces = traj.faces
+        faces, times = traj.faces, traj.times
     path = render_grid(rows, faces, out / "fbm_hurst.png", n=style.panels, size=(style.size, style.size),
-                       row_labels=[f"H = {h}" for h in FBM_HURSTS])
+                       row_labels=[f"H = {h}" for h in FBM_HURSTS], labels=time_labels(times))
     return [path]
 
 
@@ -523,7 +523,7 @@ def main(argv: list[str] | None = None) -> dict[str, list[Path]]:
     parser.add_argument("--only", action="append", default=None, metavar="NAME",
                         help="draw only these figures (repeat, or separate with commas); see --list")
     parser.add_argument("--seed", type=int, default=None, help="replace every config's seed")
-    parser.add_argument("--size", type=int, default=None, metavar="PX", help="panel size in pixels (default 160, 64 with --small)")
+    parser.add_argument("--size", type=int, default=None, metavar="PX", help="panel size in pixels (default 160, 128 with --small)")
     parser.add_argument("--colors", type=int, default=None, metavar="N",
                         help="save with an adaptive palette of N colours (2..256), for small files")
     parser.add_argument("--list", action="store_true", help="print the figure names and exit")

@@ -65,12 +65,16 @@ def _expected_figures() -> list[str]:
     return out
 
 
+#: The panel size the tests draw at (smaller than ``--small``'s, which is for looking at).
+TEST_SIZE = 64
+
+
 @pytest.fixture(scope="module")
 def figures(tmp_path_factory):
     out = tmp_path_factory.mktemp("figures")
     with warnings.catch_warnings():
         _quiet()
-        written = pf.make_figures(out, small=True)
+        written = pf.make_figures(out, small=True, size=TEST_SIZE)
     return out, written
 
 
@@ -137,6 +141,20 @@ def test_panels_of_every_figure_differ(figures):
                 if c and name != "reconstruction":
                     diff = _difference(panel, row[0])
                     assert diff > 2.0, f"{name}: panel ({r}, {c}) is the same as the row's first ({diff:.3f})"
+
+
+def test_fbm_figure_labels_its_times(figures):
+    """The top row names the time of every panel, not only the row's Hurst index."""
+    _, written = figures
+    top = _panels(_pixels(written["fbm_hurst"][0]), pf.SMALL.panels, len(pf.FBM_HURSTS))[0]
+    for c, panel in enumerate(top):
+        label = panel[:LABEL_ROWS]
+        grey = (label[..., 0] == label[..., 1]) & (label[..., 1] == label[..., 2]) & (label[..., 0] < 160)
+        assert grey.sum() > 10, f"panel {c} of the top row has no label"  # the ink is grey, the shape bluish
+
+
+def test_small_figures_are_big_enough_to_read():
+    assert pf.SMALL.size >= 128 and pf.FULL.size >= pf.SMALL.size
 
 
 def test_reconstruction_panels_show_the_claim(figures):

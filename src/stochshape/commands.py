@@ -194,8 +194,22 @@ def fit_command(args: argparse.Namespace) -> int:
         write_report(result, folder.path, comparison=comparison, title=f"Fit of {args.process} to {args.run}")
     params = ", ".join(f"{k} = {v:.4g} +/- {result.stderr.get(k, float('nan')):.2g}" for k, v in result.params.items())
     print(f"fitted {args.process}: {params}; loglik {result.loglik:.2f}, AIC {result.aic:.2f}, BIC {result.bic:.2f}")
+    if comparison is not None:
+        print(_ranking(comparison))
     print(f"wrote fit.json, fit.md and a plot to {args.out}")
     return 0
+
+
+def _ranking(comparison) -> str:
+    """The models of a comparison ranked by AIC, one line each, with their BIC and the best of each marked."""
+    rows = sorted(comparison.table(), key=lambda row: row["aic"])
+    lines = [f"ranking by AIC (best BIC: {comparison.best_bic}):"]
+    for rank, row in enumerate(rows, 1):
+        lines.append(
+            f"  {rank}. {row['model']:12s} AIC {row['aic']:.2f} (delta {row['delta_aic']:.2f}, weight "
+            f"{row['aic_weight']:.3f}), BIC {row['bic']:.2f} (delta {row['delta_bic']:.2f})"
+        )
+    return "\n".join(lines)
 
 
 def _fit_data(args: argparse.Namespace, registry: Registry):

@@ -748,6 +748,7 @@ def render_grid(
     view: tuple[float, float] = _DEFAULT_VIEW,
     up: Up = None,
     row_labels: Sequence[str] | None = None,
+    labels: Sequence[str] | None = None,
     bounds: Bounds | None = None,
     color_by: str | None = None,
     shading: str = "smooth",
@@ -782,6 +783,9 @@ def render_grid(
         The camera (see :func:`render_gif`).
     row_labels : sequence of str, optional
         One text per row, drawn in the top-left corner of its first panel.
+    labels : sequence of str, optional
+        Texts for the columns (one per frame of the first row or one per panel, e.g. the
+        times), drawn on the top row after its row label.
     bounds : (array_like, float), optional
         Framing ``(centre, radius)``; defaults to :func:`frame_bounds` of every frame of
         every row.
@@ -808,7 +812,7 @@ def render_grid(
         background=background, supersample=supersample, values=values, value_range=value_range,
         value_label=value_label,
     )  # fmt: skip
-    return _grid(_rows(rows), faces, path, n=n, size=size, row_labels=row_labels, labels=None, options=options)
+    return _grid(_rows(rows), faces, path, n=n, size=size, row_labels=row_labels, labels=labels, options=options)
 
 
 def render_paths_grid(

@@ -202,13 +202,20 @@ class Trajectory:
         out = self.synthesis.frames(paths, self.origin, (start, stop)).transpose(0, 1, 3, 2)
         return out if self.paths.ndim == 4 else out[0]
 
-    def save(self, folder: str | os.PathLike, *, overwrite: bool = False) -> None:
+    def save(self, folder: str | os.PathLike, *, overwrite: bool = False) -> os.PathLike:
         """Write the run into a folder as ``stochshape simulate`` does, without pictures.
 
         The folder gets ``config.toml`` (with the run record), ``quality.json`` and the
         arrays (:mod:`stochshape.store`); :func:`stochshape.load` opens it. The folder is
         written whole or not at all (:class:`~stochshape.runfolder.RunFolder`).
+
+        Returns
+        -------
+        pathlib.Path
+            The folder written, to pass to :func:`stochshape.load`.
         """
+        from pathlib import Path
+
         from .record import make_record
         from .runfolder import RunFolder
         from .store import create_store, write_description
@@ -232,6 +239,7 @@ class Trajectory:
                 group["coefficients"][...] = coefficients
             config = {**self.config, "record": make_record(self.config, self.mesh)}
             write_description(out.path, config, self.map.quality.as_dict())
+        return Path(folder)
 
 
 class PreparedRun:
