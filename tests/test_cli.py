@@ -11,6 +11,7 @@ import pytest
 from stochshape import load
 from stochshape.cli import main
 from stochshape.testing.data import holed_sphere
+from stochshape_plugins.covariances import POWER_LAW_SCALE
 
 
 def write_obj(path, vertices, faces):
@@ -59,7 +60,7 @@ def test_simulate_with_config_file_and_options(tmp_path):
     args = ["simulate", "--config", str(conf), "--set", "basis.max_degree=4", "--seed", "7", "--no-render"]
     assert main([*args, "--out", str(out)]) == 0
     config = tomllib.loads((out / "config.toml").read_text())
-    assert config["covariance"] == {"name": "power-law", "alpha": 5.0, "scale": 1.0}
+    assert config["covariance"] == {"name": "power-law", "alpha": 5.0, "scale": POWER_LAW_SCALE}  # the default
     assert config["basis"]["max_degree"] == 4 and config["run"]["seed"] == 7
     assert config["run"]["shape"] == "builtin:sphere"
     # the written config reproduces the run bit for bit

@@ -18,7 +18,7 @@ from stochshape import (
     Registry,
     Simulator,
 )
-from stochshape_plugins.local_covariances import LevelDecay, Localised
+from stochshape_plugins.local_covariances import LOCALISED_SCALE, LevelDecay, Localised
 from stochshape_plugins.regions import VertexFieldWeight, northern_cap, region_from_vertices, region_weight, smooth_step
 from stochshape_plugins.wavelets import HealpixHaar, HealpixWavelet
 
@@ -63,7 +63,7 @@ def test_level_decay_on_harmonics_is_the_sobolev_law(registry):
 def test_haar_variance_is_uniform_under_a_per_level_law():
     """Exactly: each point sees one element per level-0 face and three per finer level, all of the same |value|."""
     basis = HealpixHaar(level=4)
-    lam = LevelDecay(alpha=2.0).eigenvalues(basis)
+    lam = LevelDecay(alpha=2.0, scale=1.0).eigenvalues(basis)
     pts = unit_points(2000, seed=1)
     var = pointwise_variance(basis, lam, pts)
     assert var.max() / var.min() < 1.1
@@ -125,9 +125,10 @@ def test_localised_eigenvalues_are_the_base_times_the_squared_weight():
     basis = HealpixHaar(level=3)
     cov = Localised(centres=[[0, 0, 2.0]], radius=0.5, falloff=0.25, inside=1.0, outside=0.1)
     a = region_weight(basis.locations, np.array([[0, 0, 1.0]]), radius=0.5, falloff=0.25, inside=1.0, outside=0.1)
-    np.testing.assert_allclose(cov.eigenvalues(basis), LevelDecay().eigenvalues(basis) * a**2, rtol=1e-15)
+    base = LevelDecay(scale=LOCALISED_SCALE).eigenvalues(basis)
+    np.testing.assert_allclose(cov.eigenvalues(basis), base * a**2, rtol=1e-15)
     # without a region it is its base
-    np.testing.assert_array_equal(Localised().eigenvalues(basis), LevelDecay().eigenvalues(basis))
+    np.testing.assert_array_equal(Localised().eigenvalues(basis), LevelDecay(scale=LOCALISED_SCALE).eigenvalues(basis))
     # a reference string, a callable and a per-vertex field give the same weight
     by_name = Localised(weight="stochshape_plugins.regions:northern_cap").eigenvalues(basis)
     np.testing.assert_array_equal(by_name, Localised(weight=northern_cap).eigenvalues(basis))

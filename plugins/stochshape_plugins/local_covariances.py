@@ -40,12 +40,21 @@ from stochshape.errors import (
 )
 from stochshape.validation import as_array, as_unit_points, function_parameter, int_parameter, real_parameter
 
+from .covariances import REFERENCE_TRACE, default_scale
 from .regions import region_weight
 
 __all__ = ["DEFAULT_BASE", "LevelDecay", "Localised"]
 
-#: The default base covariance of :class:`Localised` (a read-only config table).
-DEFAULT_BASE: Mapping[str, Any] = MappingProxyType({"name": "level-decay"})
+#: The default scale of :class:`LevelDecay`: the default noise level (see :mod:`stochshape_plugins.covariances`).
+LEVEL_DECAY_SCALE = default_scale(lambda f: f ** (-2.0 * 2.0))
+#: The frequencies of the default bases with locations (``healpix-haar`` and ``wavelet`` at level 3): 12
+#: elements at frequency 1, then ``36 * 4**(j - 1)`` at ``2**j`` on levels 1 to 3.
+LOCATED_FREQUENCIES = np.concatenate([np.ones(12), *(np.full(36 * 4 ** (j - 1), 2.0**j) for j in (1, 2, 3))])
+#: The scale of :data:`DEFAULT_BASE`: the default noise level on the default bases with locations.
+LOCALISED_SCALE = REFERENCE_TRACE / float(np.sum(LOCATED_FREQUENCIES ** (-2.0 * 2.0)))
+#: The default base covariance of :class:`Localised` (a read-only config table): ``level-decay``
+#: with the default noise level on the default bases with locations (spherical harmonics carry none).
+DEFAULT_BASE: Mapping[str, Any] = MappingProxyType({"name": "level-decay", "scale": LOCALISED_SCALE})
 
 
 class LevelDecay(Covariance):
@@ -58,7 +67,9 @@ class LevelDecay(Covariance):
     ----------
     alpha : decay exponent ``>= 0``; samples lie in ``H^nu`` for ``nu < alpha - 1``
         (capped by the basis' smoothness, ``1/2`` for Haar).
-    scale : positive factor (the variance of a level-0 coefficient per unit time).
+    scale : positive factor (the variance of a level-0 coefficient per unit time); the
+        default gives the default run's noise level on the default basis (see
+        :mod:`stochshape_plugins.covariances`).
     min_level : levels below it get eigenvalue 0: it removes the coarse (for wavelets
         face-sized) elements, which matters under a :class:`Localised` weight, since an
         element's variance spreads over its whole support.
@@ -75,7 +86,7 @@ class LevelDecay(Covariance):
         {"min_level": 1.5},
     )
 
-    def __init__(self, *, alpha: float = 2.0, scale: float = 1.0, min_level: int = 0) -> None:
+    def __init__(self, *, alpha: float = 2.0, scale: float = LEVEL_DECAY_SCALE, min_level: int = 0) -> None:
         real_parameter(alpha, "alpha", low=0.0)
         real_parameter(scale, "scale", low=0.0, low_open=True)
         int_parameter(min_level, "min_level", low=0)
@@ -108,7 +119,9 @@ class Localised(Covariance):
     Parameters
     ----------
     base : the covariance whose eigenvalues are weighted, as a config table
-        ``{"name": ..., **params}`` (default :data:`DEFAULT_BASE`, ``{"name": "level-decay"}``)
+        ``{"name": ..., **params}`` (default :data:`DEFAULT_BASE`, ``level-decay`` with
+        the scale :data:`LOCALISED_SCALE` that gives the default bases with locations the
+        default noise level)
         or, in Python, a :class:`~stochshape.Covariance` instance (then :meth:`to_config`
         cannot be written to a file).
     weight : the amplitude ``a`` as a function of unit vectors ``(n, 3) -> (n,)``: a
