@@ -347,7 +347,7 @@ def _compare(args: argparse.Namespace) -> int:
         reference_degree=args.reference_degree,
         surface_samples=args.samples,
         allow_folds=args.allow_folds,
-        progress=True,
+        progress=not getattr(args, "quiet", False) and sys.stderr.isatty(),
     )
     paths = write_results(result, args.out, formats=formats)
     print(f"{len(result.rows)} measurements, {len(result.skipped)} skips (reasons in skipped.csv and summary.md)")

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from . import progress as status
 from .atomic import save_npz
 from .config import shape_record
 from .ensemble import estimate_disk, run_paths
@@ -79,10 +80,11 @@ def _cluster(args: argparse.Namespace) -> Iterator[Any]:
 def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
     """Run ``stochshape simulate`` with a merged config; returns the exit status."""
     started = time.perf_counter()
-    with RunFolder(args.out, overwrite=args.overwrite) as folder:
+    with RunFolder(args.out, overwrite=args.overwrite) as folder, status.reporting(_progress(args)):
         registry = Registry()
         sim = Simulator.from_config(config, registry)
         run = config["run"]
+        status.stage(f"loading {run['shape']}")
         mesh = load_shape(run["shape"], repair=run.get("repair", False))
         for change in mesh.repairs:
             print(f"repaired {mesh.source}: {change}", file=sys.stderr)
@@ -90,7 +92,9 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
             check_record(config["record"], mesh)
         options = run_arguments(run)
         n_paths, first = options.pop("n_paths", None), options.pop("first_path", 0)
+        status.stage(f"mapping {mesh.n_vertices} vertices to the sphere ({sim.parameterisation.name}), then the basis")
         prepared = sim.prepare(mesh, n_paths=n_paths, hold_basis=False, **options)
+        status.stage("simulating")
         P = 1 if n_paths is None else n_paths
         require_disk(
             estimate_disk(prepared, P, args.summary_only), folder.path,
@@ -119,6 +123,7 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
             record_config["run"]["first_path"] = first
         if run.get("repair"):
             record_config["run"]["repair"] = True
+        status.stage("writing the run record")
         record_config["record"] = make_record(record_config, mesh, registry)
         written = write_description(folder.path, record_config, prepared.map.quality.as_dict())
         if summary is not None:
@@ -185,11 +190,15 @@ def fit_command(args: argparse.Namespace) -> int:
     from .inference import compare_models, fit, write_report
 
     registry = Registry()
-    data, times, basis, covariance = _fit_data(args, registry)
-    with RunFolder(args.out, overwrite=args.overwrite) as folder:
+    with status.reporting(_progress(args)):
+        status.stage(f"reading {args.run}")
+        data, times, basis, covariance = _fit_data(args, registry)
+    with RunFolder(args.out, overwrite=args.overwrite) as folder, status.reporting(_progress(args)):
+        status.stage(f"fitting {args.process} by maximum likelihood")
         result = fit(data, times, process=args.process, covariance=covariance, basis=basis, registry=registry)
         comparison = None
         if args.compare:
+            status.stage("fitting brownian, ou and fbm to rank them")
             comparison = compare_models(data, times, covariance=covariance, basis=basis, registry=registry)
         write_report(result, folder.path, comparison=comparison, title=f"Fit of {args.process} to {args.run}")
     params = ", ".join(f"{k} = {v:.4g} +/- {result.stderr.get(k, float('nan')):.2g}" for k, v in result.params.items())
@@ -251,6 +260,7 @@ def _fit_data(args: argparse.Namespace, registry: Registry):
                 f"the meshes of {str(folder)!r} do not share one connectivity ({mesh.source} has other faces); a "
                 "sequence is fitted through one map of its first frame"
             )
+    status.stage(f"encoding {len(meshes)} meshes ({sim.parameterisation.name} map)")
     sequence = encode_sequence(np.stack([m.vertices for m in meshes]), faces, np.array(times), simulator=sim)
     if sequence.map.folding is not None and not args.allow_folds:
         raise FoldedMapError(

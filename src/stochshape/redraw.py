@@ -363,6 +363,7 @@ def render_run(
     InputError
         If the folder holds no run.
     """
+    from . import progress as status
     from .commands import _bar
     from .render import render_animation, render_paths_grid, render_strip
 
@@ -372,6 +373,7 @@ def render_run(
     options.check(n_paths=src.n_paths, summary_only=src.summary_only)
     folder = Path(run.folder if out is None else out)
     folder.mkdir(parents=True, exist_ok=True)
+    status.stage(f"choosing the frames and the colour range of {src.n_paths or 1} path(s)")
     plan = plan_pictures(src, options, memory=memory)
     if memory is not None and len(plan.animation) < min(len(src.times), GIF_FRAMES):
         print(
@@ -421,9 +423,13 @@ def render_command(args: argparse.Namespace) -> int:
     """Run ``stochshape render RUN``: redraw a finished run's pictures without simulating."""
     from .commands import _progress
 
+    from . import progress as status
+
     options = PictureOptions.from_args(args)
     options.check(summary_only=True)  # the checks that need no run, before opening it
     run = load(args.run)
-    written = render_run(run, args.out, options, progress=_progress(args))
+    with status.reporting(_progress(args)):
+        status.stage(f"reading {args.run}")
+        written = render_run(run, args.out, options, progress=_progress(args))
     print(f"wrote {', '.join(written)} to {args.out if args.out is not None else args.run}")
     return 0

@@ -1,0 +1,67 @@
+"""Status lines and progress bars: on a terminal only, and never with --quiet."""
+
+import fcntl
+import os
+import pty
+import select
+import struct
+import subprocess
+import sys
+import termios
+
+from stochshape import progress
+from stochshape.cli import main
+
+
+def test_stage_writes_only_while_reporting_is_on(capsys):
+    progress.stage("nothing to see")
+    with progress.reporting(False):
+        progress.stage("still nothing")
+    assert capsys.readouterr().err == ""
+    with progress.reporting(True):
+        assert progress.enabled()
+        progress.stage("mapping")
+    err = capsys.readouterr().err
+    assert "mapping..." in err and err.endswith("\r\x1b[K")  # the line is cleared at the end
+    assert not progress.enabled()
+
+
+def _on_a_terminal(args, cwd):
+    """Standard error of ``stochshape ARGS`` run with standard error on a pseudo-terminal."""
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a width, for the bars
+    proc = subprocess.Popen([sys.executable, "-m", "stochshape.cli", *args], cwd=cwd, stdout=subprocess.DEVNULL,
+                            stderr=slave, stdin=subprocess.DEVNULL)
+    os.close(slave)
+    chunks = []
+    while True:
+        ready, _, _ = select.select([master], [], [], 0.1)
+        if ready:
+            try:
+                data = os.read(master, 65536)
+            except OSError:  # the other end closed
+                break
+            if not data:
+                break
+            chunks.append(data)
+        elif proc.poll() is not None:
+            break
+    proc.wait()
+    os.close(master)
+    assert proc.returncode == 0
+    return b"".join(chunks).decode(errors="replace")
+
+
+def test_simulate_names_its_stages_on_a_terminal_and_not_with_quiet(tmp_path):
+    args = ["simulate", "--steps", "3", "--set", "basis.max_degree=3", "--size", "32"]
+    shown = _on_a_terminal([*args, "--out", str(tmp_path / "a")], tmp_path)
+    assert "mapping 2562 vertices to the sphere (radial)" in shown and "rendering" in shown
+    quiet = _on_a_terminal([*args, "--quiet", "--out", str(tmp_path / "b")], tmp_path)
+    assert "mapping" not in quiet and "rendering" not in quiet and "\r" not in quiet
+
+
+def test_off_a_terminal_nothing_but_the_result(tmp_path, capsys):
+    assert main(["simulate", "--steps", "3", "--set", "basis.max_degree=3", "--size", "32",
+                 "--out", str(tmp_path / "run")]) == 0
+    err = capsys.readouterr().err
+    assert "\r" not in err and "mapping" not in err
