@@ -99,3 +99,10 @@ def test_every_registered_component_and_hook_is_documented():
     assert not missing, f"not named in docs/: {', '.join(missing)}"
     hooks = [hook for hook in HOOKS.values() if f"`{hook}`" not in text]
     assert not hooks, f"hooks not named in docs/: {hooks}"
+
+
+def test_the_index_links_every_page():
+    index = (ROOT / "docs" / "index.md").read_text()
+    linked = set(re.findall(r"\]\(([\w-]+\.md)(?:#[\w-]+)?\)", index))
+    pages = {p.name for p in (ROOT / "docs").glob("*.md")} - {"index.md"}
+    assert pages <= linked, f"docs/index.md does not link {sorted(pages - linked)}"
