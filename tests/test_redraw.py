@@ -144,3 +144,18 @@ def test_default_view_shows_the_largest_outline():
     elevation, azimuth = silhouette_view(long, "z")
     assert elevation == 20 and abs(abs(azimuth) - 90) <= 5  # from the side, not along the long axis
     assert silhouette_view(sphere()[0], "z") == (20.0, 30.0)  # nothing to choose: the historical view
+
+
+@pytest.mark.parametrize("height", [220, 480])
+def test_colour_bar_words_are_drawn_apart(height):
+    """The gaps between the colour bar's words are clearly wider than any gap inside a word."""
+    from stochshape.render import _colorbar
+
+    image = Image.new("RGB", (height, height), (255, 255, 255))
+    _colorbar(image, 0.2234, low=0.0, name="displacement")
+    pixels = np.asarray(image).astype(int)
+    band = pixels[: height - 7 - max(4, height // 40)]  # above the bar
+    ink = np.flatnonzero((band.max(axis=2) < 200).any(axis=0))
+    gaps = np.sort(np.diff(ink))[::-1]  # blank runs between inked columns, widest first
+    words = len(colorbar_text("displacement", 0.0, 0.2234).split())
+    assert gaps[words - 2] >= 1.5 * gaps[words - 1], gaps[:words + 2]

@@ -491,9 +491,24 @@ def _colorbar(
     x0, y0 = x1 - bar_w, y1 - bar_h
     ramp = (255.0 * colormap(np.linspace(0.0, 1.0, bar_w))).round().astype(np.uint8)
     image.paste(Image.fromarray(np.repeat(ramp[None], bar_h, axis=0), "RGB"), (x0, y0))
-    text = colorbar_text(name, low, high)
-    box = draw.textbbox((0, 0), text, font=font)
-    draw.text((x1 - (box[2] - box[0]), y0 - (box[3] - box[1]) - 4), text, fill=_ink(background), font=font)
+    _spaced(draw, colorbar_text(name, low, high), x1, y0 - 4, font, _ink(background))
+
+
+def _spaced(draw: ImageDraw.ImageDraw, text: str, right: int, bottom: int, font: Any, ink: tuple[int, int, int]) -> None:
+    """Draw ``text`` ending at ``right`` with its baseline box ending at ``bottom``, word by word.
+
+    The words are placed with a gap of a third of the font's height between them: small
+    fonts draw a space so narrow that ``"to 0.1"`` reads as ``"to0.1"``.
+    """
+    words = text.split()
+    boxes = [draw.textbbox((0, 0), w, font=font) for w in words]
+    height = max(b[3] for b in boxes)
+    gap = max(3, round(height / 3))
+    width = sum(b[2] - b[0] for b in boxes) + gap * (len(words) - 1)
+    x = right - width
+    for word, box in zip(words, boxes):
+        draw.text((x - box[0], bottom - height), word, fill=ink, font=font)
+        x += box[2] - box[0] + gap
 
 
 def _pick_labels(labels: Sequence[str] | None, total: int, indices: np.ndarray, name: str) -> list[str] | None:
