@@ -424,12 +424,13 @@ def render_command(args: argparse.Namespace) -> int:
     from .commands import _progress
 
     from . import progress as status
+    from .ensemble import DEFAULT_MEMORY
 
     options = PictureOptions.from_args(args)
     options.check(summary_only=True)  # the checks that need no run, before opening it
     run = load(args.run)
     with status.reporting(_progress(args)):
         status.stage(f"reading {args.run}")
-        written = render_run(run, args.out, options, progress=_progress(args))
+        written = render_run(run, args.out, options, memory=DEFAULT_MEMORY, progress=_progress(args))
     print(f"wrote {', '.join(written)} to {args.out if args.out is not None else args.run}")
     return 0
