@@ -137,7 +137,7 @@ class PictureOptions:
         if not (math.isfinite(self.fps) and 0 < self.fps <= top):
             raise InvalidParameterError(
                 f"--fps must lie in (0, {top:g}] for {self.animation}, got {self.fps:g}"
-                + ("; write an mp4 (--animation mp4) for up to 240" if self.animation == "gif" else "")
+                + ("; write an mp4 (--animation mp4) for up to 240" if self.animation == "gif" and self.fps > top else "")
             )
         if self.color_by is not None and self.color_by not in COLOR_BY:
             raise InvalidParameterError(f"--color-by must be one of {', '.join(COLOR_BY)}, got {self.color_by!r}")
