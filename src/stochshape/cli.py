@@ -153,7 +153,10 @@ def build_parser() -> argparse.ArgumentParser:
     pictures.add_argument("--up", metavar="AXIS", help="the up axis: x, y, z, -x, -y or -z (default: from the shape)")
     pictures.add_argument("--size", type=_positive_int, default=320, metavar="PIXELS", help="panel size (default 320)")
     pictures.add_argument("--fps", type=float, default=10.0, help="frames per second of the animation (default 10)")
-    pictures.add_argument("--color-by", choices=("displacement",), help="colour by the distance moved from the start")
+    pictures.add_argument(
+        "--color-by", choices=("displacement", "std", "none"),
+        help="colour by the distance moved from the start, by the standard deviation across paths, or none",
+    )
     pictures.add_argument("--animation", choices=("gif", "mp4"), default="gif", help="animation format (default gif)")
     sim.add_argument("--export", choices=FORMATS, help="also write one mesh per frame (of path 0) in this format")
     big = sim.add_argument_group("large runs and ensembles")
@@ -217,6 +220,19 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--out", type=Path, default=Path("stochshape-reconstruct"), help="output folder")
     rec.add_argument("--overwrite", action="store_true", help="replace a reconstruction already in --out")
     _tree_options(rec, required=True)
+
+    from .redraw import add_picture_arguments
+
+    ren = sub.add_parser(
+        "render",
+        parents=[common],
+        help="redraw the pictures of a finished run, without simulating",
+        description="Redraw the strip, the animation and (for an ensemble) the grid of paths of a finished run with "
+        "other picture options; a --summary-only run shows its mean shape, coloured by the standard deviation.",
+    )
+    ren.add_argument("run", type=Path, help="the run's folder (the --out of stochshape simulate)")
+    ren.add_argument("--out", type=Path, help="folder for the pictures (default: the run's folder, replacing them)")
+    add_picture_arguments(ren)
 
     from .compare import BUDGETS
 
@@ -303,6 +319,10 @@ def _simulate(args: argparse.Namespace) -> int:
 
     base = load_config(args.config) if args.config else load_config({})
     config = merge_config(base, _overrides(args))
+    if not args.no_render:  # every picture option, before any work
+        from .redraw import PictureOptions
+
+        PictureOptions.from_args(args).check(n_paths=config["run"].get("n_paths"), summary_only=args.summary_only)
     if args.tree is not None or "tree" in config:
         from .tree_commands import simulate_tree_command
 
@@ -328,6 +348,12 @@ def _fit(args: argparse.Namespace) -> int:
 
         return fit_tree_command(args)
     return fit_command(args)
+
+
+def _render(args: argparse.Namespace) -> int:
+    from .redraw import render_command
+
+    return render_command(args)
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -357,7 +383,7 @@ def _compare(args: argparse.Namespace) -> int:
         reference_degree=args.reference_degree,
         surface_samples=args.samples,
         allow_folds=args.allow_folds,
-        progress=True,
+        progress=not getattr(args, "quiet", False) and sys.stderr.isatty(),
     )
     paths = write_results(result, args.out, formats=formats)
     print(f"{len(result.rows)} measurements, {len(result.skipped)} skips (reasons in skipped.csv and summary.md)")
@@ -372,7 +398,7 @@ def _reconstruct(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"plugins": _plugins, "simulate": _simulate, "compare": _compare, "export": _export, "fit": _fit,
-            "reconstruct": _reconstruct}
+            "reconstruct": _reconstruct, "render": _render}
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

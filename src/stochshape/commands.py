@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from . import progress as status
 from .atomic import save_npz
 from .config import shape_record
 from .ensemble import estimate_disk, run_paths
@@ -79,10 +80,11 @@ def _cluster(args: argparse.Namespace) -> Iterator[Any]:
 def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
     """Run ``stochshape simulate`` with a merged config; returns the exit status."""
     started = time.perf_counter()
-    with RunFolder(args.out, overwrite=args.overwrite) as folder:
+    with RunFolder(args.out, overwrite=args.overwrite) as folder, status.reporting(_progress(args)):
         registry = Registry()
         sim = Simulator.from_config(config, registry)
         run = config["run"]
+        status.stage(f"loading {run['shape']}")
         mesh = load_shape(run["shape"], repair=run.get("repair", False))
         for change in mesh.repairs:
             print(f"repaired {mesh.source}: {change}", file=sys.stderr)
@@ -90,7 +92,9 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
             check_record(config["record"], mesh)
         options = run_arguments(run)
         n_paths, first = options.pop("n_paths", None), options.pop("first_path", 0)
+        status.stage(f"mapping {mesh.n_vertices} vertices to the sphere ({sim.parameterisation.name}), then the basis")
         prepared = sim.prepare(mesh, n_paths=n_paths, hold_basis=False, **options)
+        status.stage("simulating")
         P = 1 if n_paths is None else n_paths
         require_disk(
             estimate_disk(prepared, P, args.summary_only), folder.path,
@@ -119,11 +123,14 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
             record_config["run"]["first_path"] = first
         if run.get("repair"):
             record_config["run"]["repair"] = True
+        status.stage("writing the run record")
         record_config["record"] = make_record(record_config, mesh, registry)
         written = write_description(folder.path, record_config, prepared.map.quality.as_dict())
         if summary is not None:
-            save_npz(folder.path / SUMMARY, **summary.arrays(mesh.vertices))
+            save_npz(folder.path / SUMMARY, **summary.arrays(mesh.vertices), times=prepared.times, faces=mesh.faces)
             written.append(SUMMARY)
+            if not args.no_render:
+                written += _render(load(folder.path), folder.path, args, n_paths)
         else:
             written.append(ARRAYS)
             if not args.no_render:
@@ -151,45 +158,10 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
 
 
 def _render(run, folder: Path, args: argparse.Namespace, n_paths: int | None) -> list[str]:
-    """The strip and the animation of path 0, and a grid of the first paths of an ensemble.
+    """The pictures of the run (:func:`stochshape.redraw.render_run`), the animation within half of ``--memory``."""
+    from .redraw import PictureOptions, render_run
 
-    The frames drawn are read from the run's arrays; on a large mesh the animation has
-    fewer frames, so that they fit in half the memory budget (said on standard error).
-    """
-    from .render import frame_indices, render_animation, render_paths_grid, render_strip
-
-    T1, V = len(run.times), len(run.start)
-    fits = max(2, int(args.memory / 2 // (V * 3 * 8)))
-    count = min(T1, GIF_FRAMES, fits)
-    if count < min(T1, GIF_FRAMES):
-        print(f"stochshape: the animation shows {count} frames, as many as fit in half of --memory", file=sys.stderr)
-    gif = frame_indices(T1, count)
-    strip = frame_indices(T1, min(args.frames, T1))
-    frames = np.stack([run.frame(int(i), None if n_paths is None else 0) for i in gif])
-    labels = [f"t = {run.times[int(i)]:.2f}" for i in gif]
-    caption = None if n_paths is None else f"path 0 of {n_paths}"
-    options = {"up": args.up, "color_by": args.color_by, "size": (args.size, args.size)}
-    if args.view is not None:
-        options["view"] = args.view
-    bar = _bar(2 + (n_paths is not None), "rendering", _progress(args))
-    keep = np.searchsorted(gif, strip)
-    render_strip(frames[keep], run.faces, folder / "trajectory.png", n=len(strip), labels=[labels[k] for k in keep],
-                 caption=caption, **options)
-    bar.update()
-    name = f"trajectory.{args.animation}"
-    render_animation(frames, run.faces, folder / name, n=len(gif), fps=args.fps, labels=labels, caption=caption,
-                     **options)
-    bar.update()
-    written = ["trajectory.png", name]
-    if n_paths is not None:
-        shown = min(n_paths, 8)
-        paths = np.stack([[run.frame(int(i), p) for i in strip] for p in range(shown)])
-        render_paths_grid(paths, run.faces, folder / "paths.png", n=len(strip), max_paths=shown,
-                          labels=[labels[k] for k in keep], **options)
-        bar.update()
-        written.append("paths.png")
-    bar.close()
-    return written
+    return render_run(run, folder, PictureOptions.from_args(args), memory=args.memory, progress=_progress(args))
 
 
 def _bar(total: int, what: str, show: bool):
@@ -218,17 +190,35 @@ def fit_command(args: argparse.Namespace) -> int:
     from .inference import compare_models, fit, write_report
 
     registry = Registry()
-    data, times, basis, covariance = _fit_data(args, registry)
-    with RunFolder(args.out, overwrite=args.overwrite) as folder:
+    with status.reporting(_progress(args)):
+        status.stage(f"reading {args.run}")
+        data, times, basis, covariance = _fit_data(args, registry)
+    with RunFolder(args.out, overwrite=args.overwrite) as folder, status.reporting(_progress(args)):
+        status.stage(f"fitting {args.process} by maximum likelihood")
         result = fit(data, times, process=args.process, covariance=covariance, basis=basis, registry=registry)
         comparison = None
         if args.compare:
+            status.stage("fitting brownian, ou and fbm to rank them")
             comparison = compare_models(data, times, covariance=covariance, basis=basis, registry=registry)
         write_report(result, folder.path, comparison=comparison, title=f"Fit of {args.process} to {args.run}")
     params = ", ".join(f"{k} = {v:.4g} +/- {result.stderr.get(k, float('nan')):.2g}" for k, v in result.params.items())
     print(f"fitted {args.process}: {params}; loglik {result.loglik:.2f}, AIC {result.aic:.2f}, BIC {result.bic:.2f}")
+    if comparison is not None:
+        print(_ranking(comparison))
     print(f"wrote fit.json, fit.md and a plot to {args.out}")
     return 0
+
+
+def _ranking(comparison) -> str:
+    """The models of a comparison ranked by AIC, one line each, with their BIC and the best of each marked."""
+    rows = sorted(comparison.table(), key=lambda row: row["aic"])
+    lines = [f"ranking by AIC (best BIC: {comparison.best_bic}):"]
+    for rank, row in enumerate(rows, 1):
+        lines.append(
+            f"  {rank}. {row['model']:12s} AIC {row['aic']:.2f} (delta {row['delta_aic']:.2f}, weight "
+            f"{row['aic_weight']:.3f}), BIC {row['bic']:.2f} (delta {row['delta_bic']:.2f})"
+        )
+    return "\n".join(lines)
 
 
 def _fit_data(args: argparse.Namespace, registry: Registry):
@@ -270,6 +260,7 @@ def _fit_data(args: argparse.Namespace, registry: Registry):
                 f"the meshes of {str(folder)!r} do not share one connectivity ({mesh.source} has other faces); a "
                 "sequence is fitted through one map of its first frame"
             )
+    status.stage(f"encoding {len(meshes)} meshes ({sim.parameterisation.name} map)")
     sequence = encode_sequence(np.stack([m.vertices for m in meshes]), faces, np.array(times), simulator=sim)
     if sequence.map.folding is not None and not args.allow_folds:
         raise FoldedMapError(
