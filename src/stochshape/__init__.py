@@ -51,6 +51,7 @@ def __getattr__(name: str):
 
 
 __all__ = [
+    "__version__",
     "Basis",
     "Component",
     "ConfigError",

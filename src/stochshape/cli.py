@@ -26,6 +26,7 @@ from typing import Any
 from . import interrupts
 from .component import KINDS
 from .config import DEFAULT_CONFIG, load_config, merge_config, parse_value
+from .options import positive_int, view_angles
 from .ensemble import DEFAULT_MEMORY
 from .errors import ConfigError, StochShapeError, StochShapeWarning
 from .export import FORMATS
@@ -60,24 +61,6 @@ def _size(text: str) -> float:
         raise argparse.ArgumentTypeError(f"must be a size such as 512M or 4G, got {text!r}") from None
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be a positive size, got {text!r}")
-    return value
-
-
-def _view(text: str) -> tuple[float, float]:
-    try:
-        elevation, azimuth = (float(x) for x in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be ELEVATION,AZIMUTH in degrees, e.g. 20,30; got {text!r}") from None
-    return elevation, azimuth
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
     return value
 
 
@@ -125,10 +108,10 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="TABLE.KEY=VALUE",
         help="set a parameter, e.g. basis.max_degree=20 or covariance.scale=0.1 (VALUE in TOML syntax)",
     )
-    sim.add_argument("--steps", type=_positive_int, help="number of time steps (replaces a config's times)")
+    sim.add_argument("--steps", type=positive_int, help="number of time steps (replaces a config's times)")
     sim.add_argument("--t-end", type=float, help="end time (replaces a config's times)")
     sim.add_argument("--seed", type=int, help="random seed (non-negative)")
-    sim.add_argument("--n-paths", type=_positive_int, help="number of independent paths")
+    sim.add_argument("--n-paths", type=positive_int, help="number of independent paths")
     sim.add_argument("--repair", action="store_true", help="repair the mesh file's defects, saying what changed")
     sim.add_argument(
         "--allow-folds", action="store_true", help="accept a map that folds triangles where the run inverts it"
@@ -148,10 +131,10 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--overwrite", action="store_true", help="replace a run already in --out (nothing of it is kept)")
     pictures = sim.add_argument_group("pictures")
     pictures.add_argument("--no-render", action="store_true", help="write no images")
-    pictures.add_argument("--frames", type=_positive_int, default=6, help="frames in the rendered strip (default 6)")
-    pictures.add_argument("--view", type=_view, metavar="ELEV,AZIM", help="camera elevation and azimuth, degrees")
+    pictures.add_argument("--frames", type=positive_int, default=6, help="frames in the rendered strip (default 6)")
+    pictures.add_argument("--view", type=view_angles, metavar="ELEV,AZIM", help="camera elevation and azimuth, degrees")
     pictures.add_argument("--up", metavar="AXIS", help="the up axis: x, y, z, -x, -y or -z (default: from the shape)")
-    pictures.add_argument("--size", type=_positive_int, default=320, metavar="PIXELS", help="panel size (default 320)")
+    pictures.add_argument("--size", type=positive_int, default=320, metavar="PIXELS", help="panel size (default 320)")
     pictures.add_argument("--fps", type=float, default=10.0, help="frames per second of the animation (default 10)")
     pictures.add_argument(
         "--color-by", choices=("displacement", "std", "none"),
@@ -169,7 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
     big.add_argument(
         "--summary-only", action="store_true", help="keep per-frame mean, variance and per-level energy, not the paths"
     )
-    big.add_argument("--workers", type=_positive_int, help="run the paths on a local Dask cluster of this many workers")
+    big.add_argument("--workers", type=positive_int, help="run the paths on a local Dask cluster of this many workers")
     big.add_argument("--scheduler", metavar="ADDRESS", help="run the paths on an existing Dask cluster")
 
     exp = sub.add_parser(
@@ -256,7 +239,7 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--repair", action="store_true", help="repair the mesh files' defects, saying what changed")
     cmp.add_argument("--allow-folds", action="store_true", help="also encode meshes through maps that fold")
     cmp.add_argument(
-        "--samples", type=_positive_int, default=20000, help="surface samples for Chamfer and Hausdorff (default 20000)"
+        "--samples", type=positive_int, default=20000, help="surface samples for Chamfer and Hausdorff (default 20000)"
     )
     cmp.add_argument("--formats", default="png,pdf,svg", help="comma-separated figure formats (default png,pdf,svg)")
     return parser

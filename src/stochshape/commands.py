@@ -20,6 +20,8 @@ from typing import Any
 import numpy as np
 
 from . import progress as status
+from .progress import bar as _bar
+from .progress import wanted as _progress
 from .atomic import save_npz
 from .config import shape_record
 from .ensemble import estimate_disk, run_paths
@@ -38,10 +40,6 @@ __all__ = ["simulate_command", "export_command", "fit_command"]
 GIF_FRAMES = 60
 #: The index of a folder of meshes: ``frame,time,file`` lines (what ``stochshape export`` writes).
 FRAMES = "frames.csv"
-
-
-def _progress(args: argparse.Namespace) -> bool:
-    return not getattr(args, "quiet", False) and sys.stderr.isatty()
 
 
 @contextlib.contextmanager
@@ -162,13 +160,6 @@ def _render(run, folder: Path, args: argparse.Namespace, n_paths: int | None) ->
     from .redraw import PictureOptions, render_run
 
     return render_run(run, folder, PictureOptions.from_args(args), memory=args.memory, progress=_progress(args))
-
-
-def _bar(total: int, what: str, show: bool):
-    """A tqdm progress bar on standard error, or a stand-in that shows nothing."""
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=what, unit="step", leave=False, disable=not show)
 
 
 def export_command(args: argparse.Namespace) -> int:

@@ -10,11 +10,12 @@ without ``--quiet``, so pipes, logs and tests see no status lines. A plugin may 
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import sys
 from collections.abc import Iterator
 
-__all__ = ["reporting", "stage", "enabled"]
+__all__ = ["reporting", "stage", "enabled", "wanted", "bar"]
 
 _state = {"on": False, "shown": False}
 
@@ -59,3 +60,15 @@ def reporting(on: bool) -> Iterator[None]:
     finally:
         _clear()
         _state["on"] = before
+
+
+def wanted(args: argparse.Namespace) -> bool:
+    """Whether a command shows progress: on a terminal, without ``--quiet``."""
+    return not getattr(args, "quiet", False) and sys.stderr.isatty()
+
+
+def bar(total: int, what: str, show: bool):
+    """A tqdm progress bar on standard error, or a stand-in that shows nothing."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=what, unit="step", leave=False, disable=not show)

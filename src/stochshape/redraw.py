@@ -152,15 +152,15 @@ class PictureOptions:
 
 def add_picture_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
     """Add the picture options of ``stochshape render`` to a parser (those of :class:`PictureOptions`)."""
-    from .cli import _positive_int, _view
+    from .options import positive_int, view_angles
 
-    parser.add_argument("--frames", type=_positive_int, default=6, help="frames in the rendered strip (default 6)")
+    parser.add_argument("--frames", type=positive_int, default=6, help="frames in the rendered strip (default 6)")
     parser.add_argument(
-        "--view", type=_view, metavar="ELEV,AZIM",
+        "--view", type=view_angles, metavar="ELEV,AZIM",
         help="camera elevation and azimuth, degrees (default: the shape's largest outline, upright)",
     )
     parser.add_argument("--up", metavar="AXIS", help="the up axis: x, y, z, -x, -y or -z (default: from the shape)")
-    parser.add_argument("--size", type=_positive_int, default=320, metavar="PIXELS", help="panel size (default 320)")
+    parser.add_argument("--size", type=positive_int, default=320, metavar="PIXELS", help="panel size (default 320)")
     parser.add_argument("--fps", type=float, default=10.0, help="frames per second of the animation (default 10)")
     parser.add_argument(
         "--color-by", choices=COLOR_BY,
@@ -364,7 +364,7 @@ def render_run(
         If the folder holds no run.
     """
     from . import progress as status
-    from .commands import _bar
+    from .progress import bar as _bar
     from .render import render_animation, render_paths_grid, render_strip
 
     run = run if isinstance(run, Run) else load(run)
@@ -421,7 +421,7 @@ def render_run(
 
 def render_command(args: argparse.Namespace) -> int:
     """Run ``stochshape render RUN``: redraw a finished run's pictures without simulating."""
-    from .commands import _progress
+    from .progress import wanted as _progress
 
     from . import progress as status
     from .ensemble import DEFAULT_MEMORY
