@@ -221,7 +221,7 @@ def test_every_registered_combination_runs(registry):
         try:
             sim = Simulator(*parts)
         except IncompatibleComponentsError as exc:
-            assert parts[0].name in str(exc) and parts[2].name in str(exc), label
+            assert parts[0].name in str(exc) and (parts[2].name in str(exc) or parts[1].name in str(exc)), label
             continue
         try:
             grid = np.linspace(0.0, 1.0, 5)

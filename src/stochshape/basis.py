@@ -1,4 +1,4 @@
-"""The :class:`Basis` interface: an orthonormal family of functions on the unit sphere."""
+"""The :class:`Basis` interface: an orthonormal family of functions on a domain (the unit sphere, or a mesh)."""
 
 from __future__ import annotations
 
@@ -42,10 +42,24 @@ class Basis(Component, abc.ABC):
 
     :attr:`smoothness` is the supremum of the Sobolev orders ``s`` such that every element
     lies in ``H^s`` (infinite for harmonics, ``1/2`` for Haar wavelets).
+
+    **Domains.** :attr:`domain` says where the functions live: ``"sphere"`` (the default,
+    everything above) or ``"mesh"``: the surface of the mesh a run moves, whose elements
+    depend on that mesh (for example the eigenfunctions of its own Laplace–Beltrami
+    operator). A basis on a mesh is a template until :meth:`bind` gives a copy bound to a
+    mesh; then points are positions on that surface (``(n, 3)``, not unit vectors),
+    ``L^2`` carries the surface's area measure in units of the shape's size, and
+    :meth:`quadrature` is exact for products of elements on that mesh. Its :attr:`size`
+    is known before binding; its levels and frequencies may change when it is bound. A
+    basis on the sphere is bound to every mesh (:meth:`bind` returns it unchanged). A
+    basis goes with a parameterisation of the same domain (:attr:`Parameterisation.domain
+    <stochshape.parameterisation.Parameterisation.domain>`).
     """
 
     kind: ClassVar[str] = "basis"
     smoothness: ClassVar[float] = math.inf
+    #: Where the functions live: ``"sphere"`` or ``"mesh"`` (see the class docstring).
+    domain: ClassVar[str] = "sphere"
     #: Whether :meth:`transform_synthesis` is implemented (a fast transform at scattered points).
     has_transform: ClassVar[bool] = False
 
@@ -85,6 +99,25 @@ class Basis(Component, abc.ABC):
     @abc.abstractmethod
     def quadrature(self) -> tuple[np.ndarray, np.ndarray]:
         """A grid ``(points (Q, 3), weights (Q,))`` exact for products of elements."""
+
+    @property
+    def bound(self) -> bool:
+        """Whether the elements are known: always for a basis on the sphere, after :meth:`bind` on a mesh."""
+        return True
+
+    def bound_to(self, vertices: np.ndarray, faces: np.ndarray) -> bool:
+        """Whether this basis can be used on this mesh as it is (always on the sphere)."""
+        return True
+
+    def bind(self, vertices: np.ndarray, faces: np.ndarray) -> Basis:
+        """This basis on a mesh ``(vertices (V, 3), faces (F, 3))``.
+
+        A basis on the sphere returns itself. A basis on the domain ``"mesh"`` returns a
+        copy with the same parameters whose elements are those of this mesh (and
+        ``self`` when it is bound to it already); it raises
+        :class:`~stochshape.errors.MeshError` for a mesh it cannot handle.
+        """
+        return self
 
     @classmethod
     def with_size(cls, size: int) -> Basis:

@@ -279,7 +279,24 @@ def _simulate(args: argparse.Namespace) -> int:
 
     base = load_config(args.config) if args.config else load_config({})
     config = merge_config(base, _overrides(args))
-    return simulate_command(config, args)
+    return simulate_command(_implied_parameterisation(config, args), args)
+
+
+def _implied_parameterisation(config: dict[str, Any], args: argparse.Namespace) -> dict[str, Any]:
+    """A basis on the mesh itself (``--basis manifold-harmonics``) implies the map-free ``intrinsic``.
+
+    Only when no parameterisation was named (by ``--parameterisation``, ``--set
+    parameterisation.*`` or a ``[parameterisation]`` table of ``--config``).
+    """
+    named = args.parameterisation or any(s.strip().startswith("parameterisation.") for s in args.settings)
+    if named or (args.config and "parameterisation" in tomllib.loads(Path(args.config).read_text("utf-8"))):
+        return config
+    from .registry import Registry
+
+    basis = Registry().get("basis", config["basis"]["name"])
+    if basis.domain == "mesh":
+        config["parameterisation"] = {"name": "intrinsic"}
+    return config
 
 
 def _export(args: argparse.Namespace) -> int:

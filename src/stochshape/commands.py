@@ -239,7 +239,7 @@ def _fit_data(args: argparse.Namespace, registry: Registry):
     folder = args.run
     if (folder / CONFIG).is_file():
         run = load(folder)
-        basis = registry.from_config("basis", run.config["basis"])
+        basis = registry.from_config("basis", run.config["basis"]).bind(run.start, run.faces)  # a mesh's own basis
         try:
             data = np.asarray(run.coefficients[...])
         except StochShapeError:
@@ -276,4 +276,4 @@ def _fit_data(args: argparse.Namespace, registry: Registry):
             f"{sequence.map.folding}, so the frames cannot be encoded through it; choose a bijective "
             "parameterisation in --config (area-preserving, conformal), or accept the folds with --allow-folds"
         )
-    return sequence.coefficients, sequence.times, sim.basis, config["covariance"]
+    return sequence.coefficients, sequence.times, sim.basis.bind(meshes[0].vertices, faces), config["covariance"]

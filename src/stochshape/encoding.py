@@ -32,7 +32,7 @@ from .basis import Basis
 from .errors import InputError
 from .geometry import face_areas, solid_angles, spread_to_vertices
 from .leastsquares import fit_coefficients
-from .validation import as_array, as_faces, as_points, as_unit_points
+from .validation import as_array, as_faces, as_points
 
 __all__ = ["WEIGHTINGS", "vertex_weights", "encode_mesh", "decode"]
 
@@ -110,7 +110,7 @@ def encode_mesh(
     (K, 3) coefficients, one column per coordinate.
     """
     v = as_points(vertices, "vertices")
-    pts = as_unit_points(points)
+    pts = basis._points(points)  # unit vectors, or points of the mesh for a basis on it
     if len(pts) != len(v):
         raise InputError(f"points must hold one unit vector per vertex ({len(v)}), got {len(pts)}")
     f = as_faces(faces, len(v))
@@ -152,7 +152,7 @@ def decode(
     when the Gram matrix is diagonal (exact quadrature); with spherical weights it is
     close to the identity, so the two agree to the quadrature error.
     """
-    pts = as_unit_points(points)
+    pts = basis._points(points)
     K = basis.size
     c = as_array(coefficients, "coefficients")
     if c.ndim not in (1, 2) or c.shape[0] != K:

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .errors import InputError, NumericalError
-from .validation import as_array, as_eigenvalues, as_unit_points, real_parameter
+from .validation import as_array, as_eigenvalues, real_parameter
 
 if TYPE_CHECKING:
     from .basis import Basis
@@ -127,7 +127,7 @@ def fit_coefficients(
         If the Gram matrix is singular (too few points, or points that do not determine
         the coefficients); the message gives the fixes.
     """
-    pts = as_unit_points(points)
+    pts = basis._points(points)  # as the basis validates points of its domain
     n, K = len(pts), basis.size
     v = as_array(values, "values")
     if v.ndim not in (1, 2) or v.shape[0] != n:

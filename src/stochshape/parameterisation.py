@@ -38,7 +38,11 @@ class SphericalMap:
     centre : (3,) centre of the radial rule, or ``None`` for the additive rule.
     radii : (V,) ``|v_i - centre|`` of the map's own vertices, if the parameterisation
         measured them (then :meth:`gains` of those vertices reuses them), else ``None``.
+    domain : ``"sphere"`` (points are unit vectors) or ``"mesh"`` (a map of the mesh onto
+        itself: points are the vertices, for a basis on that domain).
     """
+
+    domain: ClassVar[str] = "sphere"
 
     def __init__(
         self,
@@ -116,9 +120,14 @@ class Parameterisation(Component, abc.ABC):
       the problem and the fix; bad arrays raise :class:`~stochshape.errors.InputError`;
     * the map does not depend on the mesh's position or scale, so the quality report is
       invariant under rigid motions and uniform scaling.
+
+    :attr:`domain` is ``"sphere"`` for a map to the sphere; a parameterisation of domain
+    ``"mesh"`` maps the mesh onto itself (its :class:`SphericalMap` has that domain and
+    the vertices as points) and goes with a basis on that domain.
     """
 
     kind: ClassVar[str] = "parameterisation"
+    domain: ClassVar[str] = "sphere"
 
     @abc.abstractmethod
     def fit(self, vertices: np.ndarray, faces: np.ndarray) -> SphericalMap:

@@ -379,6 +379,12 @@ class Simulator:
         self.parameterisation = parameterisation
         self.covariance = covariance
         self.process = process
+        if basis.domain != parameterisation.domain:
+            raise IncompatibleComponentsError(
+                f"{basis.describe()} lives on the {basis.domain} but {parameterisation.describe()} maps to the "
+                f"{parameterisation.domain}: use a parameterisation of domain {basis.domain!r}"
+                + (" (intrinsic)" if basis.domain == "mesh" else " (e.g. radial, conformal, area-preserving)")
+            )
         try:
             covariance.check_compatible(basis)
             lam = np.asarray(covariance.eigenvalues(basis), dtype=np.float64)
@@ -417,6 +423,16 @@ class Simulator:
         reg = registry if registry is not None else default_registry()
         parts = [reg.from_config(kind, conf[kind]) for kind in KINDS]
         return cls(*parts)  # type: ignore[arg-type]
+
+    def on_mesh(self, mesh: Mesh) -> Simulator:
+        """This simulator with its basis bound to ``mesh`` (:meth:`Basis.bind <stochshape.basis.Basis.bind>`).
+
+        ``self`` for a basis on the sphere; for a basis on the mesh, a simulator whose
+        basis and eigenvalues are those of this mesh.
+        """
+        if self.basis.bound_to(mesh.vertices, mesh.faces):
+            return self
+        return Simulator(self.basis.bind(mesh.vertices, mesh.faces), self.parameterisation, self.covariance, self.process)
 
     def components(self) -> dict[str, Component]:
         """The four components by kind."""
@@ -502,6 +518,8 @@ class Simulator:
         basis_rows : (K, V) values of the basis at the mapped vertices.
         """
         mesh = Mesh.of(vertices, faces)
+        if not self.basis.bound_to(mesh.vertices, mesh.faces):
+            return self.on_mesh(mesh).encode(mesh, frame=frame, allow_folds=allow_folds)
         smap, rows = self.map(mesh)
         self.check_map(smap, inverted=smap.update == "additive", allow_folds=allow_folds)
         frame = self.measure(mesh) if frame is None else frame
@@ -513,7 +531,7 @@ class Simulator:
         """Coefficients ``(K, 3)`` of a mesh mapped by ``smap``, in the units of ``frame``."""
         if smap.update == "radial":
             return self.sphere_coefficients()
-        weights = vertex_weights(smap.points, mesh.faces)
+        weights = vertex_weights(smap.points, mesh.faces) if smap.domain == "sphere" else self.basis.quadrature()[1]
         values = frame.to_shape(mesh.vertices)
         # The normal equations summed over the synthesis' blocks of vertices, so that a run
         # holding the basis and one evaluating it block by block give the same bits.
@@ -561,6 +579,11 @@ class Simulator:
         needed (:meth:`map`), for runs streamed to disk; the results are the same bits.
         """
         mesh = Mesh.of(vertices, faces)
+        if not self.basis.bound_to(mesh.vertices, mesh.faces):  # a basis of the mesh itself: its eigenvalues now
+            return self.on_mesh(mesh).prepare(
+                mesh, steps=steps, t_end=t_end, times=times, seed=seed, scale=scale, allow_folds=allow_folds,
+                precision=precision, synthesis=synthesis, n_paths=n_paths, hold_basis=hold_basis,
+            )
         t = self._grid(steps, t_end, times)
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             path_generators(seed, 0)  # raises the seed's error

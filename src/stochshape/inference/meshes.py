@@ -158,8 +158,9 @@ def encode_sequence(
         raise InputError(f"{v.shape[0]} frames but {t.size} times: give one time per frame")
     f = as_faces(faces, v.shape[1])
     smap = parameterisation.fit(v[0], f)
+    basis = basis.bind(v[0], f)  # a basis on the mesh itself takes the first frame's elements
     E = basis.evaluate(smap.points)  # (V, K)
-    w = vertex_weights(smap.points, f, weights, v[0])
+    w = vertex_weights(smap.points, f, weights, v[0]) if smap.domain == "sphere" else basis.quadrature()[1]
     gains = smap.gains(v[0])
     first = Mesh(v[0], f)
     if scale == "rms-radius":

@@ -1,11 +1,15 @@
-"""Contract checks of :class:`~stochshape.basis.Basis` implementations."""
+"""Contract checks of :class:`~stochshape.basis.Basis` implementations.
+
+A basis on the domain ``"mesh"`` is checked bound to :func:`~stochshape.testing.data.domain_mesh`,
+with points on that surface where a basis on the sphere gets unit vectors.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
 from ..errors import InputError
-from .data import random_unit_points
+from .data import domain_mesh, random_domain_points
 from .skips import CheckSkipped, applies_when
 
 #: Largest allowed ``max |G - I|`` of the Gram matrix on the basis' own quadrature.
@@ -21,9 +25,18 @@ def _raises_input_error(func, *args, what: str) -> None:
         raise AssertionError(f"{what} did not raise InputError")
 
 
+def _basis(cls, params):
+    """The basis to check: built from ``params``, and bound to the check mesh if it lives on a mesh."""
+    b = cls(**params)
+    return b.bind(*domain_mesh()) if b.domain == "mesh" else b
+
+
 def check_basis_shapes(cls, params) -> None:
     """Size, levels, frequencies, locations and evaluate() have the documented shapes."""
-    b = cls(**params)
+    template = cls(**params)
+    assert template.domain in ("sphere", "mesh"), f"unknown domain {template.domain!r}"
+    b = _basis(cls, params)
+    assert b.bound and b.size == template.size, "a bound basis must keep the size of its template"
     K = b.size
     assert isinstance(K, (int, np.integer)) and K > 0, f"size must be a positive int, got {K!r}"
     levels = np.asarray(b.levels)
@@ -36,20 +49,21 @@ def check_basis_shapes(cls, params) -> None:
         loc = np.asarray(loc)
         assert loc.shape == (K, 3), f"locations must be (K, 3), got {loc.shape}"
         assert np.allclose(np.linalg.norm(loc, axis=1), 1.0, atol=1e-9), "locations must be unit vectors"
-    pts = random_unit_points(50)
+    pts = random_domain_points(b, 50)
     E = np.asarray(b.evaluate(pts))
     assert E.shape == (50, K), f"evaluate((50, 3)) returned shape {E.shape}, expected (50, {K})"
     assert np.all(np.isfinite(E)), "evaluate() returned non-finite values"
 
 
 def check_basis_orthonormal(cls, params) -> None:
-    """Gram matrix on the quadrature grid: ``max |G - I| < 1e-12``; weights sum to 4 pi."""
-    b = cls(**params)
+    """Gram matrix on the quadrature grid: ``max |G - I| < 1e-12``; on the sphere the weights sum to 4 pi."""
+    b = _basis(cls, params)
     pts, w = b.quadrature()
     assert pts.ndim == 2 and pts.shape[1] == 3 and w.shape == (pts.shape[0],), "quadrature shapes"
-    assert np.allclose(np.linalg.norm(pts, axis=1), 1.0, atol=1e-12), "quadrature points must be unit vectors"
     assert np.all(w > 0), "quadrature weights must be positive"
-    assert abs(w.sum() - 4 * np.pi) < 1e-10, f"quadrature weights sum to {w.sum()!r}, not 4 pi"
+    if b.domain == "sphere":
+        assert np.allclose(np.linalg.norm(pts, axis=1), 1.0, atol=1e-12), "quadrature points must be unit vectors"
+        assert abs(w.sum() - 4 * np.pi) < 1e-10, f"quadrature weights sum to {w.sum()!r}, not 4 pi"
     E = np.asarray(b.evaluate(pts))
     gram = E.T @ (E * w[:, None])
     err = np.abs(gram - np.eye(b.size)).max()
@@ -58,7 +72,7 @@ def check_basis_orthonormal(cls, params) -> None:
 
 def check_basis_analysis_synthesis(cls, params) -> None:
     """analyse(synthesise(c)) == c on the quadrature grid, for (K,) and (K, 3) coefficients."""
-    b = cls(**params)
+    b = _basis(cls, params)
     rng = np.random.default_rng(3)
     pts, _ = b.quadrature()
     for shape in [(b.size,), (b.size, 3)]:
@@ -72,8 +86,14 @@ def check_basis_analysis_synthesis(cls, params) -> None:
 
 def check_basis_fit_scattered(cls, params) -> None:
     """Least squares at scattered points recovers the coefficients of a function in the span."""
-    b = cls(**params)
+    b = _basis(cls, params)
     rng = np.random.default_rng(4)
+    if b.domain == "mesh":  # points inside the triangles, several per element
+        scattered = random_domain_points(b, 8 * b.size, seed=4)
+        c = rng.standard_normal((b.size, 3))
+        err = np.abs(b.fit(scattered, b.synthesise(c, scattered)) - c).max()
+        assert err < 1e-8, f"least-squares fit at scattered points is off by {err:.3g}"
+        return
     pts, _ = b.quadrature()
     axis = rng.standard_normal(3)
     axis /= np.linalg.norm(axis)
@@ -88,14 +108,20 @@ def check_basis_fit_scattered(cls, params) -> None:
 
 
 def check_basis_bad_input(cls, params) -> None:
-    """NaN, non-unit or wrongly shaped points and coefficients raise InputError."""
-    b = cls(**params)
-    pts = random_unit_points(5)
+    """NaN, non-unit (on the sphere) or wrongly shaped points and coefficients raise InputError.
+
+    A basis on a mesh also refuses, with InputError, to evaluate before it is bound.
+    """
+    b = _basis(cls, params)
+    pts = random_domain_points(b, 5)
     nan = pts.copy()
     nan[2, 1] = np.nan
     _raises_input_error(b.evaluate, nan, what="evaluate() with a NaN point")
     _raises_input_error(b.evaluate, pts[:, :2], what="evaluate() with (n, 2) points")
-    _raises_input_error(b.evaluate, 2 * pts, what="evaluate() with points off the sphere")
+    if b.domain == "sphere":
+        _raises_input_error(b.evaluate, 2 * pts, what="evaluate() with points off the sphere")
+    else:
+        _raises_input_error(cls(**params).evaluate, pts, what="evaluate() of a basis not bound to a mesh")
     _raises_input_error(b.synthesise, np.zeros(b.size + 1), pts, what="synthesise() with K + 1 coefficients")
     _raises_input_error(b.analyse, np.zeros(3), what="analyse() with the wrong number of values")
 

@@ -18,6 +18,27 @@ def small_shapes() -> dict[str, tuple[np.ndarray, np.ndarray]]:
     return {"sphere": sphere(3), "ellipsoid": ellipsoid(subdivisions=3), "blob": blob(subdivisions=3)}
 
 
+def domain_mesh() -> tuple[np.ndarray, np.ndarray]:
+    """The mesh a basis on the domain ``"mesh"`` is bound to in the checks: the 642-vertex blob."""
+    return blob(subdivisions=3)
+
+
+def random_domain_points(basis, n: int, seed: int = 0) -> np.ndarray:
+    """``n`` points of a basis' domain: uniform on the sphere, or on the surface of the mesh it is bound to.
+
+    On a mesh: a random point (uniform barycentric coordinates) of a random triangle each.
+    """
+    if basis.domain == "sphere":
+        return random_unit_points(n, seed)
+    v, f = basis.quadrature()[0], domain_mesh()[1]
+    rng = np.random.default_rng(seed)
+    tri = v[f[rng.integers(0, len(f), n)]]
+    a, b = rng.random((2, n, 1))
+    flip = (a + b) > 1
+    a, b = np.where(flip, 1 - a, a), np.where(flip, 1 - b, b)
+    return tri[:, 0] + a * (tri[:, 1] - tri[:, 0]) + b * (tri[:, 2] - tri[:, 0])
+
+
 def rigid_motion(vertices: np.ndarray, scale: float = 2.5, seed: int = 1) -> np.ndarray:
     """The vertices rotated, scaled and translated by a fixed random similarity."""
     rng = np.random.default_rng(seed)

@@ -19,8 +19,13 @@ def check_map_points(cls, params) -> None:
         m = p.fit(v, f)
         assert isinstance(m, SphericalMap), f"fit() must return a SphericalMap, got {type(m).__name__}"
         assert m.points.shape == v.shape, f"{name}: {m.points.shape[0]} points for {len(v)} vertices"
-        err = np.abs(np.linalg.norm(m.points, axis=1) - 1).max()
-        assert err < 1e-12, f"{name}: points are off the unit sphere by {err:.3g}"
+        assert m.domain == p.domain, f"{name}: the map's domain {m.domain!r} is not the parameterisation's {p.domain!r}"
+        if p.domain == "mesh":  # the map of the mesh onto itself
+            assert np.array_equal(m.points, v), f"{name}: a map of domain 'mesh' must keep the vertices as points"
+            assert m.folding is None and m.update == "additive", f"{name}: the map of a mesh onto itself never folds"
+        else:
+            err = np.abs(np.linalg.norm(m.points, axis=1) - 1).max()
+            assert err < 1e-12, f"{name}: points are off the unit sphere by {err:.3g}"
         assert isinstance(m.quality, MapQuality), f"quality must be a MapQuality, got {type(m.quality).__name__}"
         assert m.quality.n_faces == len(f), f"{name}: the quality report counts {m.quality.n_faces} faces of {len(f)}"
         assert m.update in UPDATE_RULES, f"unknown update rule {m.update!r}"
