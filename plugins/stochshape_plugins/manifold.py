@@ -63,6 +63,8 @@ SHIFT = -1e-2
 MAXITER_PER_MODE = 100
 #: Relative tolerance of the eigenpairs (ARPACK's ``tol``; 0 means machine precision).
 TOLERANCE = 1e-10
+#: Seed of the fixed vector against which each eigenvector's sign is chosen.
+SIGN_SEED = 20230607
 #: Largest distance, relative to the mesh's RMS radius, at which a point counts as a vertex in :meth:`evaluate`.
 VERTEX_TOLERANCE = 1e-9
 
@@ -137,11 +139,12 @@ def eigenpairs(
         ) from None
     order = np.argsort(lam, kind="stable")
     lam, phi = lam[order], phi[:, order]
-    # M-normalise once more (ARPACK's vectors are M-orthonormal to its tolerance) and fix each sign,
-    # so that the basis does not depend on the solver's start vector: the largest |entry| is positive.
+    # M-normalise once more (ARPACK's vectors are M-orthonormal to its tolerance) and fix each sign:
+    # positive against a fixed generic vector of the vertex indices (not the largest entry, which a
+    # mirror symmetry of the mesh makes ambiguous).
     phi = phi / np.sqrt(np.einsum("vk,v,vk->k", phi, m, phi))
-    big = np.argmax(np.abs(phi), axis=0)
-    phi = phi * np.where(phi[big, np.arange(k)] < 0, -1.0, 1.0)
+    probe = np.random.default_rng(SIGN_SEED).standard_normal(len(m))
+    phi = phi * np.where(probe @ phi < 0, -1.0, 1.0)
     return np.maximum(lam, 0.0), phi
 
 
