@@ -264,3 +264,86 @@ def test_simulate_alone_implies_intrinsic_and_the_run_loads_exports_fits_and_ren
     assert len(list((out / "meshes-ply").glob("*.ply"))) == 7
     assert main(["fit", str(out), "--process", "brownian", "--out", str(tmp_path / "fit"), "--quiet"]) == 0
     assert (tmp_path / "fit" / "fit.json").is_file()
+
+
+# -- the operator of the current shape (update_every) ------------------------------------------
+
+
+def _held_fixed(monkeypatch):
+    """Binding a bound basis again gives it back: the operator of the start, held fixed."""
+    bind = ManifoldHarmonics.bind
+    monkeypatch.setattr(ManifoldHarmonics, "bind", lambda self, v, f: self if self.bound else bind(self, v, f))
+
+
+def test_with_the_operator_held_fixed_update_every_reproduces_the_fixed_run_bit_for_bit(monkeypatch, mesh):
+    spot = mesh("spot.obj")
+    fixed = _sim(n_modes=24).run(spot, t_end=5.0, steps=50, seed=4, n_paths=2)
+    _held_fixed(monkeypatch)
+    held = _sim(n_modes=24, update_every=10).run(spot, t_end=5.0, steps=50, seed=4, n_paths=2)
+    assert np.array_equal(held.vertices, fixed.vertices)
+
+
+def test_update_every_changes_the_path_only_after_the_first_update_and_not_with_the_chunking():
+    from stochshape.shapes import blob
+
+    v, f = blob(3)
+    fixed = _sim(n_modes=20).run(v, f, steps=9, seed=2, n_paths=3)
+    moving = _sim(n_modes=20, update_every=3).run(v, f, steps=9, seed=2, n_paths=3)
+    assert np.array_equal(moving.vertices[:, :4], fixed.vertices[:, :4])
+    assert not np.allclose(moving.vertices[:, 4:], fixed.vertices[:, 4:])
+    alone = _sim(n_modes=20, update_every=3).run(v, f, steps=9, seed=2, n_paths=1, first_path=2)
+    assert np.array_equal(alone.vertices[0], moving.vertices[2])
+
+
+def test_each_increment_has_the_covariance_of_the_operator_of_its_moment():
+    """Step 2 of a run updated every step, whitened by a dense eigen-decomposition of the shape at t_1.
+
+    Given the shape ``S`` at ``t_1``, the increment must lie in the span of the first ``K``
+    eigenvectors of ``S``'s operator (a dense eigen-decomposition) and, whitened by
+    ``R sqrt(lambda_k dt)``, be standard normal: pooled over paths, modes and coordinates,
+    a chi-square bound on the variance and a KS test.
+    """
+    from threadpoolctl import threadpool_limits
+
+    from stochshape.shapes import blob
+
+    v, f = blob(2)
+    K, P, dt, s, scale = 12, 100, 0.5, 2.0, 0.2
+    traj = _sim(n_modes=K, s=s, scale=scale, update_every=1).run(v, f, steps=2, t_end=2 * dt, seed=9, n_paths=P)
+    z = []
+    for p in range(P):
+        with threadpool_limits(1):  # small dense problems: threads only contend
+            z.append(_whitened_step(traj.vertices[p], f, K, s, scale, dt))
+    z = np.concatenate(z).ravel()
+    n = z.size
+    lo, hi = scipy.stats.chi2.ppf([5e-5, 1 - 5e-5], n) / n
+    assert lo < np.mean(z**2) < hi, f"whitened variance {np.mean(z**2):.4f} outside [{lo:.4f}, {hi:.4f}]"
+    assert scipy.stats.kstest(z, "norm").pvalue > 1e-4
+
+
+def _whitened_step(frames, f, K, s, scale, dt):
+    """The increment from frame 1 to 2 in the dense eigenbasis of frame 1, over its standard deviation."""
+    from stochshape_plugins.manifold import mesh_operator
+
+    shape, step = frames[1], frames[2] - frames[1]
+    mesh = _mesh(shape, f)
+    R = mesh.rms_radius
+    L, m = mesh_operator((shape - mesh.centroid) / R, f)
+    d = 1.0 / np.sqrt(m)  # M is diagonal: L phi = lambda M phi is D L D u = lambda u with D = M^(-1/2)
+    lam, u = np.linalg.eigh(d[:, None] * L.toarray() * d[None, :])
+    lam, phi = lam[:K], d[:, None] * u[:, :K]
+    coef = phi.T @ (m[:, None] * step) / R
+    residual = step - R * phi @ coef
+    assert np.abs(residual).max() < 1e-8 * np.abs(step).max(), "the increment leaves the span of the operator"
+    return coef / np.sqrt(scale * (1.0 + np.maximum(lam, 0.0)) ** -s * dt)[:, None]
+
+
+def test_update_every_needs_a_process_with_state_free_increments():
+    with pytest.raises(IncompatibleComponentsError, match="update_every=0"):
+        Simulator.from_config(
+            {
+                "basis": {"name": "manifold-harmonics", "update_every": 5},
+                "parameterisation": {"name": "intrinsic"},
+                "process": {"name": "ou"},
+            }
+        )

@@ -237,7 +237,8 @@ class ManifoldHarmonics(Basis):
             return cached
         out = type(self)(**self.get_params())
         out._attach(v, f)
-        self._bound_cache = out
+        if self._mesh is None:  # a template keeps its last binding; a bound basis keeps none (no chain of them)
+            self._bound_cache = out
         return out
 
     def _attach(self, v: np.ndarray, f: np.ndarray) -> None:

@@ -288,6 +288,10 @@ class PreparedRun:
             basis_rows, mesh.vertices, frame.scale if gains is None else gains, self.layout, precision=precision,
             method=method,
         )
+        if getattr(simulator.basis, "update_every", 0):  # the operator of the current shape (stochshape.evolving)
+            from .evolving import EvolvingSynthesis
+
+            self.synthesis = EvolvingSynthesis(self.synthesis, simulator, mesh.faces, config["run"]["scale"])
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickled (for the workers of a cluster) with the start's coefficients computed, or the refusal to."""
@@ -384,6 +388,12 @@ class Simulator:
                 f"{basis.describe()} lives on the {basis.domain} but {parameterisation.describe()} maps to the "
                 f"{parameterisation.domain}: use a parameterisation of domain {basis.domain!r}"
                 + (" (intrinsic)" if basis.domain == "mesh" else " (e.g. radial, conformal, area-preserving)")
+            )
+        if getattr(basis, "update_every", 0) and not (process.state_independent and parameterisation.domain == "mesh"):
+            raise IncompatibleComponentsError(
+                f"{basis.describe()} recomputes its operator on the current shape, which needs a process whose "
+                f"increments do not depend on its state (brownian, fbm), not {process.describe()}; set "
+                "basis.update_every=0 to keep the start's operator"
             )
         try:
             covariance.check_compatible(basis)
