@@ -10,6 +10,7 @@ nav:
   - Loading meshes: meshes.md
   - Parameterisations: parameterisations.md
   - Spherical harmonics: harmonics.md
+  - Manifold harmonics: manifold.md
   - Wavelets: wavelets.md
   - Processes: processes.md
   - Fitting: fitting.md

@@ -1,0 +1,133 @@
+"""Manifold harmonics at mesh scale: the eigen-solve against a bare ``eigsh``, and ``update_every``.
+
+Two ratios, on a mesh of about 35 000 vertices (the shared ``bunny_holes.ply``, repaired;
+without the shared set, Spot midpoint-subdivided twice, 46 754 vertices):
+
+* **eigenpairs**: ``ManifoldHarmonics(n_modes=K).bind(v, f)`` (the whole binding: mesh
+  checks, centroid and RMS radius, cotangent and mass matrices, the shift-invert solve, the
+  normalisation and signs) against a bare ``scipy.sparse.linalg.eigsh(L, K, M=M,
+  sigma=SHIFT)`` on the same matrices, built beforehand (default ``K = 256``; target within
+  1.5x);
+* **update_every**: a 100-step Brownian run with ``update_every = 10`` (the operator
+  recomputed on the current shape 9 times) against the same run with the start's operator
+  throughout (``update_every = 0``), both from the mesh to the frames in memory, each with
+  its own first binding (default ``K = 64``; target within 3x).
+
+Each timing is one call after a warm-up of the code paths on a small mesh (these calls
+take tens of seconds; ``--repeats`` takes the best of more), measured in turn so that both
+sides of a ratio see the same machine.
+
+Run on demand, not part of the test suite::
+
+    .venv/bin/python benchmarks/bench_manifold.py [--modes 256] [--run-modes 64] [--steps 100] [--every 10]
+        [--repeats 1] [--skip-eigen] [--skip-update]
+
+Timings are wall-clock; on a shared 2-core machine they are indicative only, so compare
+the ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from common import MESH_DIR, TEST_MESHES, machine, settle, write_json
+from stochshape import Simulator
+from stochshape.mesh import Mesh
+from stochshape.meshio import load_mesh
+from stochshape.shapes import sphere
+from stochshape_plugins.manifold import SHIFT, ManifoldHarmonics, mesh_operator
+
+
+def midpoint_subdivision(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each triangle split in four at its edge midpoints (the surface unchanged)."""
+    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    unique, inverse = np.unique(edges, axis=0, return_inverse=True)
+    m01, m12, m20 = len(v) + inverse.reshape(3, len(f))
+    a, b, c = f.T
+    faces = np.concatenate([np.stack(t, 1) for t in ((a, m01, m20), (b, m12, m01), (c, m20, m12), (m01, m12, m20))])
+    return np.vstack([v, 0.5 * (v[unique[:, 0]] + v[unique[:, 1]])]), faces
+
+
+def bench_mesh() -> tuple[str, np.ndarray, np.ndarray]:
+    """The ~35k-vertex mesh: the shared scan with holes, or Spot subdivided twice."""
+    path = MESH_DIR / "bunny_holes.ply"
+    if path.is_file():
+        m = load_mesh(path, repair=True)
+        return "bunny_holes (repaired)", m.vertices, m.faces
+    m = load_mesh(TEST_MESHES / "spot.obj")
+    v, f = midpoint_subdivision(*midpoint_subdivision(m.vertices, m.faces))
+    return "spot, subdivided twice", v, f
+
+
+def timed(func, repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        settle()
+        start = time.perf_counter()
+        func()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def simulator(modes: int, every: int) -> Simulator:
+    return Simulator.from_config(
+        {
+            "basis": {"name": "manifold-harmonics", "n_modes": modes, "update_every": every},
+            "parameterisation": {"name": "intrinsic"},
+            "covariance": {"name": "bessel", "s": 2.0, "scale": 0.05},
+            "process": {"name": "brownian"},
+        }
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--modes", type=int, default=256, help="eigenpairs of the eigen-solve comparison")
+    parser.add_argument("--run-modes", type=int, default=64, help="modes of the update_every comparison")
+    parser.add_argument("--steps", type=int, default=100)
+    parser.add_argument("--every", type=int, default=10)
+    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--skip-eigen", action="store_true")
+    parser.add_argument("--skip-update", action="store_true")
+    args = parser.parse_args()
+
+    name, v, f = bench_mesh()
+    print(f"mesh: {name}, {len(v)} vertices; machine: {machine()}")
+    sv, sf = sphere(3)  # warm the code paths on a small mesh
+    ManifoldHarmonics(n_modes=8).bind(sv, sf)
+    simulator(8, 2).run(sv, sf, steps=4, seed=0).vertices
+    results: dict[str, object] = {"mesh": name, "vertices": len(v)}
+
+    if not args.skip_eigen:
+        mesh = Mesh(v, f)
+        L, m = mesh_operator((v - mesh.centroid) / mesh.rms_radius, f)
+        M = sp.diags(m).tocsc()
+        bare = timed(lambda: spla.eigsh(L, k=args.modes, M=M, sigma=SHIFT, which="LM"), args.repeats)
+        ours = timed(lambda: ManifoldHarmonics(n_modes=args.modes).bind(v, f), args.repeats)
+        results["eigen"] = {"modes": args.modes, "bind_s": ours, "bare_eigsh_s": bare, "ratio": ours / bare}
+        print(f"K = {args.modes}: bind {ours:.2f} s, bare eigsh {bare:.2f} s, ratio {ours / bare:.2f}")
+
+    if not args.skip_update:
+        def run(every: int):
+            return lambda: simulator(args.run_modes, every).run(v, f, steps=args.steps, seed=1).vertices
+
+        fixed = timed(run(0), args.repeats)
+        moving = timed(run(args.every), args.repeats)
+        results["update"] = {
+            "modes": args.run_modes, "steps": args.steps, "every": args.every, "fixed_s": fixed, "update_s": moving,
+            "ratio": moving / fixed,
+        }
+        print(
+            f"{args.steps} steps, K = {args.run_modes}: update_every={args.every} {moving:.2f} s, fixed {fixed:.2f} s, "
+            f"ratio {moving / fixed:.2f}"
+        )
+    print(f"wrote {write_json('manifold', results)}")
+
+
+if __name__ == "__main__":
+    main()
