@@ -37,6 +37,19 @@ FORMATS = ("png", "pdf")
 MAGIC = {"png": b"\x89PNG\r\n\x1a\n", "pdf": b"%PDF-"}
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _maps_to_the_sphere_only():
+    """These tests are about bases on the sphere and their maps; tests/test_manifold.py compares a basis of the mesh."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("STOCHSHAPE_BLOCK_PLUGINS", "manifold")
+        yield
+
+
+@pytest.fixture(scope="module")
+def registry(_maps_to_the_sphere_only):
+    return Registry()
+
+
 @pytest.fixture(scope="module")
 def result():
     meshes = {BLOB: blob(subdivisions=2), "torus": torus(sections=12)}  # 162 and 72 vertices

@@ -347,3 +347,22 @@ def test_update_every_needs_a_process_with_state_free_increments():
                 "process": {"name": "ou"},
             }
         )
+
+
+def test_compare_measures_the_basis_of_the_mesh_on_any_topology_and_skips_other_domains():
+    from stochshape.compare import compare_reconstruction
+    from stochshape.shapes import blob, torus
+
+    meshes = {"torus": torus(sections=12), "blob": blob(subdivisions=2)}
+    result = compare_reconstruction(meshes, None, budgets=(4, 16), reference_degree=31, surface_samples=300)
+    rows = [r for r in result.rows if r.input == "torus"]
+    assert {(r.parameterisation, r.basis) for r in rows} == {("intrinsic", "manifold-harmonics")}
+    linear = sorted((r.K, r.rel_l2) for r in rows if r.mode == "linear")
+    assert [k for k, _ in linear] == [4, 16] and linear[1][1] < linear[0][1] < 1.0
+    other = [s for s in result.skipped if s.cause == "other-domain"]
+    assert {(s.input, s.basis) for s in other if s.kind == "function"} == {(f, "manifold-harmonics") for f in result.functions}
+    sphere_maps = {p for p in result.parameterisations if p != "intrinsic"}
+    sphere_bases = {b for b in result.bases if b != "manifold-harmonics"}
+    pairs = {(s.parameterisation, s.basis) for s in other if s.input == "blob"}
+    assert pairs == {(p, "manifold-harmonics") for p in sphere_maps} | {("intrinsic", b) for b in sphere_bases}
+    assert {r.parameterisation for r in result.rows if r.input == "blob"} == sphere_maps | {"intrinsic"}

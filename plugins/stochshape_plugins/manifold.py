@@ -200,6 +200,12 @@ class ManifoldHarmonics(Basis):
         self._mesh: tuple[np.ndarray, np.ndarray, str] | None = None
         self._bound_cache: ManifoldHarmonics | None = None
 
+    @classmethod
+    def with_size(cls, size: int) -> ManifoldHarmonics:
+        """``size`` modes exactly (any ``K`` is a member of the family)."""
+        int_parameter(size, "size", low=1)
+        return cls(n_modes=size)
+
     # -- binding ------------------------------------------------------------------------------
 
     @property

@@ -99,8 +99,13 @@ MEASURES: dict[str, str] = {
 #: * ``too-few-vertices``: the basis holding the budget has more than ``V / 2`` elements;
 #: * ``no-size``: the basis cannot be built with that many elements (``with_size``
 #:   raises);
-#: * ``fit-singular``: the least-squares fit is singular.
-SKIP_CAUSES: tuple[str, ...] = ("map-refused", "map-folds", "too-few-vertices", "no-size", "fit-singular")
+#: * ``fit-singular``: the least-squares fit is singular;
+#: * ``other-domain``: the basis and the input live on different domains (a basis of the
+#:   mesh itself and a function of the sphere, or a map to the sphere; a basis of the
+#:   sphere and the map of a mesh onto itself).
+SKIP_CAUSES: tuple[str, ...] = (
+    "map-refused", "map-folds", "too-few-vertices", "no-size", "fit-singular", "other-domain",
+)
 #: Stands for every basis, budget or mode in a :class:`SkippedRow`.
 ALL = "all"
 #: Reference grid points evaluated at a time (bounds the memory of the basis values).
@@ -245,6 +250,8 @@ def _plan_basis(cls: type[Basis], budgets: Sequence[int], vertices: int | None) 
     name = cls.name
     missing: list[tuple[int | str, str, str]] = []
     usable, basis = [], None
+    if vertices is None and cls.domain != "sphere":
+        return _BasisPlan(name, None, (), ((ALL, "other-domain", f"{name!r} lives on a mesh, not on the sphere"),))
     for K in budgets:
         try:
             sized = cls.with_size(K)
@@ -350,7 +357,7 @@ def _compare_mesh(
     param_name, points = mapped
     start = time.perf_counter()
     E = np.asarray(basis.evaluate(points))
-    w = vertex_weights(points, faces)
+    w = vertex_weights(points, faces) if basis.domain == "sphere" else basis.quadrature()[1]
     gram, rhs = normal_equations(E, w, vertices)
     gram[np.diag_indices_from(gram)] += RIDGE
     what = f"{len(vertices)} mapped vertices do not determine the {{}} coefficients of {basis.describe()}"
@@ -452,11 +459,22 @@ def compare_reconstruction(
                 bar.update(sum(p.basis is not None for p in plans))
                 continue
             for plan in plans:
+                if plan.basis is not None and plan.basis.domain != param.domain:
+                    reason = f"{plan.name!r} lives on the {plan.basis.domain}, the {param.name!r} map on the {param.domain}"
+                    skipped.append(SkippedRow(mname, "mesh", param.name, plan.name, ALL, ALL, "other-domain", reason))
+                    bar.update()
+                    continue
                 skipped += plan.skips(mname, "mesh", param.name)
                 if plan.basis is None:
                     continue
                 bar.set_description(f"{mname} / {param.name} / {plan.name}")
-                new_rows, new_skips = _compare_mesh(mname, v, f, mapped, plan.basis, plan.budgets, surface_samples)
+                try:
+                    basis = plan.basis.bind(v, f)  # a basis of the mesh itself takes its elements
+                except (MeshError, NumericalError) as exc:
+                    skipped.append(SkippedRow(mname, "mesh", param.name, plan.name, ALL, ALL, "map-refused", str(exc)))
+                    bar.update()
+                    continue
+                new_rows, new_skips = _compare_mesh(mname, v, f, mapped, basis, plan.budgets, surface_samples)
                 rows += new_rows
                 skipped += new_skips
                 for s in new_skips:
