@@ -3,6 +3,8 @@ independence of the resolution, any topology, and the refusals."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import scipy.stats
@@ -366,3 +368,36 @@ def test_compare_measures_the_basis_of_the_mesh_on_any_topology_and_skips_other_
     pairs = {(s.parameterisation, s.basis) for s in other if s.input == "blob"}
     assert pairs == {(p, "manifold-harmonics") for p in sphere_maps} | {("intrinsic", b) for b in sphere_bases}
     assert {r.parameterisation for r in result.rows if r.input == "blob"} == sphere_maps | {"intrinsic"}
+
+
+@pytest.mark.parametrize("process, t_end, truth_process", [
+    ({"name": "brownian"}, 1.0, {}),
+    ({"name": "ou", "theta": 2.0, "sigma": 1.0}, 5.0, {"process.theta": 2.0}),
+])
+def test_fit_in_the_basis_of_the_mesh_has_calibrated_95_percent_intervals(process, t_end, truth_process):
+    """R = 200 replicate paths on a 162-vertex blob; fit s, scale (and theta) in its manifold harmonics.
+
+    Calibrated intervals cover the truth in Binomial(R, 0.95) replicates: the fraction must
+    lie within 3 binomial standard errors of 0.95, [0.904, 0.996].
+    """
+    from stochshape.inference import fit
+    from stochshape.shapes import blob
+
+    v, f = blob(2)
+    R, s, scale = 200, 1.5, 0.02
+    sim = Simulator.from_config({
+        "basis": {"name": "manifold-harmonics", "n_modes": 16}, "parameterisation": {"name": "intrinsic"},
+        "covariance": {"name": "bessel", "s": s, "scale": scale}, "process": process,
+    })
+    traj = sim.run(v, f, steps=50, t_end=t_end, seed=2024, n_paths=R)
+    basis = sim.on_mesh(_mesh(v, f)).basis
+    truth = {**truth_process, "covariance.s": s, "covariance.scale": scale}
+    hits = dict.fromkeys(truth, 0)
+    for p in range(R):
+        r = fit(traj.coefficients[p], traj.times, process=process["name"], covariance="bessel", basis=basis)
+        assert set(r.params) == set(truth)
+        for key, (lo, hi) in r.confint(0.95).items():
+            hits[key] += lo <= truth[key] <= hi
+    band = 3.0 * math.sqrt(0.95 * 0.05 / R)
+    coverage = {k: h / R for k, h in hits.items()}
+    assert all(abs(c - 0.95) <= band for c in coverage.values()), coverage
