@@ -401,3 +401,29 @@ def test_fit_in_the_basis_of_the_mesh_has_calibrated_95_percent_intervals(proces
     band = 3.0 * math.sqrt(0.95 * 0.05 / R)
     coverage = {k: h / R for k, h in hits.items()}
     assert all(abs(c - 0.95) <= band for c in coverage.values()), coverage
+
+
+def test_another_shape_of_the_same_connectivity_is_encoded_vertex_by_vertex_and_the_sphere_is_refused():
+    from stochshape.mesh import Mesh
+
+    v, f = sphere(3)
+    w = v * np.array([1.2, 1.0, 0.9])
+    bound = _sim(n_modes=16).on_mesh(Mesh(v, f))
+    frame = bound.measure(Mesh(v, f))
+    coef, smap, rows = bound.encode(w, f, frame=frame)
+    b = bound.basis
+    np.testing.assert_array_equal(smap.points, v)  # the start's vertices: the shape is read at them
+    expected = b.vectors.T @ (b.masses[:, None] * frame.to_shape(w))  # the M-projection
+    np.testing.assert_allclose(coef, expected, rtol=1e-6, atol=1e-9)
+    with pytest.raises(IncompatibleComponentsError, match="same connectivity"):
+        bound.encode(*sphere(2), frame=frame)
+    ou = Simulator.from_config({
+        "basis": {"name": "manifold-harmonics", "n_modes": 16}, "parameterisation": {"name": "intrinsic"},
+        "process": {"name": "ou", "mean": "sphere"},
+    })
+    with pytest.raises(IncompatibleComponentsError, match="mean='start'"):
+        ou.run(v, f, steps=2)
+    relaxed = Simulator.from_config({**ou.to_config(), "process": {"name": "ou", "mean": "builtin:sphere"}})
+    v4, f4 = sphere(4)  # builtin:sphere is this mesh scaled: the same connectivity
+    traj = relaxed.run(v4 * 1.3, f4, steps=2)
+    assert np.all(np.isfinite(traj.vertices))

@@ -529,9 +529,24 @@ class Simulator:
         """
         mesh = Mesh.of(vertices, faces)
         if not self.basis.bound_to(mesh.vertices, mesh.faces):
+            if self.basis.bound:  # a basis of another mesh: the shape is read vertex by vertex
+                return self._encode_by_vertex(mesh, frame)
             return self.on_mesh(mesh).encode(mesh, frame=frame, allow_folds=allow_folds)
         smap, rows = self.map(mesh)
         self.check_map(smap, inverted=smap.update == "additive", allow_folds=allow_folds)
+        frame = self.measure(mesh) if frame is None else frame
+        return self._shape_coefficients(mesh, frame, smap, rows), smap, rows
+
+    def _encode_by_vertex(self, mesh: Mesh, frame: ShapeFrame | None) -> tuple[np.ndarray, SphericalMap, np.ndarray]:
+        """A mesh of the same connectivity as the one a basis on the mesh is bound to, vertex ``i`` at vertex ``i``."""
+        own = self.basis.quadrature()[0]
+        if own.shape != mesh.vertices.shape or not self.basis.bound_to(own, mesh.faces):
+            raise IncompatibleComponentsError(
+                f"{self.basis.describe()} is bound to a mesh of {len(own)} vertices and encodes another shape only "
+                f"through the same connectivity (vertex i at vertex i); this one has {mesh.n_vertices} vertices or "
+                "other faces: remesh it onto the start's connectivity"
+            )
+        smap, rows = self.map(Mesh(own, mesh.faces))
         frame = self.measure(mesh) if frame is None else frame
         return self._shape_coefficients(mesh, frame, smap, rows), smap, rows
 
@@ -563,6 +578,11 @@ class Simulator:
 
     def sphere_coefficients(self) -> np.ndarray:
         """Coefficients ``(K, 3)`` of the unit sphere, the identity map ``omega -> omega``."""
+        if self.basis.domain != "sphere":
+            raise IncompatibleComponentsError(
+                f"{self.basis.describe()} lives on the mesh, where the unit sphere is no shape (no map pairs its points "
+                "with the vertices): relax to mean='start' or to a mesh of the start's connectivity"
+            )
         if not hasattr(self, "_sphere"):
             self._sphere = self.basis.project(lambda p: p)
         return self._sphere
