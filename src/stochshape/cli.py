@@ -14,6 +14,7 @@ and exits with status 130.
 from __future__ import annotations
 
 import argparse
+import tomllib
 import json
 import signal
 import sys
@@ -302,6 +303,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
     base = load_config(args.config) if args.config else load_config({})
     config = merge_config(base, _overrides(args))
+    config = _implied_parameterisation(config, args)
     if not args.no_render:  # every picture option, before any work
         from .redraw import PictureOptions
 
@@ -315,6 +317,23 @@ def _simulate(args: argparse.Namespace) -> int:
 
         return simulate_conditioned_command(config, args)
     return simulate_command(config, args)
+
+
+def _implied_parameterisation(config: dict[str, Any], args: argparse.Namespace) -> dict[str, Any]:
+    """A basis on the mesh itself (``--basis manifold-harmonics``) implies the map-free ``intrinsic``.
+
+    Only when no parameterisation was named (by ``--parameterisation``, ``--set
+    parameterisation.*`` or a ``[parameterisation]`` table of ``--config``).
+    """
+    named = args.parameterisation or any(s.strip().startswith("parameterisation.") for s in args.settings)
+    if named or (args.config and "parameterisation" in tomllib.loads(Path(args.config).read_text("utf-8"))):
+        return config
+    from .registry import Registry
+
+    basis = Registry().get("basis", config["basis"]["name"])
+    if basis.domain == "mesh":
+        config["parameterisation"] = {"name": "intrinsic"}
+    return config
 
 
 def _export(args: argparse.Namespace) -> int:

@@ -30,8 +30,11 @@ MEASURES: dict[str, str] = {
 #: * ``too-few-vertices``: the basis holding the budget has more than ``V / 2`` elements;
 #: * ``no-size``: the basis cannot be built with that many elements (``with_size``
 #:   raises);
-#: * ``fit-singular``: the least-squares fit is singular.
-SKIP_CAUSES: tuple[str, ...] = ("map-refused", "map-folds", "too-few-vertices", "no-size", "fit-singular")
+#: * ``fit-singular``: the least-squares fit is singular;
+#: * ``other-domain``: the basis and the input live on different domains (a basis of the
+#:   mesh itself and a function of the sphere, or a map to the sphere; a basis of the
+#:   sphere and the map of a mesh onto itself).
+SKIP_CAUSES: tuple[str, ...] = ("map-refused", "map-folds", "too-few-vertices", "no-size", "fit-singular", "other-domain")
 #: Stands for every basis, budget or mode in a :class:`SkippedRow`.
 ALL = "all"
 

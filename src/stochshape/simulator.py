@@ -296,6 +296,10 @@ class PreparedRun:
             basis_rows, mesh.vertices, frame.scale if gains is None else gains, self.layout, precision=precision,
             method=method,
         )
+        if getattr(simulator.basis, "update_every", 0):  # the operator of the current shape (stochshape.evolving)
+            from .evolving import EvolvingSynthesis
+
+            self.synthesis = EvolvingSynthesis(self.synthesis, simulator, mesh.faces, config["run"]["scale"])
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickled (for the workers of a cluster) with the start's coefficients computed, or the refusal to."""
@@ -387,6 +391,18 @@ class Simulator:
         self.parameterisation = parameterisation
         self.covariance = covariance
         self.process = process
+        if basis.domain != parameterisation.domain:
+            raise IncompatibleComponentsError(
+                f"{basis.describe()} lives on the {basis.domain} but {parameterisation.describe()} maps to the "
+                f"{parameterisation.domain}: use a parameterisation of domain {basis.domain!r}"
+                + (" (intrinsic)" if basis.domain == "mesh" else " (e.g. radial, conformal, area-preserving)")
+            )
+        if getattr(basis, "update_every", 0) and not (process.state_independent and parameterisation.domain == "mesh"):
+            raise IncompatibleComponentsError(
+                f"{basis.describe()} recomputes its operator on the current shape, which needs a process whose "
+                f"increments do not depend on its state (brownian, fbm), not {process.describe()}; set "
+                "basis.update_every=0 to keep the start's operator"
+            )
         try:
             covariance.check_compatible(basis)
             lam = np.asarray(covariance.eigenvalues(basis), dtype=np.float64)
@@ -425,6 +441,16 @@ class Simulator:
         reg = registry if registry is not None else default_registry()
         parts = [reg.from_config(kind, conf[kind]) for kind in KINDS]
         return cls(*parts)  # type: ignore[arg-type]
+
+    def on_mesh(self, mesh: Mesh) -> Simulator:
+        """This simulator with its basis bound to ``mesh`` (:meth:`Basis.bind <stochshape.basis.Basis.bind>`).
+
+        ``self`` for a basis on the sphere; for a basis on the mesh, a simulator whose
+        basis and eigenvalues are those of this mesh.
+        """
+        if self.basis.bound_to(mesh.vertices, mesh.faces):
+            return self
+        return Simulator(self.basis.bind(mesh.vertices, mesh.faces), self.parameterisation, self.covariance, self.process)
 
     def components(self) -> dict[str, Component]:
         """The four components by kind."""
@@ -510,8 +536,25 @@ class Simulator:
         basis_rows : (K, V) values of the basis at the mapped vertices.
         """
         mesh = Mesh.of(vertices, faces)
+        if not self.basis.bound_to(mesh.vertices, mesh.faces):
+            if self.basis.bound:  # a basis of another mesh: the shape is read vertex by vertex
+                return self._encode_by_vertex(mesh, frame)
+            return self.on_mesh(mesh).encode(mesh, frame=frame, allow_folds=allow_folds)
         smap, rows = self.map(mesh)
         self.check_map(smap, inverted=smap.update == "additive", allow_folds=allow_folds)
+        frame = self.measure(mesh) if frame is None else frame
+        return self._shape_coefficients(mesh, frame, smap, rows), smap, rows
+
+    def _encode_by_vertex(self, mesh: Mesh, frame: ShapeFrame | None) -> tuple[np.ndarray, SphericalMap, np.ndarray]:
+        """A mesh of the same connectivity as the one a basis on the mesh is bound to, vertex ``i`` at vertex ``i``."""
+        own = self.basis.quadrature()[0]
+        if own.shape != mesh.vertices.shape or not self.basis.bound_to(own, mesh.faces):
+            raise IncompatibleComponentsError(
+                f"{self.basis.describe()} is bound to a mesh of {len(own)} vertices and encodes another shape only "
+                f"through the same connectivity (vertex i at vertex i); this one has {mesh.n_vertices} vertices or "
+                "other faces: remesh it onto the start's connectivity"
+            )
+        smap, rows = self.map(Mesh(own, mesh.faces))
         frame = self.measure(mesh) if frame is None else frame
         return self._shape_coefficients(mesh, frame, smap, rows), smap, rows
 
@@ -521,7 +564,7 @@ class Simulator:
         """Coefficients ``(K, 3)`` of a mesh mapped by ``smap``, in the units of ``frame``."""
         if smap.update == "radial":
             return self.sphere_coefficients()
-        weights = vertex_weights(smap.points, mesh.faces)
+        weights = vertex_weights(smap.points, mesh.faces) if smap.domain == "sphere" else self.basis.quadrature()[1]
         values = frame.to_shape(mesh.vertices)
         # The normal equations summed over the synthesis' blocks of vertices, so that a run
         # holding the basis and one evaluating it block by block give the same bits.
@@ -543,6 +586,11 @@ class Simulator:
 
     def sphere_coefficients(self) -> np.ndarray:
         """Coefficients ``(K, 3)`` of the unit sphere, the identity map ``omega -> omega``."""
+        if self.basis.domain != "sphere":
+            raise IncompatibleComponentsError(
+                f"{self.basis.describe()} lives on the mesh, where the unit sphere is no shape (no map pairs its points "
+                "with the vertices): relax to mean='start' or to a mesh of the start's connectivity"
+            )
         if not hasattr(self, "_sphere"):
             self._sphere = self.basis.project(lambda p: p)
         return self._sphere
@@ -569,6 +617,11 @@ class Simulator:
         needed (:meth:`map`), for runs streamed to disk; the results are the same bits.
         """
         mesh = Mesh.of(vertices, faces)
+        if not self.basis.bound_to(mesh.vertices, mesh.faces):  # a basis of the mesh itself: its eigenvalues now
+            return self.on_mesh(mesh).prepare(
+                mesh, steps=steps, t_end=t_end, times=times, seed=seed, scale=scale, allow_folds=allow_folds,
+                precision=precision, synthesis=synthesis, n_paths=n_paths, hold_basis=hold_basis,
+            )
         t = self._grid(steps, t_end, times)
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             path_generators(seed, 0)  # raises the seed's error
