@@ -187,3 +187,26 @@ class Basis(Component, abc.ABC):
                 f"got shape {c.shape}"
             )
         return c
+
+    # -- public input checks, for implementations ---------------------------------------
+
+    def checked_points(self, points: np.ndarray) -> np.ndarray:
+        """``points`` as ``(n, 3)`` float64 unit vectors, for the start of :meth:`evaluate`.
+
+        Raises
+        ------
+        InputError
+            For NaN or infinite entries, a shape other than ``(n, 3)``, or points off the
+            unit sphere (the contract kit's bad-input check expects exactly this).
+        """
+        return self._points(points)
+
+    def checked_coefficients(self, coefficients: np.ndarray) -> np.ndarray:
+        """``coefficients`` as a finite float64 ``(K,)`` or ``(K, m)`` array for this basis.
+
+        Raises
+        ------
+        InputError
+            For NaN or infinite entries or a first axis other than :attr:`size`.
+        """
+        return self._coefficients(coefficients)
