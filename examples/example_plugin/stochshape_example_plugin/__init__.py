@@ -1,43 +1,38 @@
-"""An example third-party stochshape plugin.
+"""An example third-party stochshape plugin: one component of three kinds.
 
-It adds one covariance, ``example-exponential``: ``lambda_k = scale * exp(-rate * (f_k - 1))``,
-a law that decays faster than any power, so its samples are smooth (regularity infinite).
+* ``example-low-harmonics`` (:class:`LowHarmonics`): a basis, the real spherical
+  harmonics of degree at most 3 written out as polynomials;
+* ``example-exponential`` (:class:`Exponential`): a covariance,
+  ``lambda_k = scale * exp(-rate * (f_k - 1))``, whose samples are smooth;
+* ``example-scaled-brownian`` (:class:`ScaledBrownian`): a process, Brownian motion on
+  the clock ``(t - t_0)^exponent``, with its Gaussian law, so it can be fitted.
 
-Install it (``pip install examples/example_plugin``) and it appears in ``stochshape
-plugins``; check it with ``stochshape.testing.check_component(Exponential)``.
+Everything it uses from stochshape comes from the plugin SDK, ``stochshape.plugin``.
+Install it (``pip install examples/example_plugin``) and the three appear in
+``stochshape plugins``; check each with ``stochshape.plugin.check_component``.
 """
 
 from __future__ import annotations
 
-import math
+from stochshape.plugin import hookimpl
 
-import numpy as np
+from .basis import LowHarmonics
+from .covariance import Exponential
+from .process import ScaledBrownian
 
-from stochshape import Covariance, hookimpl
-from stochshape.validation import real_parameter
+__all__ = ["Exponential", "LowHarmonics", "ScaledBrownian"]
 
 
-class Exponential(Covariance):
-    """``lambda_k = scale * exp(-rate * (f_k - 1))`` with ``f_k`` the basis' frequencies."""
-
-    name = "example-exponential"
-    check_params = ({}, {"rate": 0.1, "scale": 2.0})
-    invalid_params = ({"rate": 0.0}, {"scale": -1.0})
-
-    def __init__(self, *, rate: float = 0.5, scale: float = 1.0) -> None:
-        real_parameter(rate, "rate", low=0.0, low_open=True)
-        real_parameter(scale, "scale", low=0.0, low_open=True)
-        self.rate = rate
-        self.scale = scale
-
-    def eigenvalues(self, basis):
-        f = np.asarray(basis.frequencies, dtype=np.float64)
-        return self.scale * np.exp(-self.rate * (f - 1.0))
-
-    def regularity(self, basis=None):
-        return math.inf if basis is None else float(basis.smoothness)
+@hookimpl
+def register_bases():
+    return [LowHarmonics]
 
 
 @hookimpl
 def register_covariances():
     return [Exponential]
+
+
+@hookimpl
+def register_processes():
+    return [ScaledBrownian]
