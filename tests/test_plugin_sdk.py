@@ -127,3 +127,19 @@ def test_a_basis_checks_its_input_through_public_methods():
     with pytest.raises(InputError):
         b.checked_coefficients([1.0, 2.0])
     sdk.check_component(_Tiny)  # the kit's bad-input check passes with no private helper
+
+
+class _Careless(_Tiny):
+    """The same basis, evaluating points it never checks."""
+
+    name = "careless-constant"
+
+    def evaluate(self, points):
+        return np.full((np.shape(points)[0], 1), 1.0 / np.sqrt(4 * np.pi))
+
+
+def test_the_kit_names_the_public_check_when_a_basis_skips_it():
+    with pytest.raises(AssertionError) as info:
+        sdk.check_component(_Careless)
+    msg = str(info.value)
+    assert "check_basis_bad_input" in msg and "self.checked_points(points)" in msg

@@ -12,13 +12,17 @@ from .skips import CheckSkipped, applies_when
 ORTHONORMALITY_TOL = 1e-12
 
 
-def _raises_input_error(func, *args, what: str) -> None:
+#: The fix named when ``evaluate`` accepts bad points.
+POINTS_HINT = "; start evaluate() with self.checked_points(points)"
+
+
+def _raises_input_error(func, *args, what: str, hint: str = "") -> None:
     try:
         func(*args)
     except InputError as exc:
         assert str(exc), f"{what}: InputError without a message"
     else:
-        raise AssertionError(f"{what} did not raise InputError")
+        raise AssertionError(f"{what} did not raise InputError{hint}")
 
 
 def check_basis_shapes(cls, params) -> None:
@@ -88,14 +92,18 @@ def check_basis_fit_scattered(cls, params) -> None:
 
 
 def check_basis_bad_input(cls, params) -> None:
-    """NaN, non-unit or wrongly shaped points and coefficients raise InputError."""
+    """NaN, non-unit or wrongly shaped points and coefficients raise InputError.
+
+    An implementation gets this by starting :meth:`~stochshape.basis.Basis.evaluate` with
+    ``self.checked_points(points)``.
+    """
     b = cls(**params)
     pts = random_unit_points(5)
     nan = pts.copy()
     nan[2, 1] = np.nan
-    _raises_input_error(b.evaluate, nan, what="evaluate() with a NaN point")
-    _raises_input_error(b.evaluate, pts[:, :2], what="evaluate() with (n, 2) points")
-    _raises_input_error(b.evaluate, 2 * pts, what="evaluate() with points off the sphere")
+    _raises_input_error(b.evaluate, nan, what="evaluate() with a NaN point", hint=POINTS_HINT)
+    _raises_input_error(b.evaluate, pts[:, :2], what="evaluate() with (n, 2) points", hint=POINTS_HINT)
+    _raises_input_error(b.evaluate, 2 * pts, what="evaluate() with points off the sphere", hint=POINTS_HINT)
     _raises_input_error(b.synthesise, np.zeros(b.size + 1), pts, what="synthesise() with K + 1 coefficients")
     _raises_input_error(b.analyse, np.zeros(3), what="analyse() with the wrong number of values")
 
