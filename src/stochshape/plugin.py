@@ -29,12 +29,13 @@ What it holds:
   :func:`parametrize_with_checks`, :class:`CheckReport`, :class:`CheckSkipped`).
 
 The mesh checks and the contract kit load scipy, so they are imported on first use: a
-plugin module that imports this one at load time keeps ``stochshape plugins`` light.
+plugin module that imports this one at load time keeps ``stochshape plugins`` light
+(``from stochshape.plugin import *`` imports them too, being in ``__all__``).
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .basis import Basis
 from .component import KINDS, Component
@@ -105,6 +106,10 @@ from .validation import (
     int_parameter,
     real_parameter,
 )
+
+if TYPE_CHECKING:  # what type checkers see of the names imported on first access
+    from .meshcheck import MeshReport, check_mesh
+    from .testing import CheckReport, CheckSkipped, check_component, parametrize_with_checks
 
 #: Names imported on first access, with the module that holds each (both load scipy).
 _LAZY: dict[str, str] = {
