@@ -70,7 +70,7 @@ def test_a_huge_step_count_is_refused_before_any_work(tmp_path, capsys):
 
 def test_an_ito_drift_with_the_wrong_signature():
     with pytest.raises(InvalidParameterError, match=r"drift='math:sqrt' must be a function drift\(t, x\).*signature is sqrt\(x, /\)"):
-        Simulator.from_config({**SMALL, "process": {"name": "ito", "drift": "math:sqrt"}})
+        Simulator.from_config({**SMALL, "process": {"name": "ito", "drift": "math:sqrt"}}, allow_code=True)
 
 
 def test_a_config_that_is_not_a_mapping():

@@ -48,7 +48,7 @@ def test_simulate_defaults_writes_everything(tmp_path, capsys):
     assert json.loads((out / "quality.json").read_text())["n_flipped"] == 0
     for name in ("trajectory.png", "trajectory.gif"):
         assert (out / name).stat().st_size > 1000
-    assert not list(out.glob("*.tmp")) and not list(out.glob(".*"))
+    assert not list(out.glob("*.tmp")) and [p.name for p in out.glob(".*")] == [".stochshape.json"]
     assert sorted(p.name for p in tmp_path.iterdir()) == [".run.lock", "run"]  # the empty lock file stays beside
 
 

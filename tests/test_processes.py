@@ -115,7 +115,9 @@ def test_bad_times_and_start_raise_input_error(name):
     ],
 )
 def test_invalid_parameters_raise(cls, params, match):
-    with pytest.raises(InvalidParameterError, match=match):
+    from stochshape import allow_code
+
+    with allow_code(), pytest.raises(InvalidParameterError, match=match):
         cls(**params)
 
 

@@ -35,13 +35,18 @@ def test_a_run_into_a_folder_that_holds_one_is_refused_before_any_work(tmp_path,
     assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
 
 
-def test_overwrite_leaves_nothing_of_the_old_run(tmp_path):
+def test_overwrite_leaves_nothing_of_the_old_run(tmp_path, capsys):
     out = tmp_path / "run"
     assert simulate("--steps", "2", "--set", "basis.max_degree=6", "--out", str(out)) == 0
     assert (out / "trajectory.gif").exists()
     (out / "notes.txt").write_text("the user's own file")
+    assert simulate("--steps", "3", *SMALL, "--overwrite", "--out", str(out)) == 1  # not the run's own file
+    assert "holds files stochshape simulate did not write (notes.txt)" in capsys.readouterr().err
+    assert (out / "notes.txt").read_text() == "the user's own file" and (out / "trajectory.gif").exists()
+    (out / "notes.txt").unlink()
     assert simulate("--steps", "3", *SMALL, "--overwrite", "--out", str(out)) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["config.toml", "quality.json", "trajectory.zarr"]
+    assert sorted(p.name for p in out.iterdir()) == [".stochshape.json", "config.toml", "quality.json",
+                                                     "trajectory.zarr"]
     assert load(out).vertices.shape[0] == 4
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".run.") and p.name != ".run.lock"]
 

@@ -36,6 +36,7 @@ from .quality import MapQuality
 from .registry import Registry
 from .simulator import PreparedRun, Simulator, Trajectory, run_config
 from .store import Run, load
+from .validation import allow_code
 
 __version__ = "0.1.0"
 
@@ -51,6 +52,7 @@ def __getattr__(name: str):
 
 
 __all__ = [
+    "allow_code",
     "Basis",
     "Component",
     "ConfigError",

@@ -34,6 +34,7 @@ from .meshio import BUILTIN_PREFIX, load_shape
 from .registry import Registry
 from .resources import format_bytes
 from .synthesis import METHODS, PRECISIONS, TRANSFORM_DEGREE
+from .validation import allow_code
 
 __all__ = ["main", "build_parser"]
 
@@ -80,6 +81,26 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
     return value
+
+
+def _out(text: str) -> Path:
+    """An output folder: any path but the empty one (which would name the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must name a folder, got an empty path")
+    return Path(text)
+
+
+def _code_options(parser: argparse.ArgumentParser) -> None:
+    """``--allow-code`` and ``--trust-module``: whether a config's ``"module:function"`` references may run."""
+    parser.add_argument(
+        "--allow-code", action="store_true", default=argparse.SUPPRESS,
+        help="let the config's 'module:function' references (an ito drift, a localised weight) import and run "
+        "that code; only for configs and run folders whose origin you trust",
+    )
+    parser.add_argument(
+        "--trust-module", action="append", default=argparse.SUPPRESS, metavar="MODULE",
+        help="let the config name functions of this module (and its submodules) only; repeatable",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -139,8 +160,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--synthesis", choices=METHODS, help="matrix product, fast transform, or auto (default: transform from degree "
         f"{TRANSFORM_DEGREE} when available)",
     )
-    sim.add_argument("--out", type=Path, default=Path(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT})")
-    sim.add_argument("--overwrite", action="store_true", help="replace a run already in --out (nothing of it is kept)")
+    sim.add_argument("--out", type=_out, default=Path(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT})")
+    sim.add_argument(
+        "--overwrite", action="store_true",
+        help="replace an earlier run in --out (only the files stochshape simulate wrote there; anything else is refused)",
+    )
+    _code_options(sim)
     pictures = sim.add_argument_group("pictures")
     pictures.add_argument("--no-render", action="store_true", help="write no images")
     pictures.add_argument("--frames", type=_positive_int, default=6, help="frames in the rendered strip (default 6)")
@@ -174,8 +199,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("run", type=Path, help="the run's folder (the --out of stochshape simulate)")
     exp.add_argument("--format", choices=FORMATS, default="ply", help="mesh format (default ply)")
     exp.add_argument("--path", type=int, help="which path of an ensemble")
-    exp.add_argument("--out", type=Path, help="output folder (default RUN/meshes-FORMAT)")
-    exp.add_argument("--overwrite", action="store_true", help="replace files already in --out")
+    exp.add_argument("--out", type=_out, help="output folder (default RUN/meshes-FORMAT)")
+    exp.add_argument("--overwrite", action="store_true", help="replace an earlier export in --out (never a run)")
 
     fit = sub.add_parser(
         "fit",
@@ -193,8 +218,9 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--allow-folds", action="store_true", help="encode meshes through a map that folds")
     fit.add_argument("--process", default="ou", help="the process to fit: brownian, ou or fbm (default ou)")
     fit.add_argument("--compare", action="store_true", help="also fit brownian, ou and fbm and rank them by AIC/BIC")
-    fit.add_argument("--out", type=Path, default=Path("stochshape-fit"), help="output folder")
-    fit.add_argument("--overwrite", action="store_true", help="replace a fit already in --out")
+    fit.add_argument("--out", type=_out, default=Path("stochshape-fit"), help="output folder")
+    fit.add_argument("--overwrite", action="store_true", help="replace an earlier fit in --out (never a run)")
+    _code_options(fit)
 
     from .compare import BUDGETS
 
@@ -211,7 +237,8 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     cmp.add_argument("inputs", nargs="*", help="mesh files or builtin:NAME (default: the built-in shapes)")
-    cmp.add_argument("--out", type=Path, default=Path("stochshape-compare"), help="output folder")
+    cmp.add_argument("--out", type=_out, default=Path("stochshape-compare"), help="output folder")
+    cmp.add_argument("--overwrite", action="store_true", help="replace an earlier comparison in --out")
     cmp.add_argument("--budgets", default=",".join(map(str, BUDGETS)), help="comma-separated K values")
     cmp.add_argument("--reference-degree", type=int, default=191, help="degree of the reference grid for functions")
     cmp.add_argument("--no-functions", action="store_true", help="leave out the analytic test functions")
@@ -295,8 +322,7 @@ def _fit(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from .compare import compare_reconstruction
-    from .compare_report import FIGURE_FORMATS, describe_outputs, write_results
+    from .compare_report import FIGURE_FORMATS
 
     try:
         budgets = [int(k) for k in args.budgets.split(",") if k.strip()]
@@ -305,7 +331,20 @@ def _compare(args: argparse.Namespace) -> int:
     formats = [f.strip() for f in args.formats.split(",") if f.strip()]
     if not set(formats) <= set(FIGURE_FORMATS):  # before the comparison, which takes minutes
         raise ConfigError(f"--formats must be among {','.join(FIGURE_FORMATS)}, got {args.formats!r}")
+    from .runfolder import RunFolder
+
     specs = args.inputs or [f"{BUILTIN_PREFIX}{name}" for name in ("ellipsoid", "blob", "torus")]
+    files = [Path(spec) for spec in specs if not spec.startswith(BUILTIN_PREFIX)]
+    with RunFolder(args.out, overwrite=args.overwrite, command="compare", inputs=files) as folder:
+        return _compare_into(folder.path, args, budgets, formats, specs)
+
+
+def _compare_into(folder: Path, args: argparse.Namespace, budgets: list[int], formats: list[str],
+                  specs: list[str]) -> int:
+    """The comparison of ``stochshape compare``, written into ``folder`` (moved to ``--out`` when it succeeds)."""
+    from .compare import compare_reconstruction
+    from .compare_report import describe_outputs, write_results
+
     meshes = {}
     for spec in specs:
         name = spec[len(BUILTIN_PREFIX) :] if spec.startswith(BUILTIN_PREFIX) else Path(spec).stem
@@ -321,9 +360,9 @@ def _compare(args: argparse.Namespace) -> int:
         reference_degree=args.reference_degree,
         surface_samples=args.samples,
         allow_folds=args.allow_folds,
-        progress=True,
+        progress=not getattr(args, "quiet", False),
     )
-    paths = write_results(result, args.out, formats=formats)
+    paths = write_results(result, folder, formats=formats)
     print(f"{len(result.rows)} measurements, {len(result.skipped)} skips (reasons in skipped.csv and summary.md)")
     print(f"wrote {describe_outputs(paths)} to {args.out}")
     return 0
@@ -381,8 +420,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     _handle_signals()
     shown = warnings.showwarning
     warnings.showwarning = _show_warning
+    if getattr(args, "allow_code", False):
+        policy: Any = allow_code(True)
+    else:
+        policy = allow_code(getattr(args, "trust_module", []))
     try:
-        return COMMANDS[args.command](args)
+        with policy:
+            return COMMANDS[args.command](args)
     except BrokenPipeError:  # output piped into a program that stopped reading
         sys.stderr.close()
         return 0

@@ -79,7 +79,7 @@ def _cluster(args: argparse.Namespace) -> Iterator[Any]:
 def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
     """Run ``stochshape simulate`` with a merged config; returns the exit status."""
     started = time.perf_counter()
-    with RunFolder(args.out, overwrite=args.overwrite) as folder:
+    with RunFolder(args.out, overwrite=args.overwrite, command="simulate", inputs=_inputs(config, args)) as folder:
         registry = Registry()
         sim = Simulator.from_config(config, registry)
         run = config["run"]
@@ -150,6 +150,20 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
     return 0
 
 
+def _inputs(config: dict[str, Any], args: argparse.Namespace) -> list[Path]:
+    """The files a run reads: its config file, its mesh file, and the files its components name (a bridge's target)."""
+    from .component import KINDS
+    from .meshio import BUILTIN_PREFIX
+
+    found = [Path(args.config)] if getattr(args, "config", None) else []
+    for table in (config.get("run", {}), *(config.get(kind, {}) for kind in KINDS)):
+        for key, value in table.items():
+            if key != "name" and isinstance(value, str) and value and not value.startswith(BUILTIN_PREFIX):
+                if Path(value).is_file():
+                    found.append(Path(value))
+    return found
+
+
 def _render(run, folder: Path, args: argparse.Namespace, n_paths: int | None) -> list[str]:
     """The strip and the animation of path 0, and a grid of the first paths of an ensemble.
 
@@ -204,8 +218,10 @@ def export_command(args: argparse.Namespace) -> int:
     from .export import export_run
 
     run = load(args.run)
+    run.verify()  # every chunk present and whole, before any file is written
+    _check_path(run, args.path)
     out = args.out if args.out is not None else args.run / f"meshes-{args.format}"
-    with RunFolder(out, overwrite=args.overwrite) as folder:
+    with RunFolder(out, overwrite=args.overwrite, command="export", inputs=[args.run]) as folder:
         bar = _bar(len(run.times), "exporting", _progress(args))
         files = export_run(run, folder.path, args.format, path=args.path, progress=bar.update)
         bar.close()
@@ -213,13 +229,26 @@ def export_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_path(run, path: int | None) -> None:
+    """``--path`` of ``stochshape export``: one of the run's paths, said in the option's terms."""
+    n = run.n_paths
+    if n is None:
+        if path not in (None, 0):
+            raise StochShapeError(f"--path {path}: the run {str(run.folder)!r} has a single path; leave --path out")
+    elif path is None:
+        raise StochShapeError(f"the run {str(run.folder)!r} has {n} paths: say which with --path (0 to {n - 1})")
+    elif not 0 <= path < n:
+        raise StochShapeError(f"--path {path} does not exist: the run {str(run.folder)!r} has paths 0 to {n - 1}")
+
+
 def fit_command(args: argparse.Namespace) -> int:
     """Run ``stochshape fit`` on a run folder, or on a folder of meshes listed in ``frames.csv``."""
     from .inference import compare_models, fit, write_report
 
     registry = Registry()
-    data, times, basis, covariance = _fit_data(args, registry)
-    with RunFolder(args.out, overwrite=args.overwrite) as folder:
+    inputs = [args.run] + ([args.config] if args.config else [])
+    with RunFolder(args.out, overwrite=args.overwrite, command="fit", inputs=inputs) as folder:
+        data, times, basis, covariance = _fit_data(args, registry)
         result = fit(data, times, process=args.process, covariance=covariance, basis=basis, registry=registry)
         comparison = None
         if args.compare:

@@ -23,11 +23,12 @@ own distance to the centre, so the rule is unit-free already and ``scale`` does 
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import os
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -57,6 +58,7 @@ from .random import path_generators
 from .registry import INTERFACES, Registry, default_registry
 from .resources import require_memory
 from .synthesis import PRECISIONS, BasisRows, BlockLayout, Synthesis, choose_method, prefetch
+from .validation import allow_code as code_policy
 from .validation import as_times, bool_parameter, int_parameter, real_parameter
 
 __all__ = ["Simulator", "PreparedRun", "Trajectory", "ShapeFrame", "run_config", "PATH_BLOCK", "NOISE_BLOCK"]
@@ -406,16 +408,24 @@ class Simulator:
 
     @classmethod
     def from_config(
-        cls, config: Mapping[str, Any] | str | os.PathLike, registry: Registry | None = None
+        cls,
+        config: Mapping[str, Any] | str | os.PathLike,
+        registry: Registry | None = None,
+        *,
+        allow_code: bool | Sequence[str] | None = None,
     ) -> Simulator:
         """Build from a config mapping or TOML file (see :mod:`stochshape.config`).
 
         Components come from ``registry``, by default the installed plugins
-        (:func:`~stochshape.registry.default_registry`, built once per process).
+        (:func:`~stochshape.registry.default_registry`, built once per process). A
+        ``"module:function"`` reference in the config (an ``ito`` drift, a ``localised``
+        weight) is code: it is refused unless ``allow_code`` is ``True`` or lists its
+        module (:func:`stochshape.validation.allow_code`; ``None`` keeps the policy in force).
         """
         conf = load_config(config)
         reg = registry if registry is not None else default_registry()
-        parts = [reg.from_config(kind, conf[kind]) for kind in KINDS]
+        with contextlib.nullcontext() if allow_code is None else code_policy(allow_code):
+            parts = [reg.from_config(kind, conf[kind]) for kind in KINDS]
         return cls(*parts)  # type: ignore[arg-type]
 
     def components(self) -> dict[str, Component]:
@@ -685,14 +695,20 @@ class Simulator:
         return np.linspace(0.0, end, n + 1)
 
 
-def run_config(config: Mapping[str, Any] | str | os.PathLike, registry: Registry | None = None) -> Trajectory:
+def run_config(
+    config: Mapping[str, Any] | str | os.PathLike,
+    registry: Registry | None = None,
+    *,
+    allow_code: bool | Sequence[str] | None = None,
+) -> Trajectory:
     """Build a simulator from a config and run it on the config's ``[run]`` shape.
 
     A config written with a run (its ``[record]``) warns when the mesh file or the
-    versions changed since (:func:`stochshape.record.check_record`).
+    versions changed since (:func:`stochshape.record.check_record`). ``allow_code`` as in
+    :meth:`Simulator.from_config`: a received run's config runs no code unless allowed.
     """
     conf = load_config(config)
-    sim = Simulator.from_config(conf, registry)
+    sim = Simulator.from_config(conf, registry, allow_code=allow_code)
     run = conf["run"]
     mesh = load_shape(run["shape"], repair=run.get("repair", False))
     if "record" in conf:

@@ -123,42 +123,100 @@ class Run:
     """
 
     def __init__(self, folder: str | os.PathLike) -> None:
+        from .runfolder import read_marker, verify_folder
+
         self.folder = Path(folder)
+        if not self.folder.exists():
+            raise InputError(f"the run folder {str(self.folder)!r} does not exist; give the --out folder of a "
+                             "finished stochshape simulate")
         if not (self.folder / CONFIG).is_file():
             raise InputError(
                 f"{str(self.folder)!r} is not a stochshape run folder (no {CONFIG}); give the --out folder of "
                 "a finished stochshape simulate"
             )
+        marker = read_marker(self.folder)
+        if marker is not None and marker.get("command") != "simulate":
+            raise InputError(
+                f"{str(self.folder)!r} holds the output of stochshape {marker['command']}, not a run; give the "
+                "--out folder of a finished stochshape simulate"
+            )
+        verify_folder(self.folder)  # every file it was written with, at its size: a missing chunk is refused
         self._has_arrays = (self.folder / ARRAYS).is_dir()
+
+    def verify(self) -> Run:
+        """Check every file of the run against the checksum it was written with (reads them all); return the run.
+
+        Raises :class:`~stochshape.errors.InputError` naming a file that is missing or
+        damaged. :func:`load` checks only that each file is there at its size.
+        """
+        from .runfolder import verify_folder
+
+        verify_folder(self.folder, checksums=True)
+        return self
+
+    def _damaged(self, what: str, exc: BaseException) -> InputError:
+        return InputError(
+            f"the run in {str(self.folder)!r} is damaged: its {what} cannot be read ({type(exc).__name__}: {exc}); "
+            "copy it again whole, or rerun it"
+        )
 
     @cached_property
     def _group(self):
         import zarr
 
         if not self._has_arrays:
-            raise InputError(f"the run in {str(self.folder)!r} has no {ARRAYS} (it holds summaries only)")
-        return zarr.open_group(self.folder / ARRAYS, mode="r")
+            held = "it holds summaries only" if (self.folder / SUMMARY).is_file() else "nor a summary"
+            raise InputError(f"the run in {str(self.folder)!r} has no {ARRAYS} ({held})")
+        try:
+            group = zarr.open_group(self.folder / ARRAYS, mode="r")
+            group.attrs.asdict()
+        except Exception as exc:  # zarr raises many kinds on damaged metadata
+            raise self._damaged(f"{ARRAYS} metadata", exc) from None
+        return group
 
     def _array(self, name: str, what: str):
-        if name not in self._group:
+        try:
+            present = name in self._group
+            array = self._group[name] if present else None
+        except InputError:
+            raise
+        except Exception as exc:
+            raise self._damaged(f"array {name!r}", exc) from None
+        if not present:
             raise InputError(f"the run in {str(self.folder)!r} holds no {what}")
-        return self._group[name]
+        return array
+
+    def _read(self, name: str) -> np.ndarray:
+        array = self._array(name, name)
+        try:
+            return array[...]
+        except Exception as exc:
+            raise self._damaged(f"array {name!r}", exc) from None
 
     @cached_property
     def config(self) -> dict[str, Any]:
         """The run's configuration (with its ``[record]``), as a dict."""
-        with open(self.folder / CONFIG, "rb") as fh:
-            return tomllib.load(fh)
+        try:
+            with open(self.folder / CONFIG, "rb") as fh:
+                return tomllib.load(fh)
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as exc:
+            raise self._damaged(CONFIG, exc) from None
 
     @cached_property
     def quality(self) -> dict[str, Any]:
         """The map's quality report."""
-        return json.loads((self.folder / QUALITY).read_text())
+        try:
+            return json.loads((self.folder / QUALITY).read_text(encoding="utf-8"))
+        except (ValueError, OSError) as exc:
+            raise self._damaged(QUALITY, exc) from None
 
     @property
     def n_paths(self) -> int | None:
         """Number of paths, or ``None`` for a single-path run."""
-        return None if self._group.attrs["single"] else int(self._group["paths"].shape[0])
+        single = self._group.attrs.get("single")
+        if not isinstance(single, bool):
+            raise self._damaged(f"{ARRAYS} attributes", KeyError("single"))
+        return None if single else int(self._array("paths", "paths").shape[0])
 
     @property
     def vertices(self):
@@ -187,27 +245,27 @@ class Run:
     @cached_property
     def origin(self) -> np.ndarray:
         """(K, 3) where the process started."""
-        return self._group["origin"][...]
+        return self._read("origin")
 
     @cached_property
     def times(self) -> np.ndarray:
         """(T+1,) the time grid."""
-        return self._group["times"][...]
+        return self._read("times")
 
     @cached_property
     def faces(self) -> np.ndarray:
         """(F, 3) the triangles."""
-        return self._group["faces"][...]
+        return self._read("faces")
 
     @cached_property
     def start(self) -> np.ndarray:
         """(V, 3) the vertices at the start."""
-        return self._group["start"][...]
+        return self._read("start")
 
     @cached_property
     def points(self) -> np.ndarray:
         """(V, 3) the map of the vertices to the sphere."""
-        return self._group["points"][...]
+        return self._read("points")
 
     @cached_property
     def summary(self) -> dict[str, np.ndarray]:
@@ -220,13 +278,24 @@ class Run:
 
     def frame(self, index: int, path: int | None = None) -> np.ndarray:
         """(V, 3) the vertices of one frame (of path ``path`` for an ensemble)."""
-        if self.n_paths is None:
+        n = self.n_paths
+        if n is None:
             if path not in (None, 0):
                 raise InputError(f"the run has a single path; path={path} does not exist")
-            return np.asarray(self.vertices[index])
-        if path is None:
-            raise InputError(f"the run has {self.n_paths} paths: say which with path=")
-        return np.asarray(self.vertices[path, index])
+            where: tuple = (index,)
+        elif path is None:
+            raise InputError(f"the run has {n} paths: say which with path=")
+        elif isinstance(path, bool) or not isinstance(path, (int, np.integer)) or not 0 <= path < n:
+            raise InputError(f"path={path!r} does not exist: the run has paths 0 to {n - 1}")
+        else:
+            where = (int(path), index)
+        T1 = len(self.times)
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not -T1 <= index < T1:
+            raise InputError(f"frame {index!r} does not exist: the run has frames 0 to {T1 - 1}")
+        try:
+            return np.asarray(self.vertices[where])
+        except Exception as exc:
+            raise self._damaged("vertices", exc) from None
 
     def mesh(self, index: int, path: int | None = None):
         """Frame ``index`` (of path ``path``) as a ``trimesh.Trimesh``, its vertices in file order."""
@@ -238,6 +307,13 @@ class Run:
         return f"Run({str(self.folder)!r})"
 
 
-def load(folder: str | os.PathLike) -> Run:
-    """Open a finished run's folder (the ``--out`` of ``stochshape simulate``); see :class:`Run`."""
-    return Run(folder)
+def load(folder: str | os.PathLike, *, verify: bool = False) -> Run:
+    """Open a finished run's folder (the ``--out`` of ``stochshape simulate``); see :class:`Run`.
+
+    The folder must hold every file the run was written with, at its size (its marker lists
+    them), so a missing or truncated chunk is refused in one line rather than read as
+    zeros; ``verify=True`` also checks every file's checksum (:meth:`Run.verify`), which reads
+    the whole run. Raises :class:`~stochshape.errors.InputError`.
+    """
+    run = Run(folder)
+    return run.verify() if verify else run

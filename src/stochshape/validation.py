@@ -8,9 +8,11 @@ what was expected and what was given.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import importlib
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from numbers import Integral, Real
 from typing import Any
 
@@ -33,7 +35,54 @@ __all__ = [
     "choice_parameter",
     "bool_parameter",
     "function_parameter",
+    "allow_code",
+    "code_allowed",
+    "TRUSTED_MODULES",
 ]
+
+#: Modules whose functions a config may name without being allowed to run code: the
+#: built-in plugins' fields (``stochshape_plugins.ito:ou_drift``, ``stochshape_plugins.regions:northern_cap``).
+TRUSTED_MODULES: tuple[str, ...] = ("stochshape_plugins",)
+
+#: What a ``"module:function"`` reference may import now: ``True`` (anything), or the
+#: modules trusted besides :data:`TRUSTED_MODULES` (a module and its submodules).
+_ALLOWED: contextvars.ContextVar[bool | tuple[str, ...]] = contextvars.ContextVar("stochshape_allow_code", default=())
+
+
+@contextlib.contextmanager
+def allow_code(allowed: bool | str | Iterable[str] = True) -> Iterator[None]:
+    """Let the ``"module:function"`` references of configs run code, within the ``with`` block.
+
+    Parameters
+    ----------
+    allowed : ``True`` to import any module a reference names; ``False`` for none
+        but :data:`TRUSTED_MODULES`; or module names (``"mypackage.fields"``) whose
+        functions, and their submodules', are trusted besides those.
+
+    A config that names a Python callable runs that code when the component is built:
+    allow it only for configs (and received run folders) whose origin you trust.
+    """
+    if isinstance(allowed, bool):
+        value: bool | tuple[str, ...] = allowed or ()
+    else:
+        names = (allowed,) if isinstance(allowed, str) else tuple(allowed)
+        for name in names:
+            if not isinstance(name, str) or not all(part.isidentifier() for part in name.split(".")):
+                raise InvalidParameterError(f"a trusted module must be a dotted Python name, got {name!r}")
+        value = names
+    token = _ALLOWED.set(value)
+    try:
+        yield
+    finally:
+        _ALLOWED.reset(token)
+
+
+def code_allowed(module_name: str) -> bool:
+    """Whether a ``"module:function"`` reference to ``module_name`` may be imported now (see :func:`allow_code`)."""
+    allowed = _ALLOWED.get()
+    if allowed is True:
+        return True
+    return any(module_name == m or module_name.startswith(m + ".") for m in (*TRUSTED_MODULES, *allowed))
 
 
 def as_array(value: Any, name: str, *, ndim: int | None = None, shape: tuple | None = None) -> np.ndarray:
@@ -201,8 +250,11 @@ def function_parameter(value: Any, name: str) -> Callable:
     """A callable given as itself or as a ``"module:function"`` reference (configs hold strings).
 
     The module is imported with :mod:`importlib`; the part after the colon may be dotted
-    (``"package.module:Class.method"``). Raises :class:`InvalidParameterError` saying what
-    could not be found.
+    (``"package.module:Class.method"``). This is the one place where a config's
+    reference becomes code: a module outside :data:`TRUSTED_MODULES` is imported only where
+    :func:`allow_code` allows it (``--allow-code`` on the command line), and refused
+    otherwise, naming the reference. Raises :class:`InvalidParameterError` saying what was
+    refused or could not be found.
     """
     if callable(value):
         return value
@@ -214,6 +266,11 @@ def function_parameter(value: Any, name: str) -> Callable:
     if not all(part.isidentifier() for part in (*module_name.split("."), *attr.split("."))):
         raise InvalidParameterError(
             f"{name}={value!r} is not a 'module:function' reference (dotted Python names on both sides of the colon)"
+        )
+    if not code_allowed(module_name):
+        raise InvalidParameterError(
+            f"{name}={value!r} names Python code, which runs only where allowed: if you trust where the config "
+            f"came from, pass --allow-code (or --trust-module {module_name}; in Python, allow_code=True)"
         )
     try:
         obj: Any = importlib.import_module(module_name)
