@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from .atomic import save_npz
-from .config import shape_record
+from .config import record_paths, shape_record
 from .ensemble import estimate_disk, run_paths
 from .errors import FoldedMapError, StochShapeError
 from .meshio import load_shape
@@ -113,7 +113,7 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
                 prepared, n_paths=n_paths, first_path=first, store=store,
                 summary_only=args.summary_only, memory=args.memory, client=client, progress=_progress(args),
             )
-        record_config = dict(prepared.config)
+        record_config = record_paths(prepared.config)
         record_config["run"] = {"shape": shape_record(run["shape"]), **prepared.config["run"]}
         if first:
             record_config["run"]["first_path"] = first

@@ -37,7 +37,9 @@ from .errors import ConfigError
 from .atomic import atomic_path
 from .meshio import BUILTIN_PREFIX
 
-__all__ = ["DEFAULT_CONFIG", "RUN_KEYS", "load_config", "merge_config", "write_config", "shape_record"]
+__all__ = [
+    "DEFAULT_CONFIG", "RUN_KEYS", "load_config", "merge_config", "write_config", "shape_record", "component_files",
+]
 
 #: The documented default: a Q-Wiener process with a Bessel-potential covariance on the
 #: built-in blob, projected radially, in spherical harmonics up to degree 15.
@@ -186,3 +188,34 @@ def write_config(path: str | os.PathLike, config: Mapping[str, Any]) -> None:
 def shape_record(spec: str) -> str:
     """The ``[run] shape`` a written config holds: built-ins as given, files as absolute paths (rerun from anywhere)."""
     return spec if spec.startswith(BUILTIN_PREFIX) else str(Path(spec).resolve())
+
+
+def component_files(config: Mapping[str, Any]) -> dict[str, Path]:
+    """The files a config's component tables name (a bridge's ``target``, an OU ``mean``), by ``"kind.key"``.
+
+    A string parameter is a file when it names one that exists (relative to the current
+    folder, as a loaded config's already are); built-ins and ``"module:function"``
+    references are not files.
+    """
+    found = {}
+    for kind in KINDS:
+        table = config.get(kind)
+        if not isinstance(table, Mapping):
+            continue
+        for key, value in table.items():
+            if key == "name" or not isinstance(value, str) or not value or value.startswith(BUILTIN_PREFIX):
+                continue
+            if Path(value).is_file():
+                found[f"{kind}.{key}"] = Path(value).resolve()
+    return found
+
+
+def record_paths(config: Mapping[str, Any]) -> dict[str, Any]:
+    """``config`` with every file it names as an absolute path, so that a copied config reruns from anywhere."""
+    out = {k: dict(v) if isinstance(v, Mapping) else v for k, v in config.items()}
+    for where, path in component_files(config).items():
+        kind, key = where.split(".", 1)
+        out[kind][key] = str(path)
+    if isinstance(out.get("run"), dict) and isinstance(out["run"].get("shape"), str):
+        out["run"]["shape"] = shape_record(out["run"]["shape"])
+    return out

@@ -11,6 +11,7 @@ or the versions differ from the record.
 from __future__ import annotations
 
 import datetime
+import hashlib
 import platform
 import warnings
 from collections.abc import Mapping
@@ -19,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from .component import KINDS
+from .config import component_files
 from .errors import RecordWarning
 from .mesh import Mesh
 from .registry import Registry
@@ -47,7 +49,15 @@ def make_record(config: Mapping[str, Any], mesh: Mesh, registry: Registry | None
         record["mesh_sha256"] = mesh.sha256
     if mesh.repairs:
         record["repairs"] = list(mesh.repairs)
+    files = {where: {"path": str(path), "sha256": _sha256(path)} for where, path in component_files(config).items()}
+    if files:
+        record["files"] = files
     return record
+
+
+def _sha256(path) -> str:
+    with open(path, "rb") as fh:
+        return hashlib.file_digest(fh, "sha256").hexdigest()
 
 
 def check_record(record: Mapping[str, Any], mesh: Mesh) -> None:
@@ -62,6 +72,22 @@ def check_record(record: Mapping[str, Any], mesh: Mesh) -> None:
             RecordWarning,
             stacklevel=2,
         )
+    files = record.get("files")
+    for where, entry in (files.items() if isinstance(files, Mapping) else ()):
+        if not isinstance(entry, Mapping) or not isinstance(entry.get("path"), str):
+            continue
+        try:
+            digest = _sha256(entry["path"])
+        except OSError:
+            digest = None
+        if digest != entry.get("sha256"):
+            state = "is missing" if digest is None else "changed"
+            warnings.warn(
+                f"the file {entry['path']} ({where}) {state} since the run was recorded, so this rerun will not "
+                "reproduce it",
+                RecordWarning,
+                stacklevel=2,
+            )
     version = record.get("stochshape")
     if version and version != __version__:
         warnings.warn(

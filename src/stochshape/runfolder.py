@@ -121,11 +121,17 @@ def _foreign(folder: Path, marker: dict[str, Any]) -> list[str]:
                         found.append(rel + "/")
                     else:
                         found.extend(f"{rel}/{name}" for name in _foreign(entry, inner))
-            elif rel not in listed:
+            elif rel not in listed and not _is_lock(entry):
                 found.append(rel)
 
     walk(folder)
     return found
+
+
+def _is_lock(path: Path) -> bool:
+    """An empty ``.NAME.lock`` file: the lock of an output written inside this one (it holds nothing to lose)."""
+    name = path.name
+    return name.startswith(".") and name.endswith(".lock") and path.is_file() and path.stat().st_size == 0
 
 
 def verify_folder(folder: str | os.PathLike, *, checksums: bool = False, what: str = "run") -> None:
@@ -153,7 +159,8 @@ def verify_folder(folder: str | os.PathLike, *, checksums: bool = False, what: s
     fix = "it cannot be read back as written: copy it again whole, or rerun it (its config.toml reruns it)"
     if missing:
         raise InputError(
-            f"the {what} in {str(root)!r} is incomplete: {_names(missing)} missing ({len(missing)} of the "
+            f"the {what} in {str(root)!r} is incomplete: {_names(missing)} {'is' if len(missing) == 1 else 'are'} "
+            f"missing ({len(missing)} of the "
             f"{len(files)} files it was written with); {fix}"
         )
     for name, (size, digest) in files.items():
@@ -186,6 +193,9 @@ def _remove_written(folder: Path) -> list[str]:
     for name in marker.get("files", {}):
         path = folder / name
         if path.is_file() and not path.is_symlink():
+            path.unlink()
+    for path in folder.iterdir():
+        if not path.is_symlink() and _is_lock(path):
             path.unlink()
     for path in sorted((p for p in folder.rglob("*") if p.is_dir() and not p.is_symlink()), reverse=True):
         try:

@@ -37,7 +37,7 @@ import numpy as np
 
 from .basis import Basis
 from .component import KINDS, Component
-from .config import load_config, shape_record
+from .config import load_config, record_paths, shape_record
 from .covariance import Covariance
 from .encoding import vertex_weights
 from .errors import (
@@ -232,7 +232,8 @@ class Trajectory:
             group["paths"][...] = self.paths
             if coefficients is not None:
                 group["coefficients"][...] = coefficients
-            config = {**self.config, "record": make_record(self.config, self.mesh)}
+            config = record_paths(self.config)
+            config["record"] = make_record(config, self.mesh)
             write_description(out.path, config, self.map.quality.as_dict())
 
 
