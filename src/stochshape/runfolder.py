@@ -35,6 +35,7 @@ import fcntl
 import hashlib
 import json
 import os
+import secrets
 import shutil
 import stat
 import tempfile
@@ -339,17 +340,23 @@ class RunFolder:
                 f"another stochshape run is writing to --out {self.shown!r}; wait for it to finish, or "
                 "choose another --out"
             ) from None
+        made = None
         try:
             self._remove_leftovers()
-            self.path = Path(tempfile.mkdtemp(prefix=f".{t.name}.tmp-{os.getpid()}-", dir=self._parent))
+            path = self._parent / f".{t.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
+            path.mkdir()
+            made = self.path = path
             self._write_marker({"state": "writing"})
-        except OSError as exc:
-            if self.path is not None:
-                shutil.rmtree(self.path, ignore_errors=True)
+        except BaseException as exc:  # a stop asked for by a signal included: nothing is left
+            if made is not None:
+                shutil.rmtree(made, ignore_errors=True)
+            self.path = None
             self._release()
-            raise RunFolderError(
-                f"cannot write into {str(self._parent)!r}: {exc.strerror or exc}; choose another --out"
-            ) from None
+            if isinstance(exc, OSError):
+                raise RunFolderError(
+                    f"cannot write into {str(self._parent)!r}: {exc.strerror or exc}; choose another --out"
+                ) from None
+            raise
         return self
 
     def _write_marker(self, fields: dict[str, Any]) -> None:
