@@ -12,6 +12,7 @@ from .component import KINDS, Component
 from .covariance import Covariance
 from .errors import (
     ConfigError,
+    DistortionWarning,
     DuplicateComponentError,
     FoldedMapError,
     FoldWarning,
@@ -57,6 +58,7 @@ __all__ = [
     "Component",
     "ConfigError",
     "Covariance",
+    "DistortionWarning",
     "DuplicateComponentError",
     "FoldedMapError",
     "FoldWarning",

@@ -60,8 +60,8 @@ def _size(text: str) -> float:
         value = float(body[: len(body) - len(unit)]) * units[unit]
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be a size such as 512M or 4G, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be a positive size, got {text!r}")
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive finite size such as 512M or 4G, got {text!r}")
     return value
 
 
@@ -303,6 +303,11 @@ def _plugins(args: argparse.Namespace) -> int:
 
 def _simulate(args: argparse.Namespace) -> int:
     from .commands import simulate_command
+
+    if args.export and args.summary_only:  # both keep nothing to export
+        raise ConfigError("--export writes the frames of path 0, which --summary-only does not keep; drop one of them")
+    if args.workers and args.scheduler:
+        raise ConfigError("--workers starts a local cluster and --scheduler names an existing one; give one of them")
 
     base = load_config(args.config) if args.config else load_config({})
     config = merge_config(base, _overrides(args))

@@ -58,7 +58,7 @@ def _cluster(args: argparse.Namespace) -> Iterator[Any]:
             "--workers and --scheduler run on Dask: pip install 'stochshape[cluster]' (dask and distributed)"
         ) from None
     if args.scheduler:
-        client = Client(args.scheduler)
+        client = _connect(Client, args.scheduler)
         try:
             yield client
         finally:
@@ -76,10 +76,41 @@ def _cluster(args: argparse.Namespace) -> Iterator[Any]:
         cluster.close()
 
 
+#: Seconds a ``--scheduler`` has to answer before the run is refused.
+CONNECT_TIMEOUT = 5.0
+
+
+def _connect(client_type: Any, address: str) -> Any:
+    """A Dask client of the scheduler at ``address``, or one line saying why there is none (within a few seconds)."""
+    from distributed.comm import parse_address
+
+    try:
+        parse_address(address if "://" in address else f"tcp://{address}")
+        host_port = address.split("://", 1)[-1]
+        if address.startswith(("tcp://", "tls://")) or "://" not in address:
+            _, sep, port = host_port.rpartition(":")
+            if not sep or not port.isdigit():
+                raise ValueError("no port")
+    except (ValueError, TypeError) as exc:
+        raise StochShapeError(
+            f"--scheduler {address!r} is not a Dask scheduler address ({exc}); give HOST:PORT or tcp://HOST:PORT"
+        ) from None
+    try:
+        return client_type(address, timeout=CONNECT_TIMEOUT)
+    except Exception as exc:  # refused, timed out, or something that is not a scheduler answered
+        if isinstance(exc, StochShapeError):
+            raise
+        raise StochShapeError(
+            f"no Dask scheduler answered at --scheduler {address!r} within {CONNECT_TIMEOUT:g} s "
+            f"({type(exc).__name__}); check the address and that the scheduler runs"
+        ) from None
+
+
 def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
     """Run ``stochshape simulate`` with a merged config; returns the exit status."""
     started = time.perf_counter()
-    with RunFolder(args.out, overwrite=args.overwrite, command="simulate", inputs=_inputs(config, args)) as folder:
+    with (RunFolder(args.out, overwrite=args.overwrite, command="simulate", inputs=_inputs(config, args)) as folder,
+          _cluster(args) as client):  # an unreachable scheduler is refused before the mesh is loaded
         registry = Registry()
         sim = Simulator.from_config(config, registry)
         run = config["run"]
@@ -91,6 +122,7 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
         options = run_arguments(run)
         n_paths, first = options.pop("n_paths", None), options.pop("first_path", 0)
         prepared = sim.prepare(mesh, n_paths=n_paths, hold_basis=False, **options)
+        _check_noise(sim, prepared)
         P = 1 if n_paths is None else n_paths
         require_disk(
             estimate_disk(prepared, P, args.summary_only), folder.path,
@@ -108,11 +140,10 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
                             "frame_scale": prepared.frame.scale},
             )
             store = folder.path / ARRAYS
-        with _cluster(args) as client:
-            summary = run_paths(
-                prepared, n_paths=n_paths, first_path=first, store=store,
-                summary_only=args.summary_only, memory=args.memory, client=client, progress=_progress(args),
-            )
+        summary = run_paths(
+            prepared, n_paths=n_paths, first_path=first, store=store,
+            summary_only=args.summary_only, memory=args.memory, client=client, progress=_progress(args),
+        )
         record_config = record_paths(prepared.config)
         record_config["run"] = {"shape": shape_record(run["shape"]), **prepared.config["run"]}
         if first:
@@ -148,6 +179,26 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
     print(f"map ({c['parameterisation']['name']}): {prepared.map.quality.summary()}")
     print(f"wrote {', '.join(written)} to {args.out}")
     return 0
+
+
+def _check_noise(sim: Simulator, prepared: Any) -> None:
+    """Refuse, before simulating, noise whose paths would leave the coordinates a mesh may have.
+
+    Six standard deviations of the noise at the last time (in the shape's units, times its
+    size) must stay within :data:`~stochshape.validation.MAX_COORDINATE`, beyond which the
+    frames' areas and volumes overflow.
+    """
+    from .validation import MAX_COORDINATE
+
+    span = float(prepared.times[-1] - prepared.times[0])
+    with np.errstate(over="ignore", invalid="ignore"):
+        spread = 6.0 * np.sqrt(np.sum(np.asarray(sim.eigenvalues, dtype=np.float64)) * max(span, span**2))
+        reach = spread * float(prepared.frame.scale)
+    if not np.isfinite(reach) or reach > MAX_COORDINATE:
+        raise StochShapeError(
+            f"the noise of {sim.covariance.describe()} reaches {reach:.3g} in size by t = {prepared.times[-1]:g}, "
+            f"beyond the {MAX_COORDINATE:g} a mesh's coordinates may reach; lower covariance.scale"
+        )
 
 
 def _inputs(config: dict[str, Any], args: argparse.Namespace) -> list[Path]:
@@ -285,11 +336,27 @@ def _fit_data(args: argparse.Namespace, registry: Registry):
     config = load_config(args.config) if args.config else load_config(DEFAULT_CONFIG)
     sim = Simulator.from_config(config, registry)
     times, meshes = [], []
-    for line in (folder / FRAMES).read_text().splitlines()[1:]:
+    index = folder / FRAMES
+    try:
+        lines = index.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise StochShapeError(f"cannot read {str(index)!r} ({exc}); it must be UTF-8 lines frame,time,file") from None
+    for number, line in enumerate(lines[1:], 2):
         if line.strip():
-            _, time_text, name = line.split(",", 2)
-            times.append(float(time_text))
-            meshes.append(load_mesh(folder / name.strip()))
+            parts = line.split(",", 2)
+            fix = f"each line of {FRAMES} is frame,time,file (commas), as stochshape export writes"
+            if len(parts) != 3:
+                raise StochShapeError(f"line {number} of {str(index)!r} is {line!r}: {fix}")
+            try:
+                time_value = float(parts[1])
+            except ValueError:
+                raise StochShapeError(f"line {number} of {str(index)!r} has the time {parts[1]!r}, not a number; {fix}") from None
+            if not np.isfinite(time_value) or (times and time_value <= times[-1]):
+                raise StochShapeError(
+                    f"line {number} of {str(index)!r} has the time {parts[1]!r}: times must be finite and increasing"
+                )
+            times.append(time_value)
+            meshes.append(load_mesh(folder / parts[2].strip()))
     if len(meshes) < 3:
         raise StochShapeError(f"{FRAMES} lists {len(meshes)} meshes; a fit needs at least 3 frames")
     faces = meshes[0].faces

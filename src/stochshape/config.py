@@ -24,9 +24,11 @@ different component than the default keeps none of the default's parameters.
 from __future__ import annotations
 
 import copy
+import math
 import os
 import tomllib
 from collections.abc import Mapping
+from numbers import Integral, Real
 from pathlib import Path
 from typing import Any
 
@@ -174,7 +176,43 @@ def merge_config(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[s
     bad = sorted(set(out.get("run", {})) - set(RUN_KEYS))
     if bad:
         raise ConfigError(f"unknown key(s) {', '.join(map(repr, bad))} in [run]; keys are: {', '.join(RUN_KEYS)}")
+    _check_run(out.get("run", {}))
     return out
+
+
+def _check_run(run: Mapping[str, Any]) -> None:
+    """The types and ranges of ``[run]``'s values, checked when a config is read (before any work)."""
+
+    def integer(key: str, low: int, example: str) -> None:
+        value = run[key]
+        if isinstance(value, bool) or not isinstance(value, Integral) or value < low:
+            what = "a positive integer" if low == 1 else "a non-negative integer"
+            raise ConfigError(f"[run] {key} must be {what}, got {value!r}; e.g. {key} = {example}")
+
+    def number(key: str) -> None:
+        value = run[key]
+        if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value) or value <= 0:
+            raise ConfigError(f"[run] {key} must be a positive finite number, got {value!r}; e.g. {key} = 1.0")
+
+    for key, low, example in (("steps", 1, "100"), ("n_paths", 1, "10"), ("seed", 0, "0"), ("first_path", 0, "0")):
+        if key in run:
+            integer(key, low, example)
+    if "t_end" in run:
+        number("t_end")
+    if "scale" in run and not isinstance(run["scale"], str):
+        number("scale")
+    for key in ("repair", "allow_folds"):
+        if key in run and not isinstance(run[key], bool):
+            raise ConfigError(f"[run] {key} must be true or false, got {run[key]!r}")
+    for key in ("shape", "precision", "synthesis"):
+        if key in run and (not isinstance(run[key], str) or not run[key]):
+            raise ConfigError(f"[run] {key} must be a non-empty string, got {run[key]!r}")
+    if "times" in run:
+        times = run["times"]
+        if not isinstance(times, (list, tuple)) or not all(
+            isinstance(t, Real) and not isinstance(t, bool) and math.isfinite(t) for t in times
+        ):
+            raise ConfigError(f"[run] times must be a list of finite numbers, e.g. times = [0.0, 0.5, 1.0]; got {times!r}")
 
 
 def write_config(path: str | os.PathLike, config: Mapping[str, Any]) -> None:

@@ -27,6 +27,7 @@ __all__ = [
     "TruncationWarning",
     "PluginWarning",
     "RecordWarning",
+    "DistortionWarning",
 ]
 
 
@@ -108,3 +109,7 @@ class PluginWarning(StochShapeWarning):
 
 class RecordWarning(StochShapeWarning):
     """A rerun's mesh file or versions differ from those the run's record names."""
+
+
+class DistortionWarning(StochShapeWarning):
+    """A map of a mesh to the sphere ends more distorted than the tolerance it was asked for."""

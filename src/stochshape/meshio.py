@@ -23,6 +23,7 @@ import numpy as np
 
 from .errors import InputError, MeshError
 from .mesh import Mesh
+from .validation import check_magnitude
 
 __all__ = ["BUILTIN_PREFIX", "read_mesh", "load_mesh", "load_shape"]
 
@@ -125,6 +126,8 @@ def load_mesh(path: str | os.PathLike, *, repair: bool = False) -> Mesh:
             raise
         v, f, data = _read(p, zero_based=True)
         repairs.append("read the OBJ face indices as 0-based (the file uses index 0)")
+    if np.all(np.isfinite(v)):  # NaN and infinities are named by the defect checks
+        check_magnitude(v, f"the vertices of {str(p)!r}")
     if repair:
         v, f, changes = repair_mesh(v, f)
         repairs += changes

@@ -167,11 +167,29 @@ def as_eigenvalues(value: Any, size: int | None = None, name: str = "eigenvalues
     return lam
 
 
+#: The largest vertex coordinate a mesh may have: the cube of a larger one (a volume, a
+#: triple product) can overflow a double.
+MAX_COORDINATE = 1e100
+
+
+def check_magnitude(vertices: np.ndarray, name: str = "vertices") -> None:
+    """Refuse coordinates so large that the mesh's areas and volumes would overflow (:data:`MAX_COORDINATE`)."""
+    v = np.asarray(vertices)
+    if v.size:
+        top = float(np.max(np.abs(v)))
+        if top > MAX_COORDINATE:
+            raise InputError(
+                f"{name} reach {top:.3g} in size, so the mesh's areas and volumes overflow; scale the mesh down "
+                f"(coordinates up to {MAX_COORDINATE:g} are handled)"
+            )
+
+
 def as_vertices(vertices: Any, name: str = "vertices") -> np.ndarray:
-    """Return mesh vertices as a finite ``(V, 3)`` array with at least four rows."""
+    """Return mesh vertices as a finite ``(V, 3)`` array with at least four rows, of at most :data:`MAX_COORDINATE`."""
     v = as_points(vertices, name)
     if v.shape[0] < 4:
         raise InputError(f"{name} must hold at least 4 vertices for a closed surface, got {v.shape[0]}")
+    check_magnitude(v, name)
     return v
 
 

@@ -25,11 +25,13 @@ disconnected, inconsistently wound or higher-genus mesh raises a
 
 from __future__ import annotations
 
+import warnings
 from typing import ClassVar
 
 import numpy as np
 
 from stochshape import Parameterisation, SphericalMap, hookimpl
+from stochshape.errors import DistortionWarning
 from stochshape.validation import bool_parameter, int_parameter, real_parameter
 
 from .pipeline import area_preserving_map
@@ -105,7 +107,17 @@ class AreaPreserving(Parameterisation):
         points = area_preserving_map(vertices, faces, **self.get_params())
         v = np.asarray(vertices, dtype=np.float64)
         f = np.asarray(faces, dtype=np.int64)
-        return self.make_map(v, f, points)
+        smap = self.make_map(v, f, points)
+        quality = smap.quality
+        if quality.area_log_mean > self.tolerance:
+            warnings.warn(
+                f"the area-preserving map ends at a mean |log area ratio| of {quality.area_log_mean:.3g}, above its "
+                f"tolerance {self.tolerance:g} (angle error mean {quality.angle_mean:.1f} deg): its areas are not "
+                "preserved as asked; repair or remesh slivers and tiny triangles, or give more iterations",
+                DistortionWarning,
+                stacklevel=2,
+            )
+        return smap
 
 
 @hookimpl
