@@ -68,7 +68,7 @@ def test_export_with_summary_only_is_refused(tmp_path, capsys):
      ("seed = -1", "[run] seed must be a non-negative integer, got -1"),
      ("t_end = 'soon'", "[run] t_end must be a positive finite number, got 'soon'"),
      ("repair = 'yes'", "[run] repair must be true or false"),
-     ("shape = 3", "[run] shape must be a non-empty string, got 3")],
+     ("precision = 64", "[run] precision must be a non-empty string, got 64")],
 )
 def test_run_table_types_are_checked_when_the_config_is_read(tmp_path, capsys, line, message):
     conf = tmp_path / "run.toml"

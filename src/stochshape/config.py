@@ -204,7 +204,7 @@ def _check_run(run: Mapping[str, Any]) -> None:
     for key in ("repair", "allow_folds"):
         if key in run and not isinstance(run[key], bool):
             raise ConfigError(f"[run] {key} must be true or false, got {run[key]!r}")
-    for key in ("shape", "precision", "synthesis"):
+    for key in ("precision", "synthesis"):  # the shape is checked, with its own message, where it is loaded
         if key in run and (not isinstance(run[key], str) or not run[key]):
             raise ConfigError(f"[run] {key} must be a non-empty string, got {run[key]!r}")
     if "times" in run:
