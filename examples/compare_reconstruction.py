@@ -22,7 +22,9 @@ from pathlib import Path
 
 from stochshape.compare import BUDGETS, compare_reconstruction
 from stochshape.compare_report import describe_outputs, write_results
+from stochshape.errors import StochShapeError
 from stochshape.meshio import load_mesh
+from stochshape.runfolder import RunFolder
 
 MESH_DIR = Path(os.environ.get("STOCHSHAPE_MESHES", Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"))
 CLOSED_GENUS0 = ("spot.obj", "blub.obj", "bunny_closed.obj", "armadillo.obj", "hand_closed.obj", "goathead.obj")
@@ -34,9 +36,21 @@ def main() -> None:
     parser.add_argument("--budgets", default=",".join(map(str, BUDGETS)))
     parser.add_argument("--meshes", type=Path, default=MESH_DIR, help="folder of the shared meshes")
     args = parser.parse_args()
-    meshes = {name.removesuffix(".obj"): load_mesh(args.meshes / name) for name in CLOSED_GENUS0}
-    result = compare_reconstruction(meshes, budgets=[int(k) for k in args.budgets.split(",")], progress=True)
-    paths = write_results(result, args.out)
+    missing = [name for name in CLOSED_GENUS0 if not (args.meshes / name).is_file()]
+    if missing:
+        parser.exit(1, f"{parser.prog}: error: {str(args.meshes)!r} does not hold {', '.join(missing)}; give the "
+                       "folder of the shared meshes with --meshes (or STOCHSHAPE_MESHES)\n")
+    try:
+        budgets = [int(k) for k in args.budgets.split(",")]
+    except ValueError:
+        parser.exit(2, f"{parser.prog}: error: --budgets must be comma-separated integers, got {args.budgets!r}\n")
+    try:
+        with RunFolder(args.out, command="compare", inputs=[args.meshes / n for n in CLOSED_GENUS0]) as folder:
+            meshes = {name.removesuffix(".obj"): load_mesh(args.meshes / name) for name in CLOSED_GENUS0}
+            result = compare_reconstruction(meshes, budgets=budgets, progress=True)
+            paths = write_results(result, folder.path)
+    except StochShapeError as exc:
+        parser.exit(1, f"{parser.prog}: error: {exc}\n")
     print(f"{len(result.rows)} measurements, {len(result.skipped)} skips (reasons in skipped.csv and summary.md)")
     print(f"wrote {describe_outputs(paths)} to {args.out}")
 

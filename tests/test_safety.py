@@ -540,3 +540,15 @@ def test_the_api_run_folder_refuses_what_it_did_not_write(tmp_path):
     with pytest.raises(stochshape.StochShapeError, match="which export --overwrite does not replace"):
         with RunFolder(tmp_path / "run", overwrite=True, command="export"):
             pass
+
+
+def test_export_run_in_python_replaces_no_file(tmp_path, run_folder):
+    from stochshape.export import export_run
+
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    (folder / "frame_0001.ply").write_text("the user's own")
+    with pytest.raises(InputError, match="already holds frame_0001.ply, which the export would replace"):
+        export_run(load(run_folder), folder)
+    assert [p.name for p in folder.iterdir()] == ["frame_0001.ply"]
+    assert (folder / "frame_0001.ply").read_text() == "the user's own"

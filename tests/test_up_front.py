@@ -124,3 +124,16 @@ def test_the_area_preserving_map_warns_when_it_ends_above_its_tolerance():
             v, f).quality
     assert quality.area_log_mean <= 0.05
     assert np.isfinite(quality.angle_mean)
+
+
+def test_the_comparison_example_without_the_shared_meshes_is_one_line(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "examples" / "compare_reconstruction.py"
+    done = subprocess.run([sys.executable, str(script), "--meshes", str(tmp_path / "nowhere"), "--out",
+                           str(tmp_path / "o")], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1
+    assert "does not hold spot.obj" in one_line(done.stderr) and "--meshes (or STOCHSHAPE_MESHES)" in done.stderr
+    assert not (tmp_path / "o").exists()

@@ -92,7 +92,7 @@ def export_run(
     Parameters
     ----------
     run : a :class:`stochshape.store.Run` (``stochshape.load(DIR)``).
-    folder : where the files go (created).
+    folder : where the files go (created); none of the files it writes may be there already.
     fmt : ``"ply"``, ``"obj"`` or ``"vtk"``.
     path : which path of an ensemble (required when the run has several).
     progress : called with 1 after each frame is written.
@@ -104,9 +104,16 @@ def export_run(
     if fmt not in FORMATS:
         raise InputError(f"export format must be one of {', '.join(FORMATS)}; got {fmt!r}")
     out = Path(folder)
+    ext = "vtu" if fmt == "vtk" else fmt
+    names = [f"frame_{i:04d}.{ext}" for i in range(len(run.times))] + ["frames.csv"] + (["series.pvd"] * (fmt == "vtk"))
+    there = [name for name in names if os.path.lexists(out / name)]
+    if there:
+        raise InputError(
+            f"{str(out)!r} already holds {', '.join(there[:3])}{' ...' if len(there) > 3 else ''}, which the export "
+            "would replace; export into a new folder (stochshape export --out replaces only an earlier export)"
+        )
     out.mkdir(parents=True, exist_ok=True)
     faces = run.faces
-    ext = "vtu" if fmt == "vtk" else fmt
     written, rows = [], ["frame,time,file"]
     for i, t in enumerate(run.times.tolist()):
         name = f"frame_{i:04d}.{ext}"
