@@ -137,3 +137,10 @@ def test_the_comparison_example_without_the_shared_meshes_is_one_line(tmp_path):
     assert done.returncode == 1
     assert "does not hold spot.obj" in one_line(done.stderr) and "--meshes (or STOCHSHAPE_MESHES)" in done.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_workers_and_a_scheduler_together_are_refused(tmp_path, capsys):
+    status, err = cli(capsys, "simulate", *SMALL, "--workers", "2", "--scheduler", "tcp://127.0.0.1:9",
+                      "--out", str(tmp_path / "o"))
+    assert status == 1 and "give one of them" in one_line(err)
+    assert not list(tmp_path.iterdir())
