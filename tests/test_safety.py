@@ -184,6 +184,7 @@ def test_leftovers_are_known_by_their_marker_not_by_their_name(tmp_path, run_fol
     shutil.copytree(run_folder, killed)
     marker = json.loads((killed / MARKER).read_text())
     (killed / MARKER).write_text(json.dumps({**marker, "state": "writing"}))
+    (tmp_path / ".run.lock").write_text("a file of the user's where the lock goes: locked, never written")
     replaced = tmp_path / ".run.old-88-def"  # an old run moved aside before the process was killed
     shutil.copytree(run_folder, replaced)
     (replaced / "users.txt").write_text("put there later")
@@ -552,3 +553,12 @@ def test_export_run_in_python_replaces_no_file(tmp_path, run_folder):
         export_run(load(run_folder), folder)
     assert [p.name for p in folder.iterdir()] == ["frame_0001.ply"]
     assert (folder / "frame_0001.ply").read_text() == "the user's own"
+
+
+def test_a_run_whose_pictures_were_deleted_still_loads(tmp_path):
+    run = tmp_path / "run"
+    assert main(["simulate", "--set", "basis.max_degree=3", "--steps", "2", "--out", str(run)]) == 0
+    (run / "trajectory.gif").unlink()
+    assert load(run, verify=True).frame(1).shape == (2562, 3)
+    assert main(["simulate", "--set", "basis.max_degree=3", "--steps", "2", "--out", str(run), "--overwrite"]) == 0
+    assert (run / "trajectory.gif").is_file()

@@ -135,7 +135,13 @@ def _is_lock(path: Path) -> bool:
     return name.startswith(".") and name.endswith(".lock") and path.is_file() and path.stat().st_size == 0
 
 
-def verify_folder(folder: str | os.PathLike, *, checksums: bool = False, what: str = "run") -> None:
+def verify_folder(
+    folder: str | os.PathLike,
+    *,
+    checksums: bool = False,
+    what: str = "run",
+    only: tuple[str, ...] | None = None,
+) -> None:
     """Check that a folder holds every file its marker lists, whole.
 
     Parameters
@@ -143,6 +149,8 @@ def verify_folder(folder: str | os.PathLike, *, checksums: bool = False, what: s
     folder : a folder a stochshape command wrote.
     checksums : also compare every file's SHA-256 checksum (reads every file), not only its size.
     what : what the folder holds, for the messages.
+    only : check only the files whose relative paths start with one of these (``None``: all),
+        so that a picture the user deleted does not make the arrays unreadable.
 
     Raises
     ------
@@ -155,7 +163,7 @@ def verify_folder(folder: str | os.PathLike, *, checksums: bool = False, what: s
     marker = read_marker(root)
     if marker is None or marker.get("state") != "complete":
         return
-    files = marker["files"]
+    files = {name: entry for name, entry in marker["files"].items() if only is None or name.startswith(only)}
     missing = [name for name in files if not (root / name).is_file()]
     fix = "it cannot be read back as written: copy it again whole, or rerun it (its config.toml reruns it)"
     if missing:
@@ -198,9 +206,11 @@ def _remove_written(folder: Path) -> list[str]:
     for path in folder.iterdir():
         if not path.is_symlink() and _is_lock(path):
             path.unlink()
-    for path in sorted((p for p in folder.rglob("*") if p.is_dir() and not p.is_symlink()), reverse=True):
+    made = {folder / p for name in marker.get("files", {}) for p in Path(name).parents if str(p) != "."}
+    for path in sorted(made, key=lambda p: len(p.parts), reverse=True):  # the folders its files were in, if empty
         try:
-            path.rmdir()
+            if not path.is_symlink():
+                path.rmdir()
         except OSError:
             pass
     (folder / MARKER).unlink(missing_ok=True)

@@ -52,6 +52,8 @@ ARRAYS = "trajectory.zarr"
 CONFIG = "config.toml"
 QUALITY = "quality.json"
 SUMMARY = "summary.npz"
+#: What :func:`load` reads of a run folder, and so checks against its marker (not the pictures).
+READ = (f"{ARRAYS}/", CONFIG, QUALITY, SUMMARY)
 
 
 def _codec():
@@ -140,7 +142,7 @@ class Run:
                 f"{str(self.folder)!r} holds the output of stochshape {marker['command']}, not a run; give the "
                 "--out folder of a finished stochshape simulate"
             )
-        verify_folder(self.folder)  # every file it was written with, at its size: a missing chunk is refused
+        verify_folder(self.folder, only=READ)  # every file it was written with, at its size: a missing chunk is refused
         self._has_arrays = (self.folder / ARRAYS).is_dir()
 
     def verify(self) -> Run:
@@ -151,7 +153,7 @@ class Run:
         """
         from .runfolder import verify_folder
 
-        verify_folder(self.folder, checksums=True)
+        verify_folder(self.folder, checksums=True, only=READ)
         return self
 
     def _damaged(self, what: str, exc: BaseException) -> InputError:
