@@ -562,3 +562,14 @@ def test_a_run_whose_pictures_were_deleted_still_loads(tmp_path):
     assert load(run, verify=True).frame(1).shape == (2562, 3)
     assert main(["simulate", "--set", "basis.max_degree=3", "--steps", "2", "--out", str(run), "--overwrite"]) == 0
     assert (run / "trajectory.gif").is_file()
+
+
+def test_a_leftover_whose_folder_became_a_link_removes_nothing_through_it(tmp_path, run_folder):
+    leftover = tmp_path / ".run.old-5-xyz"
+    shutil.copytree(run_folder, leftover)
+    mine = tmp_path / "mine"
+    shutil.move(leftover / "trajectory.zarr", mine)  # the user's copy of the arrays, where the link points
+    (leftover / "trajectory.zarr").symlink_to(mine)
+    before = snapshot(mine)
+    assert main(["simulate", *SMALL, "--out", str(tmp_path / "run")]) == 0
+    assert snapshot(mine) == before

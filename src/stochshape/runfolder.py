@@ -199,9 +199,11 @@ def _remove_written(folder: Path) -> list[str]:
         if entry.is_dir() and not entry.is_symlink() and read_marker(entry) is not None and \
                 entry.name not in {Path(n).parts[0] for n in marker.get("files", {})}:
             left += [f"{entry.name}/{name}" for name in _remove_written(entry)]
+    real = Path(os.path.realpath(folder))
     for name in marker.get("files", {}):
         path = folder / name
-        if path.is_file() and not path.is_symlink():
+        # never through a link: a listed file whose folder became a link to elsewhere stays
+        if path.is_file() and not path.is_symlink() and Path(os.path.realpath(path)) == real / name:
             path.unlink()
     for path in folder.iterdir():
         if not path.is_symlink() and _is_lock(path):
