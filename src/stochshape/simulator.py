@@ -209,7 +209,8 @@ class Trajectory:
 
         The folder gets ``config.toml`` (with the run record), ``quality.json`` and the
         arrays (:mod:`stochshape.store`); :func:`stochshape.load` opens it. The folder is
-        written whole or not at all (:class:`~stochshape.runfolder.RunFolder`).
+        written whole or not at all (:class:`~stochshape.runfolder.RunFolder`); ``overwrite``
+        replaces only an earlier run written there, never a folder holding anything else.
         """
         from .record import make_record
         from .runfolder import RunFolder
