@@ -573,3 +573,28 @@ def test_a_leftover_whose_folder_became_a_link_removes_nothing_through_it(tmp_pa
     before = snapshot(mine)
     assert main(["simulate", *SMALL, "--out", str(tmp_path / "run")]) == 0
     assert snapshot(mine) == before
+
+
+@pytest.mark.parametrize("out", ["home/new", "home/empty", "home/docs/../fresh", "home/link/inside"])
+@pytest.mark.parametrize("command", ["simulate", "export", "fit"])
+def test_a_command_that_succeeds_changes_no_file_of_the_users(tmp_path, mesh_file, run_folder, out, command,
+                                                             monkeypatch, capsys):
+    home = _home(tmp_path, mesh_file)
+    run = tmp_path / "run"
+    shutil.copytree(run_folder, run)
+    monkeypatch.chdir(tmp_path)
+    inputs = {"simulate": ["builtin:sphere", *SMALL], "export": [str(run)], "fit": [str(run), "--process", "brownian"]}
+    before = snapshot(tmp_path)
+    assert main([command, *inputs[command], "--out", out]) == 0, capsys.readouterr().err
+    assert read_marker_of(tmp_path / out)["command"] == command
+    assert main([command, *inputs[command], "--out", out, "--overwrite"]) == 0, capsys.readouterr().err
+    after = snapshot(tmp_path)
+    inside = os.path.normpath(out) + "/"
+    changed = [name for name in unchanged(before, after) if not (name + "/").startswith(inside)]
+    real_inside = os.path.relpath(os.path.realpath(tmp_path / out), tmp_path) + "/"
+    assert [name for name in changed if not name.startswith(real_inside)] == [], changed
+    assert (home / "docs" / "a.txt").read_text() == "a" and (home / ".out.lock").read_text().startswith("not a lock")
+
+
+def read_marker_of(folder: Path) -> dict:
+    return json.loads((folder / MARKER).read_text())
