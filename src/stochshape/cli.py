@@ -341,12 +341,17 @@ def _compare(args: argparse.Namespace) -> int:
     specs = args.inputs or [f"{BUILTIN_PREFIX}{name}" for name in ("ellipsoid", "blob", "torus")]
     files = [Path(spec) for spec in specs if not spec.startswith(BUILTIN_PREFIX)]
     with RunFolder(args.out, overwrite=args.overwrite, command="compare", inputs=files) as folder:
-        return _compare_into(folder.path, args, budgets, formats, specs)
+        said = _compare_into(folder.path, args, budgets, formats, specs)
+    print(said)  # once the folder is in place
+    return 0
 
 
 def _compare_into(folder: Path, args: argparse.Namespace, budgets: list[int], formats: list[str],
-                  specs: list[str]) -> int:
-    """The comparison of ``stochshape compare``, written into ``folder`` (moved to ``--out`` when it succeeds)."""
+                  specs: list[str]) -> str:
+    """The comparison of ``stochshape compare``, written into ``folder`` (moved to ``--out`` when it succeeds).
+
+    Returns what the command prints when the folder is in place.
+    """
     from .compare import compare_reconstruction
     from .compare_report import describe_outputs, write_results
 
@@ -368,9 +373,8 @@ def _compare_into(folder: Path, args: argparse.Namespace, budgets: list[int], fo
         progress=not getattr(args, "quiet", False),
     )
     paths = write_results(result, folder, formats=formats)
-    print(f"{len(result.rows)} measurements, {len(result.skipped)} skips (reasons in skipped.csv and summary.md)")
-    print(f"wrote {describe_outputs(paths)} to {args.out}")
-    return 0
+    return (f"{len(result.rows)} measurements, {len(result.skipped)} skips (reasons in skipped.csv and summary.md)\n"
+            f"wrote {describe_outputs(paths)} to {args.out}")
 
 
 COMMANDS = {"plugins": _plugins, "simulate": _simulate, "compare": _compare, "export": _export, "fit": _fit}
