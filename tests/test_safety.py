@@ -598,3 +598,13 @@ def test_a_command_that_succeeds_changes_no_file_of_the_users(tmp_path, mesh_fil
 
 def read_marker_of(folder: Path) -> dict:
     return json.loads((folder / MARKER).read_text())
+
+
+def test_a_run_without_its_marker_is_not_replaced(tmp_path, run_folder, capsys):
+    run = copy_run(run_folder, tmp_path)
+    (run / MARKER).unlink()  # as an earlier version wrote it
+    before = snapshot(tmp_path)
+    assert main(["simulate", *SMALL, "--out", str(run), "--overwrite"]) == 1
+    assert f"holds a run without the {MARKER} that lists its files" in one_line(capsys.readouterr().err)
+    assert unchanged(before, snapshot(tmp_path)) == []
+    assert load(run).frame(1).shape == (2562, 3)  # and it still loads

@@ -307,6 +307,12 @@ class RunFolder:
         marker = read_marker(t)
         if marker is None or marker.get("state") != "complete":
             found = sorted(p.name + ("/" if p.is_dir() else "") for p in t.iterdir())
+            if (t / "config.toml").is_file() and "[record]" in (t / "config.toml").read_text(errors="replace"):
+                raise RunFolderError(
+                    f"--out {shown} holds a run without the {MARKER} that lists its files (written by an earlier "
+                    "stochshape, or copied without it), so --overwrite cannot tell what is its own; remove it "
+                    "yourself, or choose another --out"
+                )
             raise RunFolderError(
                 f"--out {shown} holds files that no stochshape command wrote ({_names(found)}); --overwrite "
                 "replaces only an earlier output of the same command: move them away, or choose another --out"
