@@ -156,7 +156,7 @@ def verify_folder(
     ------
     InputError
         A listed file is missing, has another size or (with ``checksums``) another
-        checksum. A folder without a marker (written by stochshape before 0.x kept one)
+        checksum. A folder without a marker (written before stochshape kept one)
         is not checked.
     """
     root = Path(folder)
