@@ -13,6 +13,7 @@ from .component import KINDS, Component
 from .covariance import Covariance
 from .errors import (
     ConfigError,
+    DistortionWarning,
     DuplicateComponentError,
     FoldedMapError,
     FoldWarning,
@@ -37,6 +38,7 @@ from .quality import MapQuality
 from .registry import Registry
 from .simulator import PreparedRun, Simulator, Trajectory, run_config
 from .store import Run, load
+from .validation import allow_code
 
 
 
@@ -52,10 +54,12 @@ def __getattr__(name: str):
 
 __all__ = [
     "__version__",
+    "allow_code",
     "Basis",
     "Component",
     "ConfigError",
     "Covariance",
+    "DistortionWarning",
     "DuplicateComponentError",
     "Estimable",
     "FoldedMapError",

@@ -35,6 +35,7 @@ from .meshio import BUILTIN_PREFIX, load_shape
 from .registry import Registry
 from .resources import format_bytes
 from .synthesis import METHODS, PRECISIONS, TRANSFORM_DEGREE
+from .validation import allow_code
 
 __all__ = ["main", "build_parser"]
 
@@ -60,9 +61,29 @@ def _size(text: str) -> float:
         value = float(body[: len(body) - len(unit)]) * units[unit]
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be a size such as 512M or 4G, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be a positive size, got {text!r}")
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive finite size such as 512M or 4G, got {text!r}")
     return value
+
+
+def _out(text: str) -> Path:
+    """An output folder: any path but the empty one (which would name the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must name a folder, got an empty path")
+    return Path(text)
+
+
+def _code_options(parser: argparse.ArgumentParser) -> None:
+    """``--allow-code`` and ``--trust-module``: whether a config's ``"module:function"`` references may run."""
+    parser.add_argument(
+        "--allow-code", action="store_true", default=argparse.SUPPRESS,
+        help="let the config's 'module:function' references (an ito drift, a localised weight) import and run "
+        "that code; only for configs and run folders whose origin you trust",
+    )
+    parser.add_argument(
+        "--trust-module", action="append", default=argparse.SUPPRESS, metavar="MODULE",
+        help="let the config name functions of this module (and its submodules) only; repeatable",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -128,8 +149,12 @@ def build_parser() -> argparse.ArgumentParser:
         "(mesh units); repeatable",
     )
     sim.add_argument("--tree", type=Path, metavar="TREE.nwk", help="run along a rooted tree (Newick, branch lengths)")
-    sim.add_argument("--out", type=Path, default=Path(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT})")
-    sim.add_argument("--overwrite", action="store_true", help="replace a run already in --out (nothing of it is kept)")
+    sim.add_argument("--out", type=_out, default=Path(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT})")
+    sim.add_argument(
+        "--overwrite", action="store_true",
+        help="replace an earlier run in --out (only the files stochshape simulate wrote there; anything else is refused)",
+    )
+    _code_options(sim)
     pictures = sim.add_argument_group("pictures")
     pictures.add_argument("--no-render", action="store_true", help="write no images")
     pictures.add_argument("--frames", type=positive_int, default=6, help="frames in the rendered strip (default 6)")
@@ -166,8 +191,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("run", type=Path, help="the run's folder (the --out of stochshape simulate)")
     exp.add_argument("--format", choices=FORMATS, default="ply", help="mesh format (default ply)")
     exp.add_argument("--path", type=int, help="which path of an ensemble")
-    exp.add_argument("--out", type=Path, help="output folder (default RUN/meshes-FORMAT)")
-    exp.add_argument("--overwrite", action="store_true", help="replace files already in --out")
+    exp.add_argument("--out", type=_out, help="output folder (default RUN/meshes-FORMAT)")
+    exp.add_argument("--overwrite", action="store_true", help="replace an earlier export in --out (never a run)")
 
     fit = sub.add_parser(
         "fit",
@@ -185,8 +210,9 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--allow-folds", action="store_true", help="encode meshes through a map that folds")
     fit.add_argument("--process", default="ou", help="the process to fit: brownian, ou or fbm (default ou)")
     fit.add_argument("--compare", action="store_true", help="also fit brownian, ou and fbm and rank them by AIC/BIC")
-    fit.add_argument("--out", type=Path, default=Path("stochshape-fit"), help="output folder")
-    fit.add_argument("--overwrite", action="store_true", help="replace a fit already in --out")
+    fit.add_argument("--out", type=_out, default=Path("stochshape-fit"), help="output folder")
+    fit.add_argument("--overwrite", action="store_true", help="replace an earlier fit in --out (never a run)")
+    _code_options(fit)
     _tree_options(fit)
 
     rec = sub.add_parser(
@@ -201,7 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--config", type=Path, help="for a folder of meshes: the basis, map and covariance")
     rec.add_argument("--allow-folds", action="store_true", help="encode meshes through a map that folds")
     rec.add_argument("--process", default="brownian", help="the process on the tree (default brownian)")
-    rec.add_argument("--out", type=Path, default=Path("stochshape-reconstruct"), help="output folder")
+    rec.add_argument("--out", type=_out, default=Path("stochshape-reconstruct"), help="output folder")
     rec.add_argument("--overwrite", action="store_true", help="replace a reconstruction already in --out")
     _tree_options(rec, required=True)
 
@@ -215,7 +241,7 @@ def build_parser() -> argparse.ArgumentParser:
         "other picture options; a --summary-only run shows its mean shape, coloured by the standard deviation.",
     )
     ren.add_argument("run", type=Path, help="the run's folder (the --out of stochshape simulate)")
-    ren.add_argument("--out", type=Path, help="folder for the pictures (default: the run's folder, replacing them)")
+    ren.add_argument("--out", type=_out, help="folder for the pictures (default: the run's folder, replacing them)")
     add_picture_arguments(ren)
 
     from .compare import BUDGETS
@@ -233,7 +259,8 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     cmp.add_argument("inputs", nargs="*", help="mesh files or builtin:NAME (default: the built-in shapes)")
-    cmp.add_argument("--out", type=Path, default=Path("stochshape-compare"), help="output folder")
+    cmp.add_argument("--out", type=_out, default=Path("stochshape-compare"), help="output folder")
+    cmp.add_argument("--overwrite", action="store_true", help="replace an earlier comparison in --out")
     cmp.add_argument("--budgets", default=",".join(map(str, BUDGETS)), help="comma-separated K values")
     cmp.add_argument("--reference-degree", type=int, default=191, help="degree of the reference grid for functions")
     cmp.add_argument("--no-functions", action="store_true", help="leave out the analytic test functions")
@@ -301,6 +328,11 @@ def _plugins(args: argparse.Namespace) -> int:
 def _simulate(args: argparse.Namespace) -> int:
     from .commands import simulate_command
 
+    if args.export and args.summary_only:  # both keep nothing to export
+        raise ConfigError("--export writes the frames of path 0, which --summary-only does not keep; drop one of them")
+    if args.workers and args.scheduler:
+        raise ConfigError("--workers starts a local cluster and --scheduler names an existing one; give one of them")
+
     base = load_config(args.config) if args.config else load_config({})
     config = merge_config(base, _overrides(args))
     config = _implied_parameterisation(config, args)
@@ -359,8 +391,7 @@ def _render(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from .compare import compare_reconstruction
-    from .compare_report import FIGURE_FORMATS, describe_outputs, write_results
+    from .compare_report import FIGURE_FORMATS
 
     try:
         budgets = [int(k) for k in args.budgets.split(",") if k.strip()]
@@ -369,7 +400,25 @@ def _compare(args: argparse.Namespace) -> int:
     formats = [f.strip() for f in args.formats.split(",") if f.strip()]
     if not set(formats) <= set(FIGURE_FORMATS):  # before the comparison, which takes minutes
         raise ConfigError(f"--formats must be among {','.join(FIGURE_FORMATS)}, got {args.formats!r}")
+    from .runfolder import RunFolder
+
     specs = args.inputs or [f"{BUILTIN_PREFIX}{name}" for name in ("ellipsoid", "blob", "torus")]
+    files = [Path(spec) for spec in specs if not spec.startswith(BUILTIN_PREFIX)]
+    with RunFolder(args.out, overwrite=args.overwrite, command="compare", inputs=files) as folder:
+        said = _compare_into(folder.path, args, budgets, formats, specs)
+    print(said)  # once the folder is in place
+    return 0
+
+
+def _compare_into(folder: Path, args: argparse.Namespace, budgets: list[int], formats: list[str],
+                  specs: list[str]) -> str:
+    """The comparison of ``stochshape compare``, written into ``folder`` (moved to ``--out`` when it succeeds).
+
+    Returns what the command prints when the folder is in place.
+    """
+    from .compare import compare_reconstruction
+    from .compare_report import describe_outputs, write_results
+
     meshes = {}
     for spec in specs:
         name = spec[len(BUILTIN_PREFIX) :] if spec.startswith(BUILTIN_PREFIX) else Path(spec).stem
@@ -387,10 +436,9 @@ def _compare(args: argparse.Namespace) -> int:
         allow_folds=args.allow_folds,
         progress=not getattr(args, "quiet", False) and sys.stderr.isatty(),
     )
-    paths = write_results(result, args.out, formats=formats)
-    print(f"{len(result.rows)} measurements, {len(result.skipped)} skips (reasons in skipped.csv and summary.md)")
-    print(f"wrote {describe_outputs(paths)} to {args.out}")
-    return 0
+    paths = write_results(result, folder, formats=formats)
+    return (f"{len(result.rows)} measurements, {len(result.skipped)} skips (reasons in skipped.csv and summary.md)\n"
+            f"wrote {describe_outputs(paths)} to {args.out}")
 
 
 def _reconstruct(args: argparse.Namespace) -> int:
@@ -452,8 +500,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     _handle_signals()
     shown = warnings.showwarning
     warnings.showwarning = _show_warning
+    if getattr(args, "allow_code", False):
+        policy: Any = allow_code(True)
+    else:
+        policy = allow_code(getattr(args, "trust_module", []))
     try:
-        return COMMANDS[args.command](args)
+        with policy:
+            return COMMANDS[args.command](args)
     except BrokenPipeError:  # output piped into a program that stopped reading
         sys.stderr.close()
         return 0

@@ -23,7 +23,7 @@ from . import progress as status
 from .progress import bar as _bar
 from .progress import wanted as _progress
 from .atomic import save_npz
-from .config import shape_record
+from .config import record_paths, shape_record
 from .ensemble import estimate_disk, run_paths
 from .errors import FoldedMapError, StochShapeError
 from .meshio import load_shape
@@ -57,7 +57,7 @@ def _cluster(args: argparse.Namespace) -> Iterator[Any]:
             "--workers and --scheduler run on Dask: pip install 'stochshape[cluster]' (dask and distributed)"
         ) from None
     if args.scheduler:
-        client = Client(args.scheduler)
+        client = _connect(Client, args.scheduler)
         try:
             yield client
         finally:
@@ -75,10 +75,42 @@ def _cluster(args: argparse.Namespace) -> Iterator[Any]:
         cluster.close()
 
 
+#: Seconds a ``--scheduler`` has to answer before the run is refused.
+CONNECT_TIMEOUT = 5.0
+
+
+def _connect(client_type: Any, address: str) -> Any:
+    """A Dask client of the scheduler at ``address``, or one line saying why there is none (within a few seconds)."""
+    from distributed.comm import parse_address
+
+    try:
+        parse_address(address if "://" in address else f"tcp://{address}")
+        host_port = address.split("://", 1)[-1]
+        if address.startswith(("tcp://", "tls://")) or "://" not in address:
+            _, sep, port = host_port.rpartition(":")
+            if not sep or not port.isdigit():
+                raise ValueError("no port")
+    except (ValueError, TypeError) as exc:
+        raise StochShapeError(
+            f"--scheduler {address!r} is not a Dask scheduler address ({exc}); give HOST:PORT or tcp://HOST:PORT"
+        ) from None
+    try:
+        return client_type(address, timeout=CONNECT_TIMEOUT)
+    except Exception as exc:  # refused, timed out, or something that is not a scheduler answered
+        if isinstance(exc, StochShapeError):
+            raise
+        raise StochShapeError(
+            f"no Dask scheduler answered at --scheduler {address!r} within {CONNECT_TIMEOUT:g} s "
+            f"({type(exc).__name__}); check the address and that the scheduler runs"
+        ) from None
+
+
 def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
     """Run ``stochshape simulate`` with a merged config; returns the exit status."""
     started = time.perf_counter()
-    with RunFolder(args.out, overwrite=args.overwrite) as folder, status.reporting(_progress(args)):
+    with (RunFolder(args.out, overwrite=args.overwrite, command="simulate", inputs=_inputs(config, args)) as folder,
+          _cluster(args) as client,  # an unreachable scheduler is refused before the mesh is loaded
+          status.reporting(_progress(args))):
         registry = Registry()
         sim = Simulator.from_config(config, registry)
         run = config["run"]
@@ -92,6 +124,7 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
         n_paths, first = options.pop("n_paths", None), options.pop("first_path", 0)
         status.stage(f"mapping {mesh.n_vertices} vertices to the sphere ({sim.parameterisation.name}), then the basis")
         prepared = sim.prepare(mesh, n_paths=n_paths, hold_basis=False, **options)
+        _check_noise(sim, prepared)
         status.stage("simulating")
         P = 1 if n_paths is None else n_paths
         require_disk(
@@ -110,12 +143,11 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
                             "frame_scale": prepared.frame.scale},
             )
             store = folder.path / ARRAYS
-        with _cluster(args) as client:
-            summary = run_paths(
-                prepared, n_paths=n_paths, first_path=first, store=store,
-                summary_only=args.summary_only, memory=args.memory, client=client, progress=_progress(args),
-            )
-        record_config = dict(prepared.config)
+        summary = run_paths(
+            prepared, n_paths=n_paths, first_path=first, store=store,
+            summary_only=args.summary_only, memory=args.memory, client=client, progress=_progress(args),
+        )
+        record_config = record_paths(prepared.config)
         record_config["run"] = {"shape": shape_record(run["shape"]), **prepared.config["run"]}
         if first:
             record_config["run"]["first_path"] = first
@@ -155,6 +187,40 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_noise(sim: Simulator, prepared: Any) -> None:
+    """Refuse, before simulating, noise whose paths would leave the coordinates a mesh may have.
+
+    Six standard deviations of the noise at the last time (in the shape's units, times its
+    size) must stay within :data:`~stochshape.validation.MAX_COORDINATE`, beyond which the
+    frames' areas and volumes overflow.
+    """
+    from .validation import MAX_COORDINATE
+
+    span = float(prepared.times[-1] - prepared.times[0])
+    with np.errstate(over="ignore", invalid="ignore"):
+        spread = 6.0 * np.sqrt(np.sum(np.asarray(sim.eigenvalues, dtype=np.float64)) * max(span, span**2))
+        reach = spread * float(prepared.frame.scale)
+    if not np.isfinite(reach) or reach > MAX_COORDINATE:
+        raise StochShapeError(
+            f"the noise of {sim.covariance.describe()} reaches {reach:.3g} in size by t = {prepared.times[-1]:g}, "
+            f"beyond the {MAX_COORDINATE:g} a mesh's coordinates may reach; lower covariance.scale"
+        )
+
+
+def _inputs(config: dict[str, Any], args: argparse.Namespace) -> list[Path]:
+    """The files a run reads: its config file, its mesh file, and the files its components name (a bridge's target)."""
+    from .component import KINDS
+    from .meshio import BUILTIN_PREFIX
+
+    found = [Path(args.config)] if getattr(args, "config", None) else []
+    for table in (config.get("run", {}), *(config.get(kind, {}) for kind in KINDS)):
+        for key, value in table.items():
+            if key != "name" and isinstance(value, str) and value and not value.startswith(BUILTIN_PREFIX):
+                if Path(value).is_file():
+                    found.append(Path(value))
+    return found
+
+
 def _render(run, folder: Path, args: argparse.Namespace, n_paths: int | None) -> list[str]:
     """The pictures of the run (:func:`stochshape.redraw.render_run`), the animation within half of ``--memory``."""
     from .redraw import PictureOptions, render_run
@@ -167,8 +233,10 @@ def export_command(args: argparse.Namespace) -> int:
     from .export import export_run
 
     run = load(args.run)
+    run.verify()  # every chunk present and whole, before any file is written
+    _check_path(run, args.path)
     out = args.out if args.out is not None else args.run / f"meshes-{args.format}"
-    with RunFolder(out, overwrite=args.overwrite) as folder:
+    with RunFolder(out, overwrite=args.overwrite, command="export", inputs=[args.run]) as folder:
         bar = _bar(len(run.times), "exporting", _progress(args))
         files = export_run(run, folder.path, args.format, path=args.path, progress=bar.update)
         bar.close()
@@ -176,15 +244,27 @@ def export_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_path(run, path: int | None) -> None:
+    """``--path`` of ``stochshape export``: one of the run's paths, said in the option's terms."""
+    n = run.n_paths
+    if n is None:
+        if path not in (None, 0):
+            raise StochShapeError(f"--path {path}: the run {str(run.folder)!r} has a single path; leave --path out")
+    elif path is None:
+        raise StochShapeError(f"the run {str(run.folder)!r} has {n} paths: say which with --path (0 to {n - 1})")
+    elif not 0 <= path < n:
+        raise StochShapeError(f"--path {path} does not exist: the run {str(run.folder)!r} has paths 0 to {n - 1}")
+
+
 def fit_command(args: argparse.Namespace) -> int:
     """Run ``stochshape fit`` on a run folder, or on a folder of meshes listed in ``frames.csv``."""
     from .inference import compare_models, fit, write_report
 
     registry = Registry()
-    with status.reporting(_progress(args)):
+    inputs = [args.run] + ([args.config] if args.config else [])
+    with RunFolder(args.out, overwrite=args.overwrite, command="fit", inputs=inputs) as folder, status.reporting(_progress(args)):
         status.stage(f"reading {args.run}")
         data, times, basis, covariance = _fit_data(args, registry)
-    with RunFolder(args.out, overwrite=args.overwrite) as folder, status.reporting(_progress(args)):
         status.stage(f"fitting {args.process} by maximum likelihood")
         result = fit(data, times, process=args.process, covariance=covariance, basis=basis, registry=registry)
         comparison = None
@@ -237,11 +317,27 @@ def _fit_data(args: argparse.Namespace, registry: Registry):
     config = load_config(args.config) if args.config else load_config(DEFAULT_CONFIG)
     sim = Simulator.from_config(config, registry)
     times, meshes = [], []
-    for line in (folder / FRAMES).read_text().splitlines()[1:]:
+    index = folder / FRAMES
+    try:
+        lines = index.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise StochShapeError(f"cannot read {str(index)!r} ({exc}); it must be UTF-8 lines frame,time,file") from None
+    for number, line in enumerate(lines[1:], 2):
         if line.strip():
-            _, time_text, name = line.split(",", 2)
-            times.append(float(time_text))
-            meshes.append(load_mesh(folder / name.strip()))
+            parts = line.split(",", 2)
+            fix = f"each line of {FRAMES} is frame,time,file (commas), as stochshape export writes"
+            if len(parts) != 3:
+                raise StochShapeError(f"line {number} of {str(index)!r} is {line!r}: {fix}")
+            try:
+                time_value = float(parts[1])
+            except ValueError:
+                raise StochShapeError(f"line {number} of {str(index)!r} has the time {parts[1]!r}, not a number; {fix}") from None
+            if not np.isfinite(time_value) or (times and time_value <= times[-1]):
+                raise StochShapeError(
+                    f"line {number} of {str(index)!r} has the time {parts[1]!r}: times must be finite and increasing"
+                )
+            times.append(time_value)
+            meshes.append(load_mesh(folder / parts[2].strip()))
     if len(meshes) < 3:
         raise StochShapeError(f"{FRAMES} lists {len(meshes)} meshes; a fit needs at least 3 frames")
     faces = meshes[0].faces

@@ -24,9 +24,11 @@ different component than the default keeps none of the default's parameters.
 from __future__ import annotations
 
 import copy
+import math
 import os
 import tomllib
 from collections.abc import Mapping
+from numbers import Integral, Real
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +39,9 @@ from .errors import ConfigError
 from .atomic import atomic_path
 from .meshio import BUILTIN_PREFIX
 
-__all__ = ["DEFAULT_CONFIG", "RUN_KEYS", "load_config", "merge_config", "write_config", "shape_record", "parse_value"]
+__all__ = [
+    "DEFAULT_CONFIG", "RUN_KEYS", "load_config", "merge_config", "write_config", "shape_record", "component_files", "parse_value",
+]
 
 #: The documented default: a Q-Wiener process with a Bessel-potential covariance on the
 #: built-in blob, projected radially, in spherical harmonics up to degree 15.
@@ -191,7 +195,43 @@ def merge_config(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[s
     bad = sorted(set(out.get("run", {})) - set(RUN_KEYS))
     if bad:
         raise ConfigError(f"unknown key(s) {', '.join(map(repr, bad))} in [run]; keys are: {', '.join(RUN_KEYS)}")
+    _check_run(out.get("run", {}))
     return out
+
+
+def _check_run(run: Mapping[str, Any]) -> None:
+    """The types and ranges of ``[run]``'s values, checked when a config is read (before any work)."""
+
+    def integer(key: str, low: int, example: str) -> None:
+        value = run[key]
+        if isinstance(value, bool) or not isinstance(value, Integral) or value < low:
+            what = "a positive integer" if low == 1 else "a non-negative integer"
+            raise ConfigError(f"[run] {key} must be {what}, got {value!r}; e.g. {key} = {example}")
+
+    def number(key: str) -> None:
+        value = run[key]
+        if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value) or value <= 0:
+            raise ConfigError(f"[run] {key} must be a positive finite number, got {value!r}; e.g. {key} = 1.0")
+
+    for key, low, example in (("steps", 1, "100"), ("n_paths", 1, "10"), ("seed", 0, "0"), ("first_path", 0, "0")):
+        if key in run:
+            integer(key, low, example)
+    if "t_end" in run:
+        number("t_end")
+    if "scale" in run and not isinstance(run["scale"], str):
+        number("scale")
+    for key in ("repair", "allow_folds"):
+        if key in run and not isinstance(run[key], bool):
+            raise ConfigError(f"[run] {key} must be true or false, got {run[key]!r}")
+    for key in ("precision", "synthesis"):  # the shape is checked, with its own message, where it is loaded
+        if key in run and (not isinstance(run[key], str) or not run[key]):
+            raise ConfigError(f"[run] {key} must be a non-empty string, got {run[key]!r}")
+    if "times" in run:
+        times = run["times"]
+        if not isinstance(times, (list, tuple)) or not all(
+            isinstance(t, Real) and not isinstance(t, bool) and math.isfinite(t) for t in times
+        ):
+            raise ConfigError(f"[run] times must be a list of finite numbers, e.g. times = [0.0, 0.5, 1.0]; got {times!r}")
 
 
 def write_config(path: str | os.PathLike, config: Mapping[str, Any]) -> None:
@@ -206,3 +246,34 @@ def write_config(path: str | os.PathLike, config: Mapping[str, Any]) -> None:
 def shape_record(spec: str) -> str:
     """The ``[run] shape`` a written config holds: built-ins as given, files as absolute paths (rerun from anywhere)."""
     return spec if spec.startswith(BUILTIN_PREFIX) else str(Path(spec).resolve())
+
+
+def component_files(config: Mapping[str, Any]) -> dict[str, Path]:
+    """The files a config's component tables name (a bridge's ``target``, an OU ``mean``), by ``"kind.key"``.
+
+    A string parameter is a file when it names one that exists (relative to the current
+    folder, as a loaded config's already are); built-ins and ``"module:function"``
+    references are not files.
+    """
+    found = {}
+    for kind in KINDS:
+        table = config.get(kind)
+        if not isinstance(table, Mapping):
+            continue
+        for key, value in table.items():
+            if key == "name" or not isinstance(value, str) or not value or value.startswith(BUILTIN_PREFIX):
+                continue
+            if Path(value).is_file():
+                found[f"{kind}.{key}"] = Path(value).resolve()
+    return found
+
+
+def record_paths(config: Mapping[str, Any]) -> dict[str, Any]:
+    """``config`` with every file it names as an absolute path, so that a copied config reruns from anywhere."""
+    out = {k: dict(v) if isinstance(v, Mapping) else v for k, v in config.items()}
+    for where, path in component_files(config).items():
+        kind, key = where.split(".", 1)
+        out[kind][key] = str(path)
+    if isinstance(out.get("run"), dict) and isinstance(out["run"].get("shape"), str):
+        out["run"]["shape"] = shape_record(out["run"]["shape"])
+    return out
