@@ -45,7 +45,7 @@ def test_render_redraws_an_ensemble_coloured_by_std(ensemble, tmp_path, capsys):
     args = ["render", str(ensemble), "--view", "40,-60", "--color-by", "std", "--size", "48", "--out", str(out)]
     assert main(args) == 0
     assert "trajectory.png, trajectory.gif, paths.png" in capsys.readouterr().out
-    assert sorted(p.name for p in out.iterdir()) == ["paths.png", "trajectory.gif", "trajectory.png"]
+    assert sorted(p.name for p in out.iterdir()) == [".stochshape.json", "paths.png", "trajectory.gif", "trajectory.png"]
     with Image.open(out / "trajectory.png") as strip:
         assert strip.size == (6 * 48, 48)
     assert _coloured(out / "trajectory.png") > 0.1 and _coloured(out / "paths.png") > 0.1
@@ -67,7 +67,7 @@ def test_summary_only_run_has_pictures_of_its_mean_coloured_by_std(summary_run, 
     out = tmp_path / "again"
     assert main(["render", str(summary_run), "--view=-30,10", "--color-by", "std", "--out", str(out)]) == 0
     assert _coloured(out / "trajectory.png") > 0.1
-    assert main(["render", str(summary_run), "--color-by", "none", "--out", str(out)]) == 0
+    assert main(["render", str(summary_run), "--color-by", "none", "--out", str(out), "--overwrite"]) == 0
     assert _coloured(out / "trajectory.png") == 0
     plan = plan_pictures(load(summary_run), PictureOptions())
     assert plan.caption == "mean of 6 paths" and plan.color_by == "std" and plan.value_range[0] == 0

@@ -256,6 +256,7 @@ def test_compare_honours_quiet(tmp_path, monkeypatch):
         raise stochshape.StochShapeError("stopped here")
 
     monkeypatch.setattr(stochshape.compare, "compare_reconstruction", stand_in)
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)  # progress is shown on a terminal only
     assert main(["compare", "builtin:blob", "--out", str(tmp_path / "a")]) == 1
     assert main(["compare", "builtin:blob", "--quiet", "--out", str(tmp_path / "b")]) == 1
     assert asked == [True, False]
@@ -290,7 +291,7 @@ HOSTILE_OUTS = ["home", "home/docs", "home/docs/a.txt", "home/link", "home/dangl
 
 
 @pytest.mark.parametrize("out", HOSTILE_OUTS)
-@pytest.mark.parametrize("command", ["simulate", "export", "fit", "compare"])
+@pytest.mark.parametrize("command", ["simulate", "export", "fit", "compare", "render"])
 def test_no_command_deletes_or_changes_a_file_it_did_not_write(tmp_path, mesh_file, run_folder, out, command,
                                                               monkeypatch, capsys):
     home = _home(tmp_path, mesh_file)
@@ -302,6 +303,7 @@ def test_no_command_deletes_or_changes_a_file_it_did_not_write(tmp_path, mesh_fi
         "export": [str(run)],
         "fit": [str(run)],
         "compare": [str(home / "docs" / "spot.obj"), "--no-functions"],
+        "render": [str(run)],
     }[command]
     before = snapshot(tmp_path)
     for extra in ([], ["--overwrite"]):
@@ -313,6 +315,30 @@ def test_no_command_deletes_or_changes_a_file_it_did_not_write(tmp_path, mesh_fi
     assert unchanged(before, after) == []
     new = set(after) - set(before)  # at most the empty lock file beside --out
     assert all(Path(n).name.startswith(".") and Path(n).name.endswith(".lock") for n in new), new
+
+
+def test_render_in_place_replaces_only_the_runs_own_pictures(tmp_path, run_folder, capsys):
+    run = copy_run(run_folder, tmp_path)
+    assert main(["render", str(run), "--animation", "mp4", "--quiet"]) == 0  # a picture the run did not have
+    assert main(["simulate", *SMALL, "--quiet", "--out", str(run), "--overwrite"]) == 0  # still all its own
+    (run / "paths.png").write_bytes(b"the user's")
+    before = snapshot(tmp_path)
+    assert main(["render", str(run), "--quiet"]) == 1
+    assert "paths.png, which stochshape did not write" in one_line(capsys.readouterr().err)
+    assert unchanged(before, snapshot(tmp_path)) == []
+
+
+def test_render_into_a_users_folder_is_refused_and_an_earlier_render_replaced(tmp_path, run_folder, capsys):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "trajectory.png").write_bytes(b"the user's")
+    assert main(["render", str(run_folder), "--out", str(mine), "--overwrite", "--quiet"]) == 1
+    assert (mine / "trajectory.png").read_bytes() == b"the user's"
+    capsys.readouterr()
+    pictures = tmp_path / "pictures"
+    assert main(["render", str(run_folder), "--out", str(pictures), "--quiet"]) == 0
+    assert main(["render", str(run_folder), "--out", str(pictures), "--overwrite", "--quiet"]) == 0
+    assert main(["simulate", *SMALL, "--quiet", "--out", str(pictures), "--overwrite"]) == 1  # never across commands
 
 
 # -- runs are complete or refused -----------------------------------------------------------------

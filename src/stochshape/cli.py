@@ -241,7 +241,11 @@ def build_parser() -> argparse.ArgumentParser:
         "other picture options; a --summary-only run shows its mean shape, coloured by the standard deviation.",
     )
     ren.add_argument("run", type=Path, help="the run's folder (the --out of stochshape simulate)")
-    ren.add_argument("--out", type=_out, help="folder for the pictures (default: the run's folder, replacing them)")
+    ren.add_argument(
+        "--out", type=_out,
+        help="a new folder for the pictures (default: the run's folder, replacing the run's own pictures)",
+    )
+    ren.add_argument("--overwrite", action="store_true", help="replace an earlier render in --out (never a run)")
     add_picture_arguments(ren)
 
     from .compare import BUDGETS

@@ -55,6 +55,7 @@ __all__ = [
     "simulate_conditioned",
     "run_conditioned",
     "save_conditioned",
+    "write_conditioned",
     "CONDITIONED",
 ]
 
@@ -583,12 +584,21 @@ def save_conditioned(traj: Trajectory, folder: Any, *, overwrite: bool = False) 
     """Write a :func:`run_conditioned` trajectory into a run folder, with ``conditioned.npz``.
 
     The folder is :meth:`Trajectory.save`'s, plus :data:`CONDITIONED` holding
-    :func:`conditioned_summary`; ``stochshape.load(folder).conditioned`` reads it back.
+    :func:`conditioned_summary`, committed together; ``stochshape.load(folder).conditioned``
+    reads it back.
     """
+    from .runfolder import RunFolder
+
+    with RunFolder(folder, overwrite=overwrite) as out:
+        write_conditioned(traj, out.path)
+
+
+def write_conditioned(traj: Trajectory, path: Any) -> None:
+    """Write the run and its ``conditioned.npz`` into the folder ``path`` (see :func:`save_conditioned`)."""
     from pathlib import Path
 
     from .atomic import save_npz
 
-    traj.save(folder, overwrite=overwrite)
-    save_npz(Path(folder) / CONDITIONED, **conditioned_summary(traj))
+    traj.write(path)
+    save_npz(Path(path) / CONDITIONED, **conditioned_summary(traj))
 

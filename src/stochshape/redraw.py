@@ -428,9 +428,17 @@ def render_command(args: argparse.Namespace) -> int:
 
     options = PictureOptions.from_args(args)
     options.check(summary_only=True)  # the checks that need no run, before opening it
+    from .runfolder import RunFolder, adding_files
+
     run = load(args.run)
     with status.reporting(_progress(args)):
         status.stage(f"reading {args.run}")
-        written = render_run(run, args.out, options, memory=DEFAULT_MEMORY, progress=_progress(args))
+        if args.out is None:  # in place: only the run's own pictures are replaced
+            names = ["trajectory.png", f"trajectory.{options.animation}", "paths.png"]
+            with adding_files(run.folder, names) as folder:
+                written = render_run(run, folder, options, memory=DEFAULT_MEMORY, progress=_progress(args))
+        else:
+            with RunFolder(args.out, overwrite=args.overwrite, command="render", inputs=[args.run]) as out:
+                written = render_run(run, out.path, options, memory=DEFAULT_MEMORY, progress=_progress(args))
     print(f"wrote {', '.join(written)} to {args.out if args.out is not None else args.run}")
     return 0

@@ -39,22 +39,23 @@ import secrets
 import shutil
 import stat
 import tempfile
+import contextlib
 import warnings
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
 from .atomic import atomic_path, fsync_folder
 from .errors import InputError, RunFolderError, StochShapeWarning
 
-__all__ = ["RunFolder", "MARKER", "read_marker", "verify_folder", "COMMANDS"]
+__all__ = ["RunFolder", "MARKER", "read_marker", "verify_folder", "adding_files", "COMMANDS"]
 
 #: The marker file that only stochshape writes, in every folder a command writes.
 MARKER = ".stochshape.json"
 #: The value of the marker's ``"stochshape"`` key, which identifies it.
 MAGIC = "output folder"
 #: The commands whose outputs a marker can name.
-COMMANDS: tuple[str, ...] = ("simulate", "export", "fit", "compare")
+COMMANDS: tuple[str, ...] = ("simulate", "export", "fit", "compare", "reconstruct", "render")
 #: How many names a refusal lists before it says how many more there are.
 SHOWN = 5
 
@@ -127,6 +128,45 @@ def _foreign(folder: Path, marker: dict[str, Any]) -> list[str]:
 
     walk(folder)
     return found
+
+
+@contextlib.contextmanager
+def adding_files(folder: str | os.PathLike, names: Iterable[str]) -> Iterator[Path]:
+    """Write files into a finished output folder and list them in its marker.
+
+    A command that adds to an earlier output (``stochshape render`` redrawing a run's
+    pictures in place) writes inside this context. On entering, every name that already
+    exists must be one the marker lists, so a file the user put there is never replaced;
+    on leaving without an error, the marker lists the files written, with their sizes and
+    checksums, so that ``--overwrite`` and the checks of :func:`verify_folder` know them.
+
+    Raises
+    ------
+    RunFolderError
+        If the folder has no complete marker, or holds one of ``names`` that stochshape did
+        not write.
+    """
+    path = Path(folder)
+    marker = read_marker(path)
+    if marker is None or marker.get("state") != "complete":
+        raise RunFolderError(
+            f"{str(path)!r} has no complete stochshape marker, so its files cannot be told from yours; "
+            "write the pictures elsewhere with --out"
+        )
+    names = list(names)
+    foreign = [n for n in names if os.path.lexists(path / n) and n not in marker["files"]]
+    if foreign:
+        raise RunFolderError(
+            f"{str(path)!r} holds {_names(foreign)}, which stochshape did not write; move them out first, "
+            "or write the pictures elsewhere with --out"
+        )
+    yield path
+    files = dict(marker["files"])
+    for n in names:
+        if (path / n).is_file():
+            files[n] = [(path / n).stat().st_size, _sha256(path / n)]
+    with atomic_path(path / MARKER) as tmp:
+        tmp.write_text(json.dumps({**marker, "files": files}, indent=1) + "\n", encoding="utf-8")
 
 
 def _is_lock(path: Path) -> bool:

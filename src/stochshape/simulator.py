@@ -219,31 +219,41 @@ class Trajectory:
         """
         from pathlib import Path
 
-        from .record import make_record
         from .runfolder import RunFolder
+
+        with RunFolder(folder, overwrite=overwrite) as out:
+            self.write(out.path)
+        return Path(folder)
+
+    def write(self, path: str | os.PathLike) -> None:
+        """Write the run's ``config.toml``, ``quality.json`` and arrays into the folder ``path``.
+
+        :meth:`save` calls it inside a :class:`~stochshape.runfolder.RunFolder`; a command
+        that writes more files beside the run (pictures, a conditioned summary) calls it on
+        its own run folder's temporary path, so that the whole folder is committed at once.
+        """
+        from .record import make_record
         from .store import create_store, write_description
 
         try:
             coefficients = self.coefficients
         except FoldedMapError:
             coefficients = None
-        with RunFolder(folder, overwrite=overwrite) as out:
-            group = create_store(
-                out.path, n_paths=self.n_paths, times=self.times, faces=self.faces, start=self.start,
-                points=self.map.points, origin=self.origin, frame_block=self.synthesis.layout.frame_block,
-                vertex_block=self.synthesis.layout.vertex_block, dtype=self.synthesis.precision,
-                coefficients=coefficients is not None,
-                attributes={"first_path": self.first_path, "frame_centre": self.frame.centre.tolist(),
-                            "frame_scale": self.frame.scale},
-            )
-            group["vertices"][...] = self.vertices
-            group["paths"][...] = self.paths
-            if coefficients is not None:
-                group["coefficients"][...] = coefficients
-            config = record_paths(self.config)
-            config["record"] = make_record(config, self.mesh)
-            write_description(out.path, config, self.map.quality.as_dict())
-        return Path(folder)
+        group = create_store(
+            path, n_paths=self.n_paths, times=self.times, faces=self.faces, start=self.start,
+            points=self.map.points, origin=self.origin, frame_block=self.synthesis.layout.frame_block,
+            vertex_block=self.synthesis.layout.vertex_block, dtype=self.synthesis.precision,
+            coefficients=coefficients is not None,
+            attributes={"first_path": self.first_path, "frame_centre": self.frame.centre.tolist(),
+                        "frame_scale": self.frame.scale},
+        )
+        group["vertices"][...] = self.vertices
+        group["paths"][...] = self.paths
+        if coefficients is not None:
+            group["coefficients"][...] = coefficients
+        config = record_paths(self.config)
+        config["record"] = make_record(config, self.mesh)
+        write_description(path, config, self.map.quality.as_dict())
 
 
 class PreparedRun:

@@ -42,28 +42,31 @@ def _mesh(run: dict[str, Any]):
 
 
 def simulate_conditioned_command(config: dict[str, Any], args: argparse.Namespace) -> int:
-    """``stochshape simulate`` with conditions: the run, ``conditioned.npz`` and the pictures."""
-    from .commands import _render
-    from .conditioning import Condition, run_conditioned, save_conditioned
+    """``stochshape simulate`` with conditions: the run, ``conditioned.npz`` and the pictures, in one run folder."""
+    from .commands import _inputs, _render
+    from .conditioning import Condition, run_conditioned, write_conditioned
     from .config import shape_record
     from .store import load
 
     started = time.perf_counter()
-    sim = Simulator.from_config(config, Registry())
-    run = config["run"]
-    mesh = _mesh(run)
     conds = [Condition.from_config(t) for t in config.get("condition", [])]
     conds += [Condition.parse(text) for text in getattr(args, "condition", None) or []]
-    options = run_arguments(run)
-    traj = run_conditioned(sim, mesh, conditions=conds, **options)
-    traj.config["run"] = {"shape": shape_record(run["shape"]), **traj.config["run"]}
-    save_conditioned(traj, args.out, overwrite=args.overwrite)
-    written = ["trajectory.zarr", "conditioned.npz"]
-    if not args.no_render:
-        written += _render(load(args.out), Path(args.out), args, options.get("n_paths"))
-        render_conditioned(load(args.out).conditioned, mesh.faces, Path(args.out) / "conditioned.png",
-                           n=args.frames, size=args.size, up=args.up)
-        written.append("conditioned.png")
+    observed = [Path(c.shape) for c in conds if isinstance(c.shape, (str, Path)) and Path(c.shape).is_file()]
+    with RunFolder(args.out, overwrite=args.overwrite, command="simulate",
+                   inputs=_inputs(config, args) + observed) as folder:
+        sim = Simulator.from_config(config, Registry())
+        run = config["run"]
+        mesh = _mesh(run)
+        options = run_arguments(run)
+        traj = run_conditioned(sim, mesh, conditions=conds, **options)
+        traj.config["run"] = {"shape": shape_record(run["shape"]), **traj.config["run"]}
+        write_conditioned(traj, folder.path)
+        written = ["trajectory.zarr", "conditioned.npz"]
+        if not args.no_render:
+            written += _render(load(folder.path), folder.path, args, options.get("n_paths"))
+            render_conditioned(load(folder.path).conditioned, mesh.faces, folder.path / "conditioned.png",
+                               n=args.frames, size=args.size, up=args.up)
+            written.append("conditioned.png")
     print(
         f"simulated {run['shape']} conditioned on {len(conds)} observed shape(s): {sim.basis.size} coefficients, "
         f"{sim.process.name}, {len(traj.times) - 1} steps, in {time.perf_counter() - started:.2f} s"
@@ -73,25 +76,30 @@ def simulate_conditioned_command(config: dict[str, Any], args: argparse.Namespac
 
 
 def simulate_tree_command(config: dict[str, Any], args: argparse.Namespace) -> int:
-    """``stochshape simulate --tree``: the shape at every node, and a picture of the nodes."""
+    """``stochshape simulate --tree``: the shape at every node, and a picture of the nodes, in one run folder."""
+    from .commands import _inputs
     from .config import shape_record
     from .trees import read_tree, run_tree
 
     started = time.perf_counter()
-    tree = read_tree(args.tree if getattr(args, "tree", None) else config["tree"]["newick"])
-    sim = Simulator.from_config(config, Registry())
-    run = config["run"]
-    mesh = _mesh(run)
-    options = {k: v for k, v in run_arguments(run).items() if k in ("seed", "n_paths", "scale", "allow_folds",
-                                                                   "precision", "synthesis")}
-    result = run_tree(sim, mesh, tree=tree, **options)
-    result.config["run"] = {"shape": shape_record(run["shape"]), **result.config["run"]}
-    result.save(args.out, overwrite=args.overwrite)
-    written = ["trajectory.zarr"]
-    if not args.no_render:
-        written += _render_nodes(result, Path(args.out), args)
-    if getattr(args, "export", None):
-        written.append(_export_nodes(result, Path(args.out), args.export))
+    source = args.tree if getattr(args, "tree", None) else config["tree"]["newick"]
+    tree = read_tree(source)
+    newick = [Path(source)] if isinstance(source, (str, Path)) and Path(source).is_file() else []
+    with RunFolder(args.out, overwrite=args.overwrite, command="simulate",
+                   inputs=_inputs(config, args) + newick) as folder:
+        sim = Simulator.from_config(config, Registry())
+        run = config["run"]
+        mesh = _mesh(run)
+        options = {k: v for k, v in run_arguments(run).items() if k in ("seed", "n_paths", "scale", "allow_folds",
+                                                                       "precision", "synthesis")}
+        result = run_tree(sim, mesh, tree=tree, **options)
+        result.config["run"] = {"shape": shape_record(run["shape"]), **result.config["run"]}
+        result.write(folder.path)
+        written = ["trajectory.zarr"]
+        if not args.no_render:
+            written += _render_nodes(result, folder.path, args)
+        if getattr(args, "export", None):
+            written.append(_export_nodes(result, folder.path, args.export))
     print(
         f"simulated {run['shape']} along a tree of {len(tree.leaves)} leaves ({len(tree.names)} nodes): "
         f"{sim.basis.size} coefficients, {sim.process.name}, in {time.perf_counter() - started:.2f} s"
@@ -249,6 +257,11 @@ def _fit_one(tree, data: _Leaves, process: Process):
     return fit_tree(tree, data.coefficients, bound, data.eigenvalues, x0=x0, root=root), bound, x0, root
 
 
+def _read(args: argparse.Namespace) -> list[Path]:
+    """What ``fit --tree`` and ``reconstruct`` read: the leaves, the tree and the config (never replaced by --out)."""
+    return [Path(p) for p in (args.run, args.tree, getattr(args, "config", None)) if p is not None]
+
+
 def fit_tree_command(args: argparse.Namespace) -> int:
     """``stochshape fit LEAVES --tree TREE.nwk``: ``fit.json`` and ``fit.md``, with ``--compare`` a ranking."""
     from .trees import read_tree
@@ -263,7 +276,7 @@ def fit_tree_command(args: argparse.Namespace) -> int:
         ns = argparse.Namespace(**{**vars(args), "process": name})
         fits[name] = _fit_one(tree, data, _process(ns, base, registry))[0]
     result = fits[args.process]
-    with RunFolder(args.out, overwrite=args.overwrite) as folder:
+    with RunFolder(args.out, overwrite=args.overwrite, command="fit", inputs=_read(args)) as folder:
         report = {"tree": tree.to_newick(), "leaves": str(args.run), **result.as_dict()}
         if args.compare:
             report["comparison"] = sorted(
@@ -315,7 +328,7 @@ def reconstruct_command(args: argparse.Namespace) -> int:
     internal = [int(i) for i in tree.internal]
     names = [tree.names[i] for i in internal]
     arrays: dict[str, Any] = {"names": np.array(names), "mean": rec.mean[internal], "sd": rec.sd[internal]}
-    with RunFolder(args.out, overwrite=args.overwrite) as folder:
+    with RunFolder(args.out, overwrite=args.overwrite, command="reconstruct", inputs=_read(args)) as folder:
         written = ["reconstruction.npz"]
         if data.prepared is not None or data.run is not None:
             verts, sd_v, faces = _node_meshes(data, rec.mean[internal], rec.sd[internal])
