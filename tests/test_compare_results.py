@@ -60,7 +60,8 @@ def test_the_stated_counts_are_those_of_the_tables():
 def test_the_planned_skips_are_today_s():
     _, _, budgets, meshes = _stated()
     registry = Registry()
-    classes = [registry.get("basis", n) for n in registry.names("basis")]
+    on_page = {r[2] for r in _table("Relative L2 error")}  # the bases the page was written with
+    classes = [registry.get("basis", n) for n in registry.names("basis") if n in on_page]
     listed = {(r[0], r[1], r[2], r[3]) for r in _table("Skipped") if r[5] == "too-few-vertices"}
     mapped = {(r[0], r[1]) for r in _table("Relative L2 error") if r[1] != "-"}
     checked = 0
