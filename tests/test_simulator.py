@@ -205,33 +205,125 @@ def test_default_config_is_complete():
     Simulator.from_config(conf)
 
 
-def _combinations(registry):
-    kinds = ["basis", "parameterisation", "covariance", "process"]
-    classes = [[registry.get(k, n) for n in registry.names(k)] for k in kinds]
-    return list(itertools.product(*classes))
+KINDS = ("basis", "parameterisation", "covariance", "process")
+#: The pairs of kinds (indices into :data:`KINDS`) whose components act on each other.
+INTERACTING = ((0, 1), (0, 2), (0, 3), (1, 3), (2, 3))
 
 
-def test_every_registered_combination_runs(registry):
-    """Each basis x parameterisation x covariance x process, with its first check parameters."""
-    v, f = sphere(2)
-    ran = 0
-    for combo in _combinations(registry):
-        parts = [cls(**dict(cls.check_params[0])) for cls in combo]
-        label = " + ".join(f"{c.kind}:{c.name}" for c in parts)
+def _pairwise_cover(registry):
+    """Combinations of the registered components in which every pair that can run together appears.
+
+    Each component is built with its first check parameters. A pair is two components of
+    kinds that interact (:data:`INTERACTING`) that some compatible combination holds; the
+    combinations are picked greedily, the cheaper maps first among equals, until every
+    such pair is in one of them: each component and each interaction (the covariance's
+    eigenvalues in the basis, the process driven by them, the basis at the mapped points,
+    the map's update rule with a process that needs the start's coefficients) is run, in
+    about 30 runs instead of all 270. A parameterisation and a covariance do not meet: the
+    map sees only the mesh, the covariance only the basis. Returns the cover and the
+    combinations refused as incompatible.
+    """
+    parts = [[registry.get(k, n)(**dict(registry.get(k, n).check_params[0])) for n in registry.names(k)]
+             for k in KINDS]
+    compatible, refused = [], []
+    for combo in itertools.product(*parts):
         try:
-            sim = Simulator(*parts)
+            compatible.append((combo, Simulator(*combo)))
         except IncompatibleComponentsError as exc:
-            assert parts[0].name in str(exc) and parts[2].name in str(exc), label
-            continue
+            refused.append((combo, exc))
+
+    def pairs(combo):
+        return {(i, combo[i].name, j, combo[j].name) for i, j in INTERACTING}
+
+    cost = {"radial": 0, "conformal": 1}  # the area-preserving map (and any other) costs most
+    compatible.sort(key=lambda cs: cost.get(cs[0][1].name, 2))
+
+    uncovered = set().union(*(pairs(c) for c, _ in compatible))
+    cover = []
+    while uncovered:
+        best = max(compatible, key=lambda cs: len(pairs(cs[0]) & uncovered))
+        cover.append(best)
+        uncovered -= pairs(best[0])
+    return cover, refused
+
+
+def _whitened(law, paths):
+    """Paths ``(P, T+1, K, 3)`` in the coordinates where ``law`` is standard normal.
+
+    Per coefficient, the residuals from the mean on the eigenvectors of the covariance in
+    time; those of zero variance (a fixed start, a bridge's end) are returned apart, and
+    must be 0. Returns ``(z, pinned)``: ``z`` of shape ``(K, P * 3 * rank)`` (the ranks are
+    the same for every coefficient of positive eigenvalue) and the largest pinned residual.
+    """
+    r = paths - law.mean[None]
+    zs, pinned = [], 0.0
+    for k in range(paths.shape[2]):
+        w, u = np.linalg.eigh(law.covariance[k])
+        keep = w > 1e-12 * max(w.max(), 1e-300)
+        proj = np.einsum("ptc,tr->prc", r[:, :, k], u)
+        pinned = max(pinned, float(np.abs(proj[:, ~keep]).max(initial=0.0)))
+        if keep.any():
+            zs.append((proj[:, keep] / np.sqrt(w[keep])[None, :, None]).ravel())
+    return np.array(zs), pinned
+
+
+@pytest.mark.slow
+def test_every_registered_component_runs_in_a_pairwise_cover_with_its_law(registry):
+    """Every component, and every pair of components of two kinds that can run together, runs.
+
+    Each run (a pairwise cover, :func:`_pairwise_cover`) moves a small sphere (162 vertices) by
+    200 paths of 4 steps. Checked: the frames' shape and finiteness; the start frame reproduced
+    exactly (the mesh's own vertices: a path's first coefficients are its start, and the
+    vertices move by the increments); and, for a process that states its law, the paths
+    against that law with the covariance's eigenvalues in the run's basis: the residuals
+    whitened by the law's covariance in time must be standard normal, so per coefficient
+    the sum of ``m`` squares is chi-square with ``m`` degrees of freedom. Each
+    coefficient's sum must lie between the chi-square quantiles of probability
+    ``1e-6 / (2 K)`` and ``1 - 1e-6 / (2 K)`` (so a correct law fails one run with
+    probability below ``1e-6``): with ``m = 2400`` that is a ratio within about 0.85-1.17, so
+    a variance 30% high or 25% low in one coefficient fails; the sum over all coefficients
+    (probability ``1e-7`` each side) catches every variance 5% off. An incompatible pair is refused naming both.
+    """
+    from scipy.stats import chi2
+
+    v, f = sphere(2)
+    grid = np.linspace(0.0, 1.0, 5)  # fractional Brownian motion needs an even grid
+    P = 200
+    cover, refused = _pairwise_cover(registry)
+    for combo, exc in refused:
+        assert combo[0].name in str(exc) and combo[2].name in str(exc), str(exc)
+    assert len(cover) < 60, len(cover)
+    laws = 0
+    for combo, sim in cover:
+        label = " + ".join(f"{c.kind}:{c.name}" for c in combo)
         try:
-            grid = np.linspace(0.0, 1.0, 5)
-            traj = sim.run(v, f, times=grid, seed=0)
+            prepared = sim.prepare(v, f, times=grid, seed=0, n_paths=P)
+            paths = prepared.paths(0, P)
+            traj = prepared.trajectory(paths)
+            vertices = traj.vertices
         except Exception as exc:  # noqa: BLE001
             raise AssertionError(f"{label} failed: {type(exc).__name__}: {exc}") from exc
-        assert traj.vertices.shape == (5, len(v), 3), label
-        assert np.all(np.isfinite(traj.vertices)), label
-        ran += 1
-    assert ran >= 4
+        assert vertices.shape == (P, len(grid), len(v), 3), label
+        assert np.all(np.isfinite(vertices)), label
+        np.testing.assert_array_equal(paths[:, 0], np.broadcast_to(prepared.x0, paths[:, 0].shape), label)
+        np.testing.assert_array_equal(vertices[:, 0], np.broadcast_to(v, vertices[:, 0].shape), label)
+        law = prepared.process.law(prepared.x0, prepared.times, sim.eigenvalues)
+        if law is None:
+            continue
+        laws += 1
+        z, pinned = _whitened(law, paths)
+        assert pinned <= 1e-9 * max(1.0, float(np.abs(paths).max())), (label, pinned)
+        K, m = z.shape
+        assert K == int(np.count_nonzero(sim.eigenvalues > 0)) and m >= 3 * P, (label, z.shape)
+        sums = np.sum(z * z, axis=1)
+        low, high = chi2.ppf([1e-6 / (2 * K), 1 - 1e-6 / (2 * K)], m)
+        bad = np.flatnonzero((sums < low) | (sums > high))
+        assert bad.size == 0, f"{label}: coefficients {bad[:5]} have variance ratios {sums[bad[:5]] / m}"
+        total = float(np.sum(sums))
+        assert chi2.ppf(1e-7, K * m) < total < chi2.isf(1e-7, K * m), (label, total / (K * m))
+    names = {(c.kind, c.name) for combo, _ in cover for c in combo}
+    assert names == {(k, n) for k in KINDS for n in registry.names(k)}
+    assert laws >= len(cover) // 2, laws
 
 
 def test_explicit_times_are_written_to_the_config_and_rerun(tmp_path):
