@@ -5,7 +5,8 @@ genus 1) and from the larger shared set, the folder named by ``STOCHSHAPE_MESHES
 default ``../shared/data/meshes`` beside the project). The ``mesh`` fixture loads either
 by file name; a test that takes ``closed_mesh_name`` runs once per closed genus-0 mesh
 available (the shipped one, plus the shared ones when the set is there), so a bare clone
-runs the same tests on fewer meshes instead of skipping them. With
+runs the same tests on fewer meshes instead of skipping them; the shared ones are marked
+``slow``, so ``pytest -m "not slow"`` runs these tests on the shipped mesh only. With
 ``STOCHSHAPE_REQUIRE_SHARED=1`` (as CI sets) a missing shared set is an error.
 """
 
@@ -55,7 +56,11 @@ def pytest_configure(config: pytest.Config) -> None:
 
 def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
     if "closed_mesh_name" in metafunc.fixturenames:
-        names = [n for n in CLOSED_GENUS0 if mesh_path(n) is not None]
+        # The shipped mesh runs by default; the larger shared ones are slow (CI runs them all).
+        names = [
+            n if (SHIPPED_DIR / n).is_file() else pytest.param(n, marks=pytest.mark.slow, id=n)
+            for n in CLOSED_GENUS0 if mesh_path(n) is not None
+        ]
         metafunc.parametrize("closed_mesh_name", names)
 
 

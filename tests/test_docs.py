@@ -43,6 +43,28 @@ def commands(body: str) -> list[str]:
     return out
 
 
+#: Documented example scripts that a test of their own runs (with smaller arguments and
+#: checks of what they print and write): the page's command is not run again, but the test
+#: must exist and load that script. ``{script: (test file, test function)}``.
+RUN_ELSEWHERE = {
+    "examples/paper_figures.py": ("test_paper_figures.py", "test_only_and_list"),
+    "examples/localised_noise.py": ("test_local_covariances.py", "test_localised_noise_example_writes_its_pictures"),
+    "examples/fit_sequence.py": ("test_inference.py", "test_example_fits_a_sequence"),
+}
+
+
+def run_elsewhere(line: str) -> bool:
+    """Whether ``line`` runs an example that its own test runs (checked to be so)."""
+    args = shlex.split(line)
+    if len(args) < 2 or args[0] != "python" or args[1] not in RUN_ELSEWHERE:
+        return False
+    module, name = RUN_ELSEWHERE[args[1]]
+    source = (ROOT / "tests" / module).read_text()
+    assert f"def {name}(" in source, f"{line!r}: {module} has no {name} to run it"
+    assert Path(args[1]).name in source, f"{line!r}: {module} does not load {args[1]}"
+    return True
+
+
 def run_command(line: str, cwd: Path) -> None:
     args = shlex.split(line)
     if args[0] == "stochshape":
@@ -72,7 +94,8 @@ def test_every_command_and_snippet_runs(page, workspace, monkeypatch):
             continue
         if lang == "bash":
             for line in commands(body):
-                run_command(line, workspace)
+                if not run_elsewhere(line):
+                    run_command(line, workspace)
         elif lang == "python":
             exec(compile(body, f"{page.name} snippet", "exec"), namespace)  # noqa: S102 - the docs' own code
         elif lang == "toml" and re.search(r"^\[(basis|parameterisation|covariance|process)\]", body, re.M):
