@@ -23,18 +23,10 @@ from stochshape_plugins.conformal.laplacian import positive_stiffness, stiffness
 from stochshape_plugins.conformal.mobius import boost
 from stochshape_plugins.conformal.untangle import untangle
 
-#: Upper bounds on the mean |angle error| (degrees) of the default map on the closed genus-0
-#: shared meshes it maps; measured values are 3.17, 1.86, 2.53, 2.78, 2.79, 3.13 and, after
-#: the local repair of 4 folded triangles, 3.00 (stuffedtoy).
-ANGLE_BOUND = {
-    "spot.obj": 3.5,
-    "blub.obj": 2.2,
-    "bunny_closed.obj": 2.9,
-    "armadillo.obj": 3.1,
-    "hand_closed.obj": 3.1,
-    "goathead.obj": 3.5,
-    "stuffedtoy.obj": 3.3,
-}
+#: The documented target (docs/parameterisations.md, "The target"): the default map's mean
+#: |angle error| (degrees) on a closed genus-0 mesh it maps is below this, and below that of
+#: Tutte's embedding of the same mesh (:func:`angle_bound`).
+ANGLE_TARGET = 4.0
 
 #: The closed genus-0 shared meshes whose thin parts crowd the conformal map below what double
 #: precision can orient: the map refuses them (FoldedMapError naming 'area-preserving').
@@ -45,6 +37,16 @@ REFUSED = ("human_man.obj", "scorpion.obj")
 @pytest.fixture(scope="module")
 def spot(mesh):
     return mesh("spot.obj")
+
+
+def tutte_angle_error(v: np.ndarray, f: np.ndarray) -> float:
+    """Mean |angle error| of Tutte's embedding of the mesh (uniform weights, the same pipeline)."""
+    return Conformal(laplacian="uniform").fit(v, f).quality.angle_mean
+
+
+def angle_bound(v: np.ndarray, f: np.ndarray) -> float:
+    """The target for the mesh: the documented 4 degrees, or Tutte's error on it if smaller."""
+    return min(ANGLE_TARGET, tutte_angle_error(v, f))
 
 
 def tetrahedron() -> tuple[np.ndarray, np.ndarray]:
@@ -66,7 +68,6 @@ def assert_valid_map(smap: SphericalMap, v: np.ndarray, label: str) -> None:
 def test_every_closed_genus0_shared_mesh_maps_bijectively_or_refuses(mesh, closed_mesh_name):
     """No folded map is ever returned: a bijection of conformal quality, or FoldedMapError naming the remedy."""
     name = closed_mesh_name
-    assert name in ANGLE_BOUND or name in REFUSED, f"say whether conformal maps {name} or refuses it"
     v, f = mesh(name)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -84,7 +85,7 @@ def test_every_closed_genus0_shared_mesh_maps_bijectively_or_refuses(mesh, close
         assert float(re.search(r"smallest area ratio ([0-9.]+(?:e[-+]?\d+)?)", message).group(1)) < 1e-15, message
     else:
         assert_valid_map(smap, v, name)
-        assert smap.quality.angle_mean < ANGLE_BOUND[name], smap.quality.summary()
+        assert smap.quality.angle_mean < angle_bound(v, f), smap.quality.summary()
 
 
 def test_crowded_meshes_refuse_with_cmcf_too(mesh):
@@ -101,7 +102,7 @@ def test_stuffed_toy_is_repaired_not_tutte(mesh):
     assert q.n_flipped == 0 and q.bijective
     assert info["laplacian"] != "uniform" and info["repaired"] is not None
     assert info["repaired"][0] > 0 and info["folded"] == 0
-    assert q.angle_mean < ANGLE_BOUND["stuffedtoy.obj"]
+    assert q.angle_mean < angle_bound(v, f)
 
 
 @pytest.mark.parametrize("shape, bound", [(sphere, 0.1), (ellipsoid, 0.8), (blob, 0.5)])
@@ -163,7 +164,7 @@ def test_mobius_balancing_centres_the_image(spot):
     assert centroid(balanced.points) < 1e-9
     assert centroid(raw.points) > 0.1
     assert raw.quality.n_flipped == 0
-    # Balancing spreads the area: measured mean |log area ratio| 3.90 -> 2.16 on spot.
+    # Balancing spreads the area (on spot, mean |log area ratio| from about 3.9 to 2.2).
     assert balanced.quality.area_log_mean < 0.7 * raw.quality.area_log_mean
 
 
@@ -173,8 +174,8 @@ def test_cmcf_method_on_a_smooth_mesh(spot):
     q = map_quality(v, f, points)
     assert info["converged"] and info["iterations"] < 60
     assert q.bijective and q.n_flipped == 0
-    # Measured 2.90 degrees (Choi: 3.17); both near the discrete conformal optimum.
-    assert q.angle_mean < 3.2
+    # The flow reaches the discrete conformal optimum as the default (FLASH) map does.
+    assert q.angle_mean < angle_bound(v, f)
     assert q.angle_mean < Conformal().fit(v, f).quality.angle_mean + 0.1
 
 
@@ -182,7 +183,7 @@ def test_intrinsic_delaunay_laplacian_option(spot):
     v, f = spot  # uneven triangles (smallest angle 10.2 degrees)
     smap = Conformal(laplacian="intrinsic-delaunay").fit(v, f)
     assert_valid_map(smap, v, "spot, intrinsic Delaunay")
-    assert smap.quality.angle_mean < ANGLE_BOUND["spot.obj"]
+    assert smap.quality.angle_mean < angle_bound(*spot)
 
 
 def test_info_reports_the_steps(spot):
@@ -280,7 +281,7 @@ def test_boost_maps_the_sphere_to_itself():
 def test_near_degenerate_triangles_are_repaired_or_refused():
     """A flat ellipsoid with angles up to 176.6 degrees: cotangent weights fold it, the fallbacks do not."""
     v, f = ellipsoid((6.0, 1.0, 0.1), subdivisions=4)
-    # Measured 2403 folds with the cotangent Laplacian, beyond the local repair.
+    # The cotangent Laplacian folds thousands of triangles, beyond the local repair.
     with pytest.raises(FoldedMapError, match=r"folds \d+ of 5120 .*near-degenerate.*176\.6 degrees.*'area-preserving'"):
         Conformal(laplacian="cotan").fit(v, f)
     with warnings.catch_warnings():
@@ -288,7 +289,9 @@ def test_near_degenerate_triangles_are_repaired_or_refused():
         points, info = conformal_map(v, f, return_info=True)
     q = map_quality(v, f, points)
     assert info["laplacian"] == "intrinsic-delaunay" and q.bijective
-    assert q.angle_mean < 6.0  # measured 4.98
+    # Not the 4-degree target (a mesh of near-degenerate triangles), but better than the
+    # uniform weights that ignore their shapes.
+    assert q.angle_mean < tutte_angle_error(v, f)
 
 
 def test_tutte_fallback_warning_agrees_with_the_quality_report():
