@@ -19,6 +19,8 @@ from stochshape_plugins.area_preserving.hierarchy import build_hierarchy
 from stochshape_plugins.area_preserving.pipeline import verify_embedding
 from stochshape_plugins.area_preserving.topology import adjacency, greedy_colouring
 
+pytestmark = pytest.mark.slow  # every map is an iterative solve on a real mesh: about 120 s of CPU for the file
+
 #: The requirement on every closed genus-0 shared mesh: mean |log(area ratio)| (the quality
 #: report's ``area_log_mean``) at most 0.1.
 AREA_BOUND = 0.1

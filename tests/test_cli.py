@@ -32,6 +32,7 @@ def test_plugins_text(capsys):
     assert "radial" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_simulate_defaults_writes_everything(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["simulate", "--steps", "12", "--out", str(out)]) == 0
@@ -75,6 +76,7 @@ def test_simulate_mesh_file(tmp_path, mesh_file):
     assert load(out).vertices.shape == (3, 2930, 3)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args, message",
     [
@@ -125,6 +127,7 @@ def test_simulate_conformal_on_each_closed_mesh(tmp_path, mesh_file, closed_mesh
     assert quality["n_flipped"] == 0 and quality["bijective"]
 
 
+@pytest.mark.slow
 def test_simulate_rejects_meshes_the_map_cannot_handle(tmp_path, mesh_file):
     holed = tmp_path / "holed.obj"
     write_obj(holed, *holed_sphere(holes=5))

@@ -31,6 +31,8 @@ from stochshape.errors import InvalidParameterError, NumericalError
 from stochshape.shapes import blob, torus
 from stochshape_plugins.harmonics import SphericalHarmonics
 
+pytestmark = pytest.mark.slow  # the module's comparison fixture and the CLI run take about 28 s of CPU
+
 BUDGETS = (4, 16, 64)
 BLOB = "small_blob"  # an underscore, to be escaped in LaTeX
 FORMATS = ("png", "pdf")

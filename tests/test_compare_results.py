@@ -17,6 +17,8 @@ from stochshape import Registry
 from stochshape.compare import _plan_basis
 from stochshape.meshio import load_mesh
 
+pytestmark = pytest.mark.slow  # reruns parts of the committed comparison: about 4 s of CPU
+
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "compare_results.md"
 COMMAND = "python examples/compare_reconstruction.py"
 

@@ -11,6 +11,8 @@ import trimesh
 from stochshape import load
 from stochshape.cli import main
 
+pytestmark = pytest.mark.slow  # whole simulate, fit and reconstruct commands on trees: about 5 s of CPU
+
 SMALL = ["--set", "basis.max_degree=3", "--quiet"]
 
 

@@ -269,6 +269,7 @@ def test_ancestral_intervals_calibrated(registry, x0):
 # -- fits ----------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_fit_brownian_rate_coverage(registry, x0):
     tree = read_tree(random_newick(12, 13))
     proc = registry.create("process", "brownian")
@@ -284,6 +285,7 @@ def test_fit_brownian_rate_coverage(registry, x0):
     assert abs(inside / n - 0.95) < 3 * np.sqrt(0.95 * 0.05 / n)
 
 
+@pytest.mark.slow
 def test_fit_ou_coverage_and_report(registry, x0):
     tree = read_tree(random_newick(16, 15))
     m = np.zeros((K, 3))
@@ -328,6 +330,7 @@ def test_tree_run_saved_and_loaded(tmp_path):
         back.node("Z")
 
 
+@pytest.mark.slow
 def test_example_tree_of_shapes(tmp_path):
     """examples/tree_of_shapes.py on the built-in blob: the rate's interval and the root's."""
     import importlib.util
