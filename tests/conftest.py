@@ -64,6 +64,23 @@ def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
         metafunc.parametrize("closed_mesh_name", names)
 
 
+#: Slow cases of parametrised tests, by file and a part of their id: the contract checks of
+#: the area-preserving map (an iterative solve per check) and of degree-40 harmonics, and the
+#: level-4 Haar basis's dense checks (3072 elements). CI runs them; ``-m "not slow"`` does not.
+SLOW_CASES = {
+    "test_contract.py": ("parameterisation:area-preserving", "max_degree=40"),
+    "test_wavelets.py": ("[haar-4]",),
+}
+
+
+@pytest.hookimpl(tryfirst=True)  # before ``-m`` selects by marks
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        parts = SLOW_CASES.get(item.path.name, ())
+        if any(part in item.name for part in parts):
+            item.add_marker(pytest.mark.slow)
+
+
 @pytest.fixture(scope="session")
 def registry() -> Registry:
     return Registry()

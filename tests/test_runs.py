@@ -326,6 +326,7 @@ def cluster():
     local.close()
 
 
+@pytest.mark.slow
 def test_paths_on_a_cluster_equal_the_same_paths_in_process(tmp_path, cluster):
     config = {**OU, "parameterisation": {"name": "radial"}}
     sim = Simulator.from_config(config)
@@ -349,6 +350,7 @@ def test_paths_on_a_cluster_equal_the_same_paths_in_process(tmp_path, cluster):
         np.testing.assert_allclose(there.arrays(prepared.mesh.vertices)[key], value, rtol=1e-12, atol=0)
 
 
+@pytest.mark.slow
 def test_the_cli_starts_its_own_cluster(tmp_path):
     common = ["--steps", "4", "--n-paths", "4", *SMALL]
     assert simulate(*common, "--out", str(tmp_path / "here")) == 0
@@ -359,6 +361,7 @@ def test_the_cli_starts_its_own_cluster(tmp_path):
 # -- fitting a run ---------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_fit_a_run(tmp_path, capsys):
     import json
 
@@ -376,6 +379,7 @@ def test_fit_a_run(tmp_path, capsys):
     assert "fitted ou: process.theta = " in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_fit_a_folder_of_meshes(tmp_path, capsys):
     import json
 
