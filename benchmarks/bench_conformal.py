@@ -276,7 +276,7 @@ def main() -> None:
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     v0, f0 = load_mesh(MESH_DIR / "spot.obj")
     mesh = trimesh.Trimesh(v0, f0, process=False)
-    for level in range(3):
+    for _level in range(3):
         v = np.asarray(mesh.vertices, dtype=np.float64)
         f = np.asarray(mesh.faces, dtype=np.int64)
         row = {

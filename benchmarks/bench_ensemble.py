@@ -53,8 +53,13 @@ def main() -> None:
             cluster.close()
     rows[1]["speed-up"] = rows[0]["seconds"] / rows[1]["seconds"]
     a, b = (summaries[w].arrays(mesh.vertices) for w in (1, 2))
-    agreement = max(float(np.max(np.abs(a[k] - b[k])) / np.max(np.abs(a[k]))) for k in ("mean", "variance", "level_energy"))
-    print(f"{args.paths} paths of {mesh.n_vertices} vertices, degree {args.degree}, {args.steps} steps, summaries only\n")
+    agreement = max(
+        float(np.max(np.abs(a[k] - b[k])) / np.max(np.abs(a[k]))) for k in ("mean", "variance", "level_energy")
+    )
+    print(
+        f"{args.paths} paths of {mesh.n_vertices} vertices, degree {args.degree}, {args.steps} steps, "
+        "summaries only\n"
+    )
     print(table(rows, ["workers", "seconds", "speed-up"]))
     print(f"\nlargest relative difference between the two runs' summaries: {agreement:.2g}")
     print(f"\nwrote {write_json('ensemble', {'runs': rows, 'summary_agreement': agreement})}")

@@ -12,8 +12,8 @@ import time
 
 import numpy as np
 import scipy.special
-
 from common import best_of
+
 from stochshape import Registry
 from stochshape.geometry import to_angles
 from stochshape.testing.data import random_unit_points

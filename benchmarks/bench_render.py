@@ -35,9 +35,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from common import MESH_DIR
 from PIL import Image, ImageDraw
 
-from common import MESH_DIR
 from stochshape import render
 from stochshape.atomic import atomic_path
 from stochshape.meshio import load_mesh

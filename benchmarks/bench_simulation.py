@@ -96,7 +96,8 @@ def methods(repeat: int) -> list[dict]:
         exact = sim.run(v, f, steps=100, seed=0, synthesis="matrix")
         scale = exact.frame.scale
         row = {"degree": degree, "K": sim.basis.size}
-        for label, kw in (("matrix64", {"synthesis": "matrix"}), ("matrix32", {"synthesis": "matrix", "precision": "float32"}),
+        for label, kw in (("matrix64", {"synthesis": "matrix"}),
+                          ("matrix32", {"synthesis": "matrix", "precision": "float32"}),
                           ("transform", {"synthesis": "transform"})):
             row[f"{label}_s"] = best_of(lambda kw=kw: sim.run(v, f, steps=100, seed=0, **kw).vertices, repeat)
             if label != "matrix64":
@@ -113,7 +114,8 @@ def main() -> None:
     warnings.simplefilter("ignore")  # the bunny's radial map folds; that is not what is measured here
     bunny = load_mesh(MESH_DIR / "bunny_holes.ply", repair=True)
     fine = Mesh(*sphere(7))
-    jobs = [job("paper", PAPER, bunny, 40, 6 * args.repeat), job("fine", FINE, fine, 100, args.repeat)]  # the paper's is short
+    # the paper's run is short: repeated more
+    jobs = [job("paper", PAPER, bunny, 40, 6 * args.repeat), job("fine", FINE, fine, 100, args.repeat)]
     rates = synthesis_rates(args.repeat)
     by_method = methods(max(1, args.repeat // 2))
     peak = dgemm_peak()

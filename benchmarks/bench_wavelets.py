@@ -17,8 +17,8 @@ import argparse
 import time
 
 import numpy as np
-
 from common import best_of
+
 from stochshape_plugins import healpix
 from stochshape_plugins.wavelets import HealpixHaar, HealpixWavelet
 
@@ -32,7 +32,10 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     parser.add_argument("--dense", action="store_true", help="also time the dense evaluate() (n * K * 8 bytes)")
     args = parser.parse_args(argv)
 
-    basis = HealpixHaar(level=args.level) if args.wavelet == "haar" else HealpixWavelet(wavelet=args.wavelet, level=args.level)
+    if args.wavelet == "haar":
+        basis = HealpixHaar(level=args.level)
+    else:
+        basis = HealpixWavelet(wavelet=args.wavelet, level=args.level)
     rng = np.random.default_rng(0)
     pts = rng.standard_normal((args.points, 3))
     pts /= np.linalg.norm(pts, axis=1, keepdims=True)

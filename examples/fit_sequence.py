@@ -2,7 +2,8 @@
 
     .venv/bin/python examples/fit_sequence.py [OUT] [--mesh PATH] [--steps N] [--seed N]
 
-1. Simulates the future of a mesh (default Spot the cow, ``tests/data/spot.obj``) under a known OU process (``theta = 2``, ``mean = "start"``) with a power-law covariance
+1. Simulates the future of a mesh (default Spot the cow, ``tests/data/spot.obj``) under a
+   known OU process (``theta = 2``, ``mean = "start"``) with a power-law covariance
    (``alpha = 3``, ``scale = 1e-3``) in spherical harmonics up to degree 6, through a
    conformal map, and keeps only the frames: vertex positions ``(T+1, V, 3)`` and their times.
 2. Encodes the frames back into coefficients through one map of the first frame
@@ -59,7 +60,8 @@ def main(argv: list[str] | None = None) -> None:
     q = seq.quality
     print(f"map: {q.summary()}")
     print(
-        f"encoding residual (RMS / bounding-box diagonal): {seq.residual[0]:.4f} at t_0, {seq.residual[-1]:.4f} at the end"
+        f"encoding residual (RMS / bounding-box diagonal): {seq.residual[0]:.4f} at t_0, "
+        f"{seq.residual[-1]:.4f} at the end"
     )
 
     comparison = compare_models(seq.coefficients, seq.times, covariance={"name": "power-law"}, basis=sim.basis)

@@ -368,7 +368,8 @@ def reconstruct(style: Style = FULL) -> Reconstruction:
     c_wav = wavelets.analyse(values.reshape(wavelets.size, -1).mean(axis=1))
 
     def error(coefficients: np.ndarray, basis: Any) -> float:
-        return float(np.linalg.norm(basis.synthesise(coefficients, fine) - values) / np.linalg.norm(values - values.mean()))
+        residual = basis.synthesise(coefficients, fine) - values
+        return float(np.linalg.norm(residual) / np.linalg.norm(values - values.mean()))
 
     return Reconstruction(
         harmonics=lambda p: harmonics.synthesise(c_harm, p),
@@ -523,7 +524,8 @@ def main(argv: list[str] | None = None) -> dict[str, list[Path]]:
     parser.add_argument("--only", action="append", default=None, metavar="NAME",
                         help="draw only these figures (repeat, or separate with commas); see --list")
     parser.add_argument("--seed", type=int, default=None, help="replace every config's seed")
-    parser.add_argument("--size", type=int, default=None, metavar="PX", help="panel size in pixels (default 160, 128 with --small)")
+    parser.add_argument("--size", type=int, default=None, metavar="PX",
+                        help="panel size in pixels (default 160, 128 with --small)")
     parser.add_argument("--colors", type=int, default=None, metavar="N",
                         help="save with an adaptive palette of N colours (2..256), for small files")
     parser.add_argument("--list", action="store_true", help="print the figure names and exit")

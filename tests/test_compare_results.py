@@ -11,8 +11,8 @@ import re
 from pathlib import Path
 
 import pytest
-
 from conftest import mesh_path
+
 from stochshape import Registry
 from stochshape.compare import _plan_basis
 from stochshape.meshio import load_mesh

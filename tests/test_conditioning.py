@@ -83,7 +83,8 @@ def test_fbm_matches_dense_gaussian(registry, x0):
     obs = [Observation(t[4], rng.normal(size=(K, 3)), 0.1), Observation(t[12], rng.normal(size=(K, 3)))]
     law = condition(registry.create("process", "fbm", hurst=hurst), x0, t, LAM, obs).law
     tau = t - t[0]
-    base = 0.5 * (tau[:, None] ** (2 * hurst) + tau[None, :] ** (2 * hurst) - np.abs(tau[:, None] - tau[None, :]) ** (2 * hurst))
+    h2 = 2 * hurst
+    base = 0.5 * (tau[:, None] ** h2 + tau[None, :] ** h2 - np.abs(tau[:, None] - tau[None, :]) ** h2)
     idx = np.array([4, 12])
     for k in range(K):
         for c in range(3):

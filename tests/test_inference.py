@@ -41,10 +41,10 @@ from stochshape.inference import (
     toeplitz_solve,
     write_report,
 )
-from stochshape_plugins import fbm as fbm_module
-from stochshape_plugins.fbm import fgn_autocovariance
 from stochshape.process import Reference
 from stochshape.shapes import sphere
+from stochshape_plugins import fbm as fbm_module
+from stochshape_plugins.fbm import fgn_autocovariance
 
 Z_COVERAGE = 3.0
 DEGREE = 3  # spherical harmonics up to degree 3: K = 16

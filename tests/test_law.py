@@ -122,7 +122,8 @@ def test_its_likelihood_is_the_dense_density_of_its_law(reg, basis):
         for k in range(basis.size)
         for c in range(3)
     )
-    ours = log_likelihood(paths, times, process={"name": "scaled-brownian", "exponent": 0.7}, eigenvalues=lam, registry=reg)
+    scaled = {"name": "scaled-brownian", "exponent": 0.7}
+    ours = log_likelihood(paths, times, process=scaled, eigenvalues=lam, registry=reg)
     assert ours == pytest.approx(dense, rel=1e-10)
     assert log_likelihood(paths, times, process=proc, eigenvalues=lam) == pytest.approx(dense, rel=1e-10)
     assert proc.log_likelihood(paths, times, lam) == pytest.approx(dense, rel=1e-10)
@@ -211,7 +212,9 @@ def test_the_inference_package_names_no_process():
 
 def test_one_definition_of_the_fgn_autocovariance():
     sources = [*(ROOT / "src").rglob("*.py"), *(ROOT / "plugins").rglob("*.py")]
-    defining = [p.relative_to(ROOT).as_posix() for p in sources if "def fgn_autocovariance" in p.read_text(encoding="utf-8")]
+    defining = [
+        p.relative_to(ROOT).as_posix() for p in sources if "def fgn_autocovariance" in p.read_text(encoding="utf-8")
+    ]
     assert defining == ["plugins/stochshape_plugins/fbm.py"]
 
 

@@ -83,7 +83,11 @@ def test_out_of_range_indices_name_the_line(tmp_path, ico):
     "change, error, message",
     [
         ("unreferenced", DegenerateMeshError, r"1 vertex/vertices are used by no face \(first: vertex 42\).*--repair"),
-        ("duplicate_vertex", DuplicateVertexError, r"1 vertex/vertices lie at the position of another.*vertex 42 at vertex 0"),
+        (
+            "duplicate_vertex",
+            DuplicateVertexError,
+            r"1 vertex/vertices lie at the position of another.*vertex 42 at vertex 0",
+        ),
         ("degenerate", DegenerateMeshError, r"1 degenerate face\(s\).*first: face 80"),
         ("duplicate_face", DegenerateMeshError, r"1 face\(s\) repeat the three vertices.*first: face 80"),
     ],
@@ -95,7 +99,8 @@ def test_defects_are_errors_and_repairs_say_what_changed(tmp_path, ico, change, 
     elif change == "duplicate_vertex":  # a copy of vertex 0 used by one face instead of it
         v = np.vstack([v, v[:1]])
         f = f.copy()
-        f[np.flatnonzero((f == 0).any(axis=1))[0]] = np.where(f[np.flatnonzero((f == 0).any(axis=1))[0]] == 0, 42, f[np.flatnonzero((f == 0).any(axis=1))[0]])
+        first = np.flatnonzero((f == 0).any(axis=1))[0]
+        f[first] = np.where(f[first] == 0, 42, f[first])
     elif change == "degenerate":
         f = np.vstack([f, [[0, 1, 1]]])
     else:
@@ -117,7 +122,9 @@ def test_repair_of_a_clean_mesh_changes_nothing(ico):
 
 def test_polygons_become_triangle_fans_and_negative_indices_count_back(tmp_path):
     path = tmp_path / "quad.obj"
-    path.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nf 1 2 3 4\nf -5/1/1 -4//2 -1\nf 2 3 5\nf 3 4 5\nf 4 1 5\n")
+    path.write_text(
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nf 1 2 3 4\nf -5/1/1 -4//2 -1\nf 2 3 5\nf 3 4 5\nf 4 1 5\n"
+    )
     v, f = read_mesh(path)
     assert v.shape == (5, 3)
     np.testing.assert_array_equal(f[:3], [[0, 1, 2], [0, 2, 3], [0, 1, 4]])

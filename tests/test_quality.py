@@ -184,5 +184,7 @@ def test_the_fold_count_does_not_trust_signs_within_the_rounding_of_the_triple_p
     faces = np.vstack([f, f[:50, [0, 0, 1]]])
     exact = quality.orientation_report(v, faces, pts)
     for shift in (0.5, -0.5):
-        monkeypatch.setattr(quality, "triple_products", lambda p, t: triple_products(p, t) + shift * TRIPLE_PRODUCT_ERROR)
+        monkeypatch.setattr(
+            quality, "triple_products", lambda p, t, shift=shift: triple_products(p, t) + shift * TRIPLE_PRODUCT_ERROR
+        )
         assert quality.orientation_report(v, faces, pts, exact_total=False)[0] == exact[0]

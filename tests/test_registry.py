@@ -154,7 +154,8 @@ def test_entry_points_are_read_once_per_path():
 
 
 def test_a_value_error_names_its_component(registry):
-    with pytest.raises(InvalidParameterError, match=r"^covariance 'power-law': alpha must lie in \[0.0, inf\], got -1$"):
+    message = r"^covariance 'power-law': alpha must lie in \[0.0, inf\], got -1$"
+    with pytest.raises(InvalidParameterError, match=message):
         registry.create("covariance", "power-law", alpha=-1)
     with pytest.raises(InvalidParameterError, match=r"the basis name must be a string.*got \{'a': 1\}"):
         registry.from_config("basis", {"name": {"a": 1}})

@@ -16,16 +16,16 @@ from stochshape.render import (
     AMBIENT,
     FRAME_FILL,
     LIGHT,
+    VideoUnavailableError,
+    _visible_faces,
     frame_bounds,
     frame_indices,
+    render_animation,
     render_gif,
     render_grid,
     render_mesh,
-    render_animation,
     render_paths_grid,
     render_strip,
-    VideoUnavailableError,
-    _visible_faces,
 )
 from stochshape.shading import colormap, face_normals
 from stochshape.shapes import blob, ellipsoid, sphere, torus
@@ -528,7 +528,8 @@ def test_smooth_shading_has_no_facet_steps_that_flat_shading_has(small_ball):
     smooth = pixels(render_mesh(v, f, size=(120, 120), bounds=UNIT, shading="smooth")).sum(axis=2)
     yy, xx = np.mgrid[0:120, 0:120]
     inner = np.hypot(xx + 0.5 - 60, yy + 0.5 - 60) < 0.5 * FRAME_FILL * 120 - 6
-    step = lambda g: np.abs(np.diff(g, axis=1))[inner[:, 1:] & inner[:, :-1]].max()
+    def step(g):
+        return np.abs(np.diff(g, axis=1))[inner[:, 1:] & inner[:, :-1]].max()
     assert step(smooth) < 0.5 * step(flat)
 
 
@@ -549,7 +550,8 @@ def test_displacement_colouring_differs_from_shading_and_states_its_range(tmp_pa
     coloured = pixels(Image.open(path))
     assert np.abs(plain - coloured).mean() > 10
     first, last = coloured[30:50, 30:50], coloured[30:50, 4 * 80 + 30 : 4 * 80 + 50]
-    hue = lambda patch: (patch / np.maximum(patch.sum(axis=2, keepdims=True), 1)).std(axis=(0, 1)).max()
+    def hue(patch):
+        return (patch / np.maximum(patch.sum(axis=2, keepdims=True), 1)).std(axis=(0, 1)).max()
     assert hue(first) < 0.01 < hue(last)  # no displacement yet: one colour, only the shading varies
     assert first[..., 2].mean() > first[..., 0].mean()  # zero is the blue end
     bar = coloured[70:80, 4 * 80 + 40 : 5 * 80]

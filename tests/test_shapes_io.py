@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from stochshape import InputError, InvalidParameterError, MeshError
-from stochshape.geometry import signed_volume
 from stochshape.atomic import atomic_path, save_npz
+from stochshape.geometry import signed_volume
 from stochshape.meshio import load_mesh, load_shape
 from stochshape.shapes import BUILTIN_SHAPES, builtin, ellipsoid
 

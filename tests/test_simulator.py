@@ -8,10 +8,10 @@ import pytest
 
 from stochshape import (
     Covariance,
-    Mesh,
     IncompatibleComponentsError,
     InputError,
     InvalidParameterError,
+    Mesh,
     Simulator,
     run_config,
 )
@@ -396,7 +396,7 @@ def test_folds_are_refused_where_the_map_is_inverted_and_reported_elsewhere():
     with pytest.warns(FoldWarning, match="folded parts move with the noise of other parts"):
         traj = bm.run(v, f, steps=2)
     with pytest.raises(FoldedMapError):
-        traj.coefficients  # the start's encoding inverts the map
+        _ = traj.coefficients  # the start's encoding inverts the map
     with warnings.catch_warnings():
         warnings.simplefilter("error", FoldWarning)
         bm.run(*holed_sphere(2), steps=2)  # an open mesh that radial projection maps bijectively onto its image

@@ -15,7 +15,6 @@ from scipy.stats import multivariate_normal
 from stochshape import InputError, Simulator, load
 from stochshape.random import path_generators
 from stochshape.trees import (
-    Tree,
     fit_tree,
     read_tree,
     reconstruct,
@@ -232,7 +231,8 @@ def test_fbm_half_is_brownian_on_a_tree(registry, x0):
 def test_reconstruction_equals_dense_conditional(registry, x0, name, noise):
     tree = read_tree(random_newick(12, 10))
     law = tree_law(_processes(registry, x0)[name], tree, x0, LAM)
-    y = simulate_tree(law, path_generators(2, 1))[0, tree.leaves] + noise * np.random.default_rng(3).normal(size=(12, K, 3))
+    y = simulate_tree(law, path_generators(2, 1))[0, tree.leaves]
+    y = y + noise * np.random.default_rng(3).normal(size=(12, K, 3))
     rec = reconstruct(law, y, noise=noise)
     mean, cov = law.dense()
     L, N = tree.leaves, np.arange(len(tree.names))

@@ -19,7 +19,6 @@ from stochshape_plugins.wavelets import (
     filter_error,
 )
 
-
 #: (basis, label) pairs checked for orthonormality and reconstruction.
 BASES = [
     (HealpixHaar(level=0), "haar-0"),
@@ -123,7 +122,9 @@ def test_nest_index_interleaves_bits():
     rng = np.random.default_rng(5)
     nside = 2**20
     ix, iy = rng.integers(0, nside, 200), rng.integers(0, nside, 200)
-    slow = [sum((((x >> i) & 1) << (2 * i)) | (((y >> i) & 1) << (2 * i + 1)) for i in range(20)) for x, y in zip(ix, iy)]
+    slow = [
+        sum((((x >> i) & 1) << (2 * i)) | (((y >> i) & 1) << (2 * i + 1)) for i in range(20)) for x, y in zip(ix, iy)
+    ]
     pix = healpix.nest_index(np.full(200, 7), ix, iy, nside)
     np.testing.assert_array_equal(pix, 7 * nside**2 + np.array(slow))
     f, x2, y2 = healpix.nest_to_xy(pix, nside)
@@ -199,7 +200,10 @@ def test_haar_bases_nest():
 
 
 def test_haar_coefficients_are_scaled_face_and_pixel_sums():
-    """Closed forms, independent of pywt: level 0 is sqrt(A / A_face) * sum over the face; a diagonal detail is a signed sum."""
+    """Closed forms, independent of pywt.
+
+    Level 0 is sqrt(A / A_face) * sum over the face; a diagonal detail is a signed sum.
+    """
     basis = HealpixHaar(level=2)
     v = np.random.default_rng(4).standard_normal(basis.size)
     c = basis.analyse(v)
