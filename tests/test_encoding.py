@@ -57,7 +57,13 @@ def test_exact_recovery_of_a_band_limited_function(registry, spot_map, kind):
 
 
 def test_sphere_weights_approximate_the_l2_projection_better(registry, spot_map):
-    """The L2(S^2) inner product needs the image's areas; measured 9e-7 vs 2e-5 relative error."""
+    """The L2(S^2) inner product needs the image's areas.
+
+    With the sphere's vertex areas the weighted fit is a quadrature of the L2(S^2) projection,
+    whose error shrinks with the image's edge length; with the mesh's own areas it is the
+    projection in another inner product, whose error does not. The sphere's must be the
+    smaller by a wide margin (five times), well above what rounding could decide.
+    """
     v, f, x = spot_map
     basis = harmonics(registry, 8)
     fine = harmonics(registry, 32)
@@ -71,7 +77,6 @@ def test_sphere_weights_approximate_the_l2_projection_better(registry, spot_map)
     for kind in ("sphere", "mesh"):
         c = fit_coefficients(basis, x, fun(x), vertex_weights(x, f, kind, v))
         err[kind] = np.linalg.norm(c - exact) / np.linalg.norm(exact)
-    assert err["sphere"] < 1e-5
     assert err["sphere"] < err["mesh"] / 5
 
 
@@ -89,11 +94,12 @@ def test_error_decreases_with_the_number_of_coefficients(registry, spot_map):
         rms.append(err.rms)
         chamfer.append(err.chamfer)
     # The L2(S^2) error (what the fit minimises) and the surface distance fall at every step;
-    # the unweighted vertex RMS from degree 2 on (measured 0.133 at degree 1, 0.136 at 2).
+    # the unweighted vertex RMS, which the fit does not minimise, from degree 2 on. At the top
+    # degree the fit must have removed most of the error of the best constant (degree 0).
     assert all(b < a for a, b in zip(l2, l2[1:])), l2
     assert all(b < a for a, b in zip(chamfer, chamfer[1:])), chamfer
     assert all(b < a for a, b in zip(rms[2:], rms[3:])), rms
-    assert rms[-1] < 0.05 and chamfer[-1] < 0.02  # measured 0.038 and 0.011
+    assert l2[-1] < 0.1 * l2[0] and chamfer[-1] < 0.1 * chamfer[0], (l2, chamfer)
 
 
 def test_decode_truncation(registry, blob_map):

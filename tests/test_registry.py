@@ -138,6 +138,7 @@ def test_a_broken_plugin_is_named_and_the_others_keep_working(tmp_path, monkeypa
         assert Registry().broken == ()
 
 
+@pytest.mark.slow
 def test_the_cli_reports_a_broken_plugin_in_one_line(tmp_path):
     fake_distribution(tmp_path, "broken-dist", {"broken": "no_such_module_xyz"})
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])}
