@@ -84,6 +84,7 @@ def workspace(tmp_path):
     return tmp_path
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("page", PAGES, ids=[p.name for p in PAGES])
 def test_every_command_and_snippet_runs(page, workspace, monkeypatch):
     monkeypatch.chdir(workspace)
@@ -104,6 +105,7 @@ def test_every_command_and_snippet_runs(page, workspace, monkeypatch):
             Simulator.from_config(load_config(path))
 
 
+@pytest.mark.slow
 def test_the_site_builds_strictly(tmp_path):
     pytest.importorskip("mkdocs")
     proc = subprocess.run(

@@ -11,6 +11,8 @@ from stochshape.redraw import PictureOptions, pick_times, plan_pictures
 from stochshape.render import colorbar_text
 from stochshape.shapes import ellipsoid, sphere
 
+pytestmark = pytest.mark.slow  # whole render commands over finished runs: about 8 s of CPU
+
 #: A small, quick run: degree 4, a few steps.
 QUICK = ["--set", "basis.max_degree=4", "--size", "64"]
 
