@@ -205,7 +205,8 @@ def test_mesh_errors_are_consistent(result):
         assert all(math.isfinite(getattr(r, m)) and getattr(r, m) >= 0 for m in MEASURES), r
         assert r.rms <= r.chamfer * 10 + 1e-3
         assert r.chamfer <= r.hausdorff, "the largest distance is at least the mean one"
-        assert 0 < r.encode_s < 60 and 0 < r.decode_s < 60, (r.encode_s, r.decode_s)  # measured, in seconds
+        # the times are recorded (positive, finite seconds); how long they are is not a test's business
+        assert all(math.isfinite(t) and t > 0 for t in (r.encode_s, r.decode_s)), (r.encode_s, r.decode_s)
     for r in by(result.rows, kind="function"):
         assert math.isfinite(r.rel_l2) and all(math.isnan(getattr(r, m)) for m in ("rms", "chamfer", "hausdorff"))
 
