@@ -31,6 +31,7 @@ def installed(tmp_path_factory):
     sys.modules.pop("stochshape_example_plugin", None)
 
 
+@pytest.mark.slow
 def test_installed_plugin_is_registered_and_passes_the_kit(installed):
     reg = Registry()
     assert "example-exponential" in reg.names("covariance")
@@ -38,6 +39,7 @@ def test_installed_plugin_is_registered_and_passes_the_kit(installed):
     check_component(reg.get("covariance", "example-exponential"))
 
 
+@pytest.mark.slow
 def test_installed_plugin_is_listed_by_the_cli(installed):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(installed), os.environ.get("PYTHONPATH", "")])}
     out = subprocess.run(

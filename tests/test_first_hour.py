@@ -1,11 +1,13 @@
 """What a newcomer meets in a first session: the small things the commands print and return."""
 
 import numpy as np
+import pytest
 
 from stochshape import Simulator, load
 from stochshape.cli import main
 
 
+@pytest.mark.slow
 def test_fit_compare_prints_the_ranking(tmp_path, capsys):
     out = tmp_path / "run"
     args = ["simulate", "--steps", "60", "--n-paths", "2", "--set", "basis.max_degree=3", "--process", "ou",

@@ -28,6 +28,7 @@ def sh31(registry):
     return registry.create("basis", "spherical-harmonics", max_degree=31)
 
 
+@pytest.mark.slow
 def test_matches_scipy_to_1e12_at_degree_31(sh31):
     pts = random_unit_points(20_000, seed=7)
     pts[:4] = [[0, 0, 1], [0, 0, -1], [1, 0, 0], [0, -1, 0]]  # poles and the equator

@@ -399,6 +399,7 @@ COVERAGE_CASES = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(COVERAGE_CASES))
 def test_coverage_of_95_percent_intervals(name, reg, basis, small_sphere):
     """R replicate paths from Simulator.run; every estimated parameter's interval covers ~95%.
@@ -425,6 +426,7 @@ def test_coverage_of_95_percent_intervals(name, reg, basis, small_sphere):
 # -- model choice --------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_aic_bic_choose_the_true_process(reg, basis, small_sphere):
     """On R replicates from each process, AIC and BIC pick the true one often enough.
 

@@ -144,6 +144,7 @@ def test_fitted_config_reproduces_the_maximised_likelihood(reg, basis):
     assert r.diagnostics["lag1_fitted"] == pytest.approx(0.0, abs=1e-12)  # independent increments
 
 
+@pytest.mark.slow
 def test_coverage_of_95_percent_intervals(reg, basis):
     """R replicate paths; the intervals of exponent, alpha and scale each cover ~95%.
 

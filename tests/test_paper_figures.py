@@ -106,6 +106,7 @@ LAYOUT = {
 }
 
 
+@pytest.mark.slow
 def test_every_paper_figure_is_written(figures):
     out, written = figures
     assert list(written) == _expected_figures()
@@ -126,6 +127,7 @@ def _difference(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(a[LABEL_ROWS:] - b[LABEL_ROWS:]).mean())
 
 
+@pytest.mark.slow
 def test_panels_of_every_figure_differ(figures):
     """Every panel of a row differs from the row's first (the shape moves), and is not blank."""
     _, written = figures
@@ -143,6 +145,7 @@ def test_panels_of_every_figure_differ(figures):
                     assert diff > 2.0, f"{name}: panel ({r}, {c}) is the same as the row's first ({diff:.3f})"
 
 
+@pytest.mark.slow
 def test_fbm_figure_labels_its_times(figures):
     """The top row names the time of every panel, not only the row's Hurst index."""
     _, written = figures
@@ -157,6 +160,7 @@ def test_small_figures_are_big_enough_to_read():
     assert pf.SMALL.size >= 128 and pf.FULL.size >= pf.SMALL.size
 
 
+@pytest.mark.slow
 def test_reconstruction_panels_show_the_claim(figures):
     """In pixels: the harmonic panel differs from the signal's, the wavelet panel much less."""
     _, written = figures
@@ -165,6 +169,7 @@ def test_reconstruction_panels_show_the_claim(figures):
     assert _difference(wavelets, signal) < 0.5 * _difference(harmonics, signal)
 
 
+@pytest.mark.slow
 def test_rows_of_the_sphere_figure_differ(figures):
     _, written = figures
     grid = _panels(_pixels(written["qwiener_sphere"][0]), pf.SMALL.panels, len(pf.SPHERE_ROWS))

@@ -9,6 +9,8 @@ import subprocess
 import sys
 import termios
 
+import pytest
+
 from stochshape import progress
 from stochshape.cli import main
 
@@ -52,6 +54,7 @@ def _on_a_terminal(args, cwd):
     return b"".join(chunks).decode(errors="replace")
 
 
+@pytest.mark.slow
 def test_simulate_names_its_stages_on_a_terminal_and_not_with_quiet(tmp_path):
     args = ["simulate", "--steps", "3", "--set", "basis.max_degree=3", "--size", "32"]
     shown = _on_a_terminal([*args, "--out", str(tmp_path / "a")], tmp_path)
