@@ -79,9 +79,21 @@ def test_pixels_have_equal_area():
     Z, P = np.meshgrid(z, phi, indexing="ij")
     s = np.sqrt(1 - Z**2)
     pts = np.stack([s * np.cos(P), s * np.sin(P), Z], axis=-1).reshape(-1, 3)
-    share = np.bincount(healpix.point_to_pixel(pts, nside), minlength=12 * nside**2) / pts.shape[0]
-    # the grid's cells cut by pixel edges bound the error (measured 5e-4 relative)
-    np.testing.assert_allclose(share * 12 * nside**2, 1.0, atol=2e-3)
+    pix = healpix.point_to_pixel(pts, nside)
+    n_pix = 12 * nside**2
+    share = np.bincount(pix, minlength=n_pix) / pts.shape[0]
+    # Each cell counts whole for the pixel of its midpoint. A pixel is bounded by curves
+    # phi(z) that are monotone and smooth, two crossing each row of cells it spans, and in
+    # one row a crossing misplaces at most half a cell (rounding phi to the midpoints) plus
+    # a term of order dz^3 from the curve's bend: so the pixel's counted area is off by at
+    # most (rows + 2) * dz * dphi, the 2 for the rows its corners cut.
+    dz, dphi = 2 / nz, 2 * np.pi / nphi
+    top, bottom = np.full(n_pix, -1.0), np.full(n_pix, 1.0)
+    np.maximum.at(top, pix, pts[:, 2])
+    np.minimum.at(bottom, pix, pts[:, 2])
+    rows = (top - bottom) / dz + 1  # the rows of midpoints in the pixel
+    bound = (rows + 2) * dz * dphi / (4 * np.pi / n_pix)  # relative to the pixel's area, 4 pi / n_pix
+    assert np.all(np.abs(share * n_pix - 1.0) <= bound), np.max(np.abs(share * n_pix - 1.0) / bound)
     assert healpix.pixel_area(nside) == pytest.approx(4 * np.pi / 192, rel=1e-15)
 
 
