@@ -34,8 +34,8 @@ import time
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-
 from common import MESH_DIR, TEST_MESHES, machine, settle, write_json
+
 from stochshape import Simulator
 from stochshape.mesh import Mesh
 from stochshape.meshio import load_mesh
@@ -100,7 +100,7 @@ def main() -> None:
     print(f"mesh: {name}, {len(v)} vertices; machine: {machine()}")
     sv, sf = sphere(3)  # warm the code paths on a small mesh
     ManifoldHarmonics(n_modes=8).bind(sv, sf)
-    simulator(8, 2).run(sv, sf, steps=4, seed=0).vertices
+    _ = simulator(8, 2).run(sv, sf, steps=4, seed=0).vertices
     results: dict[str, object] = {"mesh": name, "vertices": len(v)}
 
     if not args.skip_eigen:

@@ -5,7 +5,8 @@ genus 1) and from the larger shared set, the folder named by ``STOCHSHAPE_MESHES
 default ``../shared/data/meshes`` beside the project). The ``mesh`` fixture loads either
 by file name; a test that takes ``closed_mesh_name`` runs once per closed genus-0 mesh
 available (the shipped one, plus the shared ones when the set is there), so a bare clone
-runs the same tests on fewer meshes instead of skipping them. With
+runs the same tests on fewer meshes instead of skipping them; the shared ones are marked
+``slow``, so ``pytest -m "not slow"`` runs these tests on the shipped mesh only. With
 ``STOCHSHAPE_REQUIRE_SHARED=1`` (as CI sets) a missing shared set is an error.
 """
 
@@ -55,8 +56,29 @@ def pytest_configure(config: pytest.Config) -> None:
 
 def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
     if "closed_mesh_name" in metafunc.fixturenames:
-        names = [n for n in CLOSED_GENUS0 if mesh_path(n) is not None]
+        # The shipped mesh runs by default; the larger shared ones are slow (CI runs them all).
+        names = [
+            n if (SHIPPED_DIR / n).is_file() else pytest.param(n, marks=pytest.mark.slow, id=n)
+            for n in CLOSED_GENUS0 if mesh_path(n) is not None
+        ]
         metafunc.parametrize("closed_mesh_name", names)
+
+
+#: Slow cases of parametrised tests, by file and a part of their id: the contract checks of
+#: the area-preserving map (an iterative solve per check) and of degree-40 harmonics, and the
+#: level-4 Haar basis's dense checks (3072 elements). CI runs them; ``-m "not slow"`` does not.
+SLOW_CASES = {
+    "test_contract.py": ("parameterisation:area-preserving", "max_degree=40"),
+    "test_wavelets.py": ("[haar-4]",),
+}
+
+
+@pytest.hookimpl(tryfirst=True)  # before ``-m`` selects by marks
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        parts = SLOW_CASES.get(item.path.name, ())
+        if any(part in item.name for part in parts):
+            item.add_marker(pytest.mark.slow)
 
 
 @pytest.fixture(scope="session")

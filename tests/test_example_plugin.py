@@ -45,6 +45,7 @@ def installed(tmp_path_factory):
         sys.modules.pop(name)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("kind", "name"), COMPONENTS, ids=[name for _, name in COMPONENTS])
 def test_installed_plugin_is_registered_and_passes_the_kit(installed, kind, name):
     reg = Registry()
@@ -103,6 +104,7 @@ def test_the_example_process_is_fitted_through_its_law(installed):
     assert abs(result.params["covariance.rate"] - 0.5) < 4 * result.stderr["covariance.rate"]
 
 
+@pytest.mark.slow
 def test_installed_plugin_is_listed_by_the_cli(installed):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(installed), os.environ.get("PYTHONPATH", "")])}
     out = subprocess.run(

@@ -157,7 +157,9 @@ def test_on_the_unit_sphere_the_vertex_covariance_matches_spherical_harmonics_un
         c_sh = (r[:, None] * Y * sh.eigenvalues) @ (r[:, None] * Y).T
         err = np.linalg.norm(c_mh - c_sh) / np.linalg.norm(c_sh)
         bound = s * L * (L + 1) * h**2 / 12.0
-        assert err < bound, f"{len(v)} vertices: relative covariance error {err:.3g} above s L(L+1) h^2/12 = {bound:.3g}"
+        assert err < bound, (
+            f"{len(v)} vertices: relative covariance error {err:.3g} above s L(L+1) h^2/12 = {bound:.3g}"
+        )
 
 
 # -- resolution independence -------------------------------------------------------------------
@@ -362,7 +364,8 @@ def test_compare_measures_the_basis_of_the_mesh_on_any_topology_and_skips_other_
     linear = sorted((r.K, r.rel_l2) for r in rows if r.mode == "linear")
     assert [k for k, _ in linear] == [4, 16] and linear[1][1] < linear[0][1] < 1.0
     other = [s for s in result.skipped if s.cause == "other-domain"]
-    assert {(s.input, s.basis) for s in other if s.kind == "function"} == {(f, "manifold-harmonics") for f in result.functions}
+    functions = {(s.input, s.basis) for s in other if s.kind == "function"}
+    assert functions == {(f, "manifold-harmonics") for f in result.functions}
     sphere_maps = {p for p in result.parameterisations if p != "intrinsic"}
     sphere_bases = {b for b in result.bases if b != "manifold-harmonics"}
     pairs = {(s.parameterisation, s.basis) for s in other if s.input == "blob"}

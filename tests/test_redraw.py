@@ -11,6 +11,8 @@ from stochshape.redraw import PictureOptions, pick_times, plan_pictures
 from stochshape.render import colorbar_text
 from stochshape.shapes import ellipsoid, sphere
 
+pytestmark = pytest.mark.slow  # whole render commands over finished runs: about 8 s of CPU
+
 #: A small, quick run: degree 4, a few steps.
 QUICK = ["--set", "basis.max_degree=4", "--size", "64"]
 
@@ -45,7 +47,8 @@ def test_render_redraws_an_ensemble_coloured_by_std(ensemble, tmp_path, capsys):
     args = ["render", str(ensemble), "--view", "40,-60", "--color-by", "std", "--size", "48", "--out", str(out)]
     assert main(args) == 0
     assert "trajectory.png, trajectory.gif, paths.png" in capsys.readouterr().out
-    assert sorted(p.name for p in out.iterdir()) == [".stochshape.json", "paths.png", "trajectory.gif", "trajectory.png"]
+    names = sorted(p.name for p in out.iterdir())
+    assert names == [".stochshape.json", "paths.png", "trajectory.gif", "trajectory.png"]
     with Image.open(out / "trajectory.png") as strip:
         assert strip.size == (6 * 48, 48)
     assert _coloured(out / "trajectory.png") > 0.1 and _coloured(out / "paths.png") > 0.1

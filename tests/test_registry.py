@@ -138,6 +138,7 @@ def test_a_broken_plugin_is_named_and_the_others_keep_working(tmp_path, monkeypa
         assert Registry().broken == ()
 
 
+@pytest.mark.slow
 def test_the_cli_reports_a_broken_plugin_in_one_line(tmp_path):
     fake_distribution(tmp_path, "broken-dist", {"broken": "no_such_module_xyz"})
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])}
@@ -154,7 +155,8 @@ def test_entry_points_are_read_once_per_path():
 
 
 def test_a_value_error_names_its_component(registry):
-    with pytest.raises(InvalidParameterError, match=r"^covariance 'power-law': alpha must lie in \[0.0, inf\], got -1$"):
+    message = r"^covariance 'power-law': alpha must lie in \[0.0, inf\], got -1$"
+    with pytest.raises(InvalidParameterError, match=message):
         registry.create("covariance", "power-law", alpha=-1)
     with pytest.raises(InvalidParameterError, match=r"the basis name must be a string.*got \{'a': 1\}"):
         registry.from_config("basis", {"name": {"a": 1}})

@@ -427,7 +427,7 @@ def test_a_run_with_no_arrays_and_no_summary_says_so(tmp_path, run_folder):
     (run / MARKER).unlink()
     shutil.rmtree(run / "trajectory.zarr")
     with pytest.raises(InputError, match=r"has no trajectory.zarr \(nor a summary\)"):
-        load(run).times
+        _ = load(run).times
 
 
 @pytest.mark.parametrize("path, message", [("99", "--path 99 does not exist: the run '.*' has paths 0 to 3"),
@@ -445,7 +445,10 @@ def test_export_path_out_of_range_is_one_line(tmp_path, path, message, capsys):
 
 # -- code in a config is opt-in -------------------------------------------------------------------
 
-PRINT = {"basis": {"name": "spherical-harmonics", "max_degree": 2}, "process": {"name": "ito", "drift": "builtins:print"}}
+PRINT = {
+    "basis": {"name": "spherical-harmonics", "max_degree": 2},
+    "process": {"name": "ito", "drift": "builtins:print"},
+}
 
 
 def test_a_config_naming_builtins_print_is_refused_by_default():
@@ -517,7 +520,7 @@ def test_only_the_one_checked_place_imports_what_a_config_names():
     users = []
     for folder in (ROOT / "src" / "stochshape", ROOT / "plugins" / "stochshape_plugins"):
         for path in folder.rglob("*.py"):
-            for number, line in enumerate(path.read_text().splitlines(), 1):
+            for line in path.read_text().splitlines():
                 if "import_module(" in line or "__import__(" in line:
                     users.append(f"{path.relative_to(ROOT)}:{line.strip()}")
     checked = [u for u in users if u.startswith("src/stochshape/validation.py:")]

@@ -15,7 +15,6 @@ from scipy.stats import multivariate_normal
 from stochshape import InputError, Simulator, load
 from stochshape.random import path_generators
 from stochshape.trees import (
-    Tree,
     fit_tree,
     read_tree,
     reconstruct,
@@ -232,7 +231,8 @@ def test_fbm_half_is_brownian_on_a_tree(registry, x0):
 def test_reconstruction_equals_dense_conditional(registry, x0, name, noise):
     tree = read_tree(random_newick(12, 10))
     law = tree_law(_processes(registry, x0)[name], tree, x0, LAM)
-    y = simulate_tree(law, path_generators(2, 1))[0, tree.leaves] + noise * np.random.default_rng(3).normal(size=(12, K, 3))
+    y = simulate_tree(law, path_generators(2, 1))[0, tree.leaves]
+    y = y + noise * np.random.default_rng(3).normal(size=(12, K, 3))
     rec = reconstruct(law, y, noise=noise)
     mean, cov = law.dense()
     L, N = tree.leaves, np.arange(len(tree.names))
@@ -269,6 +269,7 @@ def test_ancestral_intervals_calibrated(registry, x0):
 # -- fits ----------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_fit_brownian_rate_coverage(registry, x0):
     tree = read_tree(random_newick(12, 13))
     proc = registry.create("process", "brownian")
@@ -284,6 +285,7 @@ def test_fit_brownian_rate_coverage(registry, x0):
     assert abs(inside / n - 0.95) < 3 * np.sqrt(0.95 * 0.05 / n)
 
 
+@pytest.mark.slow
 def test_fit_ou_coverage_and_report(registry, x0):
     tree = read_tree(random_newick(16, 15))
     m = np.zeros((K, 3))
@@ -328,6 +330,7 @@ def test_tree_run_saved_and_loaded(tmp_path):
         back.node("Z")
 
 
+@pytest.mark.slow
 def test_example_tree_of_shapes(tmp_path):
     """examples/tree_of_shapes.py on the built-in blob: the rate's interval and the root's."""
     import importlib.util
