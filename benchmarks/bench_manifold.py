@@ -22,8 +22,9 @@ Run on demand, not part of the test suite::
     .venv/bin/python benchmarks/bench_manifold.py [--modes 256] [--run-modes 64] [--steps 100] [--every 10]
         [--repeats 1] [--skip-eigen] [--skip-update]
 
-Timings are wall-clock; on a shared 2-core machine they are indicative only, so compare
-the ratios.
+Each timing is reported as wall-clock and as the process' CPU time; on a shared 2-core
+machine the seconds are indicative only, so compare the ratios, measured side by side.
+``--mesh small`` (Spot subdivided once, 11 714 vertices) is for quick checks.
 """
 
 from __future__ import annotations
@@ -64,13 +65,14 @@ def bench_mesh() -> tuple[str, np.ndarray, np.ndarray]:
     return "spot, subdivided twice", v, f
 
 
-def timed(func, repeats: int) -> float:
-    best = float("inf")
+def timed(func, repeats: int) -> tuple[float, float]:
+    """The best wall-clock time of ``repeats`` calls, and the process CPU time of that call."""
+    best = (float("inf"), float("inf"))
     for _ in range(repeats):
         settle()
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         func()
-        best = min(best, time.perf_counter() - start)
+        best = min(best, (time.perf_counter() - start, time.process_time() - cpu))
     return best
 
 
@@ -94,9 +96,14 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--skip-eigen", action="store_true")
     parser.add_argument("--skip-update", action="store_true")
+    parser.add_argument("--mesh", choices=("bench", "small"), default="bench", help="the 35k mesh, or 11 714 vertices")
     args = parser.parse_args()
 
-    name, v, f = bench_mesh()
+    if args.mesh == "small":
+        m = load_mesh(TEST_MESHES / "spot.obj")
+        name, (v, f) = "spot, subdivided once", midpoint_subdivision(m.vertices, m.faces)
+    else:
+        name, v, f = bench_mesh()
     print(f"mesh: {name}, {len(v)} vertices; machine: {machine()}")
     sv, sf = sphere(3)  # warm the code paths on a small mesh
     ManifoldHarmonics(n_modes=8).bind(sv, sf)
@@ -109,8 +116,14 @@ def main() -> None:
         M = sp.diags(m).tocsc()
         bare = timed(lambda: spla.eigsh(L, k=args.modes, M=M, sigma=SHIFT, which="LM"), args.repeats)
         ours = timed(lambda: ManifoldHarmonics(n_modes=args.modes).bind(v, f), args.repeats)
-        results["eigen"] = {"modes": args.modes, "bind_s": ours, "bare_eigsh_s": bare, "ratio": ours / bare}
-        print(f"K = {args.modes}: bind {ours:.2f} s, bare eigsh {bare:.2f} s, ratio {ours / bare:.2f}")
+        results["eigen"] = {
+            "modes": args.modes, "bind_s": ours[0], "bare_eigsh_s": bare[0], "ratio": ours[0] / bare[0],
+            "bind_cpu_s": ours[1], "bare_eigsh_cpu_s": bare[1], "cpu_ratio": ours[1] / bare[1],
+        }
+        print(
+            f"K = {args.modes}: bind {ours[0]:.2f} s (CPU {ours[1]:.2f} s), bare eigsh {bare[0]:.2f} s "
+            f"(CPU {bare[1]:.2f} s), ratio {ours[0] / bare[0]:.2f} (CPU {ours[1] / bare[1]:.2f})"
+        )
 
     if not args.skip_update:
         def run(every: int):
@@ -119,12 +132,14 @@ def main() -> None:
         fixed = timed(run(0), args.repeats)
         moving = timed(run(args.every), args.repeats)
         results["update"] = {
-            "modes": args.run_modes, "steps": args.steps, "every": args.every, "fixed_s": fixed, "update_s": moving,
-            "ratio": moving / fixed,
+            "modes": args.run_modes, "steps": args.steps, "every": args.every, "fixed_s": fixed[0],
+            "update_s": moving[0], "ratio": moving[0] / fixed[0], "fixed_cpu_s": fixed[1], "update_cpu_s": moving[1],
+            "cpu_ratio": moving[1] / fixed[1],
         }
         print(
-            f"{args.steps} steps, K = {args.run_modes}: update_every={args.every} {moving:.2f} s, fixed {fixed:.2f} s, "
-            f"ratio {moving / fixed:.2f}"
+            f"{args.steps} steps, K = {args.run_modes}: update_every={args.every} {moving[0]:.2f} s "
+            f"(CPU {moving[1]:.2f} s), fixed {fixed[0]:.2f} s (CPU {fixed[1]:.2f} s), ratio {moving[0] / fixed[0]:.2f} "
+            f"(CPU {moving[1] / fixed[1]:.2f})"
         )
     print(f"wrote {write_json('manifold', results)}")
 

@@ -63,6 +63,8 @@ SHIFT = -1e-2
 MAXITER_PER_MODE = 100
 #: Relative tolerance of the eigenpairs (ARPACK's ``tol``; 0 means machine precision).
 TOLERANCE = 1e-10
+#: Subspace iterations an update of the operator tries before the full solve (about the cost of one full solve).
+UPDATE_MAX_ITERATIONS = 3
 #: Seed of the fixed vector against which each eigenvector's sign is chosen.
 SIGN_SEED = 20230607
 #: Largest distance, relative to the mesh's RMS radius, at which a point counts as a vertex in :meth:`evaluate`.
@@ -97,10 +99,70 @@ def mesh_operator(vertices: np.ndarray, faces: np.ndarray, mass: str = "voronoi"
     return sp.csc_matrix(L), m
 
 
+class ShiftedFactor:
+    """One sparse factorisation of ``L - SHIFT M``, reused by every solve of an eigen-solve.
+
+    ``L - sigma M`` with ``sigma < 0`` is symmetric positive definite, so the factorisation
+    is SuperLU's with a symmetric fill-reducing ordering (minimum degree on ``A^T + A``) and
+    diagonal pivoting: about a fifth less fill than the column ordering a general LU uses.
+
+    Parameters
+    ----------
+    L : (V, V) symmetric positive semi-definite sparse matrix.
+    m : (V,) positive masses.
+    what : the mesh, for messages.
+
+    Raises
+    ------
+    NumericalError
+        If the shifted matrix is singular, with what to change.
+    """
+
+    def __init__(self, L: sp.spmatrix, m: np.ndarray, what: str = "the mesh") -> None:
+        A = sp.csc_matrix(L - SHIFT * sp.diags(m))
+        try:
+            self._lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        except RuntimeError as exc:  # a singular factorisation
+            raise NumericalError(
+                f"the shifted operator of {what} could not be factorised ({exc}): remove its degenerate triangles "
+                "(stochshape simulate --repair) or remesh it"
+            ) from None
+        self.shape = A.shape
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        """``(L - SHIFT M)^(-1) b`` for a vector or a block of columns."""
+        return self._lu.solve(np.asarray(b, dtype=np.float64))
+
+    def operator(self) -> spla.LinearOperator:
+        """The inverse as a :class:`~scipy.sparse.linalg.LinearOperator` (``eigsh``'s ``OPinv``)."""
+        return spla.LinearOperator(self.shape, matvec=self.solve, matmat=self.solve, dtype=np.float64)
+
+
+def _fix_signs(phi: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """M-normalise each column and make it positive against a fixed generic vector of the vertex indices.
+
+    Not the largest entry, which a mirror symmetry of the mesh makes ambiguous.
+    """
+    phi = phi / np.sqrt(np.einsum("vk,v,vk->k", phi, m, phi))
+    probe = np.random.default_rng(SIGN_SEED).standard_normal(len(m))
+    return phi * np.where(probe @ phi < 0, -1.0, 1.0)
+
+
 def eigenpairs(
-    L: sp.spmatrix, m: np.ndarray, k: int, *, v0: np.ndarray | None = None, what: str = "the mesh"
+    L: sp.spmatrix,
+    m: np.ndarray,
+    k: int,
+    *,
+    v0: np.ndarray | None = None,
+    what: str = "the mesh",
+    factor: ShiftedFactor | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The ``k`` smallest eigenpairs of ``L phi = lambda diag(m) phi``, by shift-invert Lanczos.
+
+    One factorisation of ``L - SHIFT M`` (``factor``, made here if not given) serves every
+    Lanczos step. ARPACK's dense work is level-2 BLAS on ``(V, ncv)`` blocks, which extra
+    BLAS threads do not speed up (they busy-wait on a shared machine), so the solve runs on
+    one BLAS thread.
 
     Parameters
     ----------
@@ -109,6 +171,7 @@ def eigenpairs(
     k : number of pairs, ``1 <= k < V``.
     v0 : optional start vector of the Lanczos iteration (for example a previous eigenvector).
     what : the mesh, for messages.
+    factor : the factorisation of ``L - SHIFT M``, if already made.
 
     Returns
     -------
@@ -122,30 +185,126 @@ def eigenpairs(
         If the Lanczos iteration does not converge or the shifted matrix is singular; the
         message says what to change.
     """
+    from threadpoolctl import threadpool_limits
+
     M = sp.diags(m).tocsc()
-    try:
-        lam, phi = spla.eigsh(
-            L, k=k, M=M, sigma=SHIFT, which="LM", v0=v0, tol=TOLERANCE, maxiter=MAXITER_PER_MODE * max(k, 20)
-        )
-    except spla.ArpackNoConvergence as exc:
-        raise NumericalError(
-            f"the eigen-solve of {what} did not converge ({len(exc.eigenvalues)} of {k} modes): ask for fewer modes "
-            "(basis.n_modes), or remesh the surface without near-degenerate triangles"
-        ) from None
-    except RuntimeError as exc:  # a singular factorisation
-        raise NumericalError(
-            f"the shifted operator of {what} could not be factorised ({exc}): remove its degenerate triangles "
-            "(stochshape simulate --repair) or remesh it"
-        ) from None
+    with threadpool_limits(1):
+        factor = ShiftedFactor(L, m, what) if factor is None else factor
+        try:
+            lam, phi = spla.eigsh(
+                L, k=k, M=M, sigma=SHIFT, which="LM", v0=v0, tol=TOLERANCE, maxiter=MAXITER_PER_MODE * max(k, 20),
+                OPinv=factor.operator(),
+            )
+        except spla.ArpackNoConvergence as exc:
+            raise NumericalError(
+                f"the eigen-solve of {what} did not converge ({len(exc.eigenvalues)} of {k} modes): ask for fewer "
+                "modes (basis.n_modes), or remesh the surface without near-degenerate triangles"
+            ) from None
     order = np.argsort(lam, kind="stable")
-    lam, phi = lam[order], phi[:, order]
-    # M-normalise once more (ARPACK's vectors are M-orthonormal to its tolerance) and fix each sign:
-    # positive against a fixed generic vector of the vertex indices (not the largest entry, which a
-    # mirror symmetry of the mesh makes ambiguous).
-    phi = phi / np.sqrt(np.einsum("vk,v,vk->k", phi, m, phi))
-    probe = np.random.default_rng(SIGN_SEED).standard_normal(len(m))
-    phi = phi * np.where(probe @ phi < 0, -1.0, 1.0)
-    return np.maximum(lam, 0.0), phi
+    # M-normalise once more (ARPACK's vectors are M-orthonormal to its tolerance) and fix each sign.
+    return np.maximum(lam[order], 0.0), _fix_signs(phi[:, order], m)
+
+
+def _m_orthonormal(X: np.ndarray, sqrt_m: np.ndarray) -> np.ndarray:
+    """An ``M``-orthonormal basis of the columns of ``X`` (Householder QR of ``M^(1/2) X``)."""
+    Q, _ = np.linalg.qr(sqrt_m[:, None] * X)
+    return Q / sqrt_m[:, None]
+
+
+def _rayleigh_ritz(
+    L: sp.spmatrix, m: np.ndarray, Q: np.ndarray, k: int
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The Ritz pairs of ``L phi = lambda M phi`` in the span of the ``M``-orthonormal ``Q``.
+
+    Returns the Ritz vectors (all of them, increasing), the first ``k`` Ritz values, their
+    largest residual ``||L phi_i - lambda_i M phi_i||_{M^-1}`` and the target it must meet,
+    ``TOLERANCE (lambda_k - SHIFT)``.
+    """
+    H = Q.T @ (L @ Q)
+    theta, S = np.linalg.eigh(0.5 * (H + H.T))
+    X = Q @ S
+    lam = theta[:k]
+    R = L @ X[:, :k] - (m[:, None] * X[:, :k]) * lam
+    residual = float(np.sqrt(np.einsum("vk,v,vk->k", R, 1.0 / m, R)).max())
+    return X, lam, residual, TOLERANCE * (max(lam[-1], 0.0) - SHIFT)
+
+
+def update_eigenpairs(
+    L: sp.spmatrix,
+    m: np.ndarray,
+    k: int,
+    previous: np.ndarray,
+    *,
+    what: str = "the mesh",
+    guard: int | None = None,
+    max_iterations: int = UPDATE_MAX_ITERATIONS,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """The ``k`` smallest eigenpairs of ``L phi = lambda diag(m) phi``, started from nearby eigenvectors.
+
+    For an operator close to one whose eigenvectors are known (the shape a few steps
+    earlier): ``L - SHIFT M`` is factorised once, then block shift-invert subspace iterations
+    on ``k + p`` vectors (the ``previous`` ones and ``p`` fixed pseudo-random guard vectors)
+    each take ``X <- (L - SHIFT M)^(-1) M X``, ``M``-orthonormalise it and make the Rayleigh–Ritz
+    step of the generalised problem. The pairs are accepted when every residual of the first
+    ``k`` Ritz pairs is at most the full solve's tolerance on the block's scale,
+    ``||L phi_i - lambda_i M phi_i||_{M^-1} <= TOLERANCE (lambda_k - SHIFT)``. The
+    iterations run only if, from the residuals of the start vectors on the new operator and
+    the rate ``(lambda_k - SHIFT) / (lambda_{k+p+1} - SHIFT)`` (Weyl's law for
+    ``lambda_{k+p+1}``), they are expected to meet it within ``max_iterations``; otherwise,
+    or if they do not, the full shift-invert Lanczos solve (:func:`eigenpairs`) runs on the
+    same factorisation.
+
+    With ``eta_i`` the residual of a Ritz pair and ``delta_i`` the distance of its Ritz
+    value to the rest of the spectrum, an eigenvalue lies within ``eta_i^2 / delta_i`` of
+    it and the angle to its eigenvector (to its eigenspace, for a cluster) is at most
+    ``eta_i / delta_i`` (the generalised Rayleigh–Ritz bounds in the ``M`` inner product).
+
+    Parameters
+    ----------
+    L : (V, V) symmetric positive semi-definite sparse matrix.
+    m : (V,) positive masses.
+    k : number of pairs, ``1 <= k < V``.
+    previous : (V, j) start vectors, ``j >= k`` (extra ones count as guard vectors).
+    what : the mesh, for messages.
+    guard : the guard vectors ``p`` (default ``max(8, k // 4)``, at most ``V - k``).
+    max_iterations : the most subspace iterations tried before the full solve.
+
+    Returns
+    -------
+    lam : (k,) increasing eigenvalues, clipped at 0.
+    phi : (V, k) eigenvectors with ``phi^T diag(m) phi = I``, signs as :func:`eigenpairs` fixes them.
+    iterations : the subspace iterations made, or ``-1`` where the full solve gave the pairs.
+
+    Raises
+    ------
+    NumericalError
+        As :func:`eigenpairs`, if the fallback fails.
+    """
+    from threadpoolctl import threadpool_limits
+
+    V = len(m)
+    p = max(8, k // 4) if guard is None else guard
+    width = min(k + p, V - 1)
+    sqrt_m = np.sqrt(m)
+    start = np.asarray(previous, dtype=np.float64)[:, :width]
+    if start.shape[1] < width:
+        extra = np.random.default_rng(SIGN_SEED + 1).standard_normal((V, width - start.shape[1]))
+        start = np.hstack([start, extra])
+    with threadpool_limits(1):  # results independent of thread counts; threads only contend here
+        factor = ShiftedFactor(L, m, what)
+        X, lam, residual, target = _rayleigh_ritz(L, m, _m_orthonormal(start, sqrt_m), k)
+        # Subspace iteration reduces the residuals by about (lambda_k - SHIFT) / (lambda_{k+p+1} - SHIFT)
+        # per iteration; Weyl's law (lambda_j grows like j on a surface) estimates the denominator.
+        rate = (max(lam[-1], 0.0) - SHIFT) / (max(lam[-1], 0.0) * (width + 1) / k - SHIFT)
+        needed = 0.0 if residual <= target else math.log(target / residual) / math.log(rate)
+        if needed <= max_iterations:
+            for iteration in range(1, max_iterations + 1):
+                Q = _m_orthonormal(factor.solve(m[:, None] * X), sqrt_m)
+                X, lam, residual, target = _rayleigh_ritz(L, m, Q, k)
+                if residual <= target:
+                    return np.maximum(lam, 0.0), _fix_signs(X[:, :k], m), iteration
+    lam, phi = eigenpairs(L, m, k, v0=X[:, 0], what=what, factor=factor)
+    return lam, phi, -1
 
 
 def _fingerprint(vertices: np.ndarray, faces: np.ndarray) -> str:
@@ -224,7 +383,10 @@ class ManifoldHarmonics(Basis):
         """This basis on a mesh: the eigenpairs of its operator (see the module docstring).
 
         Returns a bound copy (or ``self`` if already bound to this mesh); the last binding
-        is kept, so binding the same mesh again costs nothing.
+        is kept, so binding the same mesh again costs nothing. A bound basis bound to another
+        shape of the same connectivity (an update of the operator) starts from its own
+        eigenvectors (:func:`update_eigenpairs`); its ``update_iterations`` says how
+        (subspace iterations made, ``-1`` where the full solve ran, ``0`` for a first solve).
 
         Raises
         ------
@@ -242,12 +404,13 @@ class ManifoldHarmonics(Basis):
         if cached is not None and cached.bound_to(v, f):
             return cached
         out = type(self)(**self.get_params())
-        out._attach(v, f)
+        warm = self._mesh is not None and self._mesh[1].shape == f.shape and np.array_equal(self._mesh[1], f)
+        out._attach(v, f, previous=self._phi if warm else None)
         if self._mesh is None:  # a template keeps its last binding; a bound basis keeps none (no chain of them)
             self._bound_cache = out
         return out
 
-    def _attach(self, v: np.ndarray, f: np.ndarray) -> None:
+    def _attach(self, v: np.ndarray, f: np.ndarray, previous: np.ndarray | None = None) -> None:
         report = check_mesh(v, f)
         V = len(v)
         if report.non_manifold_edges or report.non_manifold_vertices:
@@ -271,7 +434,11 @@ class ManifoldHarmonics(Basis):
         centre, R = mesh.centroid, mesh.rms_radius
         L, m = mesh_operator((v - centre) / R, f, self.mass)
         what = f"the {V}-vertex mesh"
-        lam, phi = eigenpairs(L, m, self.n_modes, v0=np.sqrt(m) / np.sqrt(m.sum()), what=what)
+        if previous is None:
+            lam, phi = eigenpairs(L, m, self.n_modes, v0=np.sqrt(m) / np.sqrt(m.sum()), what=what)
+            self.update_iterations = 0
+        else:  # the same connectivity, another shape: start from the eigenvectors of the last one
+            lam, phi, self.update_iterations = update_eigenpairs(L, m, self.n_modes, previous, what=what)
         self._mesh = (v, f, _fingerprint(v, f))
         self._R = R
         self._centre = centre
