@@ -29,7 +29,11 @@ with ``f (f - 1) = lambda_k``, so that the Bessel potential is ``(1 + lambda_k)^
 
 **Solver.** Shift-invert Lanczos (``scipy.sparse.linalg.eigsh`` with ``sigma`` slightly
 below 0, so that ``L - sigma M`` is positive definite although ``L`` is singular): one
-sparse LU factorisation, reused by every Lanczos step.
+sparse factorisation (:class:`ShiftedFactor`), reused by every Lanczos step, on one BLAS
+thread. An update of the operator (a bound basis bound to another shape of the same
+connectivity, as ``update_every`` does) first tries block shift-invert subspace
+iterations from the previous eigenvectors (:func:`update_eigenpairs`) and falls back to
+the full solve on the same factorisation when they would not meet its tolerance quickly.
 
 **Meshes.** The mesh must be manifold (no edge shared by more than two faces, no bow-tie
 vertex), without unreferenced vertices or zero-area faces, and have more vertices than
@@ -63,7 +67,7 @@ SHIFT = -1e-2
 MAXITER_PER_MODE = 100
 #: Relative tolerance of the eigenpairs (ARPACK's ``tol``; 0 means machine precision).
 TOLERANCE = 1e-10
-#: Subspace iterations an update of the operator tries before the full solve (about the cost of one full solve).
+#: Subspace iterations an update of the operator tries before the full solve (about half a full solve's cost).
 UPDATE_MAX_ITERATIONS = 3
 #: Seed of the fixed vector against which each eigenvector's sign is chosen.
 SIGN_SEED = 20230607
@@ -358,6 +362,9 @@ class ManifoldHarmonics(Basis):
         self.update_every = update_every
         self._mesh: tuple[np.ndarray, np.ndarray, str] | None = None
         self._bound_cache: ManifoldHarmonics | None = None
+        #: How the eigenpairs were found: 0 a first solve, ``n > 0`` an update in ``n`` subspace
+        #: iterations from the previous eigenvectors, -1 an update by the full solve.
+        self.update_iterations = 0
 
     @classmethod
     def with_size(cls, size: int) -> ManifoldHarmonics:
@@ -436,7 +443,6 @@ class ManifoldHarmonics(Basis):
         what = f"the {V}-vertex mesh"
         if previous is None:
             lam, phi = eigenpairs(L, m, self.n_modes, v0=np.sqrt(m) / np.sqrt(m.sum()), what=what)
-            self.update_iterations = 0
         else:  # the same connectivity, another shape: start from the eigenvectors of the last one
             lam, phi, self.update_iterations = update_eigenpairs(L, m, self.n_modes, previous, what=what)
         self._mesh = (v, f, _fingerprint(v, f))

@@ -5,7 +5,11 @@ makes the noise at time ``t`` that of the operator of the shape ``S_t`` as it is
 run is cut into epochs of ``n`` steps, and at the start of each epoch the basis is bound
 again (:meth:`Basis.bind <stochshape.basis.Basis.bind>`) to the current vertices, which
 gives new elements ``Phi_e``, new covariance eigenvalues ``lambda_e`` and the shape's
-current size ``R_e``.
+current size ``R_e``. The rebinding starts from the eigenvectors of the epoch before
+(``manifold-harmonics`` tries a few block subspace iterations from them and otherwise
+makes the full solve; see :func:`stochshape_plugins.manifold.update_eigenpairs`): either
+way the eigenpairs are those of the current operator to the solver's tolerance, and they
+depend only on the path so far.
 
 **How the coefficients carry over: in vertex space.** The process' coefficient path
 ``c(t)`` (simulated once, with the start's eigenvalues ``lambda_0``, from each path's own
