@@ -307,14 +307,15 @@ def test_every_registered_component_runs_in_a_pairwise_cover_with_its_law(regist
         assert np.all(np.isfinite(vertices)), label
         np.testing.assert_array_equal(paths[:, 0], np.broadcast_to(prepared.x0, paths[:, 0].shape), label)
         np.testing.assert_array_equal(vertices[:, 0], np.broadcast_to(v, vertices[:, 0].shape), label)
-        law = prepared.process.law(prepared.x0, prepared.times, sim.eigenvalues)
+        eigenvalues = prepared.simulator.eigenvalues  # of the basis bound to the mesh, for a basis on the mesh
+        law = prepared.process.law(prepared.x0, prepared.times, eigenvalues)
         if law is None:
             continue
         laws += 1
         z, pinned = _whitened(law, paths)
         assert pinned <= 1e-9 * max(1.0, float(np.abs(paths).max())), (label, pinned)
         K, m = z.shape
-        assert K == int(np.count_nonzero(sim.eigenvalues > 0)) and m >= 3 * P, (label, z.shape)
+        assert K == int(np.count_nonzero(eigenvalues > 0)) and m >= 3 * P, (label, z.shape)
         sums = np.sum(z * z, axis=1)
         low, high = chi2.ppf([1e-6 / (2 * K), 1 - 1e-6 / (2 * K)], m)
         bad = np.flatnonzero((sums < low) | (sums > high))
