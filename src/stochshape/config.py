@@ -43,7 +43,7 @@ __all__ = ["DEFAULT_CONFIG", "RUN_KEYS", "load_config", "merge_config", "write_c
 #: built-in blob, projected radially, in spherical harmonics up to degree 15.
 DEFAULT_CONFIG: dict[str, dict[str, Any]] = {
     "basis": {"name": "spherical-harmonics", "max_degree": 15},
-    "parameterisation": {"name": "radial"},
+    "parameterisation": {"name": "auto"},
     "covariance": {"name": "bessel", "s": 2.0, "scale": 0.05},
     "process": {"name": "brownian"},
     "run": {"shape": "builtin:blob", "steps": 100, "t_end": 1.0, "seed": 0},

@@ -59,7 +59,9 @@ from .resources import require_memory
 from .synthesis import PRECISIONS, BasisRows, BlockLayout, Synthesis, choose_method, prefetch
 from .validation import as_times, bool_parameter, int_parameter, real_parameter
 
-__all__ = ["Simulator", "PreparedRun", "Trajectory", "ShapeFrame", "run_config", "PATH_BLOCK", "NOISE_BLOCK"]
+__all__ = [
+    "Simulator", "PreparedRun", "Trajectory", "ShapeFrame", "run_config", "fold_remedy", "PATH_BLOCK", "NOISE_BLOCK"
+]
 
 #: Paths are simulated in blocks of at most this many, and of at most
 #: :data:`NOISE_BLOCK` normal draws, to bound the memory of the noise.
@@ -340,6 +342,35 @@ class PreparedRun:
         )
 
 
+def fold_remedy(vertices: np.ndarray, faces: np.ndarray) -> str:
+    """What to do about a map of this mesh that folds, as a clause of a message.
+
+    A closed genus-0 mesh has bijective maps (``auto`` picks one); a mesh with a handle or a
+    hole has none, and the remedy is the basis of the mesh itself, which needs no map.
+    """
+    from .meshcheck import GenusError, OpenMeshError, check_mesh
+
+    problems = check_mesh(vertices, faces).problems("a bijective map to the sphere")
+    if not problems:
+        return (
+            "map the mesh with --parameterisation auto (the first bijective map of radial, conformal and "
+            "area-preserving; area-preserving is bijective on every closed genus-0 mesh)"
+        )
+    cls, message = problems[0]
+    if cls in (GenusError, OpenMeshError):
+        return (
+            f"no map to the sphere is bijective here ({_the(message.split(';')[0])}): use --basis manifold-harmonics, "
+            "the basis of the mesh itself, which needs no map"
+        )
+    problem, _, fix = message.partition(";")
+    return f"the bijective maps refuse this mesh ({_the(problem)}){';' if fix else ''}{fix}"
+
+
+def _the(problem: str) -> str:
+    """``"mesh has ..."`` as ``"the mesh has ..."``, for a clause inside a sentence."""
+    return "the " + problem if problem.startswith("mesh ") else problem
+
+
 class _Known:
     """A value computed before pickling: ``_Known(v)() is v``."""
 
@@ -505,7 +536,7 @@ class Simulator:
             return
         what = smap.folding.replace("the map", f"the {self.parameterisation.name!r} map", 1)
         what += ", so it is not a bijection of the mesh onto the sphere"
-        remedy = "map the mesh with --parameterisation area-preserving (bijective on closed genus-0 meshes)"
+        remedy = fold_remedy(smap.vertices, smap.faces)
         if inverted and not allow_folds:
             raise FoldedMapError(
                 f"{what}, and this run encodes the mesh's shape through it; {remedy}, or accept the folds with "
