@@ -4,8 +4,8 @@ Writes two PNG files into an output folder (default ``out/localised``)::
 
     .venv/bin/python examples/localised_noise.py [OUT] [--mesh PATH] [--seed N] [--steps N] [--level J]
 
-* ``localised_noise.png``: two rows of a Brownian motion of the mesh (radial projection,
-  additive rule), five frames from ``t = 0`` to ``t = 1``. Top: ``healpix-haar`` with the
+* ``localised_noise.png``: two rows of a Brownian motion of the mesh (the area-preserving
+  map, additive rule), five frames from ``t = 0`` to ``t = 1``. Top: ``healpix-haar`` with the
   ``localised`` covariance, whose region is the cow's head (its vertices in front of and
   above the body, covered by discs on the sphere with :func:`region_from_vertices`).
   Bottom: ``spherical-harmonics`` with the same base law (``level-decay``), scaled to the
@@ -19,8 +19,10 @@ both runs, computed exactly from the basis values (``Var v_i = t sum_k lambda_k 
 about 30 for the wavelets, 1.0 for harmonics.
 
 Haar noise is constant on each HEALPix pixel, so the head creases along pixel edges: its
-samples lie in ``H^s`` only for ``s < 1/2`` (see ``docs/wavelets.md``). The radial map of
-Spot folds in places (it is not star-shaped), which the additive rule tolerates.
+samples lie in ``H^s`` only for ``s < 1/2`` (see ``docs/wavelets.md``). The map is the
+area-preserving one: HEALPix pixels have equal areas on the sphere, so through this map they
+have equal areas on the cow, and the head keeps its share of the surface (radial projection
+folds Spot; the conformal map shrinks the head to a few pixels).
 
 The mesh is ``spot.obj`` of the shared test meshes (``../shared/data/meshes`` beside the
 project) unless ``--mesh`` names another; the head selection below fits Spot only.
@@ -44,7 +46,8 @@ DEFAULT_MESH = Path(__file__).resolve().parents[1] / "tests" / "data" / "spot.ob
 #: The base law of both runs; for harmonics its scale is recomputed (see calibrated_scale).
 BASE = {"name": "level-decay", "alpha": 2.0, "scale": 0.004, "min_level": 1}
 HARMONIC_BASIS = {"name": "spherical-harmonics", "max_degree": 15}
-PARAMETERISATION = {"name": "radial", "update": "additive"}
+#: Equal-area pixels on the sphere are equal areas of the cow (see the module docstring).
+PARAMETERISATION = {"name": "area-preserving"}
 #: Spot is y-up with its head towards -z; the renderer stands it up by itself (it stands on
 #: its hooves). Azimuth 0 looks from +z when y is up, so -55 degrees shows the head from the front left.
 VIEW = (15.0, -55.0)

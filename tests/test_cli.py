@@ -149,8 +149,12 @@ def test_the_default_run_moves_every_mesh_visibly(mesh, closed_mesh_name):
     """With no options, the RMS displacement at t = 1 is 1-10 % of the bounding-box diagonal, whatever the units."""
     from stochshape import Simulator
 
-    sim = Simulator.from_config({})
-    for name in (closed_mesh_name, "bob.obj"):
+    sims = {
+        closed_mesh_name: Simulator.from_config({}),
+        # genus 1: no map to the sphere is bijective, so the default refuses Bob; radial maps it with folds
+        "bob.obj": Simulator.from_config({"parameterisation": {"name": "radial"}}),
+    }
+    for name, sim in sims.items():
         m = mesh(name)
         rms = expected_rms_displacement(sim, m)
         assert 0.01 < rms / m.diagonal < 0.10, (name, rms / m.diagonal)
@@ -161,21 +165,22 @@ def test_the_default_command_moves_a_mesh_in_any_units(mesh, tmp_path, capsys):
     big = tmp_path / "big.obj"
     write_obj(big, 658.0 * m.vertices, m.faces)
     assert main(["simulate", str(big), "--no-render", "--out", str(tmp_path / "run")]) == 0
-    assert "folds 678 of 5856 triangles" in capsys.readouterr().err  # radial projection folds Spot: said on stderr
+    assert "fold" not in capsys.readouterr().err  # the default map, auto, takes the conformal map of Spot
     moved = load(tmp_path / "run").vertices[...]
     rms = np.sqrt(((moved[-1] - moved[0]) ** 2).sum(axis=1).mean())
     assert 0.005 < rms / (658.0 * m.diagonal) < 0.2
 
 
 def test_a_run_that_inverts_a_folded_map_is_refused_unless_allowed(mesh_file, tmp_path, capsys):
-    args = ["simulate", str(mesh_file("spot.obj")), "--process", "ou", "--steps", "2", "--no-render"]
+    args = ["simulate", str(mesh_file("spot.obj")), "--parameterisation", "radial", "--process", "ou", "--steps", "2",
+            "--no-render"]
     assert main([*args, "--out", str(tmp_path / "a")]) == 1
     err = capsys.readouterr().err
     assert one_line_error(err) == (
         "stochshape: error: the 'radial' map folds 678 of 5856 triangles, so it is not a bijection of the mesh onto "
-        "the sphere, and this run encodes the mesh's shape through it; map the mesh with --parameterisation "
-        "area-preserving (bijective on closed genus-0 meshes), or accept the folds with --allow-folds "
-        "(allow_folds=True)"
+        "the sphere, and this run encodes the mesh's shape through it; map the mesh with --parameterisation auto "
+        "(the first bijective map of radial, conformal and area-preserving; area-preserving is bijective on every "
+        "closed genus-0 mesh), or accept the folds with --allow-folds (allow_folds=True)"
     )
     assert not (tmp_path / "a").exists()
     assert main([*args, "--allow-folds", "--out", str(tmp_path / "b")]) == 0

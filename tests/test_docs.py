@@ -14,11 +14,12 @@ import re
 import shlex
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import pytest
 
-from stochshape import Registry, Simulator
+from stochshape import FoldWarning, Registry, Simulator
 from stochshape.config import load_config
 from stochshape.hookspecs import HOOKS
 
@@ -43,7 +44,7 @@ def commands(body: str) -> list[str]:
     return out
 
 
-def run_command(line: str, cwd: Path) -> None:
+def run_command(line: str, cwd: Path) -> str:
     args = shlex.split(line)
     if args[0] == "stochshape":
         args = [sys.executable, "-m", "stochshape.cli", *args[1:], "--quiet"] if len(args) > 1 else args
@@ -53,6 +54,12 @@ def run_command(line: str, cwd: Path) -> None:
         raise AssertionError(f"documented command {line!r} is neither stochshape nor python; mark it not run")
     proc = subprocess.run(args, cwd=cwd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, f"{line!r} failed:\n{proc.stderr[-2000:]}"
+    return proc.stderr
+
+
+def fold_warnings(stderr: str) -> list[str]:
+    """The lines of a command's standard error that warn of a map that folds."""
+    return [line for line in stderr.splitlines() if "FoldWarning" in line or re.search(r"warning: .*\bfolds\b", line)]
 
 
 @pytest.fixture
@@ -66,15 +73,20 @@ def workspace(tmp_path):
 def test_every_command_and_snippet_runs(page, workspace, monkeypatch):
     monkeypatch.chdir(workspace)
     namespace: dict = {}
+    first_page = page.name == "README.md"  # its commands run without a fold warning on the meshes they name
     for lang, body, reason in blocks(page):
         if reason is not None:
             assert len(reason.strip()) > 10, f"{page.name}: say why a block is not run"
             continue
         if lang == "bash":
             for line in commands(body):
-                run_command(line, workspace)
+                stderr = run_command(line, workspace)
+                assert not (first_page and fold_warnings(stderr)), f"{line!r} warned: {fold_warnings(stderr)}"
         elif lang == "python":
-            exec(compile(body, f"{page.name} snippet", "exec"), namespace)  # noqa: S102 - the docs' own code
+            with warnings.catch_warnings():
+                if first_page:
+                    warnings.simplefilter("error", FoldWarning)
+                exec(compile(body, f"{page.name} snippet", "exec"), namespace)  # noqa: S102 - the docs' own code
         elif lang == "toml" and re.search(r"^\[(basis|parameterisation|covariance|process)\]", body, re.M):
             path = workspace / "snippet.toml"
             path.write_text(body)

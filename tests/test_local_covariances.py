@@ -227,6 +227,7 @@ def test_localised_noise_stays_on_the_cows_head(mesh, registry):
     assert abs(sample[outside].mean() / exact[outside].mean() - 1) < tol
 
 
+@pytest.mark.slow  # the area-preserving map of Spot
 def test_localised_noise_example_writes_its_pictures(tmp_path, capsys):
     from PIL import Image
 

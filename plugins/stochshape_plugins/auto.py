@@ -105,6 +105,8 @@ class Auto(Parameterisation):
     """
 
     name: ClassVar[str] = "auto"
+    #: It only chooses among other maps: a comparison of maps (:mod:`stochshape.compare`) leaves it out.
+    selector: ClassVar[bool] = True
     check_params = ({}, {"maps": ["radial", "area-preserving"]})
     invalid_params = (
         {"maps": []},
@@ -205,7 +207,7 @@ class Auto(Parameterisation):
 
 def _first_clause(exc: Exception) -> str:
     """The first clause of an error's message, without the remedy."""
-    return str(exc).split(";")[0].split(". ")[0].rstrip(".")
+    return str(exc).split(";")[0].split(". ")[0].split(": ")[0].rstrip(".")
 
 
 @hookimpl

@@ -220,14 +220,16 @@ class MeshReport:
                 OpenMeshError,
                 f"mesh has {self.boundary_loops} boundary loop(s) ({self.boundary_edges} boundary edges); "
                 f"{purpose} needs a closed surface: fill the holes (e.g. trimesh.repair.fill_holes, or a "
-                "watertight remesh), or use a parameterisation that accepts open meshes (radial)",
+                "watertight remesh), or use --basis manifold-harmonics, the basis of the mesh itself, which needs "
+                "no map",
             ))
         elif self.genus is not None and self.genus != 0:
             out.append((
                 GenusError,
                 f"mesh has genus {self.genus} (Euler characteristic {self.euler_characteristic}); "
                 f"{purpose} needs a genus-0 surface (a topological sphere): close the handles "
-                "(a genus-reducing remesh), or use a parameterisation that accepts any topology (radial)",
+                "(a genus-reducing remesh), or use --basis manifold-harmonics, the basis of the mesh itself, which "
+                "needs no map",
             ))
         return out
 
