@@ -112,8 +112,12 @@ def test_a_folding_map_is_measured_when_folds_are_allowed():
                                     surface_samples=200)
     assert by(result.rows, parameterisation="radial", K=4)
     assert not by(result.skipped, parameterisation="radial")
-    # the maps of closed genus-0 surfaces refuse the torus: every other registered map
-    refusing = sorted(set(Registry().names("parameterisation")) - {"radial"})
+    # the maps of closed genus-0 surfaces refuse the torus: every other registered map but auto, which only
+    # chooses among them
+    reg = Registry()
+    maps = {n for n in reg.names("parameterisation") if not getattr(reg.get("parameterisation", n), "selector", False)}
+    assert "auto" in reg.names("parameterisation") and "auto" not in maps
+    refusing = sorted(maps - {"radial"})
     assert sorted(s.parameterisation for s in result.skipped) == refusing
     assert {s.cause for s in result.skipped} == {"map-refused"}
 

@@ -55,7 +55,7 @@ def _on_a_terminal(args, cwd):
 def test_simulate_names_its_stages_on_a_terminal_and_not_with_quiet(tmp_path):
     args = ["simulate", "--steps", "3", "--set", "basis.max_degree=3", "--size", "32"]
     shown = _on_a_terminal([*args, "--out", str(tmp_path / "a")], tmp_path)
-    assert "mapping 2562 vertices to the sphere (radial)" in shown and "rendering" in shown
+    assert "mapping 2562 vertices to the sphere (auto)" in shown and "rendering" in shown
     quiet = _on_a_terminal([*args, "--quiet", "--out", str(tmp_path / "b")], tmp_path)
     assert "mapping" not in quiet and "rendering" not in quiet and "\r" not in quiet
 

@@ -295,12 +295,13 @@ def test_folds_are_refused_where_the_map_is_inverted_and_reported_elsewhere():
     v, f = sphere(3)
     v = v.copy()
     v[: len(v) // 2] *= -0.2  # push half the sphere through the centre: radial projection folds it
-    ou = Simulator.from_config({**SMALL, "process": {"name": "ou"}})
+    radial = {**SMALL, "parameterisation": {"name": "radial"}}  # auto, the default, would map it bijectively
+    ou = Simulator.from_config({**radial, "process": {"name": "ou"}})
     with pytest.raises(FoldedMapError, match=r"the 'radial' map folds \d+ of 1280 triangles.*--allow-folds"):
         ou.run(v, f, steps=2)
     with pytest.warns(FoldWarning, match="encoded through it as allowed"):
         ou.run(v, f, steps=2, allow_folds=True)
-    bm = Simulator.from_config(SMALL)
+    bm = Simulator.from_config(radial)
     with pytest.warns(FoldWarning, match="folded parts move with the noise of other parts"):
         traj = bm.run(v, f, steps=2)
     with pytest.raises(FoldedMapError):

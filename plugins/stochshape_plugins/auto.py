@@ -155,11 +155,13 @@ class Auto(Parameterisation):
         """
         reasons: list[str] = []
         last: tuple[str, SphericalMap] | None = None
+        checked = False
         for i, param in enumerate(self._candidates):
-            if i and param.name != "radial":
+            if i and param.name != "radial" and not checked:  # a map of closed genus-0 surfaces comes next
                 refusal = self._refusal(vertices, faces, reasons)
                 if refusal is not None:
                     raise refusal
+                checked = True
             try:
                 smap = param.fit(vertices, faces)
             except FoldedMapError as exc:
@@ -175,7 +177,7 @@ class Auto(Parameterisation):
                 return ChosenMap.of(smap, param.name, "; ".join(reasons))
             reasons.append(folding.replace("the map", param.name, 1))
             last = (param.name, smap)
-        refusal = self._refusal(vertices, faces, reasons)
+        refusal = None if checked else self._refusal(vertices, faces, reasons)
         if refusal is not None:
             raise refusal
         if last is None:
@@ -186,14 +188,14 @@ class Auto(Parameterisation):
         return ChosenMap.of(last[1], last[0], "; ".join(reasons) + f"; {last[0]} kept, though it folds")
 
     def _refusal(self, vertices: np.ndarray, faces: np.ndarray, reasons: list[str]) -> MeshError | None:
-        """The error for a mesh that no map to the sphere takes bijectively, or ``None``."""
-        problems = check_mesh(vertices, faces).problems("a bijective map to the sphere")
-        if not problems:
-            return None
-        cls, message = problems[0]
-        if cls in (GenusError, OpenMeshError):
-            return self._intrinsic_error(cls, reasons, message.split(";")[0])
-        return cls(message)
+        """The error for a mesh with a handle or a hole (no bijective map to the sphere), or ``None``.
+
+        Other defects are left to the maps, whose errors name their fixes.
+        """
+        for cls, message in check_mesh(vertices, faces).problems("a bijective map to the sphere"):
+            if cls in (GenusError, OpenMeshError):
+                return self._intrinsic_error(cls, reasons, message.split(";")[0])
+        return None
 
     @staticmethod
     def _intrinsic_error(cls: type[MeshError], reasons: list[str], problem: str) -> MeshError:
