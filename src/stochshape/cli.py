@@ -93,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
         description=(
             "Simulate a shape's stochastic evolution. With no shape and no options: a Q-Wiener process "
             f"with a Bessel covariance on {DEFAULT_CONFIG['run']['shape']}, spherical harmonics up to degree "
-            f"{DEFAULT_CONFIG['basis']['max_degree']}, radial projection, "
+            f"{DEFAULT_CONFIG['basis']['max_degree']}, the map auto (the first bijective map; radial here), "
             f"{DEFAULT_CONFIG['run']['steps']} steps to t = {DEFAULT_CONFIG['run']['t_end']}, seed 0."
         ),
     )
