@@ -201,7 +201,7 @@ def test_genus_one_and_open_meshes_are_rejected(mesh):
     with pytest.raises(GenusError, match="genus 1"):
         Conformal().fit(v, f)
     v, f = holed_sphere(holes=5)
-    with pytest.raises(OpenMeshError, match="5 boundary loop.*fill the holes.*radial"):
+    with pytest.raises(OpenMeshError, match="5 boundary loop.*fill the holes.*--basis manifold-harmonics"):
         Conformal(method="cmcf").fit(v, f)
 
 

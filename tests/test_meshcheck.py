@@ -222,7 +222,7 @@ def test_shared_closed_meshes_pass(mesh, closed_mesh_name):
 
 def test_bob_is_rejected_for_its_genus(mesh):
     v, f = mesh("bob.obj")
-    with pytest.raises(GenusError, match=r"genus 1 \(Euler characteristic 0\).*radial"):
+    with pytest.raises(GenusError, match=r"genus 1 \(Euler characteristic 0\).*--basis manifold-harmonics"):
         check_mesh(v, f, closed_genus0=True, purpose="the conformal parameterisation")
 
 
@@ -230,7 +230,7 @@ def test_a_mesh_with_holes_is_rejected_as_open():
     v, f = holed_sphere(holes=5)
     r = check_mesh(v, f)
     assert (r.boundary_loops, r.euler_characteristic, r.genus) == (5, -3, 0)
-    with pytest.raises(OpenMeshError, match="5 boundary loop.*fill the holes.*radial"):
+    with pytest.raises(OpenMeshError, match="5 boundary loop.*fill the holes.*--basis manifold-harmonics"):
         check_mesh(v, f, closed_genus0=True)
 
 
