@@ -211,3 +211,16 @@ def test_the_readme_check_sees_a_fold_warning(mesh_file, tmp_path, capsys):
     assert len(fold_warnings(err)) == 1
     assert fold_warnings("x.py:3: FoldWarning: the 'radial' map folds 1 of 2 triangles\n")
     assert not fold_warnings("skipped torus / radial: no map\n")
+
+
+def test_fitting_meshes_of_a_torus_through_a_folded_map_names_manifold_harmonics(tmp_path, capsys):
+    run = tmp_path / "torus"
+    assert main(["simulate", "builtin:torus", "--parameterisation", "radial", "--set", "basis.max_degree=4",
+                 "--steps", "3", "--no-render", "--quiet", "--out", str(run)]) == 0
+    assert main(["export", str(run), "--format", "obj"]) == 0
+    config = tmp_path / "radial.toml"
+    config.write_text('[basis]\nname = "spherical-harmonics"\nmax_degree = 4\n[parameterisation]\nname = "radial"\n')
+    capsys.readouterr()
+    assert main(["fit", str(run / "meshes-obj"), "--config", str(config), "--out", str(tmp_path / "fit")]) == 1
+    err = one_line(capsys.readouterr().err)
+    assert "folds" in err and "--basis manifold-harmonics" in err and "area-preserving" not in err

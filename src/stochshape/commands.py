@@ -31,7 +31,7 @@ from .record import check_record, make_record
 from .registry import Registry
 from .resources import require_disk
 from .runfolder import RunFolder
-from .simulator import Simulator, run_arguments
+from .simulator import Simulator, fold_remedy, run_arguments
 from .store import ARRAYS, SUMMARY, create_store, load, write_description
 
 __all__ = ["simulate_command", "export_command", "fit_command"]
@@ -255,7 +255,7 @@ def _fit_data(args: argparse.Namespace, registry: Registry):
     sequence = encode_sequence(np.stack([m.vertices for m in meshes]), faces, np.array(times), simulator=sim)
     if sequence.map.folding is not None and not args.allow_folds:
         raise FoldedMapError(
-            f"{sequence.map.folding}, so the frames cannot be encoded through it; choose a bijective "
-            "parameterisation in --config (area-preserving, conformal), or accept the folds with --allow-folds"
+            f"{sequence.map.folding}, so the frames cannot be encoded through it; "
+            f"{fold_remedy(meshes[0].vertices, faces)} (in --config), or accept the folds with --allow-folds"
         )
     return sequence.coefficients, sequence.times, sim.basis.bind(meshes[0].vertices, faces), config["covariance"]
