@@ -12,7 +12,7 @@ from conftest import CLOSED_GENUS0, mesh_path
 from stochshape import FoldWarning, Registry, Simulator
 from stochshape.cli import main
 from stochshape.config import DEFAULT_CONFIG
-from stochshape.errors import FoldedMapError, InvalidParameterError, MeshError
+from stochshape.errors import FoldedMapError, InvalidParameterError
 from stochshape.meshcheck import GenusError, OpenMeshError
 from stochshape.shapes import torus
 from stochshape.simulator import fold_remedy

@@ -337,7 +337,11 @@ def test_docs_page_shows_every_figure_and_config():
     page = (ROOT / "docs" / "paper_figures.md").read_text(encoding="utf-8")
     pictures = sorted((ROOT / "docs" / "figures").glob("*.png"))
     shown = set(re.findall(r"\]\(figures/([^)]+\.png)\)", page))
-    assert shown == {p.name for p in pictures}
+    elsewhere = {  # pictures of other pages (the model's correlation figure)
+        name for other in (ROOT / "docs").glob("*.md") if other.name != "paper_figures.md"
+        for name in re.findall(r"\]\(figures/([^)]+\.png)\)", other.read_text(encoding="utf-8"))
+    }
+    assert shown == {p.name for p in pictures} - elsewhere
     for name in pf.FIGURES:
         assert f"figures/{name}.png" in page, name
     for config in pf.config_names():
