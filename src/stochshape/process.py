@@ -210,6 +210,8 @@ class Process(Component, abc.ABC):
             raise InputError(
                 f"{self.describe()} has amplitude {self.amplitude}=0: its law has no density; give a positive value"
             )
+        if covariance is None:
+            raise InputError("no coefficient paths were given: pass paths of shape (P, T+1, K, 3) with P >= 1")
         return gaussian_statistics(means, covariance / (a * a), paths)
 
     def log_likelihood(self, paths: np.ndarray, times: np.ndarray, eigenvalues: np.ndarray) -> float:
@@ -276,7 +278,8 @@ class Process(Component, abc.ABC):
         ``rng`` is a generator, or a seed (then the path equals path 0 of an ensemble run
         with that seed).
         """
-        return self.simulate_paths(x0, times, eigenvalues, [as_generator(rng)])[0]
+        paths: np.ndarray = self.simulate_paths(x0, times, eigenvalues, [as_generator(rng)])[0]
+        return paths
 
     def simulate_paths(
         self,
@@ -293,7 +296,9 @@ class Process(Component, abc.ABC):
             noise[p] = rng.standard_normal(shape)
         return self.drive(x, t, lam, noise)
 
-    def validate(self, x0, times, eigenvalues) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def validate(
+        self, x0: np.ndarray, times: np.ndarray, eigenvalues: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Check and convert ``(eigenvalues, x0, times)``; raises :class:`~stochshape.errors.InputError`."""
         lam = as_eigenvalues(eigenvalues)
         x = as_coefficients(x0, lam.size, "x0")
