@@ -42,6 +42,7 @@ from .component import KINDS, Component
 from .covariance import Covariance
 from .errors import (
     ConfigError,
+    DistortionWarning,
     DuplicateComponentError,
     FoldedMapError,
     FoldWarning,
@@ -108,13 +109,15 @@ from .validation import (
 )
 
 if TYPE_CHECKING:  # what type checkers see of the names imported on first access
-    from .meshcheck import MeshReport, check_mesh
+    from .meshcheck import GenusError, MeshReport, OpenMeshError, check_mesh
     from .testing import CheckReport, CheckSkipped, check_component, parametrize_with_checks
 
 #: Names imported on first access, with the module that holds each (both load scipy).
 _LAZY: dict[str, str] = {
     "check_mesh": "meshcheck",
     "MeshReport": "meshcheck",
+    "GenusError": "meshcheck",
+    "OpenMeshError": "meshcheck",
     "check_component": "testing",
     "parametrize_with_checks": "testing",
     "CheckReport": "testing",
@@ -167,6 +170,7 @@ __all__ = [
     "hookimpl",
     # errors and warnings
     "ConfigError",
+    "DistortionWarning",
     "DuplicateComponentError",
     "FoldWarning",
     "FoldedMapError",
@@ -225,6 +229,8 @@ __all__ = [
     "blob",
     "builtin",
     "check_mesh",
+    "GenusError",
+    "OpenMeshError",
     "ellipsoid",
     "load_mesh",
     "load_shape",
