@@ -8,15 +8,28 @@ side, each fitted through the registry with its default parameters:
 * **radial**: radial projection from the area-weighted centroid;
 
 and reports seconds (best of ``--repeats``, the repeats of the three maps interleaved so that
-they see the same load), flipped triangles, the mean angle error (degrees) and the mean
-``|log(area ratio)|`` from :func:`stochshape.quality.map_quality`, as a Markdown table.
+they see the same load; wall-clock and CPU time of this process), flipped triangles, the mean
+angle error (degrees) and the mean ``|log(area ratio)|`` from
+:func:`stochshape.quality.map_quality`, with chord-triangle and with spherical (solid-angle)
+areas, as a Markdown table.
+
+``--scale`` times the area-preserving map alone on the two scan-size meshes instead:
+
+* ``hand_closed x4``: the shared ``hand_closed.obj`` after one midpoint subdivision
+  (``trimesh.remesh.subdivide``), 31 966 vertices;
+* ``blob-7``: the built-in blob at 7 subdivisions (``stochshape.shapes.blob(7)``), an icosphere
+  of 163 842 vertices with a smooth radial bump field.
+
+``--conformal-weights 0,0.1,0.3`` runs the area-preserving map alone once per weight (the
+trade-off table of docs/parameterisations.md).
 
 Run on demand, not part of the test suite::
 
     .venv/bin/python benchmarks/bench_area_preserving.py [--repeats 3] [--meshes spot,scorpion] [--json out.json]
+    .venv/bin/python benchmarks/bench_area_preserving.py --scale [--repeats 1]
+    .venv/bin/python benchmarks/bench_area_preserving.py --conformal-weights 0,0.1,0.3 --repeats 1
 
-Timings are wall-clock on whatever machine runs it; on a shared 2-core machine they are
-indicative only.
+On a shared 2-core machine wall-clock timings are indicative only; CPU time is steadier.
 """
 
 from __future__ import annotations
@@ -27,8 +40,11 @@ import time
 import warnings
 from pathlib import Path
 
+import numpy as np
+
 from stochshape import Registry
 from stochshape.meshio import load_mesh
+from stochshape.shapes import blob
 
 MESH_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"
 CLOSED_GENUS0 = ["spot", "blub", "bunny_closed", "armadillo", "hand_closed", "goathead", "human_man", "scorpion",
@@ -36,35 +52,73 @@ CLOSED_GENUS0 = ["spot", "blub", "bunny_closed", "armadillo", "hand_closed", "go
 MAPS = ("area-preserving", "conformal", "radial")
 
 
+def scale_meshes() -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The two scan-size meshes of ``--scale`` (see the module's notes)."""
+    import trimesh
+
+    v, f = load_mesh(MESH_DIR / "hand_closed.obj")
+    return {"hand_closed x4": trimesh.remesh.subdivide(v, f), "blob-7": blob(7)}
+
+
+def timed_fit(p, v: np.ndarray, f: np.ndarray):
+    """Fit ``p`` to the mesh; returns the map, wall-clock and CPU seconds."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        start, cpu = time.perf_counter(), time.process_time()
+        smap = p.fit(v, f)
+        return smap, time.perf_counter() - start, time.process_time() - cpu
+
+
+HEADER = ("| mesh | V | map | flips | mean angle error (deg) | mean abs log area ratio, chord | ... spherical | "
+          "wall s | CPU s |\n|---|---:|---|---:|---:|---:|---:|---:|---:|")
+
+
+def report(mesh: str, n: int, name: str, smap, wall: float, cpu: float, rows: list) -> None:
+    q = smap.quality
+    rows.append({"mesh": mesh, "vertices": n, "map": name, "flips": q.n_flipped, "bijective": q.bijective,
+                 "angle_mean": q.angle_mean, "area_log_mean": q.area_log_mean,
+                 "area_log_mean_spherical": q.area_log_mean_spherical, "seconds": wall, "cpu_seconds": cpu})
+    print(f"| {mesh} | {n} | {name} | {q.n_flipped} | {q.angle_mean:.2f} | {q.area_log_mean:.3f} | "
+          f"{q.area_log_mean_spherical:.3f} | {wall:.2f} | {cpu:.2f} |", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--meshes", default=",".join(CLOSED_GENUS0))
+    parser.add_argument("--scale", action="store_true", help="the area-preserving map on the scan-size meshes")
+    parser.add_argument("--conformal-weights", help="comma-separated conformal weights of the area-preserving map")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     registry = Registry()
-    maps = {name: registry.create("parameterisation", name) for name in MAPS}
-    rows = []
-    print("| mesh | V | map | flips | mean angle error (deg) | mean abs log area ratio | seconds |")
-    print("|---|---:|---|---:|---:|---:|---:|")
-    for mesh in args.meshes.split(","):
-        v, f = load_mesh(MESH_DIR / f"{mesh}.obj")
-        best = {name: float("inf") for name in MAPS}
-        result = {}
-        for _ in range(args.repeats):
-            for name, p in maps.items():
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    start = time.perf_counter()
-                    result[name] = p.fit(v, f)
-                    best[name] = min(best[name], time.perf_counter() - start)
-        for name in MAPS:
-            q = result[name].quality
-            row = {"mesh": mesh, "vertices": len(v), "map": name, "flips": q.n_flipped, "bijective": q.bijective,
-                   "angle_mean": q.angle_mean, "area_log_mean": q.area_log_mean, "seconds": best[name]}
-            rows.append(row)
-            print(f"| {mesh} | {len(v)} | {name} | {q.n_flipped} | {q.angle_mean:.2f} | {q.area_log_mean:.3f} | "
-                  f"{best[name]:.2f} |", flush=True)
+    rows: list = []
+    print(HEADER)
+    if args.scale or args.conformal_weights:
+        weights = [float(w) for w in args.conformal_weights.split(",")] if args.conformal_weights else [None]
+        meshes = scale_meshes() if args.scale else {m: load_mesh(MESH_DIR / f"{m}.obj")
+                                                    for m in args.meshes.split(",")}
+        for mesh, (v, f) in meshes.items():
+            for w in weights:
+                p = registry.create("parameterisation", "area-preserving",
+                                    **({} if w is None else {"conformal_weight": w}))
+                label = "area-preserving" if w is None else f"area-preserving, conformal_weight {w:g}"
+                best = None
+                for _ in range(args.repeats):
+                    smap, wall, cpu = timed_fit(p, v, f)
+                    best = (smap, wall, cpu) if best is None or cpu < best[2] else best
+                report(mesh, len(v), label, *best, rows)
+    else:
+        maps = {name: registry.create("parameterisation", name) for name in MAPS}
+        for mesh in args.meshes.split(","):
+            v, f = load_mesh(MESH_DIR / f"{mesh}.obj")
+            best: dict = {}
+            for _ in range(args.repeats):
+                for name, p in maps.items():
+                    smap, wall, cpu = timed_fit(p, v, f)
+                    if name not in best or cpu < best[name][2]:
+                        best[name] = (smap, wall, cpu)
+            for name in MAPS:
+                report(mesh, len(v), name, *best[name], rows)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
 

@@ -186,3 +186,19 @@ def test_the_fold_count_does_not_trust_signs_within_the_rounding_of_the_triple_p
     for shift in (0.5, -0.5):
         monkeypatch.setattr(quality, "triple_products", lambda p, t: triple_products(p, t) + shift * TRIPLE_PRODUCT_ERROR)
         assert quality.orientation_report(v, faces, pts, exact_total=False)[0] == exact[0]
+
+
+def test_spherical_area_distortion_uses_solid_angles_with_the_maps_orientation():
+    v, f = sphere(2)
+    q = map_quality(v, f, v)
+    assert q.area_log_mean < 1e-12  # the chord triangles are the mesh's own
+    omega = solid_angles(v, f)
+    a = face_areas(v, f)
+    expected = float(np.abs(np.log((omega / omega.sum()) / (a / a.sum()))).mean())
+    assert 0 < q.area_log_mean_spherical == pytest.approx(expected, rel=1e-12)
+    assert q.area_log_mean_spherical < 0.05  # chord and spherical areas differ by O(size^2)
+    inward = map_quality(v, f[:, [0, 2, 1]], v)
+    assert inward.area_log_mean_spherical == pytest.approx(q.area_log_mean_spherical, rel=1e-12)
+    octahedron = np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+    faces = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    assert map_quality(octahedron, faces, octahedron).area_log_mean_spherical < 1e-12

@@ -44,6 +44,9 @@ class MapQuality:
     area_log_mean : mean ``|log(a' / a)|`` of the normalised triangle areas (each area over
         the total), a measure of area distortion (0 is area-preserving).
     area_ratio_min : the smallest normalised area ratio ``a' / a``.
+    area_log_mean_spherical : the same mean ``|log(a' / a)|`` with ``a'`` the true spherical
+        area of each triangle (its solid angle, taken with the map's orientation) instead of
+        its chord triangle's area; reversed triangles are left out of the mean.
     """
 
     n_faces: int
@@ -56,6 +59,7 @@ class MapQuality:
     beltrami_mean: float
     area_log_mean: float
     area_ratio_min: float
+    area_log_mean_spherical: float = math.nan
 
     def as_dict(self) -> dict:
         """The report as a plain dict (JSON- and TOML-friendly)."""
@@ -68,7 +72,7 @@ class MapQuality:
             f"{'bijective' if self.bijective else 'not bijective'}, "
             f"angle error mean {self.angle_mean:.2f} deg (sd {self.angle_sd:.2f}, p95 {self.angle_p95:.2f}), "
             f"mean |mu| {self.beltrami_mean:.3f}, area mean |log ratio| {self.area_log_mean:.3f} "
-            f"(min ratio {self.area_ratio_min:.2g})"
+            f"(min ratio {self.area_ratio_min:.2g}; spherical areas {self.area_log_mean_spherical:.3f})"
         )
 
 
@@ -96,6 +100,11 @@ def map_quality(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> 
         ratio = (a1 / a1.sum()) / (a0 / a0.sum())
         log_ratio = np.abs(np.log(ratio))
     finite = np.isfinite(log_ratio)
+    omega = solid_angles(points, faces)
+    omega = omega if omega.sum() >= 0 else -omega
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_sph = np.abs(np.log((omega / omega.sum()) / (a0 / a0.sum())))
+    finite_sph = np.isfinite(log_sph)
 
     mu = _beltrami(vertices, faces, points)
     return MapQuality(
@@ -109,6 +118,7 @@ def map_quality(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> 
         beltrami_mean=float(np.nanmean(mu)),
         area_log_mean=float(log_ratio[finite].mean()) if finite.any() else math.inf,
         area_ratio_min=float(np.nanmin(ratio)),
+        area_log_mean_spherical=float(log_sph[finite_sph].mean()) if finite_sph.any() else math.inf,
     )
 
 
