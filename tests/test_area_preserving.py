@@ -19,8 +19,9 @@ from stochshape_plugins.area_preserving.hierarchy import build_hierarchy
 from stochshape_plugins.area_preserving.pipeline import verify_embedding
 from stochshape_plugins.area_preserving.topology import adjacency, greedy_colouring
 
-#: The requirement on every closed genus-0 shared mesh: mean |log(area ratio)| (the quality
-#: report's ``area_log_mean``) at most 0.1.
+#: The requirement on every closed genus-0 shared mesh: mean |log(area ratio)| at most 0.1, with
+#: chord-triangle areas (the quality report's ``area_log_mean``) and with true spherical areas
+#: (``area_log_mean_spherical``).
 AREA_BOUND = 0.1
 
 #: Fewer steps for the tests of properties other than accuracy.
@@ -49,6 +50,7 @@ def test_every_closed_genus0_mesh_maps_bijectively_and_preserves_area(mesh, clos
     assert_bijective(smap, v, name)
     q = smap.quality
     assert q.area_log_mean <= AREA_BOUND, f"{name}: {q.summary()}"
+    assert q.area_log_mean_spherical <= AREA_BOUND, f"{name}: {q.summary()}"
     assert q.area_ratio_min > 0
 
 

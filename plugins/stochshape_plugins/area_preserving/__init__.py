@@ -42,8 +42,11 @@ class AreaPreserving(Parameterisation):
 
     Parameters
     ----------
-    conformal_weight : weight of the energy's conformal term, in ``[0, 1]`` (default 0.003): 0 fits
-        areas alone; larger values give better-shaped spherical triangles and less area accuracy.
+    conformal_weight : the trade-off between area and angle distortion, in ``[0, 1]`` (default
+        0.1): the weight of the energy's conformal term. 0 fits areas alone (least area
+        distortion, most angle distortion); larger values give better-shaped spherical triangles
+        for less area accuracy, within ``tolerance`` (docs/parameterisations.md tabulates its
+        effect on the shared meshes).
     iterations : the most Gauss-Newton steps of the whole map at the finest level, in ``[0, 10000]``.
     sweeps : vertex-by-vertex relaxation sweeps per level, in ``[1, 1000]``.
     tolerance : the finest level's global corrections stop once the mean ``|log(area ratio)|`` is
@@ -75,7 +78,7 @@ class AreaPreserving(Parameterisation):
         self,
         *,
         conformal_weight: float = 0.1,
-        iterations: int = 150,
+        iterations: int = 300,
         sweeps: int = 5,
         tolerance: float = 0.05,
         align: bool = True,

@@ -15,6 +15,11 @@ the lumped mass matrix of the current chord mesh. The step is scaled by 1/2, 1/4
 the scale that lowers the mean ``|rho|`` most, without making any triangle invalid (infinite
 energy), is taken; if none does, the map is left as it is.
 
+Consecutive steps may share one pair of factorisations (``factors``): the operators of the
+first step's chord mesh serve the next few, whose meshes differ little from it. Only the
+smoothing and the potential are then those of a nearby mesh; the error ``rho``, the step and its
+acceptance test are always the current map's.
+
 References: J. Moser, "On the volume elements on a manifold", Trans. Amer. Math. Soc. 120
 (1965) 286-294; M. T. Gastner, M. E. J. Newman, "Diffusion-based method for producing
 density-equalizing maps", PNAS 101(20) (2004) 7499-7504; G. P. T. Choi, C. H. Rycroft,
@@ -47,23 +52,26 @@ def log_ratios(points: np.ndarray, faces: np.ndarray, targets: np.ndarray) -> np
     return np.log(a / a.sum() / targets)
 
 
-def _solve_spd(A: sp.spmatrix, b: np.ndarray) -> np.ndarray:
-    lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-    return lu.solve(b)
+def _factor_spd(A: sp.spmatrix):
+    return spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
 
 
-def density_step(points: np.ndarray, faces: np.ndarray, energy: Energy) -> tuple[np.ndarray, float]:
+def density_step(
+    points: np.ndarray, faces: np.ndarray, energy: Energy, factors: dict | None = None
+) -> tuple[np.ndarray, float]:
     """One smooth area correction; returns the new points and their mean ``|log ratio|``.
 
     Parameters
     ----------
     points : (V, 3) unit vectors, an embedding of ``faces``; vertices used by no face stay.
     faces : (F, 3); energy : the level's energy (its targets, and the validity test).
+    factors : a dict shared by consecutive steps of the same ``faces``: empty, the step factors
+        its operators and stores them there; filled, it reuses them (see the module's notes).
     """
     used = np.unique(faces)
     if len(used) < len(points):
         local = np.searchsorted(used, faces)
-        moved, value = density_step(points[used], local, energy)
+        moved, value = density_step(points[used], local, energy, factors)
         out = points.copy()
         out[used] = moved
         return out, value
@@ -71,14 +79,19 @@ def density_step(points: np.ndarray, faces: np.ndarray, energy: Energy) -> tuple
     rho = np.log(a / a.sum() / energy.targets)
     before = float(np.abs(rho).mean())
     n = len(points)
-    L = -igl.cotmatrix(points, faces)
-    M = igl.massmatrix(points, faces, igl.MASSMATRIX_TYPE_BARYCENTRIC)
-    width2 = 2.0 * float(np.median(a))
+    if factors is None:
+        factors = {}
+    if not factors:
+        L = -igl.cotmatrix(points, faces)
+        M = igl.massmatrix(points, faces, igl.MASSMATRIX_TYPE_BARYCENTRIC)
+        width2 = 2.0 * float(np.median(a))
+        factors.update(mass=M, heat=_factor_spd(M + (SMOOTHING**2 * width2) * L), poisson=_factor_spd(L + 1e-8 * M))
+    M = factors["mass"]
     rhs = np.bincount(faces.ravel(), weights=np.repeat(rho * a / 3.0, 3), minlength=n)
-    smooth = _solve_spd(M + (SMOOTHING**2 * width2) * L, rhs)
+    smooth = factors["heat"].solve(rhs)
     b = M @ smooth
     b -= b.mean()
-    phi = _solve_spd(L + 1e-8 * M, b)
+    phi = factors["poisson"].solve(b)
     # grad phi per chord triangle, averaged (area-weighted) at the vertices, tangent to the sphere
     p0, p1, p2 = (points[faces[:, k]] for k in range(3))
     nrm = cross(p1 - p0, p2 - p0)

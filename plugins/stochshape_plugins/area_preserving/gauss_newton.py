@@ -118,6 +118,7 @@ def gauss_newton(
     *,
     iterations: int = 10,
     assembler: Assembler | None = None,
+    refactor_every: int = REFACTOR_EVERY,
     info: dict | None = None,
 ) -> np.ndarray:
     """Gauss-Newton steps on the whole map; returns the new positions (an embedding, if ``pos`` is).
@@ -129,6 +130,8 @@ def gauss_newton(
     iterations : the most steps (it stops earlier when a step gains less than
         :data:`RELATIVE_DECREASE` or no step lowers the energy).
     assembler : a cached :class:`Assembler` of ``faces``.
+    refactor_every : a new factorisation every this many steps (at least 1), the steps between
+        reusing the last one.
     info : filled with ``"steps"``: ``(energy before, energy after, step fraction)`` per step.
     """
     pos = pos.copy()
@@ -143,7 +146,7 @@ def gauss_newton(
         e0, g, H, e1, e2 = assemble(pos, energy, tau)
         if not np.isfinite(e0):
             break
-        if lu is None or it % REFACTOR_EVERY == 0:
+        if lu is None or it % refactor_every == 0:
             diag = H.diagonal()
             diag = np.where(used.repeat(2) & (diag > 0), diag, max(float(diag.max()), 1.0))
             A = (H + sp.diags(DAMPING * diag)).tocsc()
@@ -158,7 +161,7 @@ def gauss_newton(
             # vertex keeps its frame axis, so both stay close)
             g = _reframe(g, (e1, e2), frames)
         d = lu.solve(-g)
-        if frames is not None and lu is not None and it % REFACTOR_EVERY != 0:
+        if frames is not None and lu is not None and it % refactor_every != 0:
             d = _reframe(d, frames, (e1, e2))
         if not np.all(np.isfinite(d)):
             break

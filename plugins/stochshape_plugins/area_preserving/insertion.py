@@ -153,12 +153,22 @@ def centre_in_kernel(
     n = len(verts)
     normal = cross(a, b)
 
-    def barrier(p0: np.ndarray, direction: np.ndarray, step: np.ndarray) -> np.ndarray:
-        trial = unit(p0 + step[:, None] * direction)
-        dt = np.einsum("ij,ij->i", trial[owner], normal)
-        bad = np.bincount(owner, weights=(dt <= MIN_DET).astype(np.float64), minlength=n) > 0
-        val = -np.bincount(owner, weights=np.log(np.maximum(dt, 1e-300)), minlength=n)
-        return np.where(bad, np.inf, val)
+    def barrier(p0: np.ndarray, direction: np.ndarray, step: np.ndarray, sel: np.ndarray) -> np.ndarray:
+        """The barrier at ``p0 + step direction`` of the vertices ``sel`` (infinite elsewhere)."""
+        val = np.full(n, np.inf)
+        idx = np.flatnonzero(sel)
+        if len(idx) == 0:
+            return val
+        rows = sel[owner]
+        o = owner[rows]
+        trial = unit(p0[idx] + step[idx, None] * direction[idx])
+        where = np.full(n, -1)
+        where[idx] = np.arange(len(idx))
+        dt = np.einsum("ij,ij->i", trial[where[o]], normal[rows])
+        bad = np.bincount(o, weights=(dt <= MIN_DET).astype(np.float64), minlength=n) > 0
+        out = -np.bincount(o, weights=np.log(np.maximum(dt, 1e-300)), minlength=n)
+        val[idx] = np.where(bad, np.inf, out)[idx]
+        return val
 
     for _ in range(iterations):
         p0 = pos[verts]
@@ -180,7 +190,7 @@ def centre_in_kernel(
         best = f0.copy()
         accepted = np.zeros(n, dtype=bool)
         for _h in range(30):
-            fv = barrier(p0, direction, step)
+            fv = barrier(p0, direction, step, ~accepted)
             good = ~accepted & (fv < f0)
             best[good] = fv[good]
             accepted |= good
@@ -192,7 +202,7 @@ def centre_in_kernel(
             if not grow.any():
                 break
             longer = np.where(grow, 2.0 * step, step)
-            fv = barrier(p0, direction, longer)
+            fv = barrier(p0, direction, longer, grow)
             better = grow & (fv < best)
             step[better] = longer[better]
             best[better] = fv[better]

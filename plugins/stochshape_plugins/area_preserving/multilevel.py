@@ -46,6 +46,14 @@ COARSE_CONFORMAL = 0.03
 #: Gauss-Newton steps and smooth corrections per cycle at the finest level.
 CYCLE_ITERATIONS = 10
 CYCLE_DENSITY_STEPS = 3
+#: The finest level's Gauss-Newton steps factor their Hessian once every this many steps.
+FINE_REFACTOR_EVERY = 3
+#: Cycles at the finest level start without Gauss-Newton steps (smooth corrections and sweeps
+#: only, far cheaper on large meshes); Gauss-Newton steps join from the first cycle that lowers
+#: the mean |log ratio| by less than this fraction.
+SMOOTH_GAIN = 0.2
+#: The most cycles at the finest level.
+MAX_CYCLES = 40
 #: Factor by which the conformal weight falls from one cycle to the next.
 WEIGHT_DECAY = 3.0
 #: Cycles stop when one lowers the mean |log ratio| by less than this fraction.
@@ -135,30 +143,40 @@ def _finish(
 ) -> None:
     """The finest level: sweeps, then cycles of global corrections until the areas are close enough.
 
-    A cycle is up to :data:`CYCLE_ITERATIONS` Gauss-Newton steps, :data:`CYCLE_DENSITY_STEPS` smooth
-    corrections (:mod:`.density_step`) and two sweeps, with the conformal term at weight
-    ``conformal * min(1, tolerance / error)`` in the first cycle (``error`` the mean ``|log ratio|``
-    when the level starts) and a third of the previous weight in each next one (0 once it falls
-    below 3e-4): the map keeps as much conformality as the area tolerance allows. Cycles stop
-    when the mean ``|log ratio|`` is at most ``tolerance``, when a cycle without conformal term gains
-    less than :data:`MIN_GAIN`, or when ``iterations`` Gauss-Newton steps have been spent; a last
-    round of sweeps follows.
+    A cycle is :data:`CYCLE_DENSITY_STEPS` smooth corrections (:mod:`.density_step`, sharing one
+    pair of factorisations) and two sweeps, preceded, once the cycles without them gain less than
+    :data:`SMOOTH_GAIN`, by up to :data:`CYCLE_ITERATIONS` Gauss-Newton steps (one factorisation per
+    :data:`FINE_REFACTOR_EVERY` steps). The conformal term has weight ``conformal * min(1,
+    tolerance / error)`` in the first cycle (``error`` the mean ``|log ratio|`` when the level
+    starts) and a third of the previous weight in each next one (0 once it falls below 3e-4): the
+    map keeps as much conformality as the area tolerance allows. Cycles stop when the mean
+    ``|log ratio|`` is at most ``tolerance``; when a cycle with Gauss-Newton steps and without
+    conformal term gains less than :data:`MIN_GAIN`; when ``iterations`` Gauss-Newton steps have
+    been spent, or after :data:`MAX_CYCLES` cycles; ``iterations = 0`` skips them. A last round
+    of sweeps follows.
     """
     stars = Stars.of(faces, len(pos))
     relax(pos, stars, energy, max(1, sweeps // 2))
     energy.guard = FINAL_GUARD
-    assembler = Assembler(faces, len(pos))
+    assembler: Assembler | None = None
     current = float(np.abs(log_ratios(pos, faces, energy.targets)).mean())
     budget = iterations
     # far from the tolerance, start with a proportionally lighter conformal term
     weight = conformal * min(1.0, tolerance / current) if current > 0 else conformal
-    while budget > 0:
+    newton = False
+    cycles = 0
+    while budget > 0 and cycles < MAX_CYCLES and current > tolerance:
+        cycles += 1
         energy.conformal = weight
-        steps = min(CYCLE_ITERATIONS, budget)
-        budget -= steps
-        pos[:] = gauss_newton(pos, faces, energy, iterations=steps, assembler=assembler)
+        if newton:
+            steps = min(CYCLE_ITERATIONS, budget)
+            budget -= steps
+            assembler = assembler or Assembler(faces, len(pos))
+            pos[:] = gauss_newton(pos, faces, energy, iterations=steps, assembler=assembler,
+                                  refactor_every=FINE_REFACTOR_EVERY)
+        factors: dict = {}
         for _ in range(CYCLE_DENSITY_STEPS):
-            pos[:] = density_step(pos, faces, energy)[0]
+            pos[:] = density_step(pos, faces, energy, factors)[0]
         relax(pos, stars, energy, 2)
         value = float(np.abs(log_ratios(pos, faces, energy.targets)).mean())
         gained = current - value
@@ -167,6 +185,8 @@ def _finish(
             break
         if weight > 0:
             weight = weight / WEIGHT_DECAY if weight > 3e-4 else 0.0
-        elif gained < MIN_GAIN * current:
+        elif newton and gained < MIN_GAIN * current:
             break
+        if not newton and gained < SMOOTH_GAIN * (current + gained):
+            newton = True
     relax(pos, stars, energy, sweeps)

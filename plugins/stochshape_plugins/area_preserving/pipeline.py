@@ -67,7 +67,7 @@ def area_preserving_map(
     faces: np.ndarray,
     *,
     conformal_weight: float = 0.1,
-    iterations: int = 150,
+    iterations: int = 300,
     sweeps: int = 5,
     tolerance: float = 0.05,
     align: bool = True,
