@@ -31,7 +31,6 @@ import numpy as np
 from stochshape import Basis, Covariance, hookimpl
 from stochshape.validation import real_parameter
 
-
 #: The degree of the default basis (spherical harmonics) on which the noise levels agree.
 REFERENCE_DEGREE = 15
 #: The frequencies ``l + 1`` of that basis, each degree ``2 l + 1`` times.

@@ -343,7 +343,9 @@ class FractionalBrownianMotion(Process):
             try:
                 chol = np.linalg.cholesky(cov)
             except np.linalg.LinAlgError as exc:
-                raise NumericalError(f"the fBM covariance (H={H}) on this grid is not positive definite: {exc}") from None
+                raise NumericalError(
+                    f"the fBM covariance (H={H}) on this grid is not positive definite: {exc}"
+                ) from None
             z = np.linalg.solve(chol, series)  # numpy's LAPACK, as the rest of the evaluation
             per_series = np.einsum("ij,ij->j", z, z)
             logdet = 2.0 * float(np.sum(np.log(np.diag(chol))))

@@ -25,8 +25,8 @@ parameters) are in :mod:`stochshape_plugins.regions`.
 from __future__ import annotations
 
 import math
-from types import MappingProxyType
 from collections.abc import Callable, Mapping, Sequence
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np

@@ -41,7 +41,6 @@ from .store import Run, load
 from .validation import allow_code
 
 
-
 def __getattr__(name: str):
     # The fitting subpackage loads on first use (``stochshape.inference``), so that
     # ``import stochshape`` does not import scipy.optimize or matplotlib.

@@ -14,11 +14,11 @@ and exits with status 130.
 from __future__ import annotations
 
 import argparse
-import tomllib
 import json
 import signal
 import sys
 import threading
+import tomllib
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -27,11 +27,11 @@ from typing import Any
 from . import interrupts
 from .component import KINDS
 from .config import DEFAULT_CONFIG, load_config, merge_config, parse_value
-from .options import positive_int, view_angles
 from .ensemble import DEFAULT_MEMORY
 from .errors import ConfigError, StochShapeError, StochShapeWarning
 from .export import FORMATS
 from .meshio import BUILTIN_PREFIX, load_shape
+from .options import positive_int, view_angles
 from .registry import Registry
 from .resources import format_bytes
 from .synthesis import METHODS, PRECISIONS, TRANSFORM_DEGREE
@@ -152,7 +152,10 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", type=_out, default=Path(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT})")
     sim.add_argument(
         "--overwrite", action="store_true",
-        help="replace an earlier run in --out (only the files stochshape simulate wrote there; anything else is refused)",
+        help=(
+            "replace an earlier run in --out (only the files stochshape simulate wrote there; "
+            "anything else is refused)"
+        ),
     )
     _code_options(sim)
     pictures = sim.add_argument_group("pictures")
@@ -280,7 +283,8 @@ def build_parser() -> argparse.ArgumentParser:
 def _tree_options(parser: argparse.ArgumentParser, required: bool = False) -> None:
     """The options of a fit or a reconstruction on a tree."""
     parser.add_argument("--tree", type=Path, required=required, metavar="TREE.nwk",
-                        help="fit on this tree (Newick): the leaves are a folder of meshes named as them, or a tree run")
+                        help=("fit on this tree (Newick): the leaves are a folder of meshes named as them, "
+                              "or a tree run"))
     parser.add_argument("--set", dest="settings", action="append", default=[], metavar="process.KEY=VALUE",
                         help="with --tree: a process parameter (fixed in a reconstruction, a start in a fit)")
     parser.add_argument("--path", type=int, help="with --tree on a tree run of several paths: which path (default 0)")

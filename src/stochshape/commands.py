@@ -20,13 +20,13 @@ from typing import Any
 import numpy as np
 
 from . import progress as status
-from .progress import bar as _bar
-from .progress import wanted as _progress
 from .atomic import save_npz
 from .config import record_paths, shape_record
 from .ensemble import estimate_disk, run_paths
 from .errors import FoldedMapError, StochShapeError
 from .meshio import load_shape
+from .progress import bar as _bar
+from .progress import wanted as _progress
 from .record import check_record, make_record
 from .registry import Registry
 from .resources import require_disk
@@ -262,7 +262,10 @@ def fit_command(args: argparse.Namespace) -> int:
 
     registry = Registry()
     inputs = [args.run] + ([args.config] if args.config else [])
-    with RunFolder(args.out, overwrite=args.overwrite, command="fit", inputs=inputs) as folder, status.reporting(_progress(args)):
+    with (
+        RunFolder(args.out, overwrite=args.overwrite, command="fit", inputs=inputs) as folder,
+        status.reporting(_progress(args)),
+    ):
         status.stage(f"reading {args.run}")
         data, times, basis, covariance = _fit_data(args, registry)
         status.stage(f"fitting {args.process} by maximum likelihood")
@@ -331,7 +334,9 @@ def _fit_data(args: argparse.Namespace, registry: Registry):
             try:
                 time_value = float(parts[1])
             except ValueError:
-                raise StochShapeError(f"line {number} of {str(index)!r} has the time {parts[1]!r}, not a number; {fix}") from None
+                raise StochShapeError(
+                    f"line {number} of {str(index)!r} has the time {parts[1]!r}, not a number; {fix}"
+                ) from None
             if not np.isfinite(time_value) or (times and time_value <= times[-1]):
                 raise StochShapeError(
                     f"line {number} of {str(index)!r} has the time {parts[1]!r}: times must be finite and increasing"

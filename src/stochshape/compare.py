@@ -356,7 +356,10 @@ def compare_reconstruction(
                 continue
             for plan in plans:
                 if plan.basis is not None and plan.basis.domain != param.domain:
-                    reason = f"{plan.name!r} lives on the {plan.basis.domain}, the {param.name!r} map on the {param.domain}"
+                    reason = (
+                        f"{plan.name!r} lives on the {plan.basis.domain}, "
+                        f"the {param.name!r} map on the {param.domain}"
+                    )
                     skipped.append(SkippedRow(mname, "mesh", param.name, plan.name, ALL, ALL, "other-domain", reason))
                     bar.update()
                     continue

@@ -34,7 +34,9 @@ MEASURES: dict[str, str] = {
 #: * ``other-domain``: the basis and the input live on different domains (a basis of the
 #:   mesh itself and a function of the sphere, or a map to the sphere; a basis of the
 #:   sphere and the map of a mesh onto itself).
-SKIP_CAUSES: tuple[str, ...] = ("map-refused", "map-folds", "too-few-vertices", "no-size", "fit-singular", "other-domain")
+SKIP_CAUSES: tuple[str, ...] = (
+    "map-refused", "map-folds", "too-few-vertices", "no-size", "fit-singular", "other-domain",
+)
 #: Stands for every basis, budget or mode in a :class:`SkippedRow`.
 ALL = "all"
 

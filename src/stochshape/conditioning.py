@@ -398,7 +398,9 @@ class Condition:
         try:
             return cls(table["shape"], float(table["time"]), float(table.get("noise", 0.0)))
         except (TypeError, ValueError):
-            raise InvalidParameterError(f"a [[condition]] table's time and noise must be numbers, got {table!r}") from None
+            raise InvalidParameterError(
+                f"a [[condition]] table's time and noise must be numbers, got {table!r}"
+            ) from None
 
     def to_config(self) -> dict[str, Any]:
         """The ``[[condition]]`` table of this condition (a shape given as a path or name)."""
@@ -540,7 +542,9 @@ def run_conditioned(
     prepared = simulator.prepare(vertices, faces, n_paths=n_paths, **run)
     if first:
         prepared.config["run"]["first_path"] = first
-    cond = condition(prepared.process, prepared.x0, prepared.times, simulator.eigenvalues, observations_of(prepared, conds))
+    cond = condition(
+        prepared.process, prepared.x0, prepared.times, simulator.eigenvalues, observations_of(prepared, conds)
+    )
     K, T1 = simulator.basis.size, len(prepared.times)
     per_path = int(np.prod(prepared.process.noise_shape(prepared.times, K)))
     block = max(1, min(PATH_BLOCK, NOISE_BLOCK // max(per_path, 1)))
@@ -548,7 +552,9 @@ def run_conditioned(
     for a in range(0, P, block):
         b = min(a + block, P)
         rngs = path_generators(prepared.seed, b - a, start=first + a)
-        paths[a:b] = simulate_conditioned(prepared.process, prepared.x0, prepared.times, simulator.eigenvalues, cond, rngs)
+        paths[a:b] = simulate_conditioned(
+            prepared.process, prepared.x0, prepared.times, simulator.eigenvalues, cond, rngs
+        )
     traj = prepared.trajectory(paths if n_paths is not None else paths[0], first_path=first)
     traj.config["condition"] = [c.to_config() for c in conds]
     traj.conditioned = cond.law  # type: ignore[attr-defined]

@@ -34,13 +34,14 @@ from typing import Any
 
 import tomli_w
 
+from .atomic import atomic_path
 from .component import KINDS
 from .errors import ConfigError
-from .atomic import atomic_path
 from .meshio import BUILTIN_PREFIX
 
 __all__ = [
-    "DEFAULT_CONFIG", "RUN_KEYS", "load_config", "merge_config", "write_config", "shape_record", "component_files", "parse_value",
+    "DEFAULT_CONFIG", "RUN_KEYS", "load_config", "merge_config", "write_config", "shape_record", "component_files",
+    "parse_value",
 ]
 
 #: The documented default: a Q-Wiener process with a Bessel-potential covariance on the
@@ -231,7 +232,9 @@ def _check_run(run: Mapping[str, Any]) -> None:
         if not isinstance(times, (list, tuple)) or not all(
             isinstance(t, Real) and not isinstance(t, bool) and math.isfinite(t) for t in times
         ):
-            raise ConfigError(f"[run] times must be a list of finite numbers, e.g. times = [0.0, 0.5, 1.0]; got {times!r}")
+            raise ConfigError(
+                f"[run] times must be a list of finite numbers, e.g. times = [0.0, 0.5, 1.0]; got {times!r}"
+            )
 
 
 def write_config(path: str | os.PathLike, config: Mapping[str, Any]) -> None:

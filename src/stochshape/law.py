@@ -86,7 +86,8 @@ class Estimable:
     def __post_init__(self) -> None:
         if self.transform not in TRANSFORMS:
             raise InvalidParameterError(
-                f"estimable parameter {self.name!r} has transform {self.transform!r}; use one of {', '.join(TRANSFORMS)}"
+                f"estimable parameter {self.name!r} has transform {self.transform!r}; "
+                f"use one of {', '.join(TRANSFORMS)}"
             )
         if not self.lower < self.upper:
             raise InvalidParameterError(

@@ -41,7 +41,7 @@ def make_record(config: Mapping[str, Any], mesh: Mesh, registry: Registry | None
         "stochshape": __version__,
         "python": platform.python_version(),
         "numpy": np.__version__,
-        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "plugins": plugins,
         "mesh": mesh.source or "",
     }

@@ -137,7 +137,11 @@ class PictureOptions:
         if not (math.isfinite(self.fps) and 0 < self.fps <= top):
             raise InvalidParameterError(
                 f"--fps must lie in (0, {top:g}] for {self.animation}, got {self.fps:g}"
-                + ("; write an mp4 (--animation mp4) for up to 240" if self.animation == "gif" and self.fps > top else "")
+                + (
+                    "; write an mp4 (--animation mp4) for up to 240"
+                    if self.animation == "gif" and self.fps > top
+                    else ""
+                )
             )
         if self.color_by is not None and self.color_by not in COLOR_BY:
             raise InvalidParameterError(f"--color-by must be one of {', '.join(COLOR_BY)}, got {self.color_by!r}")
@@ -421,10 +425,9 @@ def render_run(
 
 def render_command(args: argparse.Namespace) -> int:
     """Run ``stochshape render RUN``: redraw a finished run's pictures without simulating."""
-    from .progress import wanted as _progress
-
     from . import progress as status
     from .ensemble import DEFAULT_MEMORY
+    from .progress import wanted as _progress
 
     options = PictureOptions.from_args(args)
     options.check(summary_only=True)  # the checks that need no run, before opening it

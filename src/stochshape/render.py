@@ -200,7 +200,9 @@ def frame_bounds(frames: Any) -> Bounds:
         try:
             parts = list(frames)
         except TypeError:
-            raise InputError(f"frames must be an array or a sequence of (V, 3) arrays, got {type(frames).__name__}")
+            raise InputError(
+                f"frames must be an array or a sequence of (V, 3) arrays, got {type(frames).__name__}"
+            ) from None
         if parts and np.ndim(parts[0]) == 1:  # one frame given as nested lists
             parts = [parts]
         pts_list = [as_points(p, f"frames[{i}]") for i, p in enumerate(parts)]
@@ -494,7 +496,9 @@ def _colorbar(
     _spaced(draw, colorbar_text(name, low, high), x1, y0 - 4, font, _ink(background))
 
 
-def _spaced(draw: ImageDraw.ImageDraw, text: str, right: int, bottom: int, font: Any, ink: tuple[int, int, int]) -> None:
+def _spaced(
+    draw: ImageDraw.ImageDraw, text: str, right: int, bottom: int, font: Any, ink: tuple[int, int, int]
+) -> None:
     """Draw ``text`` ending at ``right`` with its baseline box ending at ``bottom``, word by word.
 
     The words are placed with a gap of a third of the font's height between them: small

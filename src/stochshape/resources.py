@@ -100,7 +100,8 @@ def require_memory(needed: float, what: str, fix: str) -> None:
 
 
 def require_disk(needed: float, folder: str | os.PathLike, what: str, fix: str) -> None:
-    """Raise :class:`~stochshape.errors.ResourceError` if ``folder``'s file system has less room than ``needed`` bytes."""
+    """Raise :class:`~stochshape.errors.ResourceError` if ``folder``'s file system has less room
+    than ``needed`` bytes."""
     probe = Path(folder)
     while not probe.exists() and probe != probe.parent:
         probe = probe.parent

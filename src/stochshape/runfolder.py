@@ -30,6 +30,7 @@ alone.
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import fcntl
 import hashlib
@@ -39,7 +40,6 @@ import secrets
 import shutil
 import stat
 import tempfile
-import contextlib
 import warnings
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -423,7 +423,8 @@ class RunFolder:
             tmp.write_text(json.dumps(marker, indent=1) + "\n", encoding="utf-8")
 
     def _remove_leftovers(self) -> None:
-        """The hidden folders a killed command into this target left, known by their markers (the lock says none is alive)."""
+        """The hidden folders a killed command into this target left, known by their markers
+        (the lock says none is alive)."""
         name = self.target.name
         for leftover in [*self._parent.glob(f".{name}.tmp-*"), *self._parent.glob(f".{name}.old-*")]:
             if leftover.is_symlink() or not leftover.is_dir():
@@ -449,7 +450,7 @@ class RunFolder:
         try:
             self._write_marker({
                 "state": "complete",
-                "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+                "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
                 "files": _manifest(self.path),
             })
             old = None
@@ -460,7 +461,9 @@ class RunFolder:
             elif self.target.is_dir() and not self.target.is_symlink():
                 self.target.rmdir()
             elif os.path.lexists(self.target):
-                raise RunFolderError(f"--out {self.shown!r} was replaced by a file or link during the run; choose another --out")
+                raise RunFolderError(
+                    f"--out {self.shown!r} was replaced by a file or link during the run; choose another --out"
+                )
             os.rename(self.path, self.target)
         except BaseException:
             shutil.rmtree(self.path, ignore_errors=True)

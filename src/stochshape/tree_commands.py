@@ -16,8 +16,8 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -201,7 +201,9 @@ def _leaves(args: argparse.Namespace, tree, registry: Registry) -> _Leaves:
     if (folder / CONFIG).is_file():
         run = load(folder)
         if "nodes" not in run._group.attrs:
-            raise InputError(f"{str(folder)!r} is a run but not along a tree; give a tree run or a folder of leaf meshes")
+            raise InputError(
+                f"{str(folder)!r} is a run but not along a tree; give a tree run or a folder of leaf meshes"
+            )
         config = {k: v for k, v in run.config.items() if k in ("basis", "parameterisation", "covariance")}
         sim = Simulator.from_config(load_config(config), registry)
         nodes = run.nodes

@@ -338,7 +338,9 @@ class TreeLaw:
         """(N, 3, K) the pruning's message means, allocated once per law (a pruning writes all of it)."""
         return np.empty((len(self.tree.names), 3, self.offset.shape[1]))
 
-    def _variance_pass(self, noise: float) -> tuple[list[tuple[np.ndarray, np.ndarray, bool, np.ndarray]], float, np.ndarray]:
+    def _variance_pass(
+        self, noise: float
+    ) -> tuple[list[tuple[np.ndarray, np.ndarray, bool, np.ndarray]], float, np.ndarray]:
         """The data-free half of the pruning, per height: ``1/s``, the gains, whether they are 1, and ``1/J``.
 
         The message variances do not depend on the leaves' values, only on the law and the
@@ -477,7 +479,9 @@ def tree_law(process: Process, tree: Tree | str, x0: Any, eigenvalues: Any, *, c
         var[c] = np.maximum(C22 - b * C12, 0.0)
         if start_free:
             other = moved[ic] - b[..., None] * moved[ip]
-            start_free = bool(np.allclose(other, offset[c], rtol=1e-9, atol=1e-9 * (1.0 + float(np.max(np.abs(offset[c]))))))
+            start_free = bool(
+                np.allclose(other, offset[c], rtol=1e-9, atol=1e-9 * (1.0 + float(np.max(np.abs(offset[c])))))
+            )
     return TreeLaw(tr, offset, gain, var, root_mean, root_var, start_free)
 
 
@@ -496,7 +500,9 @@ def simulate_tree(law: TreeLaw, rngs: Sequence[np.random.Generator]) -> np.ndarr
     for nodes in law.tree._down_levels:
         par = law.tree.parent[nodes]
         x[:, nodes] = (
-            law.offset[nodes] + law.gain[nodes][..., None] * x[:, par] + np.sqrt(law.variance[nodes])[..., None] * z[:, nodes]
+            law.offset[nodes]
+            + law.gain[nodes][..., None] * x[:, par]
+            + np.sqrt(law.variance[nodes])[..., None] * z[:, nodes]
         )
     return x
 
@@ -677,7 +683,9 @@ def reconstruct(law: TreeLaw, leaves: Any, *, root: str = "law", noise: float = 
         total = v + pm
         g = np.where(total > 0, pm / np.where(total > 0, total, 1.0), 0.0)
         b = law.gain[nodes]
-        mean[nodes] = g[..., None] * (law.offset[nodes] + b[..., None] * mean[par]) + (1.0 - g)[..., None] * pr.mean[nodes]
+        mean[nodes] = (
+            g[..., None] * (law.offset[nodes] + b[..., None] * mean[par]) + (1.0 - g)[..., None] * pr.mean[nodes]
+        )
         var[nodes] = v * g + (g * b) ** 2 * var[par]
     return Reconstruction(law.tree, mean, np.sqrt(np.maximum(var, 0.0)), ll)
 
@@ -864,7 +872,9 @@ def _hessian(f, u: np.ndarray) -> np.ndarray:
             else:
                 ei, ej = np.zeros(n), np.zeros(n)
                 ei[i], ej[j] = h[i], h[j]
-                H[i, j] = H[j, i] = (f(u + ei + ej) - f(u + ei - ej) - f(u - ei + ej) + f(u - ei - ej)) / (4 * h[i] * h[j])
+                H[i, j] = H[j, i] = (
+                    (f(u + ei + ej) - f(u + ei - ej) - f(u - ei + ej) + f(u - ei - ej)) / (4 * h[i] * h[j])
+                )
     return H
 
 
@@ -898,8 +908,10 @@ class TreeRun:
         self.layout = BlockLayout.for_run(len(tree.names), mesh.n_vertices, prepared.simulator.basis.size,
                                           prepared.synthesis.method)
         gains = smap.gains(mesh.vertices)
-        self.synthesis = Synthesis(prepared.basis_rows, mesh.vertices, prepared.frame.scale if gains is None else gains,
-                                   self.layout, precision=prepared.synthesis.precision, method=prepared.synthesis.method)
+        self.synthesis = Synthesis(prepared.basis_rows, mesh.vertices,
+                                   prepared.frame.scale if gains is None else gains,
+                                   self.layout, precision=prepared.synthesis.precision,
+                                   method=prepared.synthesis.method)
 
     @property
     def nodes(self) -> list[str]:

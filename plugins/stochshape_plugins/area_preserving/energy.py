@@ -245,7 +245,11 @@ def corner_terms(
         iso: np.ndarray | float = 0.0
         if c > 0:
             cw = c * weight
-            grad = grad - (cw / (2.0 * area))[:, None] * (cot[:, 1, None] * pb + cot[:, 2, None] * pa) - (cw * mips)[:, None] * la
+            grad = (
+                grad
+                - (cw / (2.0 * area))[:, None] * (cot[:, 1, None] * pb + cot[:, 2, None] * pa)
+                - (cw * mips)[:, None] * la
+            )
             hess.append((cw * mips, la))
             iso = cw * (cot[:, 1] + cot[:, 2]) / (2.0 * area)
     grad = np.where(ok[:, None], grad, 0.0)

@@ -218,8 +218,8 @@ class ModelComparison:
                 " (best BIC)" if row["model"] == self.best_bic else ""
             )
             lines.append(
-                f"| {row['model']}{mark} | {row['k']} | {row['loglik']:.2f} | {row['aic']:.2f} | {row['delta_aic']:.2f} "
-                f"| {row['bic']:.2f} | {row['delta_bic']:.2f} | {row['aic_weight']:.3f} |"
+                f"| {row['model']}{mark} | {row['k']} | {row['loglik']:.2f} | {row['aic']:.2f} "
+                f"| {row['delta_aic']:.2f} | {row['bic']:.2f} | {row['delta_bic']:.2f} | {row['aic_weight']:.3f} |"
             )
         n = next(iter(self.results.values())).n_obs
         lines.append("")
@@ -541,7 +541,9 @@ def _set_up(coefficients, times, process, covariance, basis, fixed, estimate, se
             f"{n_obs} scalar observations cannot determine {n_params} parameters; observe more times, paths or "
             "coefficients, or fix parameters"
         )
-    return _Setup(obs, b, idx, model, family, free, constant, amp_key, held_factor, held, notes, n_active, n_params, n_obs)
+    return _Setup(
+        obs, b, idx, model, family, free, constant, amp_key, held_factor, held, notes, n_active, n_params, n_obs
+    )
 
 
 def _data(coefficients, times, basis, select, reg: Registry) -> tuple[Observations, Basis, np.ndarray]:
@@ -714,9 +716,9 @@ def _observed_information(
                 on_boundary[i] = True
                 p = all_free[i]
                 notes.append(
-                    f"{p.key} = {to_natural(p, float(u_hat[i])):.4g} is at the edge of the values the {p.key.split('.')[0]} "
-                    "accepts: the likelihood is largest at the boundary and the usual standard error does not apply "
-                    "(reported as nan); consider fixing it"
+                    f"{p.key} = {to_natural(p, float(u_hat[i])):.4g} is at the edge of the values the "
+                    f"{p.key.split('.')[0]} accepts: the likelihood is largest at the boundary and the usual standard "
+                    "error does not apply (reported as nan); consider fixing it"
                 )
             continue
         u_hat[inner] = w
@@ -952,7 +954,8 @@ def _invert_information(hess: np.ndarray, names: list[str]) -> np.ndarray:
     if np.any(d == 0):
         zero = [names[i] for i in np.flatnonzero(d == 0)]
         raise NumericalError(
-            f"the likelihood does not depend on {zero} for these data: they are not identifiable; fix them with fixed=..."
+            f"the likelihood does not depend on {zero} for these data: they are not identifiable; "
+            "fix them with fixed=..."
         )
     corr = hess / np.outer(d, d)
     evals, evecs = np.linalg.eigh(corr)
@@ -961,8 +964,9 @@ def _invert_information(hess: np.ndarray, names: list[str]) -> np.ndarray:
         involved = [names[i] for i in np.flatnonzero(np.abs(direction) > 0.2)]
         if evals[0] < -1e-6:
             raise NumericalError(
-                f"the observed information is not positive definite at the estimate (smallest eigenvalue {evals[0]:.3g} "
-                f"along {involved}): the optimiser did not reach a maximum; give other starting values"
+                "the observed information is not positive definite at the estimate "
+                f"(smallest eigenvalue {evals[0]:.3g} along {involved}): the optimiser did not reach a maximum; "
+                "give other starting values"
             )
         raise NumericalError(
             f"the parameters {involved} are not separately identifiable from these data (the observed information "

@@ -144,7 +144,8 @@ class CovarianceFamily:
         for key in (*given, *fixed):
             if key not in names:
                 raise InvalidParameterError(
-                    f"covariance {self.name!r} has no parameter {key!r}; its parameters are: {', '.join(names) or 'none'}"
+                    f"covariance {self.name!r} has no parameter {key!r}; "
+                    f"its parameters are: {', '.join(names) or 'none'}"
                 )
         self.values: dict[str, Any] = {**defaults, **given, **fixed}
         try:
@@ -195,7 +196,8 @@ class CovarianceFamily:
         return out
 
     def eigenvalues(self, values: Mapping[str, float], *, unit_scale: bool) -> np.ndarray | None:
-        """Eigenvalues of the selected elements with the free parameters at ``values`` (and ``scale = 1`` if ``unit_scale``).
+        """Eigenvalues of the selected elements with the free parameters at ``values``
+        (and ``scale = 1`` if ``unit_scale``).
 
         Returns ``None`` when the constructor rejects the values or the eigenvalues are not
         finite and non-negative (the optimiser treats that as zero likelihood).

@@ -44,7 +44,9 @@ def check_basis_shapes(cls, params) -> None:
     K = b.size
     assert isinstance(K, (int, np.integer)) and K > 0, f"size must be a positive int, got {K!r}"
     levels = np.asarray(b.levels)
-    assert levels.shape == (K,) and np.issubdtype(levels.dtype, np.integer), f"levels: shape {levels.shape}, {levels.dtype}"
+    assert levels.shape == (K,) and np.issubdtype(levels.dtype, np.integer), (
+        f"levels: shape {levels.shape}, {levels.dtype}"
+    )
     assert np.all(np.diff(levels) >= 0), "levels must be non-decreasing"
     f = np.asarray(b.frequencies, dtype=float)
     assert f.shape == (K,) and np.all(np.isfinite(f)) and np.all(f >= 1), "frequencies must be (K,) finite and >= 1"

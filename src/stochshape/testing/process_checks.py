@@ -154,7 +154,9 @@ def check_likelihood_matches_law(cls, params) -> None:
     try:
         ours = proc.log_likelihood(paths, t, EIGENVALUES)
     except InputError as exc:
-        raise CheckSkipped(f"process {cls.name!r} with {dict(params)} has no likelihood of its own paths: {exc}") from None
+        raise CheckSkipped(
+            f"process {cls.name!r} with {dict(params)} has no likelihood of its own paths: {exc}"
+        ) from None
     dense = 0.0
     for p in range(paths.shape[0]):
         path_law = proc.law(paths[p, 0], t, EIGENVALUES)

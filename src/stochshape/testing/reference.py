@@ -79,4 +79,7 @@ class LocalReference(_Reference):
 
 def reference_bases() -> tuple[Basis, ...]:
     """The reference bases a covariance is checked with: global and local, at two sizes each."""
-    return (GlobalReference(max_level=4), GlobalReference(max_level=12), LocalReference(max_level=2), LocalReference(max_level=4))
+    return (
+        GlobalReference(max_level=4), GlobalReference(max_level=12),
+        LocalReference(max_level=2), LocalReference(max_level=4),
+    )
