@@ -53,7 +53,7 @@ from stochshape import Basis, MapQuality, MeshError, Parameterisation, Spherical
 from stochshape.errors import InputError, NumericalError
 from stochshape.mesh import Mesh
 from stochshape.meshcheck import check_mesh
-from stochshape.validation import as_faces, as_points, as_vertices, choice_parameter, int_parameter
+from stochshape.validation import as_points, choice_parameter, int_parameter
 
 #: The mass matrices offered (both diagonal, so the vertices are an exact quadrature).
 MASS_KINDS: tuple[str, ...] = ("voronoi", "barycentric")
@@ -220,8 +220,10 @@ class ManifoldHarmonics(Basis):
             return True
         return np.shape(vertices) == v.shape and np.shape(faces) == f.shape and _fingerprint(vertices, faces) == key
 
-    def bind(self, vertices: np.ndarray, faces: np.ndarray) -> ManifoldHarmonics:
-        """This basis on a mesh: the eigenpairs of its operator (see the module docstring).
+    def bind(self, mesh: Mesh | np.ndarray, faces: np.ndarray | None = None) -> ManifoldHarmonics:
+        """This basis on a mesh (a :class:`~stochshape.mesh.Mesh`, or its two arrays): the eigenpairs of its operator.
+
+        See the module docstring. The mesh's cached centroid and RMS radius give the operator's unit.
 
         Returns a bound copy (or ``self`` if already bound to this mesh); the last binding
         is kept, so binding the same mesh again costs nothing.
@@ -234,21 +236,22 @@ class ManifoldHarmonics(Basis):
         NumericalError
             An eigen-solve that does not converge, with what to change.
         """
-        v = as_vertices(vertices)
-        f = as_faces(faces, len(v))
+        mesh = Mesh.of(mesh, faces, order="K")  # arrays are checked here, once
+        v, f = mesh.vertices, mesh.faces
         if self.bound_to(v, f):
             return self
         cached = self._bound_cache
         if cached is not None and cached.bound_to(v, f):
             return cached
         out = type(self)(**self.get_params())
-        out._attach(v, f)
+        out._attach(mesh)
         if self._mesh is None:  # a template keeps its last binding; a bound basis keeps none (no chain of them)
             self._bound_cache = out
         return out
 
-    def _attach(self, v: np.ndarray, f: np.ndarray) -> None:
-        report = check_mesh(v, f)
+    def _attach(self, mesh: Mesh) -> None:
+        v, f = mesh.vertices, mesh.faces
+        report = check_mesh(mesh)
         V = len(v)
         if report.non_manifold_edges or report.non_manifold_vertices:
             raise MeshError(
@@ -267,7 +270,6 @@ class ManifoldHarmonics(Basis):
                 f"manifold-harmonics asks for {self.n_modes} modes of a mesh of {V} vertices; a mesh has at most as "
                 f"many modes as vertices, and the solver needs fewer: set basis.n_modes below {V} or refine the mesh"
             )
-        mesh = Mesh(v, f)
         centre, R = mesh.centroid, mesh.rms_radius
         L, m = mesh_operator((v - centre) / R, f, self.mass)
         what = f"the {V}-vertex mesh"
@@ -411,10 +413,9 @@ class Intrinsic(Parameterisation):
     def __init__(self) -> None:
         pass
 
-    def fit(self, vertices: np.ndarray, faces: np.ndarray) -> SphericalMap:
-        v = as_vertices(vertices)
-        f = as_faces(faces, len(v))
-        return IntrinsicMap(v, v, f, update="additive")
+    def fit(self, mesh: Mesh | np.ndarray, faces: np.ndarray | None = None) -> SphericalMap:
+        mesh = Mesh.of(mesh, faces, order="K")  # arrays are checked here, once
+        return IntrinsicMap(mesh.vertices, mesh.vertices, mesh.faces, update="additive")
 
 
 @hookimpl

@@ -13,8 +13,9 @@ import numpy as np
 from stochshape import MeshError, Parameterisation, SphericalMap, hookimpl
 from stochshape.errors import InvalidParameterError
 from stochshape.geometry import area_centroid, bounds, face_normals, row_norms
+from stochshape.mesh import Mesh
 from stochshape.parameterisation import UPDATE_RULES
-from stochshape.validation import as_array, as_faces, as_vertices, choice_parameter
+from stochshape.validation import as_array, choice_parameter
 
 CENTRES = ("centroid", "volume", "vertices")
 
@@ -51,14 +52,16 @@ class Radial(Parameterisation):
         self.centre = centre
         self.update = update
 
-    def centre_of(self, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-        """The centre ``(3,)`` of the projection for this mesh."""
+    def centre_of(self, mesh: Mesh | np.ndarray, faces: np.ndarray | None = None) -> np.ndarray:
+        """The centre ``(3,)`` of the projection for this mesh (a :class:`~stochshape.mesh.Mesh`, or its two arrays)."""
+        mesh = Mesh.of(mesh, faces, order="K")  # arrays are checked here, once
+        vertices, faces = mesh.vertices, mesh.faces
         if not isinstance(self.centre, str):
             return np.asarray(self.centre, dtype=np.float64)
         if self.centre == "vertices":
             return vertices.mean(axis=0)
         if self.centre == "centroid":
-            centroid, area = area_centroid(vertices, faces)
+            centroid, area = area_centroid(vertices, faces, mass=mesh.vertex_areas)
             if not area > 0:
                 raise MeshError("the mesh has zero area; radial projection needs a non-degenerate surface")
             return centroid
@@ -73,10 +76,10 @@ class Radial(Parameterisation):
             )
         return o + (vol[:, None] * (tri.sum(axis=1) - 3 * o)).sum(axis=0) / (4.0 * vol.sum())
 
-    def fit(self, vertices: np.ndarray, faces: np.ndarray) -> SphericalMap:
-        v = as_vertices(vertices)
-        f = as_faces(faces, len(v))
-        c = self.centre_of(v, f)
+    def fit(self, mesh: Mesh | np.ndarray, faces: np.ndarray | None = None) -> SphericalMap:
+        mesh = Mesh.of(mesh, faces, order="K")  # arrays are checked here, once
+        v, f = mesh.vertices, mesh.faces
+        c = self.centre_of(mesh)
         d = v - c
         r = row_norms(d)
         lo, hi = bounds(v)

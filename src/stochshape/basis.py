@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import abc
 import math
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
 from .component import Component
 from .errors import InputError
 from .leastsquares import fit_coefficients
+from .mesh import Mesh, accepting_mesh
 from .validation import as_array, as_unit_points
 
 __all__ = ["Basis", "ANALYSIS_BLOCK"]
@@ -109,15 +110,25 @@ class Basis(Component, abc.ABC):
         """Whether this basis can be used on this mesh as it is (always on the sphere)."""
         return True
 
-    def bind(self, vertices: np.ndarray, faces: np.ndarray) -> Basis:
-        """This basis on a mesh ``(vertices (V, 3), faces (F, 3))``.
+    def bind(self, mesh: Mesh | np.ndarray, faces: np.ndarray | None = None) -> Basis:
+        """This basis on a mesh: a :class:`~stochshape.mesh.Mesh`, or ``vertices (V, 3)`` and ``faces (F, 3)``.
 
         A basis on the sphere returns itself. A basis on the domain ``"mesh"`` returns a
         copy with the same parameters whose elements are those of this mesh (and
         ``self`` when it is bound to it already); it raises
-        :class:`~stochshape.errors.MeshError` for a mesh it cannot handle.
+        :class:`~stochshape.errors.MeshError` for a mesh it cannot handle. An
+        implementation takes the :class:`~stochshape.mesh.Mesh` the run checked
+        (``mesh = Mesh.of(mesh, faces)``), with its cached centroid and RMS radius; one of
+        the earlier form ``bind(self, vertices, faces)`` is adapted to take a Mesh too
+        (deprecated).
         """
         return self
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Adapt a :meth:`bind` of the earlier form ``bind(self, vertices, faces)`` to take a Mesh alone."""
+        super().__init_subclass__(**kwargs)
+        if "bind" in cls.__dict__:
+            cls.bind = accepting_mesh(cls.__dict__["bind"])  # type: ignore[method-assign]
 
     @classmethod
     def with_size(cls, size: int) -> Basis:

@@ -34,7 +34,7 @@ from .geometry import face_areas, solid_angles, spread_to_vertices
 from .leastsquares import fit_coefficients
 from .validation import as_array, as_faces, as_points
 
-__all__ = ["WEIGHTINGS", "vertex_weights", "encode_mesh", "decode"]
+__all__ = ["WEIGHTINGS", "vertex_weights", "lumped_weights", "encode_mesh", "decode"]
 
 #: The named weightings of :func:`vertex_weights`.
 WEIGHTINGS: tuple[str, ...] = ("sphere", "mesh", "uniform")
@@ -73,7 +73,17 @@ def vertex_weights(
         return np.full(len(pts), 4.0 * math.pi / len(pts))
     else:
         raise InputError(f"kind must be one of {', '.join(map(repr, WEIGHTINGS))}; got {kind!r}")
-    w = spread_to_vertices(f, area, len(pts))
+    return lumped_weights(f, area, len(pts))
+
+
+def lumped_weights(faces: np.ndarray, face_areas: np.ndarray, n_vertices: int) -> np.ndarray:
+    """A third of the ``face_areas (F,)`` around each vertex, normalised to a total of ``4 pi``.
+
+    The last step of :func:`vertex_weights`, for arrays checked already (``faces (F, 3)``
+    int64 indices below ``n_vertices``), such as a
+    :class:`~stochshape.parameterisation.SphericalMap`'s cached solid angles.
+    """
+    w = spread_to_vertices(faces, face_areas, n_vertices)
     total = w.sum()
     if not total > 0:
         raise InputError("the triangles have zero total area; the weights cannot be normalised")

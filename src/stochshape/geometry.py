@@ -104,13 +104,17 @@ def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return 0.5 * igl.doublearea(v, f).reshape(len(f))
 
 
-def area_centroid(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, float]:
+def area_centroid(
+    vertices: np.ndarray, faces: np.ndarray, *, mass: np.ndarray | None = None
+) -> tuple[np.ndarray, float]:
     """Area-weighted centroid ``(3,)`` of the surface and its total area.
 
     ``sum_f A_f (a + b + c) / 3 / sum_f A_f``: the vertices weighted by their lumped mass
-    (:func:`vertex_areas`). The centroid is ``nan`` for a surface of zero area.
+    (:func:`vertex_areas`, or ``mass (V,)`` when it is known, e.g.
+    :attr:`Mesh.vertex_areas <stochshape.mesh.Mesh.vertex_areas>`). The centroid is
+    ``nan`` for a surface of zero area.
     """
-    mass = vertex_areas(vertices, faces)
+    mass = vertex_areas(vertices, faces) if mass is None else mass
     total = float(mass.sum())
     with np.errstate(invalid="ignore", divide="ignore"):
         return mass @ vertices / total, total

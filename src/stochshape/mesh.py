@@ -4,15 +4,18 @@ Arrays given by a user or read from a file are checked when a :class:`Mesh` is m
 (finite float64 vertices ``(V, 3)``, integer faces ``(F, 3)`` indexing them); inside the
 package the mesh travels as this value, whose arrays are read-only, so no layer needs to
 check them again. Derived quantities (the area-weighted centroid, the RMS radius, the
-bounding-box diagonal) are computed once, on first use.
+bounding-box diagonal, the vertex areas) are computed once, on first use. Parameterisations
+and bases take this value (``fit(mesh)``, ``bind(mesh)``), so a run checks its arrays once.
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from functools import cached_property
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -20,7 +23,7 @@ from .errors import MeshError
 from .geometry import bounds, vertex_areas
 from .validation import as_faces, as_vertices
 
-__all__ = ["Mesh"]
+__all__ = ["Mesh", "accepting_mesh"]
 
 
 class Mesh:
@@ -38,6 +41,10 @@ class Mesh:
     source : where the mesh came from (a file path or ``"builtin:NAME"``), for records.
     sha256 : the checksum of the file it was read from, if any.
     repairs : the changes made to the file's mesh when it was loaded with repairs.
+    order : the copies' memory layout: ``"F"`` (by column, the default) or ``"K"`` (that of
+        the arrays given). A parameterisation or basis given plain arrays converts them with
+        ``"K"`` (:meth:`of`), so that its arithmetic, and so its last bits, are those of the
+        arrays as given.
 
     Raises
     ------
@@ -54,9 +61,10 @@ class Mesh:
         source: str | None = None,
         sha256: str | None = None,
         repairs: tuple[str, ...] = (),
+        order: Literal["F", "K"] = "F",
     ) -> None:
-        v = np.array(as_vertices(vertices), dtype=np.float64, order="F")
-        f = np.array(as_faces(faces, len(v)), dtype=np.int64, order="F")
+        v = np.array(as_vertices(vertices), dtype=np.float64, order=order)
+        f = np.array(as_faces(faces, len(v)), dtype=np.int64, order=order)
         v.setflags(write=False)
         f.setflags(write=False)
         self.vertices = v
@@ -66,15 +74,19 @@ class Mesh:
         self.repairs = tuple(repairs)
 
     @classmethod
-    def of(cls, vertices: Any, faces: Any = None) -> Mesh:
-        """``vertices`` itself if it is a :class:`Mesh`, else a new mesh from the two arrays."""
+    def of(cls, vertices: Any, faces: Any = None, *, order: Literal["F", "K"] = "F") -> Mesh:
+        """``vertices`` itself if it is a :class:`Mesh`, else a new mesh from the two arrays (laid out by ``order``).
+
+        The one conversion at a boundary that takes a mesh or its arrays: a :class:`Mesh`
+        passes unchecked, arrays are checked here, once.
+        """
         if isinstance(vertices, Mesh):
             if faces is not None:
                 raise MeshError("give a Mesh alone, or vertices and faces arrays, not a Mesh and faces")
             return vertices
         if faces is None:
             raise MeshError("give the faces (F, 3) with the vertices (V, 3), or a Mesh")
-        return cls(vertices, faces)
+        return cls(vertices, faces, order=order)
 
     def __iter__(self) -> Iterator[np.ndarray]:
         yield self.vertices
@@ -130,6 +142,14 @@ class Mesh:
         return mid + size * c, size * r
 
     @cached_property
+    def vertex_areas(self) -> np.ndarray:
+        """``(V,)`` lumped (barycentric) mass of each vertex: a third of the area of its triangles.
+
+        :func:`~stochshape.geometry.vertex_areas` of the mesh, computed once.
+        """
+        return _frozen(vertex_areas(self.vertices, self.faces))
+
+    @cached_property
     def diagonal(self) -> float:
         """Length of the bounding box's diagonal."""
         return float(np.linalg.norm(np.ptp(self.vertices, axis=0)))
@@ -142,3 +162,33 @@ class Mesh:
 def _frozen(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
     return a
+
+
+def accepting_mesh(method: Callable[..., Any]) -> Callable[..., Any]:
+    """A method of the earlier form ``method(self, vertices, faces, ...)`` that also takes a :class:`Mesh` alone.
+
+    Parameterisations and bases now take a :class:`Mesh` (``fit(mesh)``, ``bind(mesh)``), or
+    the two arrays. A method whose second argument ``faces`` is required is of the earlier
+    form: the wrapper hands it the arrays of a :class:`Mesh` given alone. Any other method
+    (one with ``faces=None``, which takes the :class:`Mesh` itself) is returned unchanged.
+    """
+    if getattr(method, "__isabstractmethod__", False) or not _requires_faces(method):
+        return method
+
+    @functools.wraps(method)
+    def adapted(self: Any, mesh: Any, faces: Any = None, *args: Any, **kwargs: Any) -> Any:
+        if isinstance(mesh, Mesh) and faces is None:
+            return method(self, mesh.vertices, mesh.faces, *args, **kwargs)
+        return method(self, mesh, faces, *args, **kwargs)
+
+    return adapted
+
+
+def _requires_faces(method: Callable[..., Any]) -> bool:
+    """Whether ``method(self, vertices, faces, ...)`` has a second positional argument without a default."""
+    try:
+        params = list(inspect.signature(method).parameters.values())[1:]
+    except (TypeError, ValueError):
+        return False
+    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    return len(positional) >= 2 and positional[1].default is inspect.Parameter.empty

@@ -42,6 +42,7 @@ from scipy.spatial import cKDTree
 
 from .errors import InputError, MeshError
 from .geometry import signed_volume, unit_scale
+from .mesh import Mesh
 from .validation import as_faces
 
 __all__ = [
@@ -242,8 +243,8 @@ class MeshReport:
 
 
 def check_mesh(
-    vertices: np.ndarray,
-    faces: np.ndarray,
+    vertices: Mesh | np.ndarray,
+    faces: np.ndarray | None = None,
     *,
     closed_genus0: bool = False,
     duplicate_tolerance: float = 1e-12,
@@ -253,8 +254,9 @@ def check_mesh(
 
     Parameters
     ----------
-    vertices : (V, 3) vertex coordinates.
-    faces : (F, 3) vertex indices of each triangle.
+    vertices : (V, 3) vertex coordinates, or a :class:`~stochshape.mesh.Mesh`, whose
+        arrays were checked when it was made and are not checked again.
+    faces : (F, 3) vertex indices of each triangle (not with a Mesh).
     closed_genus0 : raise (see the module docstring) unless the mesh is a single closed,
         consistently wound, manifold surface of genus 0 without degenerate faces,
         unreferenced or duplicate vertices.
@@ -285,8 +287,12 @@ def check_mesh(
     Cost is ``O(F log F)`` (sorting the half-edges) plus a k-d tree over the vertices;
     about 0.15 s for 35 000 vertices on a 2-core machine.
     """
-    v = unit_scale(_vertices(vertices))
-    f = _faces(faces, len(v))
+    if isinstance(vertices, Mesh):
+        mesh = Mesh.of(vertices, faces)
+        v, f = unit_scale(mesh.vertices), mesh.faces
+    else:
+        v = unit_scale(_vertices(vertices))
+        f = _faces(faces, len(v))
     report = _measure(v, f, duplicate_tolerance)
     if closed_genus0:
         report.require_closed_genus0(purpose)

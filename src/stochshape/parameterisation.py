@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import abc
 from functools import cached_property
-from typing import ClassVar, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
 from .component import Component
-from .geometry import is_closed, row_norms
+from .geometry import is_closed, row_norms, solid_angles
+from .mesh import Mesh, accepting_mesh
 from .quality import MapQuality, map_quality, orientation_report
 
 __all__ = ["Parameterisation", "SphericalMap", "UPDATE_RULES"]
@@ -40,6 +41,11 @@ class SphericalMap:
         measured them (then :meth:`gains` of those vertices reuses them), else ``None``.
     domain : ``"sphere"`` (points are unit vectors) or ``"mesh"`` (a map of the mesh onto
         itself: points are the vertices, for a basis on that domain).
+    solid_angles : ``(F,)`` signed solid angle of each spherical triangle, computed once, on
+        first use, for the fold count, the quality report and :attr:`weights`.
+    weights : ``(V,)`` the spherical lumped mass of each vertex, normalised to ``4 pi``
+        (:func:`~stochshape.encoding.vertex_weights` of kind ``"sphere"``, from
+        :attr:`solid_angles`), the weights of the encoding's least squares.
     """
 
     domain: ClassVar[str] = "sphere"
@@ -63,7 +69,19 @@ class SphericalMap:
 
     @cached_property
     def quality(self) -> MapQuality:
-        return map_quality(self.vertices, self.faces, self.points)
+        return map_quality(self.vertices, self.faces, self.points, angles=lambda: self.solid_angles)
+
+    @cached_property
+    def solid_angles(self) -> np.ndarray:
+        omega = solid_angles(self.points, self.faces)
+        omega.setflags(write=False)
+        return omega
+
+    @cached_property
+    def weights(self) -> np.ndarray:
+        from .encoding import lumped_weights  # encoding imports the bases
+
+        return lumped_weights(self.faces, np.abs(self.solid_angles), len(self.points))
 
     @property
     def folds(self) -> int:
@@ -80,7 +98,9 @@ class SphericalMap:
 
     @cached_property
     def _orientation(self) -> tuple[int, float | None, bool]:
-        return orientation_report(self.vertices, self.faces, self.points, exact_total=False)
+        return orientation_report(
+            self.vertices, self.faces, self.points, exact_total=False, angles=lambda: self.solid_angles
+        )
 
     @cached_property
     def folding(self) -> str | None:
@@ -113,13 +133,21 @@ class Parameterisation(Component, abc.ABC):
 
     Obligations of an implementation:
 
-    * :meth:`fit` takes ``vertices (V, 3)`` and ``faces (F, 3)`` and returns a
-      :class:`SphericalMap` with one unit vector per vertex, in vertex order, and a quality
-      report (use :meth:`make_map`, which measures it);
+    * :meth:`fit` takes a :class:`~stochshape.mesh.Mesh`, or ``vertices (V, 3)`` and
+      ``faces (F, 3)``, and returns a :class:`SphericalMap` with one unit vector per vertex,
+      in vertex order, and a quality report (use :meth:`make_map`, which measures it). It
+      starts with ``mesh = Mesh.of(mesh, faces)``: a :class:`~stochshape.mesh.Mesh` passes
+      through unchecked (its arrays were checked when it was made, and it caches its
+      centroid, RMS radius and areas), and arrays are checked once, there;
     * a mesh the method cannot handle raises :class:`~stochshape.errors.MeshError` naming
       the problem and the fix; bad arrays raise :class:`~stochshape.errors.InputError`;
     * the map does not depend on the mesh's position or scale, so the quality report is
       invariant under rigid motions and uniform scaling.
+
+    An implementation written for the earlier signature ``fit(self, vertices, faces)``
+    (both required) keeps working: the class adapts it (:meth:`__init_subclass__`), so
+    ``fit(mesh)`` hands it the mesh's arrays. That form is deprecated; it checks the arrays
+    again inside the plugin.
 
     :attr:`domain` is ``"sphere"`` for a map to the sphere; a parameterisation of domain
     ``"mesh"`` maps the mesh onto itself (its :class:`SphericalMap` has that domain and
@@ -129,9 +157,21 @@ class Parameterisation(Component, abc.ABC):
     kind: ClassVar[str] = "parameterisation"
     domain: ClassVar[str] = "sphere"
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Adapt a :meth:`fit` of the earlier form ``fit(self, vertices, faces)`` to take a :class:`Mesh` too."""
+        super().__init_subclass__(**kwargs)
+        if "fit" in cls.__dict__:
+            cls.fit = accepting_mesh(cls.__dict__["fit"])  # type: ignore[method-assign]
+
     @abc.abstractmethod
-    def fit(self, vertices: np.ndarray, faces: np.ndarray) -> SphericalMap:
-        """Map the mesh to the sphere; see the class docstring for the contract."""
+    def fit(self, mesh: Mesh | np.ndarray, faces: np.ndarray | None = None) -> SphericalMap:
+        """Map the mesh to the sphere; see the class docstring for the contract.
+
+        Parameters
+        ----------
+        mesh : a :class:`~stochshape.mesh.Mesh`, or the vertices ``(V, 3)``.
+        faces : the triangles ``(F, 3)`` with vertices; not with a Mesh.
+        """
 
     @staticmethod
     def make_map(
@@ -152,3 +192,4 @@ class Parameterisation(Component, abc.ABC):
             update=update,  # type: ignore[arg-type]
             centre=None if centre is None else np.asarray(centre, dtype=np.float64),
         )
+

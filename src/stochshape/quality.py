@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -72,7 +73,13 @@ class MapQuality:
         )
 
 
-def map_quality(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> MapQuality:
+def map_quality(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    points: np.ndarray,
+    *,
+    angles: Callable[[], np.ndarray] | None = None,
+) -> MapQuality:
     """Measure the map ``vertices[i] -> points[i]`` of a triangle mesh to the unit sphere.
 
     Flips are counted against the map's own orientation (:func:`orientation_report`), so
@@ -84,9 +91,12 @@ def map_quality(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> 
     vertices : (V, 3) mesh vertices.
     faces : (F, 3) vertex indices.
     points : (V, 3) unit vectors, the image of each vertex.
+    angles : gives the ``(F,)`` :func:`~stochshape.geometry.solid_angles` of ``points`` if
+        they are known already (a :class:`~stochshape.parameterisation.SphericalMap`
+        caches them); by default they are computed.
     """
     vertices = unit_scale(np.asarray(vertices, dtype=np.float64))  # exact: nothing measured depends on the scale
-    n_flipped, total, bijective = orientation_report(vertices, faces, points)
+    n_flipped, total, bijective = orientation_report(vertices, faces, points, angles=angles)
 
     d = np.degrees(np.abs(corner_angles(points, faces) - corner_angles(vertices, faces))).ravel()
 
@@ -118,7 +128,12 @@ SOLID_ANGLE_PER_DET = 0.48
 
 
 def orientation_report(
-    vertices: np.ndarray, faces: np.ndarray, points: np.ndarray, *, exact_total: bool = True
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    points: np.ndarray,
+    *,
+    exact_total: bool = True,
+    angles: Callable[[], np.ndarray] | None = None,
 ) -> tuple[int, float | None, bool]:
     """Flipped triangles, total solid angle and bijectivity of a spherical map (cheap).
 
@@ -142,12 +157,13 @@ def orientation_report(
     most 4 (and ``atan`` is concave); when these bounds and the exact angles of the others
     put the total at ``2 pi`` or more with the majority's sign, that is the orientation,
     and only the others can be flipped. The counts are those of the exact report.
+    ``angles``, if given, returns the solid angles of ``points`` known already.
     """
     if not exact_total:
         quick = _flips_by_bound(points, faces)
         if quick is not None:
             return quick
-    omega = solid_angles(points, faces)
+    omega = solid_angles(points, faces) if angles is None else angles()
     total = float(omega.sum())
     if abs(total) < 2 * math.pi and is_closed(faces, len(points)):
         negative = signed_volume(vertices, faces) < 0

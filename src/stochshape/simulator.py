@@ -38,7 +38,6 @@ from .basis import Basis
 from .component import KINDS, Component
 from .config import load_config, shape_record
 from .covariance import Covariance
-from .encoding import vertex_weights
 from .errors import (
     FoldedMapError,
     FoldWarning,
@@ -450,7 +449,7 @@ class Simulator:
         """
         if self.basis.bound_to(mesh.vertices, mesh.faces):
             return self
-        return Simulator(self.basis.bind(mesh.vertices, mesh.faces), self.parameterisation, self.covariance, self.process)
+        return Simulator(self.basis.bind(mesh), self.parameterisation, self.covariance, self.process)
 
     def components(self) -> dict[str, Component]:
         """The four components by kind."""
@@ -489,7 +488,7 @@ class Simulator:
                 "use fewer coefficients or a coarser mesh, or write the run with stochshape simulate, which "
                 "evaluates the basis a block of vertices at a time",
             )
-        smap = self.parameterisation.fit(mesh.vertices, mesh.faces)
+        smap = self.parameterisation.fit(mesh)  # the checked Mesh: nothing is checked or measured again
         rows = BasisRows(self.basis, smap.points)
         return smap, (rows(0, mesh.n_vertices) if hold_basis else rows)
 
@@ -564,7 +563,7 @@ class Simulator:
         """Coefficients ``(K, 3)`` of a mesh mapped by ``smap``, in the units of ``frame``."""
         if smap.update == "radial":
             return self.sphere_coefficients()
-        weights = vertex_weights(smap.points, mesh.faces) if smap.domain == "sphere" else self.basis.quadrature()[1]
+        weights = smap.weights if smap.domain == "sphere" else self.basis.quadrature()[1]
         values = frame.to_shape(mesh.vertices)
         # The normal equations summed over the synthesis' blocks of vertices, so that a run
         # holding the basis and one evaluating it block by block give the same bits.

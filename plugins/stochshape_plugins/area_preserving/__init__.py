@@ -30,6 +30,7 @@ from typing import ClassVar
 import numpy as np
 
 from stochshape import Parameterisation, SphericalMap, hookimpl
+from stochshape.mesh import Mesh
 from stochshape.validation import bool_parameter, int_parameter, real_parameter
 
 from .pipeline import area_preserving_map
@@ -91,21 +92,21 @@ class AreaPreserving(Parameterisation):
         self.tolerance = tolerance
         self.align = align
 
-    def fit(self, vertices: np.ndarray, faces: np.ndarray) -> SphericalMap:
+    def fit(self, mesh: Mesh | np.ndarray, faces: np.ndarray | None = None) -> SphericalMap:
         """Map the mesh; raises a :class:`~stochshape.errors.MeshError` subclass for unsuitable meshes.
 
         Parameters
         ----------
-        vertices : (V, 3); faces : (F, 3).
+        mesh : a :class:`~stochshape.mesh.Mesh`, or the vertices (V, 3);
+        faces : (F, 3), with vertices (not with a Mesh).
 
         Returns
         -------
         SphericalMap with ``points`` (V, 3) and its quality report, additive update rule.
         """
-        points = area_preserving_map(vertices, faces, **self.get_params())
-        v = np.asarray(vertices, dtype=np.float64)
-        f = np.asarray(faces, dtype=np.int64)
-        return self.make_map(v, f, points)
+        mesh = Mesh.of(mesh, faces, order="K")  # arrays are checked here, once
+        points = area_preserving_map(mesh.vertices, mesh.faces, **self.get_params())
+        return self.make_map(mesh.vertices, mesh.faces, points)
 
 
 @hookimpl

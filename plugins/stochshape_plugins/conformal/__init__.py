@@ -29,6 +29,7 @@ from typing import ClassVar
 import numpy as np
 
 from stochshape import Parameterisation, SphericalMap, hookimpl
+from stochshape.mesh import Mesh
 from stochshape.validation import bool_parameter, choice_parameter, int_parameter, real_parameter
 
 from .pipeline import LAPLACIAN_CHOICES, METHODS, conformal_map
@@ -106,12 +107,13 @@ class Conformal(Parameterisation):
         self.cmcf_iterations = cmcf_iterations
         self.cmcf_tol = cmcf_tol
 
-    def fit(self, vertices: np.ndarray, faces: np.ndarray) -> SphericalMap:
+    def fit(self, mesh: Mesh | np.ndarray, faces: np.ndarray | None = None) -> SphericalMap:
         """Map the mesh; raises a :class:`~stochshape.errors.MeshError` subclass for unsuitable meshes.
 
         Parameters
         ----------
-        vertices : (V, 3); faces : (F, 3).
+        mesh : a :class:`~stochshape.mesh.Mesh`, or the vertices (V, 3);
+        faces : (F, 3), with vertices (not with a Mesh).
 
         Returns
         -------
@@ -124,10 +126,9 @@ class Conformal(Parameterisation):
             When no map tried is free of folds (a mesh with long thin parts: use the
             ``area-preserving`` parameterisation); see :func:`.pipeline.conformal_map`.
         """
-        points = conformal_map(vertices, faces, **self.get_params())
-        v = np.asarray(vertices, dtype=np.float64)
-        f = np.asarray(faces, dtype=np.int64)
-        return self.make_map(v, f, points)
+        mesh = Mesh.of(mesh, faces, order="K")  # arrays are checked here, once
+        points = conformal_map(mesh, **self.get_params())
+        return self.make_map(mesh.vertices, mesh.faces, points)
 
 
 @hookimpl

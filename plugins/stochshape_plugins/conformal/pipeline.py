@@ -11,6 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from stochshape.geometry import corner_angles, normalised_copy, solid_angles
+from stochshape.mesh import Mesh
 from stochshape.meshcheck import check_mesh
 
 from .cmcf import cmcf_map
@@ -50,8 +51,8 @@ class _Candidate:
 
 
 def conformal_map(
-    vertices: np.ndarray,
-    faces: np.ndarray,
+    vertices: Mesh | np.ndarray,
+    faces: np.ndarray | None = None,
     *,
     method: str = "choi",
     laplacian: str = "auto",
@@ -67,8 +68,9 @@ def conformal_map(
 
     Parameters
     ----------
-    vertices : (V, 3) positions, in any units, position and orientation.
-    faces : (F, 3) triangles, wound consistently (outward or inward).
+    vertices : (V, 3) positions, in any units, position and orientation; or a
+        :class:`~stochshape.mesh.Mesh`, whose arrays are not checked again.
+    faces : (F, 3) triangles, wound consistently (outward or inward); not with a Mesh.
     method : ``"choi"`` (Choi, Lam & Lui 2015, :mod:`.flash`) or ``"cmcf"`` (Kazhdan,
         Solomon & Ben-Chen 2012, :mod:`.cmcf`).
     laplacian : ``"cotan"``, ``"intrinsic-delaunay"``, ``"uniform"`` (Tutte's graph
@@ -117,6 +119,8 @@ def conformal_map(
     mesh; its quality report is invariant under all three.
     """
     report = check_mesh(vertices, faces, closed_genus0=True, purpose=f"the conformal parameterisation ({method})")
+    if isinstance(vertices, Mesh):
+        vertices, faces = vertices
     f = np.asarray(faces, dtype=np.int64)
     # Work on a copy with outward-facing triangles, of unit area around the origin.
     outward = f if report.volume_sign >= 0 else f[:, [0, 2, 1]]
