@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from ..errors import InputError
+from ..mesh import Mesh
 from ..parameterisation import UPDATE_RULES, SphericalMap
 from ..quality import MapQuality
 from .data import rigid_motion, small_shapes
@@ -62,6 +63,14 @@ def check_map_deterministic(cls, params) -> None:
     assert np.array_equal(p.fit(v, f).points, p.fit(v.copy(), f.copy()).points), "fit() is not deterministic"
 
 
+def check_map_takes_a_mesh(cls, params) -> None:
+    """``fit(mesh)`` with a :class:`~stochshape.mesh.Mesh` equals ``fit(vertices, faces)`` with its arrays."""
+    p = cls(**params)
+    mesh = Mesh(*small_shapes()["ellipsoid"])
+    a, b = p.fit(mesh), p.fit(mesh.vertices, mesh.faces)
+    assert np.array_equal(a.points, b.points), "fit(mesh) and fit(mesh.vertices, mesh.faces) give different points"
+
+
 def check_map_bad_input(cls, params) -> None:
     """NaN vertices, wrongly shaped arrays and out-of-range faces raise InputError."""
     p = cls(**params)
@@ -89,5 +98,6 @@ CHECKS = (
     check_map_bijective_on_star_shapes,
     check_map_quality_invariance,
     check_map_deterministic,
+    check_map_takes_a_mesh,
     check_map_bad_input,
 )
