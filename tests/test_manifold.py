@@ -274,7 +274,9 @@ def test_simulate_alone_implies_intrinsic_and_the_run_loads_exports_fits_and_ren
 def _held_fixed(monkeypatch):
     """Binding a bound basis again gives it back: the operator of the start, held fixed."""
     bind = ManifoldHarmonics.bind
-    monkeypatch.setattr(ManifoldHarmonics, "bind", lambda self, v, f: self if self.bound else bind(self, v, f))
+    monkeypatch.setattr(
+        ManifoldHarmonics, "bind", lambda self, mesh, faces=None: self if self.bound else bind(self, mesh, faces)
+    )
 
 
 def test_with_the_operator_held_fixed_update_every_reproduces_the_fixed_run_bit_for_bit(monkeypatch, mesh):
