@@ -13,6 +13,7 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import mesh_path
 
 from stochshape import Simulator, cli, geometry, meshcheck, validation
 from stochshape.errors import FoldWarning
@@ -99,6 +100,18 @@ def test_simulate_checks_its_mesh_once(case, counts, tmp_path, capsys):
         assert counts["solid_angles"] == 1
     else:
         assert counts["face_areas"] == 1
+
+
+def test_simulate_checks_a_mesh_file_once(counts, tmp_path, capsys):
+    """A file's mesh is checked once: its defects are described from the checked Mesh."""
+    path = mesh_path("spot.obj")
+    if path is None:
+        pytest.skip("test mesh spot.obj is not available")
+    args = ["simulate", str(path), "--parameterisation", "intrinsic", "--basis", "manifold-harmonics",
+            "--set", "basis.n_modes=8", "--steps", "2", "--out", str(tmp_path / "run"), "--no-render", "--quiet"]
+    counts.clear()
+    assert cli.main(args) == 0
+    assert (counts["vertices"], counts["faces"]) == (1, 1)
 
 
 def test_fit_takes_a_mesh_or_arrays_alike():

@@ -485,8 +485,8 @@ def _duplicate_representatives(points: np.ndarray, tolerance: float) -> np.ndarr
 
 
 def describe_defects(
-    vertices: np.ndarray,
-    faces: np.ndarray,
+    vertices: Mesh | np.ndarray,
+    faces: np.ndarray | None = None,
     *,
     source: str = "the mesh",
     fix: str = "repair it with stochshape.meshcheck.repair_mesh",
@@ -506,19 +506,14 @@ def describe_defects(
     Returns
     -------
     MeshReport of the mesh when it has none of the defects.
+
+    A :class:`~stochshape.mesh.Mesh` (given alone) has finite coordinates and faces in
+    range already: only the other defects are looked for.
     """
-    v = np.asarray(vertices)
-    if np.iscomplexobj(v):
-        raise InputError(f"{source}: vertex coordinates must be real numbers, got a complex array")
-    f = _faces(faces, len(v) if v.ndim == 2 else 0)
-    finite = np.isfinite(v).all(axis=1) if v.ndim == 2 and v.shape[1] == 3 else None
-    if finite is not None and not finite.all():
-        bad = np.flatnonzero(~finite)
-        raise NonFiniteVertexError(
-            f"{source}: {bad.size} vertex/vertices have NaN or infinite coordinates (first: vertex {int(bad[0])}, "
-            f"{v[bad[0]].tolist()}); {fix}, which drops them with their faces"
-        )
-    v = _vertices(v)
+    if isinstance(vertices, Mesh):
+        v, f = Mesh.of(vertices, faces)
+    else:
+        v, f = _checked_arrays(vertices, faces, source, fix)
     report = _measure(v, f, duplicate_tolerance)
     if report.degenerate_faces:
         bad = np.flatnonzero(_degenerate(v, f))
@@ -549,6 +544,22 @@ def describe_defects(
             "merges them"
         )
     return report
+
+
+def _checked_arrays(vertices: np.ndarray, faces: np.ndarray, source: str, fix: str) -> tuple[np.ndarray, np.ndarray]:
+    """The arrays of :func:`describe_defects`, with NaN coordinates and bad indices refused, naming the fix."""
+    v = np.asarray(vertices)
+    if np.iscomplexobj(v):
+        raise InputError(f"{source}: vertex coordinates must be real numbers, got a complex array")
+    f = _faces(faces, len(v) if v.ndim == 2 else 0)
+    finite = np.isfinite(v).all(axis=1) if v.ndim == 2 and v.shape[1] == 3 else None
+    if finite is not None and not finite.all():
+        bad = np.flatnonzero(~finite)
+        raise NonFiniteVertexError(
+            f"{source}: {bad.size} vertex/vertices have NaN or infinite coordinates (first: vertex {int(bad[0])}, "
+            f"{v[bad[0]].tolist()}); {fix}, which drops them with their faces"
+        )
+    return _vertices(v), f
 
 
 def repair_mesh(

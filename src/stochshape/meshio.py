@@ -128,9 +128,16 @@ def load_mesh(path: str | os.PathLike, *, repair: bool = False) -> Mesh:
     if repair:
         v, f, changes = repair_mesh(v, f)
         repairs += changes
-    else:
-        describe_defects(v, f, source=str(p), fix="load it with --repair (Python: load_mesh(path, repair=True))")
-    return Mesh(v, f, source=str(p), sha256=hashlib.sha256(data).hexdigest(), repairs=tuple(repairs))
+    fix = "load it with --repair (Python: load_mesh(path, repair=True))"
+    try:  # the arrays are checked once, here; the description then looks for the other defects
+        mesh = Mesh(v, f, source=str(p), sha256=hashlib.sha256(data).hexdigest(), repairs=tuple(repairs))
+    except InputError:
+        if not repair:
+            describe_defects(v, f, source=str(p), fix=fix)  # names the first defect and the fix
+        raise
+    if not repair:
+        describe_defects(mesh, source=str(p), fix=fix)
+    return mesh
 
 
 def load_shape(spec: str, *, repair: bool = False) -> Mesh:
