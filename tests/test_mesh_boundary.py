@@ -46,12 +46,14 @@ def counts(monkeypatch):
         for name in ("radial", "conformal", "intrinsic") if kind == "parameterisation" else ("manifold-harmonics",):
             reg.get(kind, name)
     tally: collections.Counter = collections.Counter()
+    seen: list = []  # the first arguments, held so that no two of them share an id
 
     def wrapped(what, fn):
         def counting(*args, **kwargs):
             tally[what] += 1
             if args:
                 tally[what, id(args[0])] += 1
+                seen.append(args[0])
             return fn(*args, **kwargs)
 
         return counting
@@ -85,6 +87,8 @@ def test_a_run_checks_its_mesh_once(case, counts):
         assert counts["solid_angles"] == 1
     if case == "intrinsic":  # the mesh's moments give both the basis' unit and the run's frame
         assert counts["face_areas"] == 1
+    if case == "conformal":  # the mesh's areas at unit scale serve both the map's normalised copy and its quality
+        assert counts["face_areas"] == 5, "moments, the mesh at unit scale, two fold counts and the quality's chords"
 
 
 @pytest.mark.parametrize("case", ["radial", "intrinsic"])

@@ -91,7 +91,7 @@ class Radial(Parameterisation):
                 f"{c.tolist()}; choose another centre"
             )
         # unit vectors by construction: make_map would normalise them a second time
-        return SphericalMap(d / r[:, None], v, f, update=self.update, centre=c, radii=r)
+        return SphericalMap(d / r[:, None], v, f, update=self.update, centre=c, radii=r, mesh=mesh)
 
 
 @hookimpl

@@ -120,12 +120,17 @@ def area_centroid(
         return mass @ vertices / total, total
 
 
-def normalised_copy(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def normalised_copy(
+    vertices: np.ndarray, faces: np.ndarray, *, face_area: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The mesh centred on its area-weighted centroid and scaled to unit area, safely for any scale.
 
     The vertices are first scaled by the power of two that brings the largest coordinate
     into ``[0.5, 1)`` (:func:`unit_scale`), which is exact (it changes no bit of the result)
     and keeps areas from overflowing or underflowing for coordinates anywhere in double range.
+
+    ``face_area``, if given, is that of the scaled copy, known already
+    (:attr:`Mesh.unit_face_areas <stochshape.mesh.Mesh.unit_face_areas>`).
 
     Returns
     -------
@@ -133,7 +138,7 @@ def normalised_copy(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray
     copy (proportional to the mesh's); vertex_area : (V,) its lumped vertex areas.
     """
     v = unit_scale(np.asarray(vertices, dtype=np.float64))
-    face_area = face_areas(v, faces)
+    face_area = face_areas(v, faces) if face_area is None else face_area
     vertex_area = spread_to_vertices(faces, face_area, len(v))
     x = (v - vertex_area @ v / vertex_area.sum()) / math.sqrt(face_area.sum())
     return x, face_area, vertex_area

@@ -4,7 +4,7 @@ Arrays given by a user or read from a file are checked when a :class:`Mesh` is m
 (finite float64 vertices ``(V, 3)``, integer faces ``(F, 3)`` indexing them); inside the
 package the mesh travels as this value, whose arrays are read-only, so no layer needs to
 check them again. Derived quantities (the area-weighted centroid, the RMS radius, the
-bounding-box diagonal, the vertex areas) are computed once, on first use. Parameterisations
+bounding-box diagonal, the vertex and face areas) are computed once, on first use. Parameterisations
 and bases take this value (``fit(mesh)``, ``bind(mesh)``), so a run checks its arrays once.
 """
 
@@ -20,7 +20,7 @@ from typing import Any, Literal
 import numpy as np
 
 from .errors import MeshError
-from .geometry import bounds, vertex_areas
+from .geometry import bounds, face_areas, unit_scale, vertex_areas
 from .validation import as_faces, as_vertices
 
 __all__ = ["Mesh", "accepting_mesh"]
@@ -148,6 +148,16 @@ class Mesh:
         :func:`~stochshape.geometry.vertex_areas` of the mesh, computed once.
         """
         return _frozen(vertex_areas(self.vertices, self.faces))
+
+    @cached_property
+    def unit_face_areas(self) -> np.ndarray:
+        """``(F,)`` areas of the triangles of the mesh at unit scale (:func:`~stochshape.geometry.unit_scale`).
+
+        The scaling is by a power of two, so these are the areas times an exact constant,
+        free of overflow and underflow for coordinates anywhere in double range: the form in
+        which a map's quality report and the conformal map's normalised copy read them.
+        """
+        return _frozen(face_areas(unit_scale(self.vertices), self.faces))
 
     @cached_property
     def diagonal(self) -> float:

@@ -39,6 +39,9 @@ class SphericalMap:
     centre : (3,) centre of the radial rule, or ``None`` for the additive rule.
     radii : (V,) ``|v_i - centre|`` of the map's own vertices, if the parameterisation
         measured them (then :meth:`gains` of those vertices reuses them), else ``None``.
+    mesh : the :class:`~stochshape.mesh.Mesh` mapped, if the parameterisation was given
+        one (its vertices and faces are then the mesh's), whose cached areas the quality
+        report reads; else ``None``.
     domain : ``"sphere"`` (points are unit vectors) or ``"mesh"`` (a map of the mesh onto
         itself: points are the vertices, for a basis on that domain).
     solid_angles : ``(F,)`` signed solid angle of each spherical triangle, computed once, on
@@ -59,6 +62,7 @@ class SphericalMap:
         update: Literal["additive", "radial"] = "additive",
         centre: np.ndarray | None = None,
         radii: np.ndarray | None = None,
+        mesh: Mesh | None = None,
     ) -> None:
         self.points = points
         self.vertices = vertices
@@ -66,10 +70,12 @@ class SphericalMap:
         self.update = update
         self.centre = centre
         self.radii = radii
+        self.mesh = mesh if mesh is not None and mesh.vertices is vertices and mesh.faces is faces else None
 
     @cached_property
     def quality(self) -> MapQuality:
-        return map_quality(self.vertices, self.faces, self.points, angles=lambda: self.solid_angles)
+        areas = None if self.mesh is None else self.mesh.unit_face_areas
+        return map_quality(self.vertices, self.faces, self.points, angles=lambda: self.solid_angles, mesh_areas=areas)
 
     @cached_property
     def solid_angles(self) -> np.ndarray:
@@ -181,8 +187,13 @@ class Parameterisation(Component, abc.ABC):
         *,
         update: str = "additive",
         centre: np.ndarray | None = None,
+        mesh: Mesh | None = None,
     ) -> SphericalMap:
-        """Normalise ``points`` onto the sphere and wrap them in a :class:`SphericalMap`."""
+        """Normalise ``points`` onto the sphere and wrap them in a :class:`SphericalMap`.
+
+        Give the ``mesh`` whose arrays ``vertices`` and ``faces`` are, so that the map reads
+        its cached areas.
+        """
         pts = np.asarray(points, dtype=np.float64)
         pts = pts / row_norms(pts)[:, None]
         return SphericalMap(
@@ -191,5 +202,6 @@ class Parameterisation(Component, abc.ABC):
             faces,
             update=update,  # type: ignore[arg-type]
             centre=None if centre is None else np.asarray(centre, dtype=np.float64),
+            mesh=mesh,
         )
 

@@ -79,6 +79,7 @@ def map_quality(
     points: np.ndarray,
     *,
     angles: Callable[[], np.ndarray] | None = None,
+    mesh_areas: np.ndarray | None = None,
 ) -> MapQuality:
     """Measure the map ``vertices[i] -> points[i]`` of a triangle mesh to the unit sphere.
 
@@ -94,13 +95,15 @@ def map_quality(
     angles : gives the ``(F,)`` :func:`~stochshape.geometry.solid_angles` of ``points`` if
         they are known already (a :class:`~stochshape.parameterisation.SphericalMap`
         caches them); by default they are computed.
+    mesh_areas : the ``(F,)`` face areas of the mesh at unit scale, if known
+        (:attr:`Mesh.unit_face_areas <stochshape.mesh.Mesh.unit_face_areas>`).
     """
     vertices = unit_scale(np.asarray(vertices, dtype=np.float64))  # exact: nothing measured depends on the scale
     n_flipped, total, bijective = orientation_report(vertices, faces, points, angles=angles)
 
     d = np.degrees(np.abs(corner_angles(points, faces) - corner_angles(vertices, faces))).ravel()
 
-    a0 = face_areas(vertices, faces)
+    a0 = face_areas(vertices, faces) if mesh_areas is None else mesh_areas
     a1 = face_areas(points, faces)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = (a1 / a1.sum()) / (a0 / a0.sum())

@@ -106,7 +106,7 @@ class AreaPreserving(Parameterisation):
         """
         mesh = Mesh.of(mesh, faces, order="K")  # arrays are checked here, once
         points = area_preserving_map(mesh.vertices, mesh.faces, **self.get_params())
-        return self.make_map(mesh.vertices, mesh.faces, points)
+        return self.make_map(mesh.vertices, mesh.faces, points, mesh=mesh)
 
 
 @hookimpl

@@ -128,7 +128,7 @@ class Conformal(Parameterisation):
         """
         mesh = Mesh.of(mesh, faces, order="K")  # arrays are checked here, once
         points = conformal_map(mesh, **self.get_params())
-        return self.make_map(mesh.vertices, mesh.faces, points)
+        return self.make_map(mesh.vertices, mesh.faces, points, mesh=mesh)
 
 
 @hookimpl

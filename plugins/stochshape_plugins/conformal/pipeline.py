@@ -119,12 +119,13 @@ def conformal_map(
     mesh; its quality report is invariant under all three.
     """
     report = check_mesh(vertices, faces, closed_genus0=True, purpose=f"the conformal parameterisation ({method})")
+    known = vertices.unit_face_areas if isinstance(vertices, Mesh) else None  # the mesh's cached areas
     if isinstance(vertices, Mesh):
         vertices, faces = vertices
     f = np.asarray(faces, dtype=np.int64)
     # Work on a copy with outward-facing triangles, of unit area around the origin.
     outward = f if report.volume_sign >= 0 else f[:, [0, 2, 1]]
-    x, areas, w = normalised_copy(vertices, f)
+    x, areas, w = normalised_copy(vertices, f, face_area=known)
     info: dict[str, Any] = {"method": method, "volume_sign": report.volume_sign, "fallbacks": [], "repaired": None}
 
     def candidates(lap: str) -> Iterator[_Candidate]:
