@@ -236,7 +236,7 @@ class ManifoldHarmonics(Basis):
         NumericalError
             An eigen-solve that does not converge, with what to change.
         """
-        mesh = Mesh.of(mesh, faces, order="K")  # arrays are checked here, once
+        mesh = Mesh.of(mesh, faces)  # arrays are checked here, once (laid out by column, as the operator reads them)
         v, f = mesh.vertices, mesh.faces
         if self.bound_to(v, f):
             return self
