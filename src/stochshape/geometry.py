@@ -104,24 +104,33 @@ def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return 0.5 * igl.doublearea(v, f).reshape(len(f))
 
 
-def area_centroid(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, float]:
+def area_centroid(
+    vertices: np.ndarray, faces: np.ndarray, *, mass: np.ndarray | None = None
+) -> tuple[np.ndarray, float]:
     """Area-weighted centroid ``(3,)`` of the surface and its total area.
 
     ``sum_f A_f (a + b + c) / 3 / sum_f A_f``: the vertices weighted by their lumped mass
-    (:func:`vertex_areas`). The centroid is ``nan`` for a surface of zero area.
+    (:func:`vertex_areas`, or ``mass (V,)`` when it is known, e.g.
+    :attr:`Mesh.vertex_areas <stochshape.mesh.Mesh.vertex_areas>`). The centroid is
+    ``nan`` for a surface of zero area.
     """
-    mass = vertex_areas(vertices, faces)
+    mass = vertex_areas(vertices, faces) if mass is None else mass
     total = float(mass.sum())
     with np.errstate(invalid="ignore", divide="ignore"):
         return mass @ vertices / total, total
 
 
-def normalised_copy(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def normalised_copy(
+    vertices: np.ndarray, faces: np.ndarray, *, face_area: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The mesh centred on its area-weighted centroid and scaled to unit area, safely for any scale.
 
     The vertices are first scaled by the power of two that brings the largest coordinate
     into ``[0.5, 1)`` (:func:`unit_scale`), which is exact (it changes no bit of the result)
     and keeps areas from overflowing or underflowing for coordinates anywhere in double range.
+
+    ``face_area``, if given, is that of the scaled copy, known already
+    (:attr:`Mesh.unit_face_areas <stochshape.mesh.Mesh.unit_face_areas>`).
 
     Returns
     -------
@@ -129,7 +138,7 @@ def normalised_copy(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray
     copy (proportional to the mesh's); vertex_area : (V,) its lumped vertex areas.
     """
     v = unit_scale(np.asarray(vertices, dtype=np.float64))
-    face_area = face_areas(v, faces)
+    face_area = face_areas(v, faces) if face_area is None else face_area
     vertex_area = spread_to_vertices(faces, face_area, len(v))
     x = (v - vertex_area @ v / vertex_area.sum()) / math.sqrt(face_area.sum())
     return x, face_area, vertex_area

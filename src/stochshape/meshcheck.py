@@ -42,6 +42,7 @@ from scipy.spatial import cKDTree
 
 from .errors import InputError, MeshError
 from .geometry import signed_volume, unit_scale
+from .mesh import Mesh
 from .validation import as_faces
 
 __all__ = [
@@ -244,8 +245,8 @@ class MeshReport:
 
 
 def check_mesh(
-    vertices: np.ndarray,
-    faces: np.ndarray,
+    vertices: Mesh | np.ndarray,
+    faces: np.ndarray | None = None,
     *,
     closed_genus0: bool = False,
     duplicate_tolerance: float = 1e-12,
@@ -255,8 +256,9 @@ def check_mesh(
 
     Parameters
     ----------
-    vertices : (V, 3) vertex coordinates.
-    faces : (F, 3) vertex indices of each triangle.
+    vertices : (V, 3) vertex coordinates, or a :class:`~stochshape.mesh.Mesh`, whose
+        arrays were checked when it was made and are not checked again.
+    faces : (F, 3) vertex indices of each triangle (not with a Mesh).
     closed_genus0 : raise (see the module docstring) unless the mesh is a single closed,
         consistently wound, manifold surface of genus 0 without degenerate faces,
         unreferenced or duplicate vertices.
@@ -287,8 +289,12 @@ def check_mesh(
     Cost is ``O(F log F)`` (sorting the half-edges) plus a k-d tree over the vertices;
     about 0.15 s for 35 000 vertices on a 2-core machine.
     """
-    v = unit_scale(_vertices(vertices))
-    f = _faces(faces, len(v))
+    if isinstance(vertices, Mesh):
+        mesh = Mesh.of(vertices, faces)
+        v, f = unit_scale(mesh.vertices), mesh.faces
+    else:
+        v = unit_scale(_vertices(vertices))
+        f = _faces(faces, len(v))
     report = _measure(v, f, duplicate_tolerance)
     if closed_genus0:
         report.require_closed_genus0(purpose)
@@ -481,8 +487,8 @@ def _duplicate_representatives(points: np.ndarray, tolerance: float) -> np.ndarr
 
 
 def describe_defects(
-    vertices: np.ndarray,
-    faces: np.ndarray,
+    vertices: Mesh | np.ndarray,
+    faces: np.ndarray | None = None,
     *,
     source: str = "the mesh",
     fix: str = "repair it with stochshape.meshcheck.repair_mesh",
@@ -502,19 +508,14 @@ def describe_defects(
     Returns
     -------
     MeshReport of the mesh when it has none of the defects.
+
+    A :class:`~stochshape.mesh.Mesh` (given alone) has finite coordinates and faces in
+    range already: only the other defects are looked for.
     """
-    v = np.asarray(vertices)
-    if np.iscomplexobj(v):
-        raise InputError(f"{source}: vertex coordinates must be real numbers, got a complex array")
-    f = _faces(faces, len(v) if v.ndim == 2 else 0)
-    finite = np.isfinite(v).all(axis=1) if v.ndim == 2 and v.shape[1] == 3 else None
-    if finite is not None and not finite.all():
-        bad = np.flatnonzero(~finite)
-        raise NonFiniteVertexError(
-            f"{source}: {bad.size} vertex/vertices have NaN or infinite coordinates (first: vertex {int(bad[0])}, "
-            f"{v[bad[0]].tolist()}); {fix}, which drops them with their faces"
-        )
-    v = _vertices(v)
+    if isinstance(vertices, Mesh):
+        v, f = Mesh.of(vertices, faces)
+    else:
+        v, f = _checked_arrays(vertices, faces, source, fix)
     report = _measure(v, f, duplicate_tolerance)
     if report.degenerate_faces:
         bad = np.flatnonzero(_degenerate(v, f))
@@ -545,6 +546,22 @@ def describe_defects(
             "merges them"
         )
     return report
+
+
+def _checked_arrays(vertices: np.ndarray, faces: np.ndarray, source: str, fix: str) -> tuple[np.ndarray, np.ndarray]:
+    """The arrays of :func:`describe_defects`, with NaN coordinates and bad indices refused, naming the fix."""
+    v = np.asarray(vertices)
+    if np.iscomplexobj(v):
+        raise InputError(f"{source}: vertex coordinates must be real numbers, got a complex array")
+    f = _faces(faces, len(v) if v.ndim == 2 else 0)
+    finite = np.isfinite(v).all(axis=1) if v.ndim == 2 and v.shape[1] == 3 else None
+    if finite is not None and not finite.all():
+        bad = np.flatnonzero(~finite)
+        raise NonFiniteVertexError(
+            f"{source}: {bad.size} vertex/vertices have NaN or infinite coordinates (first: vertex {int(bad[0])}, "
+            f"{v[bad[0]].tolist()}); {fix}, which drops them with their faces"
+        )
+    return _vertices(v), f
 
 
 def repair_mesh(
