@@ -30,6 +30,7 @@ import numpy as np
 
 from stochshape import MeshError, Parameterisation, SphericalMap, hookimpl
 from stochshape.errors import FoldedMapError, InvalidParameterError
+from stochshape.mesh import Mesh
 from stochshape.meshcheck import GenusError, OpenMeshError, check_mesh
 from stochshape.quality import MapQuality
 
@@ -133,12 +134,13 @@ class Auto(Parameterisation):
             registry.from_config("parameterisation", {"name": m}) for m in maps  # type: ignore[misc]
         )
 
-    def fit(self, vertices: np.ndarray, faces: np.ndarray) -> SphericalMap:
+    def fit(self, mesh: Mesh | np.ndarray, faces: np.ndarray | None = None) -> SphericalMap:
         """Map the mesh with the first bijective map of :attr:`maps`.
 
         Parameters
         ----------
-        vertices : (V, 3); faces : (F, 3).
+        mesh : a :class:`~stochshape.mesh.Mesh`, or ``(V, 3)`` vertices with ``faces (F, 3)``
+            (checked here, once, and handed to each map as the same ``Mesh``).
 
         Returns
         -------
@@ -153,17 +155,18 @@ class Auto(Parameterisation):
         stochshape.errors.InputError
             For bad arrays (from the first map tried).
         """
+        mesh = Mesh.of(mesh, faces, order="K")
         reasons: list[str] = []
         last: tuple[str, SphericalMap] | None = None
         checked = False
         for i, param in enumerate(self._candidates):
             if i and param.name != "radial" and not checked:  # a map of closed genus-0 surfaces comes next
-                refusal = self._refusal(vertices, faces, reasons)
+                refusal = self._refusal(mesh, reasons)
                 if refusal is not None:
                     raise refusal
                 checked = True
             try:
-                smap = param.fit(vertices, faces)
+                smap = param.fit(mesh)
             except FoldedMapError as exc:
                 reasons.append(f"{param.name} refused ({_first_clause(exc)})")
                 continue
@@ -177,7 +180,7 @@ class Auto(Parameterisation):
                 return ChosenMap.of(smap, param.name, "; ".join(reasons))
             reasons.append(folding.replace("the map", param.name, 1))
             last = (param.name, smap)
-        refusal = None if checked else self._refusal(vertices, faces, reasons)
+        refusal = None if checked else self._refusal(mesh, reasons)
         if refusal is not None:
             raise refusal
         if last is None:
@@ -187,12 +190,12 @@ class Auto(Parameterisation):
             )
         return ChosenMap.of(last[1], last[0], "; ".join(reasons) + f"; {last[0]} kept, though it folds")
 
-    def _refusal(self, vertices: np.ndarray, faces: np.ndarray, reasons: list[str]) -> MeshError | None:
+    def _refusal(self, mesh: Mesh, reasons: list[str]) -> MeshError | None:
         """The error for a mesh with a handle or a hole (no bijective map to the sphere), or ``None``.
 
         Other defects are left to the maps, whose errors name their fixes.
         """
-        for cls, message in check_mesh(vertices, faces).problems("a bijective map to the sphere"):
+        for cls, message in check_mesh(mesh).problems("a bijective map to the sphere"):
             if cls in (GenusError, OpenMeshError):
                 return self._intrinsic_error(cls, reasons, message.split(";")[0])
         return None

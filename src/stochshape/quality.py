@@ -113,7 +113,7 @@ def map_quality(
         ratio = (a1 / a1.sum()) / (a0 / a0.sum())
         log_ratio = np.abs(np.log(ratio))
     finite = np.isfinite(log_ratio)
-    omega = solid_angles(points, faces)
+    omega = solid_angles(points, faces) if angles is None else angles()
     omega = omega if omega.sum() >= 0 else -omega
     with np.errstate(divide="ignore", invalid="ignore"):
         log_sph = np.abs(np.log((omega / omega.sum()) / (a0 / a0.sum())))
