@@ -47,6 +47,12 @@ def _maps_to_the_sphere_only():
         yield
 
 
+def compared_maps(registry: Registry) -> list[str]:
+    """The maps a comparison measures: every registered one but those that only choose among the others (auto)."""
+    names = registry.names("parameterisation")
+    return [n for n in names if not getattr(registry.get("parameterisation", n), "selector", False)]
+
+
 @pytest.fixture(scope="module")
 def registry(_maps_to_the_sphere_only):
     return Registry()
@@ -77,7 +83,7 @@ def grid(inputs, params, bases, budgets):
 
 
 def test_every_combination_is_a_row_or_a_skip_with_a_reason(result, registry):
-    bases, params = registry.names("basis"), registry.names("parameterisation")
+    bases, params = registry.names("basis"), compared_maps(registry)
     expected = grid(sphere_functions(), ["-"], bases, BUDGETS) | grid([BLOB, "torus"], params, bases, BUDGETS)
     measured = [(r.input, r.parameterisation, r.basis, r.K, r.mode) for r in result.rows]
     assert len(measured) == len(set(measured)), "a combination is measured twice"
@@ -389,7 +395,7 @@ def test_cli_compare_writes_and_names_every_output(tmp_path, capsys):
     assert not (out / "errors.pdf").exists() and not (out / "figures" / "torus.png").exists()
     with open(out / "skipped.csv") as fh:
         causes = {(s["input"], s["parameterisation"]): s["cause"] for s in csv.DictReader(fh)}
-    expected = {("torus", name): "map-refused" for name in Registry().names("parameterisation")}
+    expected = {("torus", name): "map-refused" for name in compared_maps(Registry())}
     expected[("torus", "radial")] = "map-folds"
     assert causes == expected
 

@@ -53,14 +53,14 @@ _ALLOWED: contextvars.ContextVar[bool | tuple[str, ...]] = contextvars.ContextVa
 def allow_code(allowed: bool | str | Iterable[str] = True) -> Iterator[None]:
     """Let the ``"module:function"`` references of configs run code, within the ``with`` block.
 
+    A config that names a Python callable runs that code when the component is built:
+    allow it only for configs (and received run folders) whose origin you trust.
+
     Parameters
     ----------
     allowed : ``True`` to import any module a reference names; ``False`` for none
         but :data:`TRUSTED_MODULES`; or module names (``"mypackage.fields"``) whose
         functions, and their submodules', are trusted besides those.
-
-    A config that names a Python callable runs that code when the component is built:
-    allow it only for configs (and received run folders) whose origin you trust.
     """
     if isinstance(allowed, bool):
         value: bool | tuple[str, ...] = allowed or ()

@@ -52,6 +52,8 @@ def check_map_quality_invariance(cls, params) -> None:
         y = b[key]
         if isinstance(x, float) and math.isfinite(x):
             assert abs(x - y) <= 1e-6 * (1 + abs(x)), f"quality {key!r} changed from {x!r} to {y!r}"
+        elif isinstance(x, float) and math.isnan(x):  # not measured (a map of the mesh onto itself)
+            assert isinstance(y, float) and math.isnan(y), f"quality {key!r} changed from {x!r} to {y!r}"
         else:
             assert x == y, f"quality {key!r} changed from {x!r} to {y!r}"
 
