@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import abc
 import math
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
@@ -163,7 +164,8 @@ class Basis(Component, abc.ABC):
     def synthesise(self, coefficients: np.ndarray, points: np.ndarray) -> np.ndarray:
         """Values ``sum_k c_k e_k`` at the points: ``(n,)`` or ``(n, m)`` for ``(K,)`` or ``(K, m)`` input."""
         c = self._coefficients(coefficients)
-        return self.evaluate(self._points(points)) @ c
+        values: np.ndarray = self.evaluate(self._points(points)) @ c
+        return values
 
     def analyse(self, values: np.ndarray) -> np.ndarray:
         """Coefficients of a function from its values at the :meth:`quadrature` points.
@@ -180,9 +182,12 @@ class Basis(Component, abc.ABC):
             )
         wv = v * w if v.ndim == 1 else v * w[:, None]
         step = max(1, ANALYSIS_BLOCK // self.size)  # bounds the memory of the basis values
-        return sum(self.evaluate(pts[a : a + step]).T @ wv[a : a + step] for a in range(0, len(pts), step))
+        out = np.zeros((self.size, *v.shape[1:]))
+        for a in range(0, len(pts), step):
+            out += self.evaluate(pts[a : a + step]).T @ wv[a : a + step]
+        return out
 
-    def project(self, function) -> np.ndarray:
+    def project(self, function: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
         """Coefficients of ``function`` (a callable of ``(Q, 3)`` unit vectors) by quadrature."""
         pts, _ = self.quadrature()
         return self.analyse(function(pts))

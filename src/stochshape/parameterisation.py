@@ -119,6 +119,8 @@ class SphericalMap:
         if n:
             return f"the map folds {n} of {len(self.faces)} triangles"
         if not bijective and is_closed(self.faces, len(self.points)):
+            if total is None:
+                return "the map does not cover the sphere exactly once"
             return f"the map covers the sphere {total / (4 * np.pi):.3g} times"
         return None
 

@@ -35,6 +35,7 @@ plugin module that imports this one at load time keeps ``stochshape plugins`` li
 
 from __future__ import annotations
 
+import importlib
 from typing import TYPE_CHECKING, Any
 
 from .basis import Basis
@@ -127,13 +128,9 @@ _LAZY: dict[str, str] = {
 
 def __getattr__(name: str) -> Any:
     home = _LAZY.get(name)
-    if home == "meshcheck":
-        from . import meshcheck as module
-    elif home == "testing":
-        from . import testing as module
-    else:
+    if home is None:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(module, name)
+    return getattr(importlib.import_module(f".{home}", __package__), name)
 
 
 def __dir__() -> list[str]:
