@@ -461,33 +461,17 @@ def observations_of(prepared: PreparedRun, conditions: Sequence[Condition]) -> l
 def _encode_many(prepared: PreparedRun, shapes: list[np.ndarray]) -> list[np.ndarray]:
     """Coefficients ``(K, 3)`` of several vertex sets through the run's map, with one Gram matrix.
 
-    The least squares of :meth:`Simulator.encode` (spherical-area weights, the ridge
-    :data:`~stochshape.leastsquares.RIDGE`), in the run's frame; the meshes share the
-    run's map and faces, so they share the normal equations' matrix.
+    The least squares of :meth:`Simulator.encode` (:meth:`Simulator.least_squares
+    <stochshape.simulator.Simulator.least_squares>`), in the run's frame; the meshes share
+    the run's map and faces, so they share the normal equations' matrix.
     """
-    from .encoding import vertex_weights
-    from .leastsquares import RIDGE, normal_equations, solve_normal_equations
-    from .synthesis import BlockLayout
+    from threadpoolctl import threadpool_limits
 
     if not shapes:
         return []
-    sim, smap, mesh, rows = prepared.simulator, prepared.map, prepared.mesh, prepared.basis_rows
-    weights = vertex_weights(smap.points, mesh.faces)
     values = np.concatenate([prepared.frame.to_shape(v) for v in shapes], axis=1)  # (V, 3 m)
-    K, V = sim.basis.size, mesh.n_vertices
-    from threadpoolctl import threadpool_limits
-
-    gram, rhs = np.zeros((K, K)), np.zeros((K, values.shape[1]))
     with threadpool_limits(1, user_api="blas"):  # small products: threads only wait for each other
-        for a, b in BlockLayout.for_run(1, V, K).vertex_ranges():
-            block = rows(a, b) if callable(rows) else rows[:, a:b]
-            g, r = normal_equations(block.T, weights[a:b], values[a:b])
-            gram += g
-            rhs += r
-        gram[np.diag_indices_from(gram)] += RIDGE
-        coef = solve_normal_equations(
-            gram, rhs, what=f"{V} points do not determine the {K} coefficients of {sim.basis.describe()}"
-        )
+        coef = prepared.simulator.least_squares(prepared.map, prepared.basis_rows, values)
     return [coef[:, 3 * i : 3 * i + 3] for i in range(len(shapes))]
 
 

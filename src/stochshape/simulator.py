@@ -616,16 +616,32 @@ class Simulator:
         """Coefficients ``(K, 3)`` of a mesh mapped by ``smap``, in the units of ``frame``."""
         if smap.update == "radial":
             return self.sphere_coefficients()
-        weights = smap.weights if smap.domain == "sphere" else self.basis.quadrature()[1]
         values = frame.to_shape(mesh.vertices)
-        # The normal equations summed over the synthesis' blocks of vertices, so that a run
-        # holding the basis and one evaluating it block by block give the same bits.
-        K, V = self.basis.size, mesh.n_vertices
+        K = self.basis.size
         require_memory(
             8.0 * 2 * K * K, f"the least-squares encoding of the start shape in {K} coefficients",
             "use fewer coefficients, or a state-independent process (brownian, fbm), which needs no encoding",
         )
-        gram, rhs = np.zeros((K, K)), np.zeros((K, 3))
+        return self.least_squares(smap, rows, values)
+
+    def encoding_weights(self, smap: SphericalMap) -> np.ndarray:
+        """``(V,)`` the weights of the least squares at the mapped vertices.
+
+        The map's spherical areas for a map to the sphere; the basis' own quadrature weights
+        (the mesh's masses) for a basis on the mesh itself.
+        """
+        return smap.weights if smap.domain == "sphere" else self.basis.quadrature()[1]
+
+    def least_squares(self, smap: SphericalMap, rows: np.ndarray | BasisRows, values: np.ndarray) -> np.ndarray:
+        """Coefficients ``(K, m)`` of ``values (V, m)`` at the mapped vertices, by weighted least squares.
+
+        The normal equations are summed over the synthesis' blocks of vertices, so that a run
+        holding the basis and one evaluating it block by block give the same bits; the ridge
+        is :data:`~stochshape.leastsquares.RIDGE`.
+        """
+        K, V = self.basis.size, len(values)
+        weights = self.encoding_weights(smap)
+        gram, rhs = np.zeros((K, K)), np.zeros((K, values.shape[1]))
         for a, b in BlockLayout.for_run(1, V, K).vertex_ranges():
             block = rows(a, b) if callable(rows) else rows[:, a:b]
             g, r = normal_equations(block.T, weights[a:b], values[a:b])
