@@ -35,7 +35,6 @@ plugin module that imports this one at load time keeps ``stochshape plugins`` li
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING, Any
 
 from .basis import Basis
@@ -128,9 +127,15 @@ _LAZY: dict[str, str] = {
 
 def __getattr__(name: str) -> Any:
     home = _LAZY.get(name)
-    if home is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(importlib.import_module(f".{home}", __package__), name)
+    if home == "meshcheck":
+        from . import meshcheck
+
+        return getattr(meshcheck, name)
+    if home == "testing":
+        from . import testing
+
+        return getattr(testing, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:
