@@ -73,6 +73,7 @@ def test_the_example_imports_only_the_plugin_sdk():
     assert any(m == "stochshape.plugin" for _, m in seen), "the scan found no import of stochshape.plugin"
 
 
+@pytest.mark.slow
 def test_the_example_basis_is_the_harmonics_of_degree_3(installed):
     """The closed forms equal the built-in recurrence, element by element (same convention)."""
     from stochshape_example_plugin import LowHarmonics

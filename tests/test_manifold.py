@@ -241,6 +241,7 @@ def test_an_eigen_solve_that_does_not_converge_says_what_to_change(monkeypatch):
 # -- the command line ----------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["bob.obj", "bunny_holes.ply", "holed-sphere"])
 def test_simulate_alone_implies_intrinsic_and_the_run_loads_exports_fits_and_renders(tmp_path, mesh_file, name):
     """Genus 1 (Bob), an open scan with 5 holes (the shared bunny) and an open sphere with 3 holes made here."""
@@ -301,6 +302,7 @@ def test_update_every_changes_the_path_only_after_the_first_update_and_not_with_
     assert np.array_equal(alone.vertices[0], moving.vertices[2])
 
 
+@pytest.mark.slow
 def test_each_increment_has_the_covariance_of_the_operator_of_its_moment():
     """Step 2 of a run updated every step, whitened by a dense eigen-decomposition of the shape at t_1.
 
@@ -355,6 +357,7 @@ def test_update_every_needs_a_process_with_state_free_increments():
         )
 
 
+@pytest.mark.slow
 def test_compare_measures_the_basis_of_the_mesh_on_any_topology_and_skips_other_domains():
     from stochshape.compare import compare_reconstruction
     from stochshape.shapes import blob, torus
@@ -379,6 +382,7 @@ def test_compare_measures_the_basis_of_the_mesh_on_any_topology_and_skips_other_
     ({"name": "brownian"}, 1.0, {}),
     ({"name": "ou", "theta": 2.0, "sigma": 1.0}, 5.0, {"process.theta": 2.0}),
 ])
+@pytest.mark.slow
 def test_fit_in_the_basis_of_the_mesh_has_calibrated_95_percent_intervals(process, t_end, truth_process):
     """R = 200 replicate paths on a 162-vertex blob; fit s, scale (and theta) in its manifold harmonics.
 

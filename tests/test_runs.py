@@ -88,6 +88,7 @@ def _wait_for_work(tmp_path, name="run", timeout=60.0):
     raise AssertionError("the run did not start")
 
 
+@pytest.mark.slow
 def test_two_concurrent_runs_into_one_folder_cannot_interleave(tmp_path):
     out = tmp_path / "run"
     first = _background_run(out)

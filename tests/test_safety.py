@@ -25,6 +25,8 @@ from stochshape.cli import main
 from stochshape.runfolder import MARKER, RunFolder
 from stochshape.shapes import blob
 
+pytestmark = pytest.mark.slow  # real commands on real files, many of them through a subprocess: about 40 s
+
 SMALL = ["--set", "basis.max_degree=4", "--no-render", "--steps", "2"]
 ROOT = Path(__file__).resolve().parents[1]
 

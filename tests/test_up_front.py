@@ -36,6 +36,7 @@ def test_a_scheduler_that_is_not_an_address_is_one_line(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_refused_within_seconds_before_the_mesh_is_loaded(tmp_path, capsys):
     started = time.monotonic()
     status, err = cli(capsys, "simulate", "no-such-mesh.obj", *SMALL, "--scheduler", "tcp://127.0.0.1:9",
@@ -110,6 +111,7 @@ def test_a_covariance_scale_that_overflows_is_refused_before_simulating(tmp_path
     assert main(["simulate", *SMALL, "--set", "covariance.scale=10.0", "--out", str(tmp_path / "ok")]) == 0
 
 
+@pytest.mark.slow
 def test_the_area_preserving_map_warns_when_it_ends_above_its_tolerance():
     v, f = ellipsoid(subdivisions=2)
     sim = Simulator.from_config({"parameterisation": {"name": "area-preserving", "tolerance": 1e-5,

@@ -71,6 +71,7 @@ def test_base_faces_are_where_healpix_puts_them():
     assert np.all(np.isfinite(theta))
 
 
+@pytest.mark.slow
 def test_pixels_have_equal_area():
     """Count an exactly equal-area sampling (a midpoint grid in (z, phi), area element dz dphi) per pixel."""
     nside, nz, nphi = 4, 1200, 2400
