@@ -73,6 +73,17 @@ def check_reproducible(cls, params) -> None:
     assert np.array_equal(batch[0], a), "simulate(seed) differs from path 0 of simulate_paths(seed)"
 
 
+def _declared_law(cls, params):
+    """``(process, times, x0, law)`` on the kit's grid, or :class:`CheckSkipped` when no law is declared."""
+    reason = _no_law(cls, params)
+    if reason:
+        raise CheckSkipped(reason)
+    proc = cls(**params)
+    t = _grid(proc)
+    x0 = _x0()
+    return proc, t, x0, proc.law(x0, t, EIGENVALUES)
+
+
 def _no_law(cls, params) -> str | None:
     proc = cls(**params)
     if proc.law(_x0(), _grid(proc), EIGENVALUES) is None:
@@ -83,13 +94,7 @@ def _no_law(cls, params) -> str | None:
 @applies_when(_no_law)
 def check_exact_law(cls, params) -> None:
     """Samples agree with the declared Gaussian law (moments within 5 standard errors; KS)."""
-    reason = _no_law(cls, params)
-    if reason:
-        raise CheckSkipped(reason)
-    proc = cls(**params)
-    t = _grid(proc)
-    x0 = _x0()
-    law = proc.law(x0, t, EIGENVALUES)
+    proc, t, x0, law = _declared_law(cls, params)
     T1, K = len(t), EIGENVALUES.size
     assert law.mean.shape == (T1, K, 3) and law.covariance.shape == (K, T1, T1), "law() shapes"
     paths = proc.simulate_paths(x0, t, EIGENVALUES, path_generators(2024, LAW_PATHS))
@@ -130,13 +135,7 @@ def check_likelihood_matches_law(cls, params) -> None:
     multivariate normal log-densities of each series on the times the law leaves random,
     to ``1e-9`` relative.
     """
-    reason = _no_law(cls, params)
-    if reason:
-        raise CheckSkipped(reason)
-    proc = cls(**params)
-    t = _grid(proc)
-    x0 = _x0()
-    law = proc.law(x0, t, EIGENVALUES)
+    proc, t, x0, law = _declared_law(cls, params)
     double = proc.law(x0, t, 2.0 * EIGENVALUES)
     scale = np.abs(law.covariance).max()
     assert np.allclose(double.covariance, 2.0 * law.covariance, rtol=1e-12, atol=1e-14 * scale), (
