@@ -50,7 +50,7 @@ def _maps_to_the_sphere_only():
 def compared_maps(registry: Registry) -> list[str]:
     """The maps a comparison measures: every registered one but those that only choose among the others (auto)."""
     names = registry.names("parameterisation")
-    return [n for n in names if not getattr(registry.get("parameterisation", n), "selector", False)]
+    return [n for n in names if not registry.get("parameterisation", n).selector]
 
 
 @pytest.fixture(scope="module")
@@ -123,7 +123,7 @@ def test_a_folding_map_is_measured_when_folds_are_allowed():
     # the maps of closed genus-0 surfaces refuse the torus: every other registered map but auto, which only
     # chooses among them
     reg = Registry()
-    maps = {n for n in reg.names("parameterisation") if not getattr(reg.get("parameterisation", n), "selector", False)}
+    maps = {n for n in reg.names("parameterisation") if not reg.get("parameterisation", n).selector}
     assert "auto" in reg.names("parameterisation") and "auto" not in maps
     refusing = sorted(maps - {"radial"})
     assert sorted(s.parameterisation for s in result.skipped) == refusing

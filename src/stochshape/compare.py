@@ -330,7 +330,7 @@ def compare_reconstruction(
     classes = [reg.get("basis", n) for n in reg.names("basis")]
     # a parameterisation that only chooses among the others (auto) adds no map of its own
     params = [reg.create("parameterisation", n) for n in reg.names("parameterisation")
-              if not getattr(reg.get("parameterisation", n), "selector", False)]
+              if not reg.get("parameterisation", n).selector]
     function_plans = [_plan_basis(cls, budgets, None) for cls in classes] if funcs else []
     mesh_plans = {m: [_plan_basis(cls, budgets, len(v)) for cls in classes] for m, (v, _) in meshes.items()}
     bar = _progress(_count_tasks(function_plans, mesh_plans, len(params)), progress)

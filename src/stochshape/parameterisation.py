@@ -164,6 +164,9 @@ class Parameterisation(Component, abc.ABC):
 
     kind: ClassVar[str] = "parameterisation"
     domain: ClassVar[str] = "sphere"
+    #: ``True`` for a parameterisation that only chooses among the others (``auto``): it adds
+    #: no map of its own, so a comparison of maps (:mod:`stochshape.compare`) leaves it out.
+    selector: ClassVar[bool] = False
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         """Adapt a :meth:`fit` of the earlier form ``fit(self, vertices, faces)`` to take a :class:`Mesh` too."""
