@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import CLOSED_GENUS0, mesh_path
 
-from stochshape import FoldWarning, Registry, Simulator
+from stochshape import FoldWarning, Mesh, Registry, Simulator
 from stochshape.cli import main
 from stochshape.config import DEFAULT_CONFIG
 from stochshape.errors import FoldedMapError, InvalidParameterError
@@ -140,8 +140,8 @@ def test_an_open_mesh_that_radial_folds_is_refused_naming_manifold_harmonics(mes
 
 def test_an_open_mesh_that_radial_maps_one_to_one_takes_radial():
     v, f = torus()  # the outer half of a torus is star-shaped about the torus's centre
-    outer = f[(v[f].mean(axis=1)[:, :2] ** 2).sum(axis=1) > 1.0]
-    smap = auto().fit(v, outer)
+    outer = Mesh(v, f[(v[f].mean(axis=1)[:, :2] ** 2).sum(axis=1) > 1.0], repair=True)  # drops the inner vertices
+    smap = auto().fit(outer)
     assert smap.chosen == "radial" and smap.folding is None
 
 

@@ -241,3 +241,43 @@ def test_unreferenced_vertices_are_reported_before_the_holes():
     assert r.unreferenced_vertices == 3 and r.boundary_loops == 5
     with pytest.raises(DegenerateMeshError, match="3 vertex/vertices used by no face.*also: .*5 boundary loop"):
         check_mesh(v, f, closed_genus0=True)
+
+
+# -- the duplicate-vertex search (numpy only) finds what a k-d tree finds -------------------------
+
+
+def _tree_pairs(points, radius):
+    from scipy.spatial import cKDTree
+
+    return {tuple(p) for p in cKDTree(points).query_pairs(radius, output_type="ndarray").tolist()}
+
+
+@pytest.mark.parametrize(
+    "layout",
+    ["random", "grid", "far from the origin", "exact copies", "chains"],
+)
+def test_the_sorted_near_pair_search_finds_every_pair_a_kd_tree_finds(layout):
+    from stochshape.meshdefects import _near_pairs
+
+    rng = np.random.default_rng(7)
+    if layout == "grid":  # many points share each coordinate, the worst case for a sort along an axis
+        g = np.arange(12.0)
+        pts = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    else:
+        pts = rng.standard_normal((3000, 3))
+    if layout == "far from the origin":
+        pts = pts + 1e6
+    diag = float(np.linalg.norm(np.ptp(pts, axis=0)))
+    radius = 1e-12 * diag
+    # plant 40 near-duplicates: at 0.5 radius (found), 1.5 radius (not) and, for chains, 0.9 radius twice in a row
+    i = rng.choice(len(pts), 40, replace=False)
+    step = {"chains": 0.9, "exact copies": 0.0}.get(layout, 0.5)
+    direction = rng.standard_normal((40, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    extra = [pts[i] + step * radius * direction, pts[i] + 1.5 * radius * direction[::-1]]
+    if layout == "chains":
+        extra.append(pts[i] + 1.8 * radius * direction)
+    pts = np.vstack([pts, *extra])
+    found = {tuple(p) for p in _near_pairs(pts, radius).tolist()}
+    assert found == _tree_pairs(pts, radius)
+    assert len(found) >= 40

@@ -79,21 +79,19 @@ def test_out_of_range_indices_name_the_line(tmp_path, ico):
         load_mesh(path)
 
 
-@pytest.mark.parametrize(
-    "change, error, message",
-    [
-        ("unreferenced", DegenerateMeshError, r"1 vertex/vertices are used by no face \(first: vertex 42\).*--repair"),
-        (
-            "duplicate_vertex",
-            DuplicateVertexError,
-            r"1 vertex/vertices lie at the position of another.*vertex 42 at vertex 0",
-        ),
-        ("degenerate", DegenerateMeshError, r"1 degenerate face\(s\).*first: face 80"),
-        ("duplicate_face", DegenerateMeshError, r"1 face\(s\) repeat the three vertices.*first: face 80"),
-    ],
-)
-def test_defects_are_errors_and_repairs_say_what_changed(tmp_path, ico, change, error, message):
-    v, f = ico
+DEFECTS = [
+    ("unreferenced", DegenerateMeshError, r"1 vertex/vertices are used by no face \(first: vertex 42\)"),
+    ("duplicate_vertex", DuplicateVertexError, r"1 vertex/vertices lie at the position of another.*42 at vertex 0"),
+    ("degenerate", DegenerateMeshError, r"1 degenerate face\(s\).*first: face 80"),
+    ("duplicate_face", DegenerateMeshError, r"1 face\(s\) repeat the three vertices.*first: face 80"),
+    ("nan", NonFiniteVertexError, r"1 vertex/vertices have NaN.*first: vertex 3"),
+]
+
+
+def defective(change):
+    """The icosphere with one defect, and the icosphere a repair gives back."""
+    v, f = sphere(1)
+    clean = (v, f)
     if change == "unreferenced":
         v = np.vstack([v, [[5.0, 5.0, 5.0]]])
     elif change == "duplicate_vertex":  # a copy of vertex 0 used by one face instead of it
@@ -103,15 +101,50 @@ def test_defects_are_errors_and_repairs_say_what_changed(tmp_path, ico, change, 
         f[first] = np.where(f[first] == 0, 42, f[first])
     elif change == "degenerate":
         f = np.vstack([f, [[0, 1, 1]]])
-    else:
+    elif change == "duplicate_face":
         f = np.vstack([f, f[5:6, [1, 2, 0]]])
+    else:  # NaN at vertex 3: the repair drops it and its faces
+        v = v.copy()
+        v[3] = np.nan
+        keep = ~(f == 3).any(axis=1)
+        clean = (np.delete(sphere(1)[0], 3, axis=0), np.where(f[keep] > 3, f[keep] - 1, f[keep]))
+    return v, f, clean
+
+
+@pytest.mark.parametrize("change, error, message", DEFECTS)
+def test_defects_are_errors_and_repairs_say_what_changed(tmp_path, change, error, message):
+    v, f, (cv, cf) = defective(change)
     path = write_obj(tmp_path / f"{change}.obj", v, f)
-    with pytest.raises(error, match=message):
+    with pytest.raises(error, match=message + ".*--repair"):
         load_mesh(path)
     repaired = load_mesh(path, repair=True)
     assert len(repaired.repairs) == 1
-    np.testing.assert_array_equal(repaired.vertices, ico[0])
-    assert repaired.n_faces == len(ico[1])
+    np.testing.assert_array_equal(repaired.vertices, cv)
+    np.testing.assert_array_equal(repaired.faces, cf)
+
+
+@pytest.mark.parametrize("change, error, message", DEFECTS)
+def test_the_array_api_refuses_and_repairs_what_the_file_loader_does(tmp_path, change, error, message):
+    """A Mesh, a run, a map and a basis given the arrays: the file loader's errors, and its repair."""
+    from stochshape import Mesh, Registry, Simulator
+
+    v, f, _ = defective(change)
+    fix = r".*stochshape.Mesh\(vertices, faces, repair=True\)"
+    registry = Registry()
+    calls = [
+        lambda: Mesh(v, f),
+        lambda: Simulator.from_config({"parameterisation": {"name": "radial"}}).run(v, f, steps=2),
+        lambda: registry.create("parameterisation", "radial").fit(v, f),
+        lambda: registry.create("basis", "manifold-harmonics", n_modes=4).bind(v, f),
+    ]
+    for call in calls:
+        with pytest.raises(error, match=message + fix):
+            call()
+    from_arrays = Mesh(v, f, repair=True)
+    from_file = load_mesh(write_obj(tmp_path / f"{change}.obj", v, f), repair=True)
+    np.testing.assert_array_equal(from_arrays.vertices, from_file.vertices)
+    np.testing.assert_array_equal(from_arrays.faces, from_file.faces)
+    assert from_arrays.repairs == from_file.repairs
 
 
 def test_repair_of_a_clean_mesh_changes_nothing(ico):

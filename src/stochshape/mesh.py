@@ -21,6 +21,7 @@ import numpy as np
 
 from .errors import MeshError
 from .geometry import bounds, face_areas, unit_scale, vertex_areas
+from .meshdefects import checked_arrays, repair_mesh, require_no_defects
 from .validation import as_faces, as_vertices
 
 __all__ = ["Mesh", "accepting_mesh"]
@@ -45,12 +46,24 @@ class Mesh:
         the arrays given). A parameterisation or basis given plain arrays converts them with
         ``"K"`` (:meth:`of`), so that its arithmetic, and so its last bits, are those of the
         arrays as given.
+    repair : fix the defects below instead of refusing them
+        (:func:`~stochshape.meshdefects.repair_mesh`: drop non-finite vertices with their
+        faces, merge duplicate vertices, drop degenerate and duplicate faces and unused
+        vertices), each change listed in :attr:`repairs`. The repaired mesh may have fewer
+        vertices and faces than the arrays given: read them back from the mesh.
 
     Raises
     ------
     InputError
-        If the arrays have the wrong shape or type, or hold NaN, infinite or complex values,
-        or a face indexes a missing vertex.
+        If the arrays have the wrong shape or type, or hold complex values or coordinates
+        over :data:`~stochshape.validation.MAX_COORDINATE`, or a face indexes a missing
+        vertex.
+    MeshError
+        Unless ``repair``: the subclass naming the first defect that the file loader also
+        refuses (:mod:`~stochshape.meshdefects`: NaN or infinite
+        coordinates, degenerate or duplicate faces, vertices used by no face, duplicate
+        vertices), where it is, and the fix. So a mesh made from arrays and one read from a
+        file pass the same checks.
     """
 
     def __init__(
@@ -62,9 +75,18 @@ class Mesh:
         sha256: str | None = None,
         repairs: tuple[str, ...] = (),
         order: Literal["F", "K"] = "F",
+        repair: bool = False,
     ) -> None:
-        v = np.array(as_vertices(vertices), dtype=np.float64, order=order)
-        f = np.array(as_faces(faces, len(v)), dtype=np.int64, order=order)
+        if repair:
+            vertices, faces, changes = repair_mesh(vertices, faces)
+            repairs = (*repairs, *changes)
+            vertices, faces = as_vertices(vertices), as_faces(faces, len(vertices))
+        else:
+            name, fix = source or "the mesh arrays", _FIX_FILE if source else _FIX_ARRAYS
+            vertices, faces = checked_arrays(vertices, faces, name, fix)
+            require_no_defects(vertices, faces, source=name, fix=fix)
+        v = np.array(vertices, dtype=np.float64, order=order)
+        f = np.array(faces, dtype=np.int64, order=order)
         v.setflags(write=False)
         f.setflags(write=False)
         self.vertices = v
@@ -167,6 +189,10 @@ class Mesh:
     def __repr__(self) -> str:
         where = f", source={self.source!r}" if self.source else ""
         return f"Mesh({self.n_vertices} vertices, {self.n_faces} faces{where})"
+
+
+_FIX_FILE = "load it with --repair (Python: load_mesh(path, repair=True))"
+_FIX_ARRAYS = "make the mesh with stochshape.Mesh(vertices, faces, repair=True)"
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:

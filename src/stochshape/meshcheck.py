@@ -38,17 +38,30 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
-from .errors import InputError, MeshError
+from .errors import MeshError
 from .geometry import signed_volume, unit_scale
 from .mesh import Mesh
-from .validation import as_faces
+from .meshdefects import (
+    DegenerateMeshError,
+    DuplicateVertexError,
+    FaceIndexError,
+    NonFiniteVertexError,
+    _count_duplicates,
+    _degenerate,
+    _duplicate_face_mask,
+    _faces,
+    _repeated_index,
+    checked_arrays,
+    repair_mesh,
+    require_no_defects,
+)
 
 __all__ = [
     "MeshReport",
     "check_mesh",
     "describe_defects",
+    "require_no_defects",
     "repair_mesh",
     "NonFiniteVertexError",
     "FaceIndexError",
@@ -60,22 +73,6 @@ __all__ = [
     "OpenMeshError",
     "GenusError",
 ]
-
-
-class NonFiniteVertexError(MeshError):
-    """A vertex coordinate is NaN or infinite."""
-
-
-class FaceIndexError(MeshError):
-    """The faces array is malformed or indexes vertices that do not exist."""
-
-
-class DegenerateMeshError(MeshError):
-    """Faces with a repeated vertex or zero area, or vertices used by no face."""
-
-
-class DuplicateVertexError(MeshError):
-    """Distinct vertices at the same position (a seam that was never merged)."""
 
 
 class NonManifoldError(MeshError):
@@ -286,8 +283,8 @@ def check_mesh(
     scaled by any power of two, and coordinates anywhere in double range (``1e-150`` or
     ``1e150``) are measured without overflow or underflow.
 
-    Cost is ``O(F log F)`` (sorting the half-edges) plus a k-d tree over the vertices;
-    about 0.15 s for 35 000 vertices on a 2-core machine.
+    Cost is ``O(F log F)`` (sorting the half-edges and the faces) plus a sort of the
+    vertices; about 50 ms for 15 000 vertices on a 2-core machine.
     """
     if isinstance(vertices, Mesh):
         mesh = Mesh.of(vertices, faces)
@@ -321,13 +318,6 @@ def _vertices(vertices: np.ndarray) -> np.ndarray:
     return v
 
 
-def _faces(faces: np.ndarray, n_vertices: int) -> np.ndarray:
-    try:
-        return as_faces(faces, n_vertices)
-    except InputError as exc:
-        raise FaceIndexError(f"{exc}; drop those faces or fix the indexing (0-based)") from None
-
-
 # -- measurement ------------------------------------------------------------------------------
 
 
@@ -341,15 +331,7 @@ def _measure(v: np.ndarray, f: np.ndarray, duplicate_tolerance: float) -> MeshRe
     referenced[good.ravel()] = True
     n_ref = int(referenced.sum())
 
-    dup_faces = 0
-    if len(good):
-        s = np.sort(good, axis=1)
-        if n_v < 2_000_000:  # n_v**3 fits in int64: one integer key per face
-            keys = (s[:, 0] * n_v + s[:, 1]) * n_v + s[:, 2]
-            keys.sort()
-            dup_faces = int(np.count_nonzero(keys[1:] == keys[:-1]))
-        else:
-            dup_faces = int(len(s) - len(np.unique(s, axis=0)))
+    dup_faces = int(np.count_nonzero(_duplicate_face_mask(good)))
 
     # Half-edges h = 3 * face + corner, from corner k to corner k + 1.
     src = good.ravel()
@@ -443,49 +425,6 @@ def _measure(v: np.ndarray, f: np.ndarray, duplicate_tolerance: float) -> MeshRe
     )
 
 
-def _count_duplicates(points: np.ndarray, tolerance: float) -> int:
-    """How many points a merge within ``tolerance`` times the bounding-box diagonal would remove."""
-    return int(np.count_nonzero(_duplicate_representatives(points, tolerance) != np.arange(len(points))))
-
-def _repeated_index(f: np.ndarray) -> np.ndarray:
-    """``(F,)`` faces that use one vertex twice."""
-    return (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])
-
-
-def _degenerate(v: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """``(F,)`` faces with a repeated vertex, or twice the area at most ``1e-12`` times the squared longest edge."""
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    double_area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
-    longest2 = np.maximum.reduce([np.einsum("ij,ij->i", d, d) for d in (b - a, c - b, a - c)])
-    return _repeated_index(f) | (double_area <= 1e-12 * longest2)
-
-
-def _duplicate_face_mask(f: np.ndarray) -> np.ndarray:
-    """``(F,)`` faces over the same three vertices as an earlier face."""
-    s = np.sort(f, axis=1)
-    _, first = np.unique(s, axis=0, return_index=True)
-    mask = np.ones(len(f), dtype=bool)
-    mask[first] = False
-    return mask
-
-
-def _duplicate_representatives(points: np.ndarray, tolerance: float) -> np.ndarray:
-    """``(n,)`` for each point the smallest index within ``tolerance`` times the bounding-box diagonal (chained)."""
-    rep = np.arange(len(points))
-    if len(points) < 2:
-        return rep
-    diag = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
-    tree = cKDTree(points, balanced_tree=False, compact_nodes=False)  # 2x faster to build, as fast to query
-    pairs = tree.query_pairs(max(tolerance, 0.0) * diag, output_type="ndarray")
-    if len(pairs) == 0:
-        return rep
-    graph = sp.coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(len(points),) * 2)
-    _, label = connected_components(graph, directed=False)
-    smallest = np.full(label.max() + 1, len(points))
-    np.minimum.at(smallest, label, rep)
-    return smallest[label]
-
-
 def describe_defects(
     vertices: Mesh | np.ndarray,
     faces: np.ndarray | None = None,
@@ -498,123 +437,22 @@ def describe_defects(
 
     The defects, in the order checked: NaN or infinite coordinates
     (:class:`NonFiniteVertexError`), faces that index missing vertices
-    (:class:`FaceIndexError`), degenerate faces and duplicate faces
-    (:class:`DegenerateMeshError`), vertices used by no face (:class:`DegenerateMeshError`)
-    and distinct vertices within ``duplicate_tolerance`` times the bounding-box diagonal
-    of each other (:class:`DuplicateVertexError`). Each message names ``source``, how
-    many there are, the first one, and ``fix``. Topology (holes, genus, manifoldness) is
-    measured but not judged: that is for the method that needs it.
+    (:class:`FaceIndexError`), then those of :func:`require_no_defects`. Each message
+    names ``source``, how many there are, the first one, and ``fix``. Topology (holes,
+    genus, manifoldness) is measured but not judged: that is for the method that needs it.
 
     Returns
     -------
     MeshReport of the mesh when it has none of the defects.
 
-    A :class:`~stochshape.mesh.Mesh` (given alone) has finite coordinates and faces in
-    range already: only the other defects are looked for.
+    A :class:`~stochshape.mesh.Mesh` (given alone) was refused on these defects when it
+    was made: it is only measured.
     """
     if isinstance(vertices, Mesh):
         v, f = Mesh.of(vertices, faces)
     else:
-        v, f = _checked_arrays(vertices, faces, source, fix)
-    report = _measure(v, f, duplicate_tolerance)
-    if report.degenerate_faces:
-        bad = np.flatnonzero(_degenerate(v, f))
-        raise DegenerateMeshError(
-            f"{source}: {bad.size} degenerate face(s), with a repeated vertex or zero area (first: face {int(bad[0])}, "
-            f"vertices {f[bad[0]].tolist()}); {fix}, which drops them"
-        )
-    if report.duplicate_faces:
-        bad = np.flatnonzero(_duplicate_face_mask(f))
-        raise DegenerateMeshError(
-            f"{source}: {bad.size} face(s) repeat the three vertices of an earlier face (first: face {int(bad[0])}, "
-            f"vertices {f[bad[0]].tolist()}); {fix}, which drops them"
-        )
-    if report.unreferenced_vertices:
-        used = np.zeros(len(v), dtype=bool)
-        used[f.ravel()] = True
-        bad = np.flatnonzero(~used)
-        raise DegenerateMeshError(
-            f"{source}: {bad.size} vertex/vertices are used by no face (first: vertex {int(bad[0])}); {fix}, "
-            "which drops them"
-        )
-    if report.duplicate_vertices:
-        rep = _duplicate_representatives(v, duplicate_tolerance)
-        bad = np.flatnonzero(rep != np.arange(len(v)))
-        raise DuplicateVertexError(
-            f"{source}: {bad.size} vertex/vertices lie at the position of another, within {duplicate_tolerance:g} of "
-            f"the bounding-box diagonal (first: vertex {int(bad[0])} at vertex {int(rep[bad[0]])}); {fix}, which "
-            "merges them"
-        )
-    return report
+        v, f = checked_arrays(vertices, faces, source, fix)
+        require_no_defects(v, f, source=source, fix=fix, duplicate_tolerance=duplicate_tolerance)
+    return _measure(v, f, duplicate_tolerance)
 
 
-def _checked_arrays(vertices: np.ndarray, faces: np.ndarray, source: str, fix: str) -> tuple[np.ndarray, np.ndarray]:
-    """The arrays of :func:`describe_defects`, with NaN coordinates and bad indices refused, naming the fix."""
-    v = np.asarray(vertices)
-    if np.iscomplexobj(v):
-        raise InputError(f"{source}: vertex coordinates must be real numbers, got a complex array")
-    f = _faces(faces, len(v) if v.ndim == 2 else 0)
-    finite = np.isfinite(v).all(axis=1) if v.ndim == 2 and v.shape[1] == 3 else None
-    if finite is not None and not finite.all():
-        bad = np.flatnonzero(~finite)
-        raise NonFiniteVertexError(
-            f"{source}: {bad.size} vertex/vertices have NaN or infinite coordinates (first: vertex {int(bad[0])}, "
-            f"{v[bad[0]].tolist()}); {fix}, which drops them with their faces"
-        )
-    return _vertices(v), f
-
-
-def repair_mesh(
-    vertices: np.ndarray, faces: np.ndarray, *, duplicate_tolerance: float = 1e-12
-) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """Fix the defects :func:`describe_defects` refuses, and say what changed.
-
-    In order: drop vertices with NaN or infinite coordinates and the faces that use them;
-    merge vertices within ``duplicate_tolerance`` times the bounding-box diagonal of each
-    other (onto the one of smallest index); drop degenerate faces, then faces repeating
-    an earlier face's vertices; drop vertices no face uses. The remaining vertices keep
-    their order.
-
-    Returns
-    -------
-    vertices : (V', 3); faces : (F', 3), renumbered.
-    changes : one line per step that changed something.
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    f = _faces(faces, len(v))
-    changes: list[str] = []
-    finite = np.isfinite(v).all(axis=1)
-    if not finite.all():
-        keep = finite[f].all(axis=1)
-        changes.append(
-            f"dropped {int((~finite).sum())} vertex/vertices with NaN or infinite coordinates and the "
-            f"{int((~keep).sum())} face(s) using them"
-        )
-        f = f[keep]
-    rep = np.arange(len(v))
-    rep[finite] = np.flatnonzero(finite)[_duplicate_representatives(v[finite], duplicate_tolerance)]
-    merged = int(np.count_nonzero(rep != np.arange(len(v))))
-    if merged:
-        changes.append(
-            f"merged {merged} duplicate vertex/vertices (within {duplicate_tolerance:g} of the bounding-box diagonal)"
-        )
-        f = rep[f]
-    degenerate = _degenerate(v, f)
-    if degenerate.any():
-        changes.append(f"dropped {int(degenerate.sum())} degenerate face(s) (a repeated vertex or zero area)")
-        f = f[~degenerate]
-    duplicate = _duplicate_face_mask(f)
-    if duplicate.any():
-        changes.append(f"dropped {int(duplicate.sum())} face(s) repeating an earlier face's vertices")
-        f = f[~duplicate]
-    used = np.zeros(len(v), dtype=bool)
-    used[f.ravel()] = True
-    dropped = int(np.count_nonzero(~used & finite & (rep == np.arange(len(v)))))
-    if dropped:
-        changes.append(f"dropped {dropped} vertex/vertices used by no face")
-    if not used.all():
-        renumber = np.cumsum(used) - 1
-        v, f = v[used], renumber[f]
-    if len(f) == 0:
-        raise MeshError("nothing is left of the mesh after the repairs: every face was degenerate or duplicated")
-    return np.ascontiguousarray(v), f, changes

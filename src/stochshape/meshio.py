@@ -115,7 +115,7 @@ def load_mesh(path: str | os.PathLike, *, repair: bool = False) -> Mesh:
     MeshError
         The subclass naming the first defect, where it is, and the fix (``--repair``).
     """
-    from .meshcheck import FaceIndexError, describe_defects, repair_mesh  # scipy, loaded when a file is
+    from .meshcheck import FaceIndexError  # scipy, loaded when a file is
 
     p = Path(path)
     repairs: list[str] = []
@@ -128,19 +128,8 @@ def load_mesh(path: str | os.PathLike, *, repair: bool = False) -> Mesh:
         repairs.append("read the OBJ face indices as 0-based (the file uses index 0)")
     if np.all(np.isfinite(v)):  # NaN and infinities are named by the defect checks
         check_magnitude(v, f"the vertices of {str(p)!r}")
-    if repair:
-        v, f, changes = repair_mesh(v, f)
-        repairs += changes
-    fix = "load it with --repair (Python: load_mesh(path, repair=True))"
-    try:  # the arrays are checked once, here; the description then looks for the other defects
-        mesh = Mesh(v, f, source=str(p), sha256=hashlib.sha256(data).hexdigest(), repairs=tuple(repairs))
-    except InputError:
-        if not repair:
-            describe_defects(v, f, source=str(p), fix=fix)  # names the first defect and the fix
-        raise
-    if not repair:
-        describe_defects(mesh, source=str(p), fix=fix)
-    return mesh
+    # the Mesh refuses (or repairs) the defects, naming the file and --repair
+    return Mesh(v, f, source=str(p), sha256=hashlib.sha256(data).hexdigest(), repairs=tuple(repairs), repair=repair)
 
 
 def load_shape(spec: str, *, repair: bool = False) -> Mesh:
