@@ -281,3 +281,14 @@ def test_the_sorted_near_pair_search_finds_every_pair_a_kd_tree_finds(layout):
     found = {tuple(p) for p in _near_pairs(pts, radius).tolist()}
     assert found == _tree_pairs(pts, radius)
     assert len(found) >= 40
+
+
+def test_a_mesh_value_is_measured_once():
+    """A Mesh cannot change: its report is measured once and shared (the map, the fold remedy, the basis)."""
+    from stochshape import Mesh
+
+    mesh = Mesh(*torus())
+    first = check_mesh(mesh)
+    assert check_mesh(mesh) is first and first.genus == 1
+    assert check_mesh(mesh, duplicate_tolerance=1e-6) is not first
+    assert check_mesh(Mesh(*torus())) is not first  # another value: measured afresh

@@ -357,6 +357,6 @@ def _fit_data(args: argparse.Namespace, registry: Registry):
     if sequence.map.folding is not None and not args.allow_folds:
         raise FoldedMapError(
             f"{sequence.map.folding}, so the frames cannot be encoded through it; "
-            f"{fold_remedy(meshes[0].vertices, faces)} (in --config), or accept the folds with --allow-folds"
+            f"{fold_remedy(meshes[0])} (in --config), or accept the folds with --allow-folds"
         )
     return sequence.coefficients, sequence.times, sim.basis.bind(meshes[0].vertices, faces), config["covariance"]

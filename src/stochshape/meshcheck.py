@@ -33,6 +33,7 @@ orientable manifold with ``C`` components, ``b`` boundary loops and Euler charac
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -241,6 +242,11 @@ class MeshReport:
             raise cls(message)
 
 
+#: The reports of :class:`~stochshape.mesh.Mesh` values, by tolerance: a mesh cannot change, so
+#: the map, the fold warning's remedy and the manifold basis share one measurement.
+_REPORTS: weakref.WeakKeyDictionary[Mesh, dict[float, MeshReport]] = weakref.WeakKeyDictionary()
+
+
 def check_mesh(
     vertices: Mesh | np.ndarray,
     faces: np.ndarray | None = None,
@@ -254,7 +260,8 @@ def check_mesh(
     Parameters
     ----------
     vertices : (V, 3) vertex coordinates, or a :class:`~stochshape.mesh.Mesh`, whose
-        arrays were checked when it was made and are not checked again.
+        arrays were checked when it was made and are not checked again, and whose report is
+        measured once (later calls return the same report).
     faces : (F, 3) vertex indices of each triangle (not with a Mesh).
     closed_genus0 : raise (see the module docstring) unless the mesh is a single closed,
         consistently wound, manifold surface of genus 0 without degenerate faces,
@@ -288,11 +295,13 @@ def check_mesh(
     """
     if isinstance(vertices, Mesh):
         mesh = Mesh.of(vertices, faces)
-        v, f = unit_scale(mesh.vertices), mesh.faces
+        report = _REPORTS.get(mesh, {}).get(duplicate_tolerance)
+        if report is None:
+            report = _measure(unit_scale(mesh.vertices), mesh.faces, duplicate_tolerance)
+            _REPORTS.setdefault(mesh, {})[duplicate_tolerance] = report
     else:
         v = unit_scale(_vertices(vertices))
-        f = _faces(faces, len(v))
-    report = _measure(v, f, duplicate_tolerance)
+        report = _measure(v, _faces(faces, len(v)), duplicate_tolerance)
     if closed_genus0:
         report.require_closed_genus0(purpose)
     return report

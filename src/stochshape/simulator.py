@@ -355,11 +355,12 @@ class PreparedRun:
         )
 
 
-def fold_remedy(vertices: np.ndarray, faces: np.ndarray) -> str:
-    """What to do about a map of this mesh that folds, as a clause of a message.
+def fold_remedy(vertices: Mesh | np.ndarray, faces: np.ndarray | None = None) -> str:
+    """What to do about a map of this mesh (a :class:`Mesh`, or its arrays) that folds, as a clause of a message.
 
     A closed genus-0 mesh has bijective maps (``auto`` picks one); a mesh with a handle or a
-    hole has none, and the remedy is the basis of the mesh itself, which needs no map.
+    hole has none, and the remedy is the basis of the mesh itself, which needs no map. The
+    topology of a :class:`Mesh` is measured once (:func:`~stochshape.meshcheck.check_mesh`).
     """
     from .meshcheck import GenusError, OpenMeshError, check_mesh
 
@@ -557,7 +558,7 @@ class Simulator:
             return
         what = smap.folding.replace("the map", f"the {self.parameterisation.name!r} map", 1)
         what += ", so it is not a bijection of the mesh onto the sphere"
-        remedy = fold_remedy(smap.vertices, smap.faces)
+        remedy = fold_remedy(smap.mesh) if smap.mesh is not None else fold_remedy(smap.vertices, smap.faces)
         if inverted and not allow_folds:
             raise FoldedMapError(
                 f"{what}, and this run encodes the mesh's shape through it; {remedy}, or accept the folds with "
