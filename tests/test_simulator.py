@@ -424,15 +424,15 @@ def test_the_fast_transform_equals_the_matrix_product_to_its_tolerance():
 def test_tasks_started_from_the_synthesis_pool_run_there_without_waiting_on_it():
     import threading
 
-    from stochshape.synthesis import _run, default_threads
+    from stochshape.speed import default_threads, run_tasks
 
     n = max(2, default_threads())  # as many nested calls as the pool has threads: each would wait on a full pool
     results = []
 
     def inner(i: int) -> None:
-        _run(n, [lambda j=j: results.append((i, j)) for j in range(8)])
+        run_tasks(n, [lambda j=j: results.append((i, j)) for j in range(8)])
 
-    caller = threading.Thread(target=lambda: _run(n, [lambda i=i: inner(i) for i in range(n)]), daemon=True)
+    caller = threading.Thread(target=lambda: run_tasks(n, [lambda i=i: inner(i) for i in range(n)]), daemon=True)
     caller.start()
     caller.join(60)
     assert not caller.is_alive(), "nested tasks wait for ever on the synthesis pool"
@@ -440,45 +440,45 @@ def test_tasks_started_from_the_synthesis_pool_run_there_without_waiting_on_it()
 
 
 def test_an_output_prefetched_while_the_mesh_is_mapped_gives_the_same_bits(sim, mesh, monkeypatch):
-    from stochshape import synthesis
+    from stochshape import speed
 
     v, f = mesh
     with_prefetch = sim.run(v, f, steps=5, seed=3, n_paths=2).vertices
-    monkeypatch.setattr(synthesis, "PREFETCH_BYTES", 0)  # nothing is allocated ahead
+    monkeypatch.setattr(speed, "PREFETCH_BYTES", 0)  # nothing is allocated ahead
     without = sim.run(v, f, steps=5, seed=3, n_paths=2).vertices
     np.testing.assert_array_equal(with_prefetch, without)
 
 
 def test_a_prefetched_array_is_taken_once_by_its_own_shape_and_one_is_held_at_a_time(monkeypatch):
-    from stochshape import synthesis
+    from stochshape import speed
 
-    monkeypatch.setattr(synthesis, "default_threads", lambda: 2)  # a pool thread touches it, also on one CPU
-    synthesis.prefetch((2, 3, 4), "float64")
-    ahead = synthesis._SPARE[1].result()
-    other = synthesis.take_prefetched((2, 3, 5), np.dtype("float64"))  # another shape: a new array
-    first = synthesis.take_prefetched((2, 3, 4), np.dtype("float64"))
-    again = synthesis.take_prefetched((2, 3, 4), np.dtype("float64"))  # taken already: a new array
+    monkeypatch.setattr(speed, "default_threads", lambda: 2)  # a pool thread touches it, also on one CPU
+    speed.prefetch((2, 3, 4), "float64")
+    ahead = speed._SPARE[1].result()
+    other = speed.take_prefetched((2, 3, 5), np.dtype("float64"))  # another shape: a new array
+    first = speed.take_prefetched((2, 3, 4), np.dtype("float64"))
+    again = speed.take_prefetched((2, 3, 4), np.dtype("float64"))  # taken already: a new array
     assert other.shape == (2, 3, 5) and first is ahead and again is not ahead and again.shape == (2, 3, 4)
-    synthesis.prefetch((6,), "float32")
-    synthesis.prefetch((7,), "float32")  # replaces the one before
-    ahead = synthesis._SPARE[1].result()
-    assert synthesis.take_prefetched((6,), np.dtype("float32")) is not ahead
-    assert synthesis.take_prefetched((7,), np.dtype("float32")) is ahead
-    assert synthesis._SPARE == [None, None]
+    speed.prefetch((6,), "float32")
+    speed.prefetch((7,), "float32")  # replaces the one before
+    ahead = speed._SPARE[1].result()
+    assert speed.take_prefetched((6,), np.dtype("float32")) is not ahead
+    assert speed.take_prefetched((7,), np.dtype("float32")) is ahead
+    assert speed._SPARE == [None, None]
     from concurrent.futures import Future
 
     touching = Future()  # still being touched: a new array, and the slot keeps it for later
-    monkeypatch.setattr(synthesis, "_SPARE", [((3,), np.dtype("float64")), touching])
-    assert synthesis.take_prefetched((3,), np.dtype("float64")).shape == (3,)
+    monkeypatch.setattr(speed, "_SPARE", [((3,), np.dtype("float64")), touching])
+    assert speed.take_prefetched((3,), np.dtype("float64")).shape == (3,)
     touching.set_result(ready := np.zeros(3))
-    assert synthesis.take_prefetched((3,), np.dtype("float64")) is ready
+    assert speed.take_prefetched((3,), np.dtype("float64")) is ready
     failed = Future()  # could not be allocated ahead: a new array now
     failed.set_exception(MemoryError())
-    monkeypatch.setattr(synthesis, "_SPARE", [((3,), np.dtype("float64")), failed])
-    assert synthesis.take_prefetched((3,), np.dtype("float64")).shape == (3,)
-    monkeypatch.setattr(synthesis, "PREFETCH_BYTES", 64)
-    synthesis.prefetch((9,), "float64")  # 72 bytes: too large
-    assert synthesis._SPARE == [None, None]
+    monkeypatch.setattr(speed, "_SPARE", [((3,), np.dtype("float64")), failed])
+    assert speed.take_prefetched((3,), np.dtype("float64")).shape == (3,)
+    monkeypatch.setattr(speed, "PREFETCH_BYTES", 64)
+    speed.prefetch((9,), "float64")  # 72 bytes: too large
+    assert speed._SPARE == [None, None]
 
 
 def test_a_mesh_holds_read_only_arrays_laid_out_by_column():

@@ -1,4 +1,4 @@
-"""Small geometric helpers on triangle meshes and the sphere (numpy, and libigl for triangle areas)."""
+"""Small geometric helpers on triangle meshes and the sphere (the formulas; compiled loops in :mod:`stochshape.speed`)."""
 
 from __future__ import annotations
 
@@ -92,16 +92,13 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area of each triangle of a mesh in space (``vertices (V, 3)``), shape ``(F,)``.
+    """Area of each triangle of a mesh in space (``vertices (V, 3)``), shape ``(F,)``: ``|(b - a) x (c - a)| / 2``.
 
-    libigl's ``doublearea`` (a compiled loop, three to four times faster than numpy's
-    column arithmetic on large meshes), halved.
+    Computed by a compiled loop (:func:`stochshape.speed.double_areas`).
     """
-    import igl  # a core dependency, already loaded by the plugins; imported here to keep this module light
+    from .speed import double_areas
 
-    v = np.asarray(vertices, dtype=np.float64)  # either memory layout: the bindings take both
-    f = np.asarray(faces, dtype=np.int64)
-    return 0.5 * igl.doublearea(v, f).reshape(len(f))
+    return 0.5 * double_areas(vertices, faces)
 
 
 def area_centroid(
@@ -210,30 +207,14 @@ TRIPLE_PRODUCT_ERROR = 1e-14
 def triple_products(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """``det[a, b, c] = a . (b x c)`` of each triangle's corners ``points[faces]``, ``(F,)``.
 
-    Six times the signed volume of the tetrahedron the triangle makes with the origin, by
-    libigl's ``volume`` (a compiled loop, three times faster than gathering the corners in
-    numpy); for unit vectors within :data:`TRIPLE_PRODUCT_ERROR` of the numerator of
-    :func:`solid_angles`, whose sign is the triangle's orientation.
+    Six times the signed volume of the tetrahedron the triangle makes with the origin,
+    computed by a compiled loop (:func:`stochshape.speed.six_volumes`); for unit vectors
+    within :data:`TRIPLE_PRODUCT_ERROR` of the numerator of :func:`solid_angles`, whose sign
+    is the triangle's orientation.
     """
-    import igl
+    from .speed import six_volumes
 
-    n = len(points)
-    ends = np.empty((n + 1, 3), order="F")
-    ends[:n] = points
-    ends[n] = 0.0
-    tets = np.empty((len(faces), 4), dtype=np.int64, order="F")
-    tets[:, :3] = faces
-    tets[:, 3] = n
-    return (6.0 * _volume_sign()) * igl.volume(ends, tets)
-
-
-@functools.cache
-def _volume_sign() -> float:
-    """The sign relating libigl's tetrahedron volume to ``det``, read from one tetrahedron."""
-    import igl
-
-    corners = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
-    return float(np.sign(igl.volume(corners, np.array([[0, 1, 2, 3]]))[0]))
+    return six_volumes(points, faces)
 
 
 def count_folded(points: np.ndarray, faces: np.ndarray) -> int:

@@ -56,7 +56,8 @@ from .process import Process, Reference
 from .random import path_generators
 from .registry import INTERFACES, Registry, default_registry
 from .resources import require_memory
-from .synthesis import PRECISIONS, BasisRows, BlockLayout, Synthesis, choose_method, prefetch
+from .speed import prefetch
+from .synthesis import PRECISIONS, BasisRows, BlockLayout, Synthesis, choose_method
 from .validation import allow_code as code_policy
 from .validation import as_times, bool_parameter, int_parameter, real_parameter
 

@@ -17,15 +17,10 @@ another worker, and BLAS (whose rounding may depend on a product's shape and on 
 thread count) gives the same bits. Products run on one BLAS thread each, several at a
 time in a thread pool, so the result does not depend on the number of threads either.
 
-**Output memory.** The kernel hands out a fresh array's memory page by page when it is
-first written, zeroing each page: for the 34 MB of the paper's job (34 834 vertices,
-41 frames) that takes about as long as the products that fill it. :func:`prefetch`
-allocates an output ahead and touches its pages on a thread of the pool while the run
-maps the mesh, and :meth:`Synthesis.frames` takes it if it is ready
-(:func:`take_prefetched`; one still being touched, which the kernel can stall for tens of
-milliseconds while it compacts memory into huge pages, is not waited for). One such array
-is held at a time, of at most :data:`PREFETCH_BYTES` and of what the machine can give, so
-an output that is never asked for costs no more than that.
+**Output memory and threads** are the speed-only machinery of :mod:`stochshape.speed`:
+the output of :meth:`Synthesis.frames` is allocated ahead while the run maps the mesh
+(:func:`~stochshape.speed.prefetch`), and the products run on one BLAS thread each, in
+one thread pool (:func:`~stochshape.speed.run_tasks`).
 
 **Precision.** ``"float64"`` (the default) or ``"float32"``: the operator, the increments
 and the output in single precision, faster for large bases, with relative errors of about
@@ -45,17 +40,13 @@ from __future__ import annotations
 
 import functools
 import math
-import os
-import threading
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import interrupts
 from .errors import InvalidParameterError, StochShapeError
-from .resources import available_memory
+from .speed import default_threads, one_blas_thread, run_tasks, take_prefetched
 from .validation import choice_parameter
 
 __all__ = [
@@ -66,14 +57,10 @@ __all__ = [
     "TRANSFORM_DEGREE",
     "TRANSFORM_TOLERANCE",
     "TRANSFORM_BLOCK",
-    "PREFETCH_BYTES",
     "BasisRows",
     "BlockLayout",
     "Synthesis",
     "choose_method",
-    "default_threads",
-    "prefetch",
-    "take_prefetched",
 ]
 
 #: The most frames of one path in one product (``3 * FRAME_BLOCK`` rows).
@@ -94,19 +81,9 @@ TRANSFORM_BLOCK = 65536
 #: vertices), so that small runs keep several cores busy; fixed, so results do not depend on it.
 VERTEX_BLOCKS = 16
 MIN_VERTEX_BLOCK = 8192
-#: The largest output :func:`prefetch` allocates ahead, in bytes.
-PREFETCH_BYTES = 2**28
 #: A mesh cut at all is cut into a multiple of this many vertex blocks, which 1, 2 and 4
 #: threads share evenly.
 BLOCK_MULTIPLE = 4
-
-
-def default_threads() -> int:
-    """Threads used for synthesis by default: the CPUs this process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def _balanced(n: int, most: int) -> int:
@@ -361,101 +338,15 @@ class Synthesis:
                 sink(p, fa, fb, a, b, out.astype(self.dtype, copy=False))
 
         if self.method == "transform":
-            _run(self.threads, [functools.partial(transformed, a, b, fa, fb) for a, b in vblocks for fa, fb in fblocks])
+            tasks = [functools.partial(transformed, a, b, fa, fb) for a, b in vblocks for fa, fb in fblocks]
+            run_tasks(self.threads, tasks)
             return
-        with _one_blas_thread():
+        with one_blas_thread():
             if len(vblocks) >= self.threads or self.threads == 1:
-                _run(self.threads, [functools.partial(vertex_task, a, b) for a, b in vblocks])
+                run_tasks(self.threads, [functools.partial(vertex_task, a, b) for a, b in vblocks])
             else:
                 for a, b in vblocks:
                     op = self.operator(a, b)
-                    _run(self.threads, [functools.partial(region, op, a, b, fa, fb) for fa, fb in fblocks])
+                    run_tasks(self.threads, [functools.partial(region, op, a, b, fa, fb) for fa, fb in fblocks])
 
 
-def prefetch(shape: tuple[int, ...], dtype: np.dtype | str) -> None:
-    """Allocate an output of ``shape`` and ``dtype`` ahead, its pages touched on a pool thread.
-
-    For :meth:`Synthesis.frames` (see the module docstring), which takes it through
-    :func:`take_prefetched`. Nothing is done for an array larger than
-    :data:`PREFETCH_BYTES` or than a quarter of the memory this process may use, nor on
-    one CPU; a later prefetch replaces one that was not taken.
-    """
-    dtype = np.dtype(dtype)
-    nbytes = math.prod(shape) * dtype.itemsize
-    threads = default_threads()
-    if threads == 1 or nbytes > min(PREFETCH_BYTES, available_memory() / 4):
-        return
-
-    def touched() -> np.ndarray:
-        out = np.empty(shape, dtype=dtype)
-        out.reshape(-1)[:: max(1, 4096 // dtype.itemsize)] = 0  # one write per page of memory
-        return out
-
-    future = _pool(threads).submit(touched)
-    with _SPARE_LOCK:
-        _SPARE[:] = [(tuple(shape), dtype), future]
-
-
-def take_prefetched(shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
-    """The array :func:`prefetch` allocated for ``shape`` and ``dtype``, once, if it is ready; else a new one."""
-    with _SPARE_LOCK:
-        key, future = _SPARE
-        if key != (tuple(shape), np.dtype(dtype)) or not future.done():
-            return np.empty(shape, dtype=dtype)
-        _SPARE[:] = [None, None]
-    if future.exception() is not None:  # it could not be allocated then: try again now
-        return np.empty(shape, dtype=dtype)
-    return future.result()
-
-
-_SPARE_LOCK = threading.Lock()
-_SPARE: list = [None, None]  # (shape, dtype) and the future of its array
-
-
-def _run(threads: int, tasks: list[Callable[[], None]]) -> None:
-    """Run the tasks, ``threads`` at a time; re-raise the first failure.
-
-    Tasks started from a thread of the pool itself run there, one after the other: a pool
-    thread that waited on others of the pool could wait for ever.
-    """
-    if threads == 1 or threading.current_thread().name.startswith(_POOL_NAME):
-        for task in tasks:
-            task()
-        interrupts.check()
-        return
-    pool = _pool(threads)
-    futures = [pool.submit(task) for task in tasks]
-    try:
-        for future in futures:
-            future.result()
-    except BaseException:  # an interrupt or a failure: drop the tasks not yet started, wait for the others
-        for future in futures:
-            future.cancel()
-        for future in futures:
-            if not future.cancelled():
-                future.exception()
-        interrupts.check()  # a stop asked for takes precedence over a failure it caused
-        raise
-    interrupts.check()
-
-
-_POOL_NAME = "stochshape-synthesis"
-
-
-@functools.cache
-def _pool(threads: int) -> ThreadPoolExecutor:
-    """One pool of ``threads`` worker threads per process, kept for the next synthesis."""
-    return ThreadPoolExecutor(threads, thread_name_prefix=_POOL_NAME)
-
-
-@functools.cache
-def _blas_controller():
-    """The process' BLAS libraries, found once (threadpoolctl scans the loaded libraries)."""
-    from threadpoolctl import ThreadpoolController
-
-    return ThreadpoolController()
-
-
-def _one_blas_thread():
-    """A context in which every BLAS call runs on one thread."""
-    return _blas_controller().limit(limits=1, user_api="blas")

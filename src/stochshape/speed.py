@@ -1,0 +1,183 @@
+"""Speed-only machinery: compiled kernels, memory made ready ahead, one thread pool.
+
+Nothing here states the maths: each function computes what a plain formula elsewhere
+defines (named in its docstring), only faster, and the results do not depend on whether
+the machinery is used. The rest of the package reads the maths; this module holds how
+it is made fast on a machine:
+
+* :func:`double_areas` and :func:`six_volumes`: libigl's compiled loops for triangle areas
+  and tetrahedron volumes (three to four times faster than numpy's column arithmetic on
+  large meshes), with the sign convention of libigl's volume read once from one
+  tetrahedron;
+* :func:`prefetch` and :func:`take_prefetched`: an output array allocated ahead, its pages
+  touched on a pool thread while the run maps the mesh. The kernel hands out a fresh
+  array's memory page by page when it is first written, zeroing each page: for the 34 MB
+  of the paper's job (34 834 vertices, 41 frames) that takes about as long as the
+  products that fill it. One such array is held at a time, of at most
+  :data:`PREFETCH_BYTES` and of what the machine can give; one still being touched (which
+  the kernel can stall for tens of milliseconds while it compacts memory into huge pages)
+  is not waited for;
+* :func:`run_tasks` and :func:`one_blas_thread`: tasks on one process-wide thread pool,
+  each BLAS call on one thread, so that the result does not depend on the thread count.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import threading
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from . import interrupts
+from .resources import available_memory
+
+__all__ = [
+    "PREFETCH_BYTES",
+    "default_threads",
+    "double_areas",
+    "one_blas_thread",
+    "prefetch",
+    "run_tasks",
+    "six_volumes",
+    "take_prefetched",
+]
+
+#: The largest output :func:`prefetch` allocates ahead, in bytes.
+PREFETCH_BYTES = 2**28
+
+
+def default_threads() -> int:
+    """Threads used for synthesis by default: the CPUs this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def prefetch(shape: tuple[int, ...], dtype: np.dtype | str) -> None:
+    """Allocate an output of ``shape`` and ``dtype`` ahead, its pages touched on a pool thread.
+
+    For :meth:`Synthesis.frames` (see the module docstring), which takes it through
+    :func:`take_prefetched`. Nothing is done for an array larger than
+    :data:`PREFETCH_BYTES` or than a quarter of the memory this process may use, nor on
+    one CPU; a later prefetch replaces one that was not taken.
+    """
+    dtype = np.dtype(dtype)
+    nbytes = math.prod(shape) * dtype.itemsize
+    threads = default_threads()
+    if threads == 1 or nbytes > min(PREFETCH_BYTES, available_memory() / 4):
+        return
+
+    def touched() -> np.ndarray:
+        out = np.empty(shape, dtype=dtype)
+        out.reshape(-1)[:: max(1, 4096 // dtype.itemsize)] = 0  # one write per page of memory
+        return out
+
+    future = _pool(threads).submit(touched)
+    with _SPARE_LOCK:
+        _SPARE[:] = [(tuple(shape), dtype), future]
+
+
+def take_prefetched(shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
+    """The array :func:`prefetch` allocated for ``shape`` and ``dtype``, once, if it is ready; else a new one."""
+    with _SPARE_LOCK:
+        key, future = _SPARE
+        if key != (tuple(shape), np.dtype(dtype)) or not future.done():
+            return np.empty(shape, dtype=dtype)
+        _SPARE[:] = [None, None]
+    if future.exception() is not None:  # it could not be allocated then: try again now
+        return np.empty(shape, dtype=dtype)
+    return future.result()
+
+
+_SPARE_LOCK = threading.Lock()
+_SPARE: list = [None, None]  # (shape, dtype) and the future of its array
+
+
+def run_tasks(threads: int, tasks: list[Callable[[], None]]) -> None:
+    """Run the tasks, ``threads`` at a time; re-raise the first failure.
+
+    Tasks started from a thread of the pool itself run there, one after the other: a pool
+    thread that waited on others of the pool could wait for ever.
+    """
+    if threads == 1 or threading.current_thread().name.startswith(_POOL_NAME):
+        for task in tasks:
+            task()
+        interrupts.check()
+        return
+    pool = _pool(threads)
+    futures = [pool.submit(task) for task in tasks]
+    try:
+        for future in futures:
+            future.result()
+    except BaseException:  # an interrupt or a failure: drop the tasks not yet started, wait for the others
+        for future in futures:
+            future.cancel()
+        for future in futures:
+            if not future.cancelled():
+                future.exception()
+        interrupts.check()  # a stop asked for takes precedence over a failure it caused
+        raise
+    interrupts.check()
+
+
+_POOL_NAME = "stochshape-synthesis"
+
+
+@functools.cache
+def _pool(threads: int) -> ThreadPoolExecutor:
+    """One pool of ``threads`` worker threads per process, kept for the next synthesis."""
+    return ThreadPoolExecutor(threads, thread_name_prefix=_POOL_NAME)
+
+
+@functools.cache
+def _blas_controller():
+    """The process' BLAS libraries, found once (threadpoolctl scans the loaded libraries)."""
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def one_blas_thread():
+    """A context in which every BLAS call runs on one thread."""
+    return _blas_controller().limit(limits=1, user_api="blas")
+
+
+def double_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """``(F,)`` twice the area of each triangle, ``|(b - a) x (c - a)|``, by libigl's ``doublearea``."""
+    import igl  # a core dependency, already loaded by the plugins; imported here to keep this module light
+
+    v = np.asarray(vertices, dtype=np.float64)  # either memory layout: the bindings take both
+    f = np.asarray(faces, dtype=np.int64)
+    return igl.doublearea(v, f).reshape(len(f))
+
+
+def six_volumes(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """``(F,)`` ``det[a, b, c]`` of each triangle's corners: six times the signed volume with the origin.
+
+    libigl's ``volume`` of the tetrahedra the triangles make with an added vertex at the
+    origin, times the sign of libigl's convention (:func:`_volume_sign`).
+    """
+    import igl
+
+    n = len(points)
+    ends = np.empty((n + 1, 3), order="F")
+    ends[:n] = points
+    ends[n] = 0.0
+    tets = np.empty((len(faces), 4), dtype=np.int64, order="F")
+    tets[:, :3] = faces
+    tets[:, 3] = n
+    return (6.0 * _volume_sign()) * igl.volume(ends, tets)
+
+
+@functools.cache
+def _volume_sign() -> float:
+    """The sign relating libigl's tetrahedron volume to ``det``, read from one tetrahedron."""
+    import igl
+
+    corners = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
+    return float(np.sign(igl.volume(corners, np.array([[0, 1, 2, 3]]))[0]))
