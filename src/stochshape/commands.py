@@ -21,18 +21,18 @@ import numpy as np
 
 from . import progress as status
 from .atomic import save_npz
-from .config import record_paths, shape_record
+from .config import shape_record
 from .ensemble import estimate_disk, run_paths
 from .errors import FoldedMapError, StochShapeError
 from .meshio import load_shape
 from .progress import bar as _bar
 from .progress import wanted as _progress
-from .record import check_record, make_record
+from .record import check_record
 from .registry import Registry
 from .resources import require_disk
 from .runfolder import RunFolder
 from .simulator import Simulator, fold_remedy, run_arguments
-from .store import ARRAYS, SUMMARY, create_store, load, write_description
+from .store import ARRAYS, SUMMARY, load
 
 __all__ = ["simulate_command", "export_command", "fit_command"]
 
@@ -134,28 +134,20 @@ def simulate_command(config: dict[str, Any], args: argparse.Namespace) -> int:
         )
         store = None
         if not args.summary_only:
-            create_store(
-                folder.path, n_paths=n_paths, times=prepared.times, faces=mesh.faces, start=mesh.vertices,
-                points=prepared.map.points, origin=prepared.x0, frame_block=prepared.layout.frame_block,
-                vertex_block=prepared.layout.vertex_block, dtype=prepared.synthesis.precision,
-                coefficients=prepared.encodes_start,
-                attributes={"first_path": first, "frame_centre": prepared.frame.centre.tolist(),
-                            "frame_scale": prepared.frame.scale},
-            )
+            prepared.create_store(folder.path, n_paths=n_paths, first_path=first)
             store = folder.path / ARRAYS
         summary = run_paths(
             prepared, n_paths=n_paths, first_path=first, store=store,
             summary_only=args.summary_only, memory=args.memory, client=client, progress=_progress(args),
         )
-        record_config = record_paths(prepared.config)
+        record_config = dict(prepared.config)
         record_config["run"] = {"shape": shape_record(run["shape"]), **prepared.config["run"]}
         if first:
             record_config["run"]["first_path"] = first
         if run.get("repair"):
             record_config["run"]["repair"] = True
         status.stage("writing the run record")
-        record_config["record"] = make_record(record_config, mesh, registry)
-        written = write_description(folder.path, record_config, prepared.map.quality.as_dict())
+        written = prepared.describe(folder.path, record_config, registry)
         if summary is not None:
             save_npz(folder.path / SUMMARY, **summary.arrays(mesh.vertices), times=prepared.times, faces=mesh.faces)
             written.append(SUMMARY)

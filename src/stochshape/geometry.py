@@ -1,4 +1,4 @@
-"""Small geometric helpers on triangle meshes and the sphere (the formulas; compiled loops in :mod:`stochshape.speed`)."""
+"""Small geometric helpers on triangle meshes and the sphere (formulas; compiled loops in :mod:`stochshape.speed`)."""
 
 from __future__ import annotations
 

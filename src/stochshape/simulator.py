@@ -123,6 +123,8 @@ class Trajectory:
     synthesis : the :class:`~stochshape.synthesis.Synthesis` that makes the frames.
     first_path : the index of the first path (its seed's child), 0 unless a run was split.
     config : the full configuration of the run.
+    prepared : the :class:`PreparedRun` the paths came from, which writes the run folder
+        (:meth:`save`) as it does for ``stochshape simulate``.
 
     :attr:`vertices` is ``(T+1, V, 3)`` (or ``(P, T+1, V, 3)``), computed on first access;
     :meth:`frames` computes a range of frames alone, with bit-identical values
@@ -143,7 +145,9 @@ class Trajectory:
         synthesis: Synthesis,
         config: dict[str, Any],
         first_path: int = 0,
+        prepared: PreparedRun,
     ) -> None:
+        self.prepared = prepared
         self.times = times
         self.paths = paths
         self.origin = origin
@@ -234,28 +238,18 @@ class Trajectory:
         that writes more files beside the run (pictures, a conditioned summary) calls it on
         its own run folder's temporary path, so that the whole folder is committed at once.
         """
-        from .record import make_record
-        from .store import create_store, write_description
-
         try:
             coefficients = self.coefficients
         except FoldedMapError:
             coefficients = None
-        group = create_store(
-            path, n_paths=self.n_paths, times=self.times, faces=self.faces, start=self.start,
-            points=self.map.points, origin=self.origin, frame_block=self.synthesis.layout.frame_block,
-            vertex_block=self.synthesis.layout.vertex_block, dtype=self.synthesis.precision,
-            coefficients=coefficients is not None,
-            attributes={"first_path": self.first_path, "frame_centre": self.frame.centre.tolist(),
-                        "frame_scale": self.frame.scale},
+        group = self.prepared.create_store(
+            path, n_paths=self.n_paths, first_path=self.first_path, coefficients=coefficients is not None
         )
         group["vertices"][...] = self.vertices
         group["paths"][...] = self.paths
         if coefficients is not None:
             group["coefficients"][...] = coefficients
-        config = record_paths(self.config)
-        config["record"] = make_record(config, self.mesh)
-        write_description(path, config, self.map.quality.as_dict())
+        self.prepared.describe(path, self.config)
 
 
 class PreparedRun:
@@ -353,7 +347,53 @@ class PreparedRun:
             synthesis=self.synthesis,
             config=self.config,
             first_path=first_path,
+            prepared=self,
         )
+
+    def create_store(
+        self,
+        folder: str | os.PathLike,
+        *,
+        n_paths: int | None,
+        first_path: int = 0,
+        coefficients: bool | None = None,
+        times: np.ndarray | None = None,
+        layout: BlockLayout | None = None,
+        attributes: Mapping[str, Any] | None = None,
+    ) -> Any:
+        """The Zarr group of this run's arrays in ``folder``, still empty: the one place a run's store is laid out.
+
+        ``stochshape simulate`` streams paths into it (:func:`stochshape.ensemble.run_paths`);
+        :meth:`Trajectory.save` and a tree run fill it from memory. ``coefficients``: whether
+        to store the shape's coefficients (by default when the run encoded its start,
+        :attr:`encodes_start`); ``times`` and ``layout`` (the chunks) are the run's unless
+        given (a tree run stores its nodes as frames, at their depths); ``attributes`` are
+        added to the group's.
+        """
+        from .store import create_store
+
+        layout = self.layout if layout is None else layout
+        return create_store(
+            folder, n_paths=n_paths, times=self.times if times is None else times, faces=self.mesh.faces,
+            start=self.mesh.vertices, points=self.map.points, origin=self.x0, frame_block=layout.frame_block,
+            vertex_block=layout.vertex_block, dtype=self.synthesis.precision,
+            coefficients=self.encodes_start if coefficients is None else coefficients,
+            attributes={"first_path": first_path, "frame_centre": self.frame.centre.tolist(),
+                        "frame_scale": self.frame.scale, **(attributes or {})},
+        )
+
+    def describe(self, folder: str | os.PathLike, config: Mapping[str, Any], registry: Registry | None = None) -> list[str]:
+        """Write ``config.toml`` (its paths recorded, with the run record) and ``quality.json``; return their names.
+
+        The one place a run folder's description is written, by ``stochshape simulate``
+        and :meth:`Trajectory.save` alike (:func:`stochshape.record.make_record`).
+        """
+        from .record import make_record
+        from .store import write_description
+
+        recorded = record_paths(config)
+        recorded["record"] = make_record(recorded, self.mesh, registry)
+        return write_description(folder, recorded, self.map.quality.as_dict())
 
 
 def fold_remedy(vertices: Mesh | np.ndarray, faces: np.ndarray | None = None) -> str:

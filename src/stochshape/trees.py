@@ -941,21 +941,13 @@ class TreeRun:
 
     def write(self, path: str | os.PathLike) -> None:
         """Write the run's files into the folder ``path`` (:meth:`save` does so inside a run folder)."""
-        from .record import make_record
-        from .store import create_store, write_description
-
-        p = self.prepared
-        group = create_store(
-            path, n_paths=self.n_paths, times=self.tree.depth, faces=p.mesh.faces, start=p.mesh.vertices,
-            points=p.map.points, origin=self.origin, frame_block=self.layout.frame_block,
-            vertex_block=self.layout.vertex_block, dtype=p.synthesis.precision, coefficients=False,
-            attributes={"nodes": list(self.tree.names), "tree": self.tree.to_newick(),
-                        "frame_centre": p.frame.centre.tolist(), "frame_scale": p.frame.scale},
+        group = self.prepared.create_store(
+            path, n_paths=self.n_paths, coefficients=False, times=self.tree.depth, layout=self.layout,
+            attributes={"nodes": list(self.tree.names), "tree": self.tree.to_newick()},
         )
         group["vertices"][...] = self.vertices
         group["paths"][...] = self.paths
-        config = {**self.config, "record": make_record(self.config, p.mesh)}
-        write_description(path, config, p.map.quality.as_dict())
+        self.prepared.describe(path, self.config)
 
 
 def run_tree(
