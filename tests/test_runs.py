@@ -18,6 +18,7 @@ from stochshape.cli import main
 from stochshape.config import load_config
 from stochshape.ensemble import run_paths
 from stochshape.shapes import blob
+from stochshape.store import ARRAYS
 
 SMALL = ["--set", "basis.max_degree=6", "--no-render"]
 
@@ -218,6 +219,26 @@ def test_a_streamed_run_equals_the_in_memory_run_bit_for_bit(tmp_path):
         assert np.array_equal(run.vertices[...], memory_run.vertices)
         assert np.array_equal(run.coefficients[...], memory_run.coefficients)
         assert np.array_equal(run.paths[2], memory_run.paths[2])
+
+
+def test_simulate_and_trajectory_save_write_one_layout_and_one_record(tmp_path):
+    """The command line and the Python API store a run through one path: the same arrays, attributes and record."""
+    import zarr
+
+    from stochshape.config import write_config
+
+    write_config(tmp_path / "ou.toml", OU)
+    assert simulate("--config", str(tmp_path / "ou.toml"), "--no-render", "--out", str(tmp_path / "cli")) == 0
+    run_config(OU).save(tmp_path / "api")
+    cli, api = (zarr.open_group(tmp_path / name / ARRAYS, mode="r") for name in ("cli", "api"))
+    assert sorted(cli.array_keys()) == sorted(api.array_keys())
+    for name in cli.array_keys():
+        assert cli[name].chunks == api[name].chunks and np.array_equal(cli[name][...], api[name][...]), name
+    assert dict(cli.attrs) == dict(api.attrs)
+    records = [tomllib.loads((tmp_path / name / "config.toml").read_text()) for name in ("cli", "api")]
+    for r in records:
+        r["record"].pop("created")
+    assert records[0] == records[1]
 
 
 def test_load_reads_frames_without_the_rest(tmp_path):
