@@ -21,7 +21,7 @@ import os
 from pathlib import Path
 
 from stochshape.compare import BUDGETS, compare_reconstruction
-from stochshape.compare_report import describe_outputs, write_results
+from stochshape.compare.report import describe_outputs, write_results
 from stochshape.errors import StochShapeError
 from stochshape.meshio import load_mesh
 from stochshape.runfolder import RunFolder

@@ -25,8 +25,8 @@ from stochshape.compare import (
     sphere_functions,
     write_results,
 )
-from stochshape.compare_figures import FUNCTIONS_FIGURE, MODE_STYLES, figure_inputs, input_figure, overview_figure
-from stochshape.compare_report import table_lines
+from stochshape.compare.figures import FUNCTIONS_FIGURE, MODE_STYLES, figure_inputs, input_figure, overview_figure
+from stochshape.compare.report import table_lines
 from stochshape.errors import InvalidParameterError, NumericalError
 from stochshape.shapes import blob, torus
 from stochshape_plugins.harmonics import SphericalHarmonics
@@ -352,7 +352,7 @@ def test_mesh_figure_has_a_row_per_map_and_a_column_per_measure(result):
 
 
 def test_figure_files_have_distinct_safe_names():
-    from stochshape.compare_figures import _slugs
+    from stochshape.compare.figures import _slugs
 
     assert _slugs([FUNCTIONS_FIGURE, "functions", "a b", "a_b", "A_B", "../x"]) == [
         "functions", "functions-2", "a_b", "a_b-2", "A_B-3", "x"]

@@ -14,7 +14,7 @@ from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 #: Modules and packages of ``stochshape`` that are applications, not core.
-APPLICATIONS = ("render", "raster", "camera", "shading", "inference", "cli", "commands", "tree_commands", "redraw")
+APPLICATIONS = ("render", "compare", "inference", "figures", "cli", "commands", "tree_commands")
 
 HEAVY = ("trimesh", "matplotlib", "igl", "scipy", "PIL", "pywt", "tqdm")
 
@@ -115,14 +115,14 @@ def _application(module: str) -> bool:
     parts = module.split(".")
     if parts[0] != "stochshape" or len(parts) < 2:
         return False
-    return parts[1] in APPLICATIONS or parts[1].startswith("compare")
+    return parts[1] in APPLICATIONS
 
 
 def test_the_graph_sees_imports_of_every_form():
     graph = import_graph()
     assert "stochshape.law" in graph["stochshape.process"]  # from .law import ...
     assert "stochshape.toeplitz" in graph["stochshape.inference"]  # from ..toeplitz import ...
-    assert "stochshape.compare_report" in graph["stochshape.compare"]  # inside a function
+    assert "stochshape.compare.report" in graph["stochshape.compare"]  # inside a function
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
 

@@ -5,10 +5,10 @@ import pytest
 from PIL import Image
 
 from stochshape import load
-from stochshape.camera import silhouette_view
 from stochshape.cli import main
-from stochshape.redraw import PictureOptions, pick_times, plan_pictures
 from stochshape.render import colorbar_text
+from stochshape.render.camera import silhouette_view
+from stochshape.render.redraw import PictureOptions, pick_times, plan_pictures
 from stochshape.shapes import ellipsoid, sphere
 
 pytestmark = pytest.mark.slow  # whole render commands over finished runs: about 8 s of CPU

@@ -9,9 +9,7 @@ import pytest
 from PIL import Image
 
 from stochshape import render
-from stochshape.camera import Camera, up_vector, upright
 from stochshape.errors import InputError, InvalidParameterError, StochShapeError
-from stochshape.raster import rasterise
 from stochshape.render import (
     AMBIENT,
     FRAME_FILL,
@@ -27,7 +25,9 @@ from stochshape.render import (
     render_paths_grid,
     render_strip,
 )
-from stochshape.shading import colormap, face_normals
+from stochshape.render.camera import Camera, up_vector, upright
+from stochshape.render.raster import rasterise
+from stochshape.render.shading import colormap, face_normals
 from stochshape.shapes import blob, ellipsoid, sphere, torus
 
 WHITE = (255, 255, 255)

@@ -528,9 +528,18 @@ def test_only_the_one_checked_place_imports_what_a_config_names():
     checked = [u for u in users if u.startswith("src/stochshape/validation.py:")]
     others = [u for u in users if u not in checked]
     assert len(checked) == 1 and "module_name" in checked[0]
-    assert others == ['src/stochshape/__init__.py:return importlib.import_module(".inference", __name__)'], others
+    assert sorted(others) == [
+        'src/stochshape/__init__.py:return importlib.import_module(".inference", __name__)',
+        "src/stochshape/resources.py:return importlib.import_module(module)",
+    ], others
     source = (ROOT / "src" / "stochshape" / "validation.py").read_text()
     assert source.index("if not code_allowed(module_name)") < source.index("importlib.import_module(module_name)")
+    # the optional packages are named in the code, never read from a config
+    import ast
+
+    calls = [node for path in (ROOT / "src").rglob("*.py") for node in ast.walk(ast.parse(path.read_text()))
+             if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "optional_package"]
+    assert calls and all(isinstance(c.args[0], ast.Constant) and isinstance(c.args[0].value, str) for c in calls)
 
 
 # -- records rerun anywhere -----------------------------------------------------------------------

@@ -146,3 +146,13 @@ def test_workers_and_a_scheduler_together_are_refused(tmp_path, capsys):
                       "--out", str(tmp_path / "o"))
     assert status == 1 and "give one of them" in one_line(err)
     assert not list(tmp_path.iterdir())
+
+
+def test_a_missing_optional_package_is_one_line_naming_its_extra():
+    from stochshape.errors import StochShapeError
+    from stochshape.resources import optional_package
+
+    with pytest.raises(StochShapeError, match=r"the figures need\(s\) the package no_such_pkg: pip install "
+                       r"'stochshape\[plots\]' \(or pip install no_such_pkg\)"):
+        optional_package("no_such_pkg.sub", "plots", "the figures")
+    assert optional_package("json", "plots", "the figures").dumps([]) == "[]"

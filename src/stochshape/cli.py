@@ -234,7 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--overwrite", action="store_true", help="replace a reconstruction already in --out")
     _tree_options(rec, required=True)
 
-    from .redraw import add_picture_arguments
+    from .render.redraw import add_picture_arguments
 
     ren = sub.add_parser(
         "render",
@@ -345,7 +345,7 @@ def _simulate(args: argparse.Namespace) -> int:
     config = merge_config(base, _overrides(args))
     config = _implied_parameterisation(config, args)
     if not args.no_render:  # every picture option, before any work
-        from .redraw import PictureOptions
+        from .render.redraw import PictureOptions
 
         PictureOptions.from_args(args).check(n_paths=config["run"].get("n_paths"), summary_only=args.summary_only)
     if args.tree is not None or "tree" in config:
@@ -393,13 +393,13 @@ def _fit(args: argparse.Namespace) -> int:
 
 
 def _render(args: argparse.Namespace) -> int:
-    from .redraw import render_command
+    from .render.redraw import render_command
 
     return render_command(args)
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from .compare_report import FIGURE_FORMATS
+    from .compare.report import FIGURE_FORMATS
 
     try:
         budgets = [int(k) for k in args.budgets.split(",") if k.strip()]
@@ -425,7 +425,7 @@ def _compare_into(folder: Path, args: argparse.Namespace, budgets: list[int], fo
     Returns what the command prints when the folder is in place.
     """
     from .compare import compare_reconstruction
-    from .compare_report import describe_outputs, write_results
+    from .compare.report import describe_outputs, write_results
 
     meshes = {}
     for spec in specs:

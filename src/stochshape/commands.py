@@ -29,7 +29,7 @@ from .progress import bar as _bar
 from .progress import wanted as _progress
 from .record import check_record
 from .registry import Registry
-from .resources import require_disk
+from .resources import optional_package, require_disk
 from .runfolder import RunFolder
 from .simulator import Simulator, fold_remedy, run_arguments
 from .store import ARRAYS, SUMMARY, load
@@ -48,14 +48,10 @@ def _cluster(args: argparse.Namespace) -> Iterator[Any]:
     if not (args.workers or args.scheduler):
         yield None
         return
-    try:
-        import logging
+    import logging
 
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise StochShapeError(
-            "--workers and --scheduler run on Dask: pip install 'stochshape[cluster]' (dask and distributed)"
-        ) from None
+    optional_package("distributed", "cluster", "--workers and --scheduler (a Dask cluster)")
+    from distributed import Client, LocalCluster
     if args.scheduler:
         client = _connect(Client, args.scheduler)
         try:
@@ -214,8 +210,8 @@ def _inputs(config: dict[str, Any], args: argparse.Namespace) -> list[Path]:
 
 
 def _render(run, folder: Path, args: argparse.Namespace, n_paths: int | None) -> list[str]:
-    """The pictures of the run (:func:`stochshape.redraw.render_run`), the animation within half of ``--memory``."""
-    from .redraw import PictureOptions, render_run
+    """The pictures of the run (:func:`stochshape.render.redraw.render_run`), the animation in half of ``--memory``."""
+    from .render.redraw import PictureOptions, render_run
 
     return render_run(run, folder, PictureOptions.from_args(args), memory=args.memory, progress=_progress(args))
 

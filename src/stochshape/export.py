@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_path
-from .errors import InputError, StochShapeError
+from .errors import InputError
+from .resources import optional_package
 
 __all__ = ["FORMATS", "export_run", "write_ply", "write_obj"]
 
@@ -58,12 +59,7 @@ def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, 
 
 
 def _write_vtu(path: Path, vertices: np.ndarray, faces: np.ndarray, time: float) -> None:
-    try:
-        import meshio
-    except ImportError:
-        raise StochShapeError(
-            "writing VTK needs the package meshio: pip install 'stochshape[export]' (or pip install meshio)"
-        ) from None
+    meshio = optional_package("meshio", "export", "writing VTK")
     with atomic_path(path) as tmp:
         meshio.write(tmp, meshio.Mesh(np.asarray(vertices, dtype=np.float64), [("triangle", np.asarray(faces))]),
                      file_format="vtu")

@@ -9,15 +9,17 @@ system's available memory and the cgroup limit of a container); a job may use
 
 from __future__ import annotations
 
+import importlib
 import math
 import os
 import shutil
 import time
 from pathlib import Path
+from types import ModuleType
 
-from .errors import ResourceError
+from .errors import ResourceError, StochShapeError
 
-__all__ = ["MEMORY_FRACTION", "available_memory", "format_bytes", "require_memory", "require_disk"]
+__all__ = ["MEMORY_FRACTION", "available_memory", "format_bytes", "optional_package", "require_memory", "require_disk"]
 
 #: The share of the available memory one job may plan to use.
 MEMORY_FRACTION = 0.8
@@ -111,3 +113,26 @@ def require_disk(needed: float, folder: str | os.PathLike, what: str, fix: str) 
             f"{what} needs {format_bytes(needed)} of disk in {str(folder)!r}, which has {format_bytes(free)} free; "
             f"{fix}"
         )
+
+
+def optional_package(module: str, extra: str, purpose: str) -> ModuleType:
+    """Import a package of an optional extra, or refuse in one line naming the extra that installs it.
+
+    Parameters
+    ----------
+    module : the package to import (``"matplotlib"``).
+    extra : the extra of stochshape that installs it (``"plots"``: ``pip install 'stochshape[plots]'``).
+    purpose : what needs it, for the message (``"the comparison's figures"``).
+
+    Raises
+    ------
+    StochShapeError
+        If the package is not installed.
+    """
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        top = module.split(".")[0]
+        raise StochShapeError(
+            f"{purpose} need(s) the package {top}: pip install 'stochshape[{extra}]' (or pip install {top})"
+        ) from None

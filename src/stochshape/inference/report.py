@@ -14,6 +14,7 @@ import os
 from pathlib import Path
 
 from ..atomic import atomic_path
+from ..resources import optional_package
 from .estimate import FitResult, ModelComparison
 
 __all__ = ["write_report", "markdown_report", "FILES"]
@@ -128,6 +129,7 @@ def write_report(
 
 
 def _plot(result: FitResult, comparison: ModelComparison | None, path: Path) -> None:
+    optional_package("matplotlib", "plots", "the fit report's plot")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter

@@ -20,7 +20,7 @@ coloured by default by the pointwise standard deviation across its paths. Colour
 root of the trace of its 3 x 3 covariance), which needs several paths. One colour range,
 from 0 to the largest value drawn, serves every picture of a run, so the strip, the
 animation and the grid agree. Without a view the camera shows the first frame's largest
-outline, upright (:func:`stochshape.camera.silhouette_view`).
+outline, upright (:func:`stochshape.render.camera.silhouette_view`).
 """
 
 from __future__ import annotations
@@ -35,8 +35,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import InputError, InvalidParameterError
-from .store import ARRAYS, SUMMARY, Run, load
+from ..errors import InputError, InvalidParameterError
+from ..store import ARRAYS, SUMMARY, Run, load
 
 __all__ = [
     "COLOR_BY",
@@ -110,8 +110,8 @@ class PictureOptions:
         VideoUnavailableError
             For ``mp4`` without the optional ``imageio-ffmpeg``.
         """
+        from . import _ffmpeg
         from .camera import up_vector
-        from .render import _ffmpeg
 
         if not (isinstance(self.frames, int) and self.frames >= 1):
             raise InvalidParameterError(f"--frames must be a positive integer, got {self.frames!r}")
@@ -156,7 +156,7 @@ class PictureOptions:
 
 def add_picture_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
     """Add the picture options of ``stochshape render`` to a parser (those of :class:`PictureOptions`)."""
-    from .options import positive_int, view_angles
+    from ..options import positive_int, view_angles
 
     parser.add_argument("--frames", type=positive_int, default=6, help="frames in the rendered strip (default 6)")
     parser.add_argument(
@@ -277,7 +277,7 @@ def _config_times(config: dict[str, Any]) -> np.ndarray:
 
 def _config_faces(config: dict[str, Any]) -> np.ndarray:
     """The triangles of a run's shape, loaded again (for summaries written without them)."""
-    from .meshio import load_shape
+    from ..meshio import load_shape
 
     return load_shape(config["run"]["shape"], repair=config["run"].get("repair", False)).faces
 
@@ -302,8 +302,8 @@ def plan_pictures(source: _Source | Run, options: PictureOptions, *, memory: flo
     -------
     PicturePlan
     """
+    from . import frame_indices
     from .camera import silhouette_view
-    from .render import frame_indices
 
     src = source if isinstance(source, _Source) else _Source(source)
     T1 = len(src.times)
@@ -367,9 +367,9 @@ def render_run(
     InputError
         If the folder holds no run.
     """
-    from . import progress as status
-    from .progress import bar as _bar
-    from .render import render_animation, render_paths_grid, render_strip
+    from .. import progress as status
+    from ..progress import bar as _bar
+    from . import render_animation, render_paths_grid, render_strip
 
     run = run if isinstance(run, Run) else load(run)
     options = options or PictureOptions()
@@ -425,13 +425,13 @@ def render_run(
 
 def render_command(args: argparse.Namespace) -> int:
     """Run ``stochshape render RUN``: redraw a finished run's pictures without simulating."""
-    from . import progress as status
-    from .ensemble import DEFAULT_MEMORY
-    from .progress import wanted as _progress
+    from .. import progress as status
+    from ..ensemble import DEFAULT_MEMORY
+    from ..progress import wanted as _progress
 
     options = PictureOptions.from_args(args)
     options.check(summary_only=True)  # the checks that need no run, before opening it
-    from .runfolder import RunFolder, adding_files
+    from ..runfolder import RunFolder, adding_files
 
     run = load(args.run)
     with status.reporting(_progress(args)):

@@ -1,7 +1,7 @@
 """What a reconstruction comparison measured: its rows, its skips and the names of its measures.
 
-:mod:`stochshape.compare` computes a :class:`Comparison`; :mod:`stochshape.compare_report`
-and :mod:`stochshape.compare_figures` write it. The values live here, apart from both, so
+:mod:`stochshape.compare` computes a :class:`Comparison`; :mod:`stochshape.compare.report`
+and :mod:`stochshape.compare.figures` write it. The values live here, apart from both, so
 that neither writer imports the module that computes them.
 """
 

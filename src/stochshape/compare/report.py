@@ -12,7 +12,7 @@
   every skip with its reason;
 * ``summary.tex``: the same tables in LaTeX (``booktabs``);
 * ``errors.{png,pdf,svg}`` and ``figures/<input>.{png,pdf,svg}``: the figures of
-  :mod:`stochshape.compare_figures`.
+  :mod:`stochshape.compare.figures`.
 
 In the tables the smallest error of an input and map at each budget is in bold, and a
 combination that was not measured shows a dash.
@@ -28,9 +28,9 @@ from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
-from .atomic import atomic_path
-from .compare_results import MEASURES, MODES, Comparison, ComparisonRow, SkippedRow
-from .errors import InvalidParameterError
+from ..atomic import atomic_path
+from ..errors import InvalidParameterError
+from .results import MEASURES, MODES, Comparison, ComparisonRow, SkippedRow
 
 __all__ = [
     "FIGURE_FORMATS",
@@ -345,7 +345,7 @@ def write_results(
             tmp.write_text(text, encoding="utf-8")
         paths[name] = folder / name
     if formats:
-        from .compare_figures import write_figures
+        from .figures import write_figures
 
         paths.update(write_figures(result, folder, formats))
     return paths

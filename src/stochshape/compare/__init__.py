@@ -40,7 +40,7 @@ Every combination of input, map, basis, budget and mode that is not measured is
 recorded as a :class:`SkippedRow` with its cause (one of :data:`SKIP_CAUSES`) and the
 reason in words, so :class:`Comparison` accounts for the whole grid. The files of a
 comparison (tables, figures) are written by :func:`write_results`
-(:mod:`stochshape.compare_report`).
+(:mod:`stochshape.compare.report`).
 """
 
 from __future__ import annotations
@@ -54,15 +54,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .basis import Basis
-from .compare_results import ALL, MEASURES, MODES, SKIP_CAUSES, Comparison, ComparisonRow, SkippedRow
-from .encoding import vertex_weights
-from .errors import FoldedMapError, InvalidParameterError, MeshError, NumericalError
-from .geometry import gauss_legendre_grid
-from .leastsquares import RIDGE, normal_equations, solve_normal_equations
-from .metrics import reconstruction_error
-from .registry import Registry
-from .validation import int_parameter
+from ..basis import Basis
+from ..encoding import vertex_weights
+from ..errors import FoldedMapError, InvalidParameterError, MeshError, NumericalError
+from ..geometry import gauss_legendre_grid
+from ..leastsquares import RIDGE, normal_equations, solve_normal_equations
+from ..metrics import reconstruction_error
+from ..registry import Registry
+from ..validation import int_parameter
+from .results import ALL, MEASURES, MODES, SKIP_CAUSES, Comparison, ComparisonRow, SkippedRow
 
 __all__ = [
     "ALL",
@@ -440,8 +440,8 @@ def write_results(
 ) -> dict[str, Path]:
     """Write the tables and figures of a comparison into the folder ``out``.
 
-    See :func:`stochshape.compare_report.write_results`, which this calls.
+    See :func:`stochshape.compare.report.write_results`, which this calls.
     """
-    from .compare_report import write_results as write
+    from .report import write_results as write
 
     return write(result, out, formats=formats)

@@ -58,8 +58,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import InputError, InvalidParameterError
-from .validation import as_array, real_parameter
+from ..errors import InputError, InvalidParameterError
+from ..validation import as_array, real_parameter
 
 __all__ = [
     "FRAME_FILL",
@@ -344,7 +344,7 @@ class Camera:
         -------
         xy : numpy.ndarray
             ``(V, 2)`` positions in samples, ``x`` right and ``y`` down (the conventions
-            of :mod:`stochshape.raster`), ``centre`` at ``(width / 2, height / 2)``.
+            of :mod:`stochshape.render.raster`), ``centre`` at ``(width / 2, height / 2)``.
         depth : numpy.ndarray
             ``(V,)`` distance along the line of sight, in world units, smaller nearer.
         """

@@ -3,16 +3,16 @@
 Pictures are made with numpy and Pillow alone, so they can be produced on a machine
 without a screen or a graphics stack:
 
-* **Camera** (:mod:`stochshape.camera`): orthographic, at ``view = (elevation,
+* **Camera** (:mod:`stochshape.render.camera`): orthographic, at ``view = (elevation,
   azimuth)`` degrees about an ``up`` direction. Up is derived from the shape by a
   documented rule (a y-up scan stands upright) unless given as ``"x"``, ``"-y"``, ... or
   three numbers. A trajectory is drawn with one camera and one framing for all its
   frames, derived from its first frame and all its vertices, so motion and growth show.
-* **Rasteriser** (:mod:`stochshape.raster`): whole-array edge tests of triangles binned
+* **Rasteriser** (:mod:`stochshape.render.raster`): whole-array edge tests of triangles binned
   by size and a depth buffer, on a grid ``supersample`` times finer than the picture in
   each direction, averaged down for antialiasing. Back faces of closed, consistently
   oriented meshes are culled first (they are hidden anyway).
-* **Shading** (:mod:`stochshape.shading`): two-sided Lambert with a headlight plus an
+* **Shading** (:mod:`stochshape.render.shading`): two-sided Lambert with a headlight plus an
   ambient term, ``"smooth"`` (per-vertex normals) or ``"flat"``; optionally the surface
   colour shows a per-vertex value on a perceptual colour map, e.g. each vertex's distance
   from its start (``color_by="displacement"``), with a colour bar stating the range.
@@ -39,9 +39,10 @@ from typing import Any
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from .atomic import atomic_path
+from ..atomic import atomic_path
+from ..errors import InputError, InvalidParameterError, StochShapeError
+from ..validation import as_array, as_faces, as_points, choice_parameter, int_parameter, real_parameter
 from .camera import FRAME_FILL, Camera, up_vector, upright, view_angles
-from .errors import InputError, InvalidParameterError, StochShapeError
 from .raster import rasterise
 from .shading import (
     AMBIENT,
@@ -55,7 +56,6 @@ from .shading import (
     lambert,
     vertex_normals,
 )
-from .validation import as_array, as_faces, as_points, choice_parameter, int_parameter, real_parameter
 
 __all__ = [
     "FRAME_FILL",
@@ -377,7 +377,7 @@ def render_mesh(
     up : str or (float, float, float), optional
         The world direction drawn upwards: ``"x"``, ``"y"``, ``"z"``, ``"-x"``, ``"-y"``,
         ``"-z"`` or a vector. By default derived from the shape
-        (:func:`stochshape.camera.upright`).
+        (:func:`stochshape.render.camera.upright`).
     bounds : (array_like, float), optional
         Framing ``(centre, radius)``: ``centre`` is drawn in the middle of the image and
         the sphere of radius ``radius`` around it spans :data:`FRAME_FILL` of the
@@ -392,7 +392,7 @@ def render_mesh(
         triangle.
     values : array_like, optional
         ``(V,)`` one number per vertex: the surface shows it on the colour map
-        (:func:`stochshape.shading.colormap`) instead of ``color``.
+        (:func:`stochshape.render.shading.colormap`) instead of ``color``.
     value_range : (float, float), optional
         The values drawn at the two ends of the colour map (default: their minimum and
         maximum).
@@ -1010,7 +1010,7 @@ def render_gif(
     up : str or (float, float, float), optional
         The world direction drawn upwards (``"x"``, ``"y"``, ``"z"``, ``"-x"``, ..., or
         a vector); by default derived from the first frame
-        (:func:`stochshape.camera.upright`).
+        (:func:`stochshape.render.camera.upright`).
     bounds : (array_like, float), optional
         Framing ``(centre, radius)``; defaults to :func:`frame_bounds` of all frames.
     labels : sequence of str, optional

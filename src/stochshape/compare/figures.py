@@ -22,9 +22,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .atomic import atomic_path
-from .compare_results import MEASURES, MODES, Comparison
-from .errors import InvalidParameterError
+from ..atomic import atomic_path
+from ..errors import InvalidParameterError
+from ..resources import optional_package
+from .results import MEASURES, MODES, Comparison
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -172,6 +173,7 @@ def _figure(
 
     ``rows`` names each row of panels (on the left of its first panel).
     """
+    optional_package("matplotlib", "plots", "the comparison's figures")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
