@@ -15,8 +15,8 @@ vertices, ``G`` the update rule's gains), is computed for
   ``area-preserving`` maps (additive rule),
 
 from ``--sources`` random source vertices to every vertex, against the surface distance
-between them (shortest paths along the mesh's edges, in units of the bounding-box
-diagonal: an upper bound of the geodesic distance, within a few per cent on these meshes).
+between them (exact geodesic distances on the mesh, libigl's ``exact_geodesic``, in units
+of the bounding-box diagonal).
 The figure shows, per mesh and basis, the median correlation in distance bins with its
 5-95 % band. A law of the shape itself falls off with distance the same way everywhere on
 it; a law of a map depends on where the map puts each part. Maps that refuse a mesh are
@@ -31,8 +31,6 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import dijkstra
 
 from stochshape import Simulator
 from stochshape.errors import StochShapeError
@@ -63,12 +61,17 @@ def vertex_rows(sim: Simulator, v: np.ndarray, f: np.ndarray) -> np.ndarray:
     return g * E * np.sqrt(prepared.simulator.eigenvalues)
 
 
-def edge_distances(v: np.ndarray, f: np.ndarray, sources: np.ndarray) -> np.ndarray:
-    """Shortest-path distances along the edges from each source, ``(S, V)``."""
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    w = np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)
-    graph = sp.coo_matrix((w, (e[:, 0], e[:, 1])), shape=(len(v), len(v))).tocsr()
-    return dijkstra(graph, directed=False, indices=sources)
+def geodesic_distances(v: np.ndarray, f: np.ndarray, sources: np.ndarray) -> np.ndarray:
+    """Exact geodesic distances on the mesh from each source to every vertex, ``(S, V)``.
+
+    libigl's ``exact_geodesic`` (the MMP algorithm: shortest paths across the triangles,
+    not only along their edges).
+    """
+    import igl
+
+    vv, ff = np.ascontiguousarray(v, dtype=np.float64), np.ascontiguousarray(f, dtype=np.int64)
+    none, every = np.array([], dtype=np.int64), np.arange(len(v), dtype=np.int64)
+    return np.stack([igl.exact_geodesic(vv, ff, np.array([s], dtype=np.int64), none, every, none) for s in sources])
 
 
 def curves(rows: np.ndarray, dist: np.ndarray, sources: np.ndarray) -> np.ndarray:
@@ -105,7 +108,7 @@ def main() -> None:
         mesh = load_mesh(MESH_DIR / name)
         v, f = mesh.vertices, mesh.faces
         sources = np.random.default_rng(0).choice(len(v), size=min(args.sources, len(v)), replace=False)
-        dist = edge_distances(v, f, sources) / mesh.diagonal
+        dist = geodesic_distances(v, f, sources) / mesh.diagonal
         models = {"manifold-harmonics": ({"name": "manifold-harmonics", "n_modes": K}, "intrinsic")}
         models |= {f"SH, {m}": ({"name": "spherical-harmonics", "max_degree": args.degree}, m) for m in MAPS}
         for label, (basis, param) in models.items():
@@ -122,7 +125,7 @@ def main() -> None:
             at = np.searchsorted(centres, 0.2)
             summary.append((name, label, float(c[1, at]), float(c[0, at]), float(c[2, at])))
         ax.set_title(f"{name} ({len(v)} vertices)")
-        ax.set_xlabel("surface distance / bounding-box diagonal")
+        ax.set_xlabel("geodesic distance / bounding-box diagonal")
         ax.axhline(0.0, color="0.7", lw=0.8)
     axes[0, 0].set_ylabel("displacement correlation")
     axes[0, -1].legend(fontsize=8)
