@@ -9,12 +9,21 @@ VTK) or with 17 significant digits (OBJ), so they read back exactly.
 Formats: ``ply`` (binary little endian), ``obj``, and ``vtk`` (``.vtu`` files and a
 ``series.pvd`` time series, through the optional package meshio:
 ``pip install 'stochshape[export]'``).
+
+A run along a tree (``stochshape simulate --tree``) has nodes, not frames:
+:func:`export_nodes` (which :func:`export_run` hands such a run to) writes each node's
+shape as ``NAME.EXT``, named as the node, with a ``nodes.csv`` index
+(``node,parent,depth,leaf,file``) and the node's name and depth in the file (PLY
+``comment node ...`` and ``comment depth ...`` lines, OBJ ``#`` lines). It writes no
+``frames.csv`` and no ``series.pvd``: the nodes are not a time series (two leaves may have
+one depth), so ``stochshape fit`` does not read them as one.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+import re
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -22,18 +31,27 @@ import numpy as np
 from .atomic import atomic_path
 from .errors import InputError, StochShapeError
 
-__all__ = ["FORMATS", "export_run", "write_ply", "write_obj"]
+__all__ = ["FORMATS", "NODES_INDEX", "export_run", "export_nodes", "node_file_names", "write_ply", "write_obj"]
 
 #: The formats :func:`export_run` writes.
 FORMATS: tuple[str, ...] = ("ply", "obj", "vtk")
+#: The index of an export of a tree run: ``node,parent,depth,leaf,file`` lines.
+NODES_INDEX = "nodes.csv"
 
 
-def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, *, time: float | None = None) -> None:
-    """A binary little-endian PLY file of a triangle mesh, with double vertex coordinates."""
+def write_ply(
+    path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, *, time: float | None = None,
+    comments: Sequence[str] = (),
+) -> None:
+    """A binary little-endian PLY file of a triangle mesh, with double vertex coordinates.
+
+    ``time`` and each of ``comments`` (one line each) become ``comment`` lines of the header.
+    """
     v = np.ascontiguousarray(vertices, dtype="<f8")
     header = ["ply", "format binary_little_endian 1.0", "comment written by stochshape"]
     if time is not None:
         header.append(f"comment time {time!r}")
+    header += [f"comment {_one_line(c)}" for c in comments]
     header += [
         f"element vertex {len(v)}", "property double x", "property double y", "property double z",
         f"element face {len(faces)}", "property list uchar int vertex_indices", "end_header",
@@ -48,13 +66,25 @@ def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, 
             fh.write(rows.tobytes())
 
 
-def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, *, time: float | None = None) -> None:
-    """A Wavefront OBJ file of a triangle mesh, coordinates with 17 significant digits (exact)."""
+def write_obj(
+    path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, *, time: float | None = None,
+    comments: Sequence[str] = (),
+) -> None:
+    """A Wavefront OBJ file of a triangle mesh, coordinates with 17 significant digits (exact).
+
+    ``time`` and each of ``comments`` (one line each) become ``#`` lines at the top.
+    """
     lines = ["# written by stochshape"] + ([f"# time {time!r}"] if time is not None else [])
+    lines += [f"# {_one_line(c)}" for c in comments]
     body = "\n".join(f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in np.asarray(vertices, dtype=np.float64).tolist())
     tris = "\n".join(f"f {a} {b} {c}" for a, b, c in (np.asarray(faces) + 1).tolist())
     with atomic_path(path) as tmp:
         tmp.write_text("\n".join(lines) + "\n" + body + "\n" + tris + "\n")
+
+
+def _one_line(text: str) -> str:
+    """A comment's text on one line (line breaks would end a header line early)."""
+    return " ".join(str(text).split())
 
 
 def _write_vtu(path: Path, vertices: np.ndarray, faces: np.ndarray, time: float) -> None:
@@ -99,8 +129,11 @@ def export_run(
 
     Returns
     -------
-    The files written, frames first (then ``frames.csv``, and ``series.pvd`` for VTK).
+    The files written, frames first (then ``frames.csv``, and ``series.pvd`` for VTK); for a
+    run along a tree, those of :func:`export_nodes`.
     """
+    if tree_nodes(run) is not None:
+        return export_nodes(run, folder, fmt, path=path, progress=progress)
     if fmt not in FORMATS:
         raise InputError(f"export format must be one of {', '.join(FORMATS)}; got {fmt!r}")
     out = Path(folder)
@@ -134,4 +167,122 @@ def export_run(
     if fmt == "vtk":
         _write_pvd(out / "series.pvd", [(t, p.name) for t, p in zip(run.times.tolist(), written)])
         written.append(out / "series.pvd")
+    return written
+
+
+def tree_nodes(run) -> list[str] | None:
+    """The node names of a run along a tree, in preorder, or ``None`` for a run in time."""
+    attrs = getattr(run, "_group", None)
+    attrs = getattr(attrs, "attrs", {}) if attrs is not None else {}
+    return list(attrs["nodes"]) if "nodes" in attrs else None
+
+
+#: The characters a node's file name keeps; any other becomes ``_``.
+_SAFE = re.compile(r"[^A-Za-z0-9._+-]")
+
+
+def node_file_names(names: Sequence[str], ext: str) -> list[str]:
+    """The file of each node: ``NAME.EXT``, the name made safe for every file system.
+
+    A name keeps its letters, digits and ``._+-``; any other character (a path separator, a
+    space, a quote) becomes ``_``, and a leading ``.`` (a hidden file, ``..``) a ``_`` too.
+    Two names that would then give one file, or two that differ only in case (one file on
+    macOS and Windows), get ``~2``, ``~3``, ... after the later ones, in node order.
+    ``nodes.csv`` says which file holds which node.
+    """
+    out: list[str] = []
+    taken: set[str] = set()
+    for name in names:
+        stem = _SAFE.sub("_", str(name)) or "_"
+        if stem.startswith("."):
+            stem = "_" + stem[1:]
+        candidate, k = stem, 1
+        while f"{candidate}.{ext}".lower() in taken or f"{candidate}.{ext}".lower() == NODES_INDEX:
+            k += 1
+            candidate = f"{stem}~{k}"
+        taken.add(f"{candidate}.{ext}".lower())
+        out.append(f"{candidate}.{ext}")
+    return out
+
+
+def _csv_field(text: str) -> str:
+    """A CSV field, quoted when it holds a comma, a quote or a line break."""
+    if any(c in text for c in ',"\n\r'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
+
+
+def export_nodes(
+    run,
+    folder: str | os.PathLike,
+    fmt: str = "ply",
+    *,
+    path: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> list[Path]:
+    """Write the shape at every node of a run along a tree as a mesh file into ``folder``.
+
+    Parameters
+    ----------
+    run : a :class:`stochshape.store.Run` of ``stochshape simulate --tree`` (``stochshape.load(DIR)``).
+    folder : where the files go (created); none of the files it writes may be there already.
+    fmt : ``"ply"``, ``"obj"`` or ``"vtk"`` (``.vtu`` files).
+    path : which path of an ensemble (required when the run has several).
+    progress : called with 1 after each node is written.
+
+    Returns
+    -------
+    The files written: one per node, in preorder (:func:`node_file_names`), then ``nodes.csv``
+    (``node,parent,depth,leaf,file``; the root's parent is empty, ``leaf`` is 1 or 0).
+
+    Raises
+    ------
+    InputError
+        For a run in time (use :func:`export_run`), a format not in :data:`FORMATS`, or
+        files of the export already in ``folder``.
+    """
+    names = tree_nodes(run)
+    if names is None:
+        raise InputError(f"the run in {str(run.folder)!r} is not along a tree; export its frames with export_run")
+    if fmt not in FORMATS:
+        raise InputError(f"export format must be one of {', '.join(FORMATS)}; got {fmt!r}")
+    from .trees import read_tree
+
+    tree = read_tree(str(run._group.attrs["tree"]))
+    if list(tree.names) != names:
+        raise InputError(
+            f"the tree stored with the run in {str(run.folder)!r} does not name its nodes; the run is damaged, "
+            "simulate it again"
+        )
+    out = Path(folder)
+    files = node_file_names(names, "vtu" if fmt == "vtk" else fmt)
+    there = [name for name in [*files, NODES_INDEX] if os.path.lexists(out / name)]
+    if there:
+        raise InputError(
+            f"{str(out)!r} already holds {', '.join(there[:3])}{' ...' if len(there) > 3 else ''}, which the export "
+            "would replace; export into a new folder (stochshape export --out replaces only an earlier export)"
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    faces = run.faces
+    depth = tree.depth
+    leaf = {int(i) for i in tree.leaves}
+    written, rows = [], ["node,parent,depth,leaf,file"]
+    for i, (name, file) in enumerate(zip(names, files)):
+        vertices = run.frame(i, path)
+        notes = [f"node {name}", f"depth {float(depth[i])!r}"]
+        if fmt == "ply":
+            write_ply(out / file, vertices, faces, comments=notes)
+        elif fmt == "obj":
+            write_obj(out / file, vertices, faces, comments=notes)
+        else:
+            _write_vtu(out / file, vertices, faces, float(depth[i]))
+        written.append(out / file)
+        parent = "" if tree.parent[i] < 0 else names[int(tree.parent[i])]
+        rows.append(",".join([_csv_field(name), _csv_field(parent), repr(float(depth[i])), str(int(i in leaf)),
+                              _csv_field(file)]))
+        if progress is not None:
+            progress(1)
+    with atomic_path(out / NODES_INDEX) as tmp:
+        tmp.write_text("\n".join(rows) + "\n", encoding="utf-8")
+    written.append(out / NODES_INDEX)
     return written

@@ -99,7 +99,7 @@ def simulate_tree_command(config: dict[str, Any], args: argparse.Namespace) -> i
         if not args.no_render:
             written += _render_nodes(result, folder.path, args)
         if getattr(args, "export", None):
-            written.append(_export_nodes(result, folder.path, args.export))
+            written.append(_export_nodes(folder.path, args.export, result.n_paths))
     print(
         f"simulated {run['shape']} along a tree of {len(tree.leaves)} leaves ({len(tree.names)} nodes): "
         f"{sim.basis.size} coefficients, {sim.process.name}, in {time.perf_counter() - started:.2f} s"
@@ -108,18 +108,12 @@ def simulate_tree_command(config: dict[str, Any], args: argparse.Namespace) -> i
     return 0
 
 
-def _export_nodes(result, folder: Path, fmt: str) -> str:
-    """One mesh file per node (path 0), named as the node: ``meshes-FMT/NAME.FMT``."""
-    from .export import write_obj, write_ply
+def _export_nodes(folder: Path, fmt: str, n_paths: int | None) -> str:
+    """One mesh file per node (path 0), named as the node: ``meshes-FMT/NAME.FMT`` and ``nodes.csv``."""
+    from .export import export_nodes
+    from .store import load
 
-    if fmt not in ("ply", "obj"):
-        raise InputError(f"--export {fmt} writes time series; a tree run exports its nodes as ply or obj")
-    out = folder / f"meshes-{fmt}"
-    out.mkdir(exist_ok=True)
-    verts = result.vertices if result.n_paths is None else result.vertices[0]
-    write = write_ply if fmt == "ply" else write_obj
-    for name, v in zip(result.tree.names, verts):
-        write(out / f"{name}.{fmt}", np.asarray(v, dtype=np.float64), result.prepared.mesh.faces)
+    export_nodes(load(folder), folder / f"meshes-{fmt}", fmt, path=None if n_paths is None else 0)
     return f"meshes-{fmt}/"
 
 
@@ -220,7 +214,7 @@ def _leaves(args: argparse.Namespace, tree, registry: Registry) -> _Leaves:
         return _Leaves(coef, sim.eigenvalues, sim, reference, root, run=run)
     if not folder.is_dir():
         raise InputError(f"{str(folder)!r} is not a folder; give a folder of leaf meshes or a tree run")
-    files = {p.stem: p for p in sorted(folder.iterdir()) if p.suffix.lower() in MESH_SUFFIXES}
+    files = _leaf_files(folder)
     missing = [n for n in tree.leaf_names if n not in files]
     extra = sorted(set(files) - set(tree.leaf_names))
     if missing or extra:
@@ -244,6 +238,30 @@ def _leaves(args: argparse.Namespace, tree, registry: Registry) -> _Leaves:
     coef = np.stack(_encode_many(prepared, [m.vertices for m in meshes]))
     reference = Reference(start=coef.mean(axis=0), sphere=sim.sphere_coefficients, encode=_no_encode)
     return _Leaves(coef, sim.eigenvalues, sim, reference, None, prepared=prepared)
+
+
+def _leaf_files(folder: Path) -> dict[str, Path]:
+    """``{name: mesh file}`` of a folder of leaf meshes, or of the leaves of a tree run's export.
+
+    An export (``stochshape export`` of a tree run) lists its nodes in ``nodes.csv``: its
+    leaves are taken by node name, and its internal nodes left out.
+    """
+    import csv
+
+    from .export import NODES_INDEX
+
+    index = folder / NODES_INDEX
+    if not index.is_file():
+        return {p.stem: p for p in sorted(folder.iterdir()) if p.suffix.lower() in MESH_SUFFIXES}
+    try:
+        with open(index, newline="", encoding="utf-8") as fh:
+            rows = list(csv.DictReader(fh))
+        return {row["node"]: folder / row["file"] for row in rows if row["leaf"] == "1"}
+    except (OSError, UnicodeDecodeError, KeyError, csv.Error) as exc:
+        raise InputError(
+            f"cannot read {str(index)!r} ({type(exc).__name__}); it must be the lines node,parent,depth,leaf,file "
+            "that stochshape export writes (or remove it to read the folder's meshes by file name)"
+        ) from None
 
 
 def _no_encode(vertices, faces):
