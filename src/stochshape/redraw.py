@@ -13,6 +13,11 @@ and :func:`render_run` draws it:
 * ``paths.png`` for an ensemble: the first :data:`GRID_PATHS` paths, each row labelled
   ``path i of P`` with ``P`` the run's number of paths.
 
+A run along a tree (``stochshape simulate --tree``) has nodes, not frames:
+:func:`render_tree_run` draws ``tree.png`` (the tree, its nodes named), ``nodes.png`` (a
+strip of the nodes' shapes) and ``tree_shapes.png`` (the tree with each node's shape at
+the node, :func:`stochshape.render.render_tree_shapes`), of path 0 of an ensemble.
+
 A run with its paths shows path 0; a ``--summary-only`` run shows its mean shape,
 coloured by default by the pointwise standard deviation across its paths. Colour
 (``color_by``): ``none``; ``displacement``, each vertex's distance from its start;
@@ -49,8 +54,16 @@ __all__ = [
     "pick_times",
     "plan_pictures",
     "render_run",
+    "render_tree_run",
     "render_command",
+    "TREE_PICTURES",
+    "NODE_STRIP",
 ]
+
+#: The pictures of a run along a tree.
+TREE_PICTURES = ("tree.png", "nodes.png", "tree_shapes.png")
+#: Nodes in ``nodes.png``, at most (evenly spaced in node order beyond).
+NODE_STRIP = 16
 
 #: The choices of ``--color-by``.
 COLOR_BY = ("displacement", "std", "none")
@@ -423,6 +436,70 @@ def render_run(
     return written
 
 
+def render_tree_run(
+    run: Run | str | Path, out: str | Path | None = None, options: PictureOptions | None = None
+) -> list[str]:
+    """Draw the pictures of a run along a tree (see the module docstring); return the names written.
+
+    Colour (``options.color_by``): ``displacement``, each vertex's distance from its place
+    in the root's shape; ``std``, the standard deviation of each vertex's position across
+    the paths of an ensemble, at each node. ``options.size`` is the side of a panel of
+    ``nodes.png``; the shapes of ``tree_shapes.png`` are
+    :data:`~stochshape.render.TREE_SHAPE_SIZE` pixels (or ``size``, if smaller).
+
+    Parameters
+    ----------
+    run : the run, or its folder.
+    out : the folder to write into (made if missing; default the run's folder).
+    options : the picture options (checked here; ``frames``, ``fps`` and ``animation`` do not apply).
+
+    Returns
+    -------
+    list of str
+        :data:`TREE_PICTURES`.
+
+    Raises
+    ------
+    InputError
+        If the run is not along a tree.
+    """
+    from .export import tree_nodes
+    from .render import TREE_SHAPE_SIZE, plot_tree, render_strip, render_tree_shapes
+    from .trees import read_tree
+
+    run = run if isinstance(run, Run) else load(run)
+    names = tree_nodes(run)
+    if names is None:
+        raise InputError(f"the run in {str(run.folder)!r} is not along a tree; draw it with render_run")
+    options = options or PictureOptions()
+    options.check(n_paths=run.n_paths)
+    folder = Path(run.folder if out is None else out)
+    folder.mkdir(parents=True, exist_ok=True)
+    tree = read_tree(str(run._group.attrs["tree"]))
+    every = np.asarray(run.vertices[...])  # (N, V, 3) or (P, N, V, 3)
+    verts = every if run.n_paths is None else every[0]
+    values, label = None, ""
+    if options.color_by == "displacement":
+        values, label = np.linalg.norm(verts - verts[0], axis=-1), "distance from the root's shape"
+    elif options.color_by == "std":
+        values, label = np.sqrt(every.var(axis=0, ddof=1).sum(axis=-1)), "std across paths"
+    plot_tree(tree, folder / "tree.png")
+    common: dict[str, Any] = {"up": options.up}
+    if options.view is not None:
+        common["view"] = options.view
+    picks = np.unique(np.linspace(0, len(names) - 1, min(len(names), NODE_STRIP)).round().astype(int))
+    strip: dict[str, Any] = {}
+    if values is not None:
+        strip = {"values": values[picks], "value_range": (0.0, float(values.max()) or 1.0), "value_label": label}
+    render_strip(verts[picks], run.faces, folder / "nodes.png", n=len(picks), labels=[names[i] for i in picks],
+                 size=(options.size, options.size), **strip, **common)
+    suffix = "" if run.n_paths is None else f" (path 0 of {run.n_paths})"
+    render_tree_shapes(tree, verts, run.faces, folder / "tree_shapes.png", values=values, value_label=label,
+                       size=min(options.size, TREE_SHAPE_SIZE), title=f"the tree with the shape at each node{suffix}",
+                       **common)
+    return list(TREE_PICTURES)
+
+
 def render_command(args: argparse.Namespace) -> int:
     """Run ``stochshape render RUN``: redraw a finished run's pictures without simulating."""
     from . import progress as status
@@ -434,6 +511,17 @@ def render_command(args: argparse.Namespace) -> int:
     from .runfolder import RunFolder, adding_files
 
     run = load(args.run)
+    from .export import tree_nodes
+
+    if tree_nodes(run) is not None:  # a run along a tree: the tree with its shapes
+        if args.out is None:
+            with adding_files(run.folder, TREE_PICTURES) as folder:
+                written = render_tree_run(run, folder, options)
+        else:
+            with RunFolder(args.out, overwrite=args.overwrite, command="render", inputs=[args.run]) as out:
+                written = render_tree_run(run, out.path, options)
+        print(f"wrote {', '.join(written)} to {args.out if args.out is not None else args.run}")
+        return 0
     with status.reporting(_progress(args)):
         status.stage(f"reading {args.run}")
         if args.out is None:  # in place: only the run's own pictures are replaced

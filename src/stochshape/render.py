@@ -73,6 +73,12 @@ __all__ = [
     "render_gif",
     "render_video",
     "render_animation",
+    "TREE_SHAPES_ALL",
+    "TREE_SHAPES_LEAVES",
+    "TREE_SHAPE_SIZE",
+    "tree_rows",
+    "plot_tree",
+    "render_tree_shapes",
 ]
 
 #: The choices of ``color_by``: one colour, or each vertex's distance from its first position.
@@ -1151,3 +1157,243 @@ def render_animation(frames: Any, faces: Any, path: str | os.PathLike, **options
     if suffix not in writers:
         raise InvalidParameterError(f"animation files must end in .gif or .mp4, got {os.fspath(path)!r}")
     return writers[suffix](frames, faces, path, **options)
+
+
+# --------------------------------------------------------------------------- trees
+
+#: A tree figure draws the shape of every node of a tree of up to this many nodes, of its leaves only beyond.
+TREE_SHAPES_ALL = 30
+#: ... and no shape beyond this many leaves (one row of pixels per leaf: the figure would be too tall to read).
+TREE_SHAPES_LEAVES = 80
+#: The side of one leaf's shape in a tree figure, pixels (an internal node's is 4/5 of it).
+TREE_SHAPE_SIZE = 96
+#: Pixels per inch of the tree figures (so that a shape of ``size`` pixels is drawn at its size).
+_TREE_DPI = 100
+
+
+def tree_rows(tree: Any) -> np.ndarray:
+    """The row of every node in a drawing of a tree: leaves ``0, 1, ...`` in file order, a parent amid its children.
+
+    Parameters
+    ----------
+    tree : :class:`stochshape.trees.Tree` (``names``, ``children``, ``leaves``).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(N,)`` float rows, in node order (preorder).
+    """
+    y = np.zeros(len(tree.names))
+    for row, leaf in enumerate(tree.leaves):
+        y[leaf] = row
+    for i in range(len(tree.names) - 1, -1, -1):  # preorder: children after their parent
+        if tree.children[i]:
+            y[i] = np.mean([y[c] for c in tree.children[i]])
+    return y
+
+
+def plot_tree(tree: Any, path: str | os.PathLike, values: dict[str, str] | None = None) -> Path:
+    """A PNG of a tree: depth across, leaves down, every node named (and annotated with ``values``).
+
+    Parameters
+    ----------
+    tree : :class:`stochshape.trees.Tree`
+    path : the PNG to write (replaced atomically).
+    values : ``{node name: text}`` written after the names of those nodes.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    y = tree_rows(tree)
+    d = tree.depth
+    fig = Figure(figsize=(6, 0.35 * len(tree.leaves) + 1.5))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    for c in range(1, len(tree.names)):
+        p = tree.parent[c]
+        ax.plot([d[p], d[p], d[c]], [y[p], y[c], y[c]], color="0.3", lw=1)
+    for i, name in enumerate(tree.names):
+        label = name + (f"  {values[name]}" if values and name in values else "")
+        ax.annotate(label, (d[i], y[i]), xytext=(3, 2), textcoords="offset points", fontsize=8)
+    ax.set_xlabel("time from the root")
+    ax.set_yticks([])
+    ax.invert_yaxis()
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=120)
+    return Path(path)
+
+
+def _transparent(image: Image.Image, background: tuple[int, int, int] = _WHITE) -> np.ndarray:
+    """``(H, W, 4)`` the RGB picture with its background see-through, so the branches behind a shape stay visible."""
+    rgb = np.asarray(image.convert("RGB"))
+    alpha = np.where(np.all(rgb == np.array(background, dtype=np.uint8), axis=-1), 0, 255).astype(np.uint8)
+    return np.dstack([rgb, alpha])
+
+
+def render_tree_shapes(
+    tree: Any,
+    vertices: Any,
+    faces: Any,
+    path: str | os.PathLike,
+    *,
+    values: Any = None,
+    value_range: tuple[float, float] | None = None,
+    value_label: str = "value",
+    notes: dict[str, str] | None = None,
+    view: tuple[float, float] | None = None,
+    up: Up = None,
+    size: int = TREE_SHAPE_SIZE,
+    title: str | None = None,
+    max_nodes: int = TREE_SHAPES_ALL,
+    max_leaves: int = TREE_SHAPES_LEAVES,
+) -> str:
+    """A PNG of a tree with the shape of each node drawn at the node.
+
+    The tree is drawn as by :func:`plot_tree` (depth across, one row per leaf). Each
+    internal node's shape is drawn over the node, the leaves' shapes in a column at the
+    right, each at the end of a dotted line from its leaf; every shape is framed with one
+    camera and one scale (:func:`frame_bounds` of all the shapes drawn), so sizes compare.
+    A tree of more than ``max_nodes`` nodes shows its leaves' shapes only (the internal
+    nodes are dots), one of more than ``max_leaves`` leaves no shape at all; the caption
+    says which.
+
+    Parameters
+    ----------
+    tree : :class:`stochshape.trees.Tree`
+    vertices : array_like
+        ``(N, V, 3)`` the shape at every node, in the tree's node order.
+    faces : array_like
+        ``(F, 3)`` triangles shared by every node.
+    path : the PNG to write (replaced atomically).
+    values : array_like, optional
+        ``(N, V)`` one number per node and vertex, drawn on the colour map (with a colour bar).
+    value_range : (float, float), optional
+        The values at the colour map's ends (default ``0`` to the largest value).
+    value_label : what ``values`` are, for the colour bar.
+    notes : ``{node name: text}`` written after those nodes' names.
+    view : ``(elevation, azimuth)`` degrees (default: the root shape's largest outline, upright).
+    up : the up axis (:func:`render_mesh`).
+    size : the side of a leaf's shape, pixels (16 to 512).
+    title : the heading of the figure.
+    max_nodes, max_leaves : the limits above.
+
+    Returns
+    -------
+    str
+        What the figure shows: ``"every node"``, ``"the leaves"`` or ``"no shape"``.
+
+    Raises
+    ------
+    InputError
+        If ``vertices`` or ``values`` do not have one row per node.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import ListedColormap, Normalize
+    from matplotlib.figure import Figure
+
+    from .camera import silhouette_view
+
+    n_nodes = len(tree.names)
+    verts = as_array(vertices, "vertices", shape=(n_nodes, None, 3))
+    tris = as_faces(faces, verts.shape[1])
+    size = int_parameter(size, "size", low=16, high=512)
+    vals = None if values is None else as_array(values, "values", shape=(n_nodes, verts.shape[1]))
+    leaves = [int(i) for i in tree.leaves]
+    internal = [int(i) for i in tree.internal]
+    if len(leaves) > max_leaves:
+        shown, drawn = "no shape", []
+    elif n_nodes > max_nodes:
+        shown, drawn = "the leaves", leaves
+    else:
+        shown, drawn = "every node", leaves + internal
+    d = np.asarray(tree.depth, dtype=np.float64)
+    y = tree_rows(tree)
+    n_rows = len(leaves)
+    small = max(16, int(round(0.8 * size)))
+    row_px = (size + 12) if drawn else 18
+    depth = float(d.max()) if float(d.max()) > 0 else 1.0
+    tree_px = max(480, 5 * size)
+    name_px = 8 + 7 * max(len(tree.names[i]) for i in leaves)
+    column_px = (name_px + 24 + size) if drawn else name_px + 8
+    k = (tree_px - small) / depth  # pixels per unit of depth
+    margin = (small / 2 + 4) / k
+    x_column = depth + (name_px + 16 + size / 2) / k
+    x_lo, x_hi = -margin, (x_column + (size / 2 + 8) / k) if drawn else depth + column_px / k
+    axes_w, axes_h = (x_hi - x_lo) * k, n_rows * row_px
+    top, bottom, side = 46, 62 if vals is not None and drawn else 46, 16
+    width, height = axes_w + 2 * side, axes_h + top + bottom
+    fig = Figure(figsize=(width / _TREE_DPI, height / _TREE_DPI), dpi=_TREE_DPI)
+    FigureCanvasAgg(fig)
+    ax = fig.add_axes((side / width, bottom / height, axes_w / width, axes_h / height))
+    ax.set_axis_off()
+    for c in range(1, n_nodes):
+        p = int(tree.parent[c])
+        ax.plot([d[p], d[p], d[c]], [y[p], y[c], y[c]], color="0.35", lw=1, zorder=1)
+
+    def label(i: int) -> str:
+        name = tree.names[i]
+        return name + (f"  {notes[name]}" if notes and name in notes else "")
+
+    bounds = frame_bounds(verts[drawn]) if drawn else None
+    if drawn:
+        the_view = view if view is not None else silhouette_view(verts[0], up)
+        colour: dict[str, Any] = {}
+        if vals is not None:
+            high = float(vals[drawn].max()) if value_range is None else float(value_range[1])
+            low = 0.0 if value_range is None else float(value_range[0])
+            value_range = (low, high if high > low else low + 1.0)
+            colour = {"value_range": value_range}
+
+        def draw(i: int) -> np.ndarray:
+            side_px = size if i in leaves else small
+            extra = dict(colour, values=vals[i]) if vals is not None else {}
+            return _transparent(render_mesh(verts[i], tris, size=(side_px, side_px), view=the_view, up=up,
+                                            bounds=bounds, **extra))
+
+        with ThreadPoolExecutor(_WORKERS) as pool:
+            pictures = dict(zip(drawn, pool.map(draw, drawn)))
+        half_row = 1.0 / row_px  # rows per pixel
+        for i, picture in pictures.items():
+            h = picture.shape[0] / 2
+            x = x_column if i in leaves else float(d[i])
+            ax.imshow(picture, extent=(x - h / k, x + h / k, y[i] + h * half_row, y[i] - h * half_row),
+                      interpolation="nearest", zorder=3)
+            if i not in leaves:
+                ax.annotate(label(i), (float(d[i]), y[i] - h * half_row), xytext=(0, 1), textcoords="offset points",
+                            fontsize=7, ha="center", va="bottom", zorder=4)
+    for i in leaves:
+        ax.annotate(label(i), (float(d[i]), y[i]), xytext=(3, 2), textcoords="offset points", fontsize=8)
+        if drawn:
+            ax.plot([d[i], x_column - size / 2 / k], [y[i], y[i]], color="0.6", lw=0.8, ls=":", zorder=1)
+    for i in internal:
+        if i not in drawn:
+            ax.plot([d[i]], [y[i]], "o", color="0.35", ms=3, zorder=2)
+            ax.annotate(label(i), (float(d[i]), y[i]), xytext=(3, 2), textcoords="offset points", fontsize=7)
+    ax.set_xlim(x_lo, x_hi)
+    ax.set_ylim(n_rows - 0.5, -0.5)
+    ax.set_aspect("auto")
+    heading = title or "the tree with the shape at each node"
+    fig.text(side / width, 1 - 10 / height, heading, fontsize=10, va="top")
+    said = {
+        "every node": "every node's shape, drawn at the node (leaves: at the right); depth across, one scale",
+        "the leaves": f"the leaves' shapes only ({n_nodes} nodes, more than {max_nodes}); depth across, one scale",
+        "no shape": f"no shapes: {len(leaves)} leaves, more than {max_leaves} (export the nodes to see them)",
+    }[shown]
+    fig.text(side / width, 1 - 28 / height, said, fontsize=8, va="top", color="0.3")
+    fig.text(side / width, 6 / height, f"depth from the root: 0 to {depth:.3g}", fontsize=7, va="bottom", color="0.3")
+    if vals is not None and drawn and value_range is not None:
+        bar = fig.add_axes((0.5, 22 / height, min(0.4, 240 / width), 8 / height))
+        cmap = ListedColormap(colormap(np.linspace(0.0, 1.0, 256)))
+        fig.colorbar(ScalarMappable(Normalize(*value_range), cmap), cax=bar, orientation="horizontal")
+        bar.tick_params(labelsize=7)
+        bar.set_title(colorbar_text(value_label, *value_range), fontsize=7)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=_TREE_DPI)
+    return shown

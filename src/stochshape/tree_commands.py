@@ -97,7 +97,7 @@ def simulate_tree_command(config: dict[str, Any], args: argparse.Namespace) -> i
         result.write(folder.path)
         written = ["trajectory.zarr"]
         if not args.no_render:
-            written += _render_nodes(result, folder.path, args)
+            written += _render_nodes(folder.path, args)
         if getattr(args, "export", None):
             written.append(_export_nodes(folder.path, args.export, result.n_paths))
     print(
@@ -117,45 +117,18 @@ def _export_nodes(folder: Path, fmt: str, n_paths: int | None) -> str:
     return f"meshes-{fmt}/"
 
 
-def _render_nodes(result, folder: Path, args: argparse.Namespace) -> list[str]:
-    """``tree.png`` (the tree, with node names) and ``nodes.png`` (the shape of each node, path 0)."""
-    from .render import render_strip
+def _render_nodes(folder: Path, args: argparse.Namespace) -> list[str]:
+    """``tree.png``, ``nodes.png`` and ``tree_shapes.png`` (:func:`stochshape.redraw.render_tree_run`), of path 0."""
+    from .redraw import PictureOptions, render_tree_run
 
-    _plot_tree(result.tree, folder / "tree.png")
-    verts = result.vertices if result.n_paths is None else result.vertices[0]
-    options = {"up": getattr(args, "up", None), "size": (getattr(args, "size", 320),) * 2}
-    render_strip(np.asarray(verts), result.prepared.mesh.faces, folder / "nodes.png", n=len(result.tree.names),
-                 labels=list(result.tree.names), **options)
-    return ["tree.png", "nodes.png"]
+    return render_tree_run(folder, folder, PictureOptions.from_args(args))
 
 
 def _plot_tree(tree, path: Path, values: dict[str, str] | None = None) -> None:
     """A figure of the tree: depth across, leaves down, every node named (and annotated with ``values``)."""
-    import matplotlib
+    from .render import plot_tree
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    y = np.zeros(len(tree.names))
-    for row, leaf in enumerate(tree.leaves):
-        y[leaf] = row
-    for i in range(len(tree.names) - 1, -1, -1):
-        if tree.children[i]:
-            y[i] = np.mean([y[c] for c in tree.children[i]])
-    d = tree.depth
-    fig, ax = plt.subplots(figsize=(6, 0.35 * len(tree.leaves) + 1.5))
-    for c in range(1, len(tree.names)):
-        p = tree.parent[c]
-        ax.plot([d[p], d[p], d[c]], [y[p], y[c], y[c]], color="0.3", lw=1)
-    for i, name in enumerate(tree.names):
-        label = name + (f"  {values[name]}" if values and name in values else "")
-        ax.annotate(label, (d[i], y[i]), xytext=(3, 2), textcoords="offset points", fontsize=8)
-    ax.set_xlabel("time from the root")
-    ax.set_yticks([])
-    ax.invert_yaxis()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    plot_tree(tree, path, values)
 
 
 # -- leaves ---------------------------------------------------------------------------------------------
@@ -164,7 +137,9 @@ def _plot_tree(tree, path: Path, values: dict[str, str] | None = None) -> None:
 class _Leaves:
     """The leaf data a tree fit needs: coefficients, eigenvalues, a bound process, the root."""
 
-    def __init__(self, coefficients, eigenvalues, simulator, reference, root_x0, prepared=None, run=None):
+    def __init__(self, coefficients, eigenvalues, simulator, reference, root_x0, prepared=None, run=None,
+                 vertices=None):
+        self.vertices = vertices  # (L, V, 3) the leaves' shapes, in the tree's leaf order
         self.coefficients = coefficients
         self.eigenvalues = eigenvalues
         self.simulator = simulator
@@ -205,13 +180,21 @@ def _leaves(args: argparse.Namespace, tree, registry: Registry) -> _Leaves:
         if missing:
             raise InputError(f"leaves without a shape: {', '.join(missing)}; the run's nodes are {', '.join(nodes)}")
         paths = np.asarray(run.paths[...])
+        path = int(getattr(args, "path", None) or 0)
         if paths.ndim == 4:
-            paths = paths[int(getattr(args, "path", None) or 0)]
+            if not 0 <= path < len(paths):
+                raise InputError(
+                    f"--path {path} does not exist: the run {str(folder)!r} has paths 0 to {len(paths) - 1}"
+                )
+            paths = paths[path]
+        every = np.asarray(run.vertices[...])
+        every = every if every.ndim == 3 else every[path]
         coef = np.stack([paths[nodes.index(n)] for n in tree.leaf_names])
         root = paths[nodes.index(tree.names[0])] if tree.names[0] in nodes else None
         start = root if root is not None else coef.mean(axis=0)
         reference = Reference(start=start, sphere=sim.sphere_coefficients, encode=_no_encode)
-        return _Leaves(coef, sim.eigenvalues, sim, reference, root, run=run)
+        leaf_vertices = np.stack([every[nodes.index(n)] for n in tree.leaf_names])
+        return _Leaves(coef, sim.eigenvalues, sim, reference, root, run=run, vertices=leaf_vertices)
     if not folder.is_dir():
         raise InputError(f"{str(folder)!r} is not a folder; give a folder of leaf meshes or a tree run")
     files = _leaf_files(folder)
@@ -237,7 +220,8 @@ def _leaves(args: argparse.Namespace, tree, registry: Registry) -> _Leaves:
     sim.check_map(prepared.map, inverted=True, allow_folds=bool(getattr(args, "allow_folds", False)))
     coef = np.stack(_encode_many(prepared, [m.vertices for m in meshes]))
     reference = Reference(start=coef.mean(axis=0), sphere=sim.sphere_coefficients, encode=_no_encode)
-    return _Leaves(coef, sim.eigenvalues, sim, reference, None, prepared=prepared)
+    return _Leaves(coef, sim.eigenvalues, sim, reference, None, prepared=prepared,
+                   vertices=np.stack([m.vertices for m in meshes]))
 
 
 def _leaf_files(folder: Path) -> dict[str, Path]:
@@ -353,11 +337,11 @@ def reconstruct_command(args: argparse.Namespace) -> int:
         if data.prepared is not None or data.run is not None:
             verts, sd_v, faces = _node_meshes(data, rec.mean[internal], rec.sd[internal])
             arrays["mean_vertices"], arrays["sd_vertices"] = verts, sd_v
-            import trimesh
+            from .export import node_file_names, write_ply
 
             (folder.path / "nodes").mkdir()
-            for name, v in zip(names, verts):
-                trimesh.Trimesh(v, faces, process=False).export(folder.path / "nodes" / f"{name}.ply")
+            for name, file, v in zip(names, node_file_names(names, "ply"), verts):  # names made safe as files
+                write_ply(folder.path / "nodes" / file, v, faces, comments=[f"node {name}", "posterior mean"])
             written.append("nodes/")
         from .atomic import save_npz
 
@@ -365,6 +349,10 @@ def reconstruct_command(args: argparse.Namespace) -> int:
         summary = {name: f"sd {float(np.sqrt(np.mean(rec.sd[i] ** 2))):.3g}" for name, i in zip(names, internal)}
         _plot_tree(tree, folder.path / "tree.png", summary)
         written.append("tree.png")
+        if "mean_vertices" in arrays and not getattr(args, "no_render", False):
+            _render_reconstruction(tree, data, arrays["mean_vertices"], arrays["sd_vertices"], faces,
+                                   folder.path / "tree_shapes.png", args, summary)
+            written.append("tree_shapes.png")
         info = {"tree": tree.to_newick(), "root": root, "loglik": rec.loglik, "nodes": names,
                 "process": bound.to_config(), "rate": rate}
         if fitted is not None:
@@ -375,6 +363,23 @@ def reconstruct_command(args: argparse.Namespace) -> int:
           + ("" if fitted is None else " (fitted)") + f"; loglik {rec.loglik:.2f}")
     print(f"wrote {', '.join(written)} to {args.out}")
     return 0
+
+
+def _render_reconstruction(tree, data: _Leaves, mean: np.ndarray, sd: np.ndarray, faces: np.ndarray, path: Path,
+                           args: argparse.Namespace, notes: dict[str, str]) -> None:
+    """``tree_shapes.png``: the leaves' shapes and the internal nodes' posterior means, coloured by the vertices' sd."""
+    from .render import TREE_SHAPE_SIZE, render_tree_shapes
+
+    verts = np.empty((len(tree.names), *mean.shape[1:]))
+    values = np.zeros(verts.shape[:2])
+    verts[tree.leaves] = data.vertices
+    verts[tree.internal], values[tree.internal] = mean, sd
+    options: dict[str, Any] = {"up": getattr(args, "up", None)}
+    if getattr(args, "view", None) is not None:
+        options["view"] = args.view
+    render_tree_shapes(tree, verts, faces, path, values=values, value_label="posterior sd of each vertex", notes=notes,
+                       size=min(int(getattr(args, "size", None) or TREE_SHAPE_SIZE), TREE_SHAPE_SIZE),
+                       title="the leaves' shapes and the posterior mean shape at each internal node", **options)
 
 
 def _node_meshes(data: _Leaves, mean: np.ndarray, sd: np.ndarray):
