@@ -267,46 +267,77 @@ def _read(args: argparse.Namespace) -> list[Path]:
 
 
 def fit_tree_command(args: argparse.Namespace) -> int:
-    """``stochshape fit LEAVES --tree TREE.nwk``: ``fit.json`` and ``fit.md``, with ``--compare`` a ranking."""
-    from .trees import read_tree
+    """``stochshape fit LEAVES --tree TREE.nwk``: ``fit.json``, ``fit.md`` and ``fit_tree.png``.
+
+    The report is that of ``stochshape fit`` (:func:`stochshape.inference.report_tree.write_tree_report`):
+    estimates, standard errors, 95 % intervals, loglik, AIC, BIC, with ``--compare`` the
+    ranking of brownian and ou by AIC and BIC, and the plot of the leaves against each model.
+    """
+    from .inference.report_tree import TREE_FILES, tree_diagnostics, write_tree_report
+    from .trees import read_tree, tree_law
 
     tree = read_tree(args.tree)
     registry = Registry()
     data = _leaves(args, tree, registry)
     base = data.run.config.get("process", {}) if data.run is not None else {}
     names = [args.process] + ([n for n in ("brownian", "ou") if n != args.process] if args.compare else [])
-    fits = {}
+    fits, diagnostics = {}, {}
+    levels, frequencies = _levels(data)
+    left_out: dict[str, str] = {}
     for name in names:
         ns = argparse.Namespace(**{**vars(args), "process": name})
-        fits[name] = _fit_one(tree, data, _process(ns, base, registry))[0]
+        try:
+            fitted, _, x0, root = _fit_one(tree, data, _process(ns, base, registry))
+        except InputError as exc:  # a model of the comparison these leaves cannot take: said, not fatal
+            if name == args.process:
+                raise
+            left_out[name] = str(exc)
+            print(f"stochshape: {name} is left out of the comparison: {exc}", file=sys.stderr)
+            continue
+        fits[name] = fitted
+        law = tree_law(fitted.process, tree, x0, fitted.rate * data.eigenvalues, check=False)
+        diagnostics[name] = tree_diagnostics(law, data.coefficients, data.eigenvalues, root=root,
+                                             levels=levels, frequencies=frequencies)
     result = fits[args.process]
     with RunFolder(args.out, overwrite=args.overwrite, command="fit", inputs=_read(args)) as folder:
-        report = {"tree": tree.to_newick(), "leaves": str(args.run), **result.as_dict()}
-        if args.compare:
-            report["comparison"] = sorted(
-                ({"process": n, "loglik": f.loglik, "aic": f.aic, "bic": f.bic, "parameters": len(f.estimates)}
-                 for n, f in fits.items()), key=lambda r: r["aic"])
-        (folder.path / "fit.json").write_text(json.dumps(report, indent=2) + "\n")
-        (folder.path / "fit.md").write_text(_markdown(args, result, report.get("comparison")))
+        extra = {"tree": tree.to_newick(), "leaves": str(args.run), "n_leaves": len(tree.leaves)}
+        write_tree_report(fits, args.process, folder.path, diagnostics=diagnostics, compare=bool(args.compare),
+                          title=f"Fit of {args.process} to {args.run} on {args.tree}", extra=extra,
+                          left_out=left_out)
     params = ", ".join(f"{k} = {v:.4g} +/- {result.standard_errors[k]:.2g}" for k, v in result.estimates.items())
     print(f"fitted {args.process} on the tree: {params}; loglik {result.loglik:.2f}, AIC {result.aic:.2f}, "
           f"BIC {result.bic:.2f} (root: {result.root})")
-    print(f"wrote fit.json and fit.md to {args.out}")
+    if args.compare:
+        print(_ranking(fits))
+    print(f"wrote {', '.join(TREE_FILES.values())} to {args.out}")
     return 0
 
 
-def _markdown(args, result, comparison) -> str:
-    lines = [f"# Fit of {args.process} to {args.run} on {args.tree}", "",
-             f"Exact tree likelihood (pruning); root {result.root!r}; {result.n_obs} leaf values.", "",
-             "| parameter | estimate | standard error | 95 % interval |", "|---|---|---|---|"]
-    for k, v in result.estimates.items():
-        lo, hi = result.intervals[k]
-        lines.append(f"| {k} | {v:.6g} | {result.standard_errors[k]:.3g} | [{lo:.4g}, {hi:.4g}] |")
-    lines += ["", f"loglik {result.loglik:.4f}, AIC {result.aic:.4f}, BIC {result.bic:.4f}", ""]
-    if comparison:
-        lines += ["| process | loglik | AIC | BIC |", "|---|---|---|---|"]
-        lines += [f"| {r['process']} | {r['loglik']:.3f} | {r['aic']:.3f} | {r['bic']:.3f} |" for r in comparison]
-        lines.append("")
+def _levels(data: _Leaves) -> tuple[np.ndarray, np.ndarray]:
+    """The basis level and frequency of each coefficient (one level for a basis that cannot say, unbound)."""
+    K = len(data.eigenvalues)
+    try:
+        levels = np.asarray(data.simulator.basis.levels)
+        frequencies = np.asarray(data.simulator.basis.frequencies, dtype=np.float64)
+    except StochShapeError:  # a basis on the mesh itself, not bound to one here
+        levels, frequencies = np.zeros(K, dtype=np.int64), np.ones(K)
+    if levels.shape != (K,) or frequencies.shape != (K,):
+        levels, frequencies = np.zeros(K, dtype=np.int64), np.ones(K)
+    return levels, frequencies
+
+
+def _ranking(fits) -> str:
+    """The models ranked by AIC, one line each, as ``stochshape fit --compare`` prints them."""
+    from .inference.report_tree import tree_comparison
+
+    comparison = tree_comparison(fits)
+    rows = sorted(comparison["table"], key=lambda row: row["aic"])
+    lines = [f"ranking by AIC (best BIC: {comparison['best_bic']}):"]
+    for rank, row in enumerate(rows, 1):
+        lines.append(
+            f"  {rank}. {row['model']:12s} AIC {row['aic']:.2f} (delta {row['delta_aic']:.2f}, weight "
+            f"{row['aic_weight']:.3f}), BIC {row['bic']:.2f} (delta {row['delta_bic']:.2f})"
+        )
     return "\n".join(lines)
 
 
