@@ -38,7 +38,7 @@ def test_simulate_fit_reconstruct_on_a_tree(tmp_path, tree_file, capsys):
     assert main(["fit", str(run), "--tree", str(tree_file), "--process", "brownian", "--compare", "--out",
                  str(fit), "--quiet"]) == 0
     report = json.loads((fit / "fit.json").read_text())
-    assert report["root"] == "law" and {r["process"] for r in report["comparison"]} == {"brownian", "ou"}
+    assert report["root"] == "law" and {r["process"] for r in report["comparison"]["table"]} == {"brownian", "ou"}
     rec = tmp_path / "rec"
     config = tmp_path / "c.toml"
     config.write_text("[basis]\nmax_degree = 3\n")
