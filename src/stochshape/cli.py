@@ -189,7 +189,9 @@ def build_parser() -> argparse.ArgumentParser:
         parents=[common],
         help="write the frames of a finished run as mesh files",
         description="Write every frame of a finished run (one path) as a mesh file with its time: PLY, OBJ, or VTK "
-        "with a ParaView series.pvd time series; frames.csv lists the files and times.",
+        "with a ParaView series.pvd time series; frames.csv lists the files and times. A run along a tree "
+        "(simulate --tree) writes each node's shape instead, as NAME.FORMAT named as the node, and nodes.csv "
+        "(node,parent,depth,leaf,file).",
     )
     exp.add_argument("run", type=Path, help="the run's folder (the --out of stochshape simulate)")
     exp.add_argument("--format", choices=FORMATS, default="ply", help="mesh format (default ply)")
@@ -224,7 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="ancestral shapes: posterior mean and sd at every internal node of a tree",
         description="Reconstruct the shapes at the internal nodes of a tree from the leaf shapes (a folder of "
         "meshes named as the leaves, or a tree run), with the process fitted unless its parameters are given "
-        "with --set; write reconstruction.npz, nodes/NAME.ply, reconstruction.json and tree.png.",
+        "with --set; write reconstruction.npz, nodes/NAME.ply, reconstruction.json, tree.png and tree_shapes.png "
+        "(the tree with the leaves' shapes and the posterior mean shapes, coloured by their sd).",
     )
     rec.add_argument("run", type=Path, help="a folder of meshes named as the leaves, or a tree run's folder")
     rec.add_argument("--config", type=Path, help="for a folder of meshes: the basis, map and covariance")
@@ -241,7 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
         parents=[common],
         help="redraw the pictures of a finished run, without simulating",
         description="Redraw the strip, the animation and (for an ensemble) the grid of paths of a finished run with "
-        "other picture options; a --summary-only run shows its mean shape, coloured by the standard deviation.",
+        "other picture options; a --summary-only run shows its mean shape, coloured by the standard deviation. "
+        "A run along a tree gets tree.png, nodes.png and tree_shapes.png (the tree with each node's shape).",
     )
     ren.add_argument("run", type=Path, help="the run's folder (the --out of stochshape simulate)")
     ren.add_argument(
