@@ -12,9 +12,9 @@ the data show against what each model implies:
   empirical and as each fitted model implies it;
 * **by shared time** (the plot's right panel): the covariance of the values at two leaves,
   pooled over the coefficients (each divided by its eigenvalue), against the time the
-  two leaves share from the root. Brownian motion makes it grow in line with the shared
-  time; Ornstein–Uhlenbeck bends it down: this is what separates the processes on a
-  tree, as the lag-1 correlation does in time.
+  two leaves share from the root. Without mean reversion it grows in line with the shared
+  time; mean reversion bends it down: this is what separates the processes on a tree, as
+  the lag-1 correlation does in time.
 
 The fitted moments are computed from the law on the tree (:class:`stochshape.trees.TreeLaw`)
 in ``O(N K)`` per model, whatever the process, by one pass down the tree: with ``P_c`` the
