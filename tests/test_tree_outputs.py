@@ -97,6 +97,13 @@ def test_an_export_feeds_a_reconstruction(tmp_path, tree_file):
     with np.load(rec / "reconstruction.npz") as data:
         assert list(data["names"]) == ["root", "n1", "n4"]
     assert (rec / "tree_shapes.png").is_file()
+    # leaves without their root: a model that needs the root is left out of the comparison, and said so
+    fit = tmp_path / "fit"
+    assert main(["fit", str(tmp_path / "ex"), "--tree", str(tree_file), "--config", str(config), "--process",
+                 "brownian", "--compare", "--out", str(fit), "--quiet"]) == 0
+    report = json.loads((fit / "fit.json").read_text())
+    assert report["root"] == "flat" and list(report["comparison"]["left_out"]) == ["ou"]
+    assert "Left out: `ou`" in (fit / "fit.md").read_text() and (fit / "fit_tree.png").is_file()
 
 
 # -- the tree with its shapes ----------------------------------------------------------------------------

@@ -172,8 +172,10 @@ def export_run(
 
 def tree_nodes(run) -> list[str] | None:
     """The node names of a run along a tree, in preorder, or ``None`` for a run in time."""
-    attrs = getattr(run, "_group", None)
-    attrs = getattr(attrs, "attrs", {}) if attrs is not None else {}
+    try:
+        attrs = run._group.attrs
+    except (AttributeError, StochShapeError):  # a summary-only run has no arrays, and no nodes
+        return None
     return list(attrs["nodes"]) if "nodes" in attrs else None
 
 
