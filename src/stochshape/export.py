@@ -25,6 +25,7 @@ import os
 import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -170,7 +171,7 @@ def export_run(
     return written
 
 
-def tree_nodes(run) -> list[str] | None:
+def tree_nodes(run: Any) -> list[str] | None:
     """The node names of a run along a tree, in preorder, or ``None`` for a run in time."""
     try:
         attrs = run._group.attrs
@@ -215,7 +216,7 @@ def _csv_field(text: str) -> str:
 
 
 def export_nodes(
-    run,
+    run: Any,
     folder: str | os.PathLike,
     fmt: str = "ply",
     *,

@@ -1339,7 +1339,7 @@ def render_tree_shapes(
 
     def label(i: int) -> str:
         name = tree.names[i]
-        return name + (f"  {notes[name]}" if notes and name in notes else "")
+        return str(name) + (f"  {notes[name]}" if notes and name in notes else "")
 
     bounds = frame_bounds(verts[drawn]) if drawn else None
     if drawn:

@@ -326,7 +326,7 @@ def _levels(data: _Leaves) -> tuple[np.ndarray, np.ndarray]:
     return levels, frequencies
 
 
-def _ranking(fits) -> str:
+def _ranking(fits: Mapping[str, Any]) -> str:
     """The models ranked by AIC, one line each, as ``stochshape fit --compare`` prints them."""
     from .inference.report_tree import tree_comparison
 
@@ -396,7 +396,7 @@ def reconstruct_command(args: argparse.Namespace) -> int:
     return 0
 
 
-def _render_reconstruction(tree, data: _Leaves, mean: np.ndarray, sd: np.ndarray, faces: np.ndarray, path: Path,
+def _render_reconstruction(tree: Any, data: _Leaves, mean: np.ndarray, sd: np.ndarray, faces: np.ndarray, path: Path,
                            args: argparse.Namespace, notes: dict[str, str]) -> None:
     """``tree_shapes.png``: the leaves' shapes and the internal nodes' posterior means, coloured by the vertices' sd."""
     from .render import TREE_SHAPE_SIZE, render_tree_shapes

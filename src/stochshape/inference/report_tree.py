@@ -70,7 +70,8 @@ def _pair_leaves(tree: Any) -> np.ndarray:
     leaves = np.asarray(tree.leaves)
     if len(leaves) <= PAIR_LEAVES:
         return leaves
-    return leaves[np.unique(np.linspace(0, len(leaves) - 1, PAIR_LEAVES).round().astype(int))]
+    picked: np.ndarray = leaves[np.unique(np.linspace(0, len(leaves) - 1, PAIR_LEAVES).round().astype(int))]
+    return picked
 
 
 def _ancestors(tree: Any, i: int) -> set[int]:
