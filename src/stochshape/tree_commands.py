@@ -97,9 +97,9 @@ def simulate_tree_command(config: dict[str, Any], args: argparse.Namespace) -> i
         result.write(folder.path)
         written = ["trajectory.zarr"]
         if not args.no_render:
-            written += _render_nodes(result, folder.path, args)
+            written += _render_nodes(folder.path, args)
         if getattr(args, "export", None):
-            written.append(_export_nodes(result, folder.path, args.export))
+            written.append(_export_nodes(folder.path, args.export, result.n_paths))
     print(
         f"simulated {run['shape']} along a tree of {len(tree.leaves)} leaves ({len(tree.names)} nodes): "
         f"{sim.basis.size} coefficients, {sim.process.name}, in {time.perf_counter() - started:.2f} s"
@@ -108,60 +108,27 @@ def simulate_tree_command(config: dict[str, Any], args: argparse.Namespace) -> i
     return 0
 
 
-def _export_nodes(result, folder: Path, fmt: str) -> str:
-    """One mesh file per node (path 0), named as the node: ``meshes-FMT/NAME.FMT``."""
-    from .export import write_obj, write_ply
+def _export_nodes(folder: Path, fmt: str, n_paths: int | None) -> str:
+    """One mesh file per node (path 0), named as the node: ``meshes-FMT/NAME.FMT`` and ``nodes.csv``."""
+    from .export import export_nodes
+    from .store import load
 
-    if fmt not in ("ply", "obj"):
-        raise InputError(f"--export {fmt} writes time series; a tree run exports its nodes as ply or obj")
-    out = folder / f"meshes-{fmt}"
-    out.mkdir(exist_ok=True)
-    verts = result.vertices if result.n_paths is None else result.vertices[0]
-    write = write_ply if fmt == "ply" else write_obj
-    for name, v in zip(result.tree.names, verts):
-        write(out / f"{name}.{fmt}", np.asarray(v, dtype=np.float64), result.prepared.mesh.faces)
+    export_nodes(load(folder), folder / f"meshes-{fmt}", fmt, path=None if n_paths is None else 0)
     return f"meshes-{fmt}/"
 
 
-def _render_nodes(result, folder: Path, args: argparse.Namespace) -> list[str]:
-    """``tree.png`` (the tree, with node names) and ``nodes.png`` (the shape of each node, path 0)."""
-    from .render import render_strip
+def _render_nodes(folder: Path, args: argparse.Namespace) -> list[str]:
+    """``tree.png``, ``nodes.png`` and ``tree_shapes.png`` (:func:`stochshape.redraw.render_tree_run`), of path 0."""
+    from .redraw import PictureOptions, render_tree_run
 
-    _plot_tree(result.tree, folder / "tree.png")
-    verts = result.vertices if result.n_paths is None else result.vertices[0]
-    options = {"up": getattr(args, "up", None), "size": (getattr(args, "size", 320),) * 2}
-    render_strip(np.asarray(verts), result.prepared.mesh.faces, folder / "nodes.png", n=len(result.tree.names),
-                 labels=list(result.tree.names), **options)
-    return ["tree.png", "nodes.png"]
+    return render_tree_run(folder, folder, PictureOptions.from_args(args))
 
 
 def _plot_tree(tree, path: Path, values: dict[str, str] | None = None) -> None:
     """A figure of the tree: depth across, leaves down, every node named (and annotated with ``values``)."""
-    import matplotlib
+    from .render import plot_tree
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    y = np.zeros(len(tree.names))
-    for row, leaf in enumerate(tree.leaves):
-        y[leaf] = row
-    for i in range(len(tree.names) - 1, -1, -1):
-        if tree.children[i]:
-            y[i] = np.mean([y[c] for c in tree.children[i]])
-    d = tree.depth
-    fig, ax = plt.subplots(figsize=(6, 0.35 * len(tree.leaves) + 1.5))
-    for c in range(1, len(tree.names)):
-        p = tree.parent[c]
-        ax.plot([d[p], d[p], d[c]], [y[p], y[c], y[c]], color="0.3", lw=1)
-    for i, name in enumerate(tree.names):
-        label = name + (f"  {values[name]}" if values and name in values else "")
-        ax.annotate(label, (d[i], y[i]), xytext=(3, 2), textcoords="offset points", fontsize=8)
-    ax.set_xlabel("time from the root")
-    ax.set_yticks([])
-    ax.invert_yaxis()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    plot_tree(tree, path, values)
 
 
 # -- leaves ---------------------------------------------------------------------------------------------
@@ -170,7 +137,9 @@ def _plot_tree(tree, path: Path, values: dict[str, str] | None = None) -> None:
 class _Leaves:
     """The leaf data a tree fit needs: coefficients, eigenvalues, a bound process, the root."""
 
-    def __init__(self, coefficients, eigenvalues, simulator, reference, root_x0, prepared=None, run=None):
+    def __init__(self, coefficients, eigenvalues, simulator, reference, root_x0, prepared=None, run=None,
+                 vertices=None):
+        self.vertices = vertices  # (L, V, 3) the leaves' shapes, in the tree's leaf order
         self.coefficients = coefficients
         self.eigenvalues = eigenvalues
         self.simulator = simulator
@@ -211,16 +180,24 @@ def _leaves(args: argparse.Namespace, tree, registry: Registry) -> _Leaves:
         if missing:
             raise InputError(f"leaves without a shape: {', '.join(missing)}; the run's nodes are {', '.join(nodes)}")
         paths = np.asarray(run.paths[...])
+        path = int(getattr(args, "path", None) or 0)
         if paths.ndim == 4:
-            paths = paths[int(getattr(args, "path", None) or 0)]
+            if not 0 <= path < len(paths):
+                raise InputError(
+                    f"--path {path} does not exist: the run {str(folder)!r} has paths 0 to {len(paths) - 1}"
+                )
+            paths = paths[path]
+        every = np.asarray(run.vertices[...])
+        every = every if every.ndim == 3 else every[path]
         coef = np.stack([paths[nodes.index(n)] for n in tree.leaf_names])
         root = paths[nodes.index(tree.names[0])] if tree.names[0] in nodes else None
         start = root if root is not None else coef.mean(axis=0)
         reference = Reference(start=start, sphere=sim.sphere_coefficients, encode=_no_encode)
-        return _Leaves(coef, sim.eigenvalues, sim, reference, root, run=run)
+        leaf_vertices = np.stack([every[nodes.index(n)] for n in tree.leaf_names])
+        return _Leaves(coef, sim.eigenvalues, sim, reference, root, run=run, vertices=leaf_vertices)
     if not folder.is_dir():
         raise InputError(f"{str(folder)!r} is not a folder; give a folder of leaf meshes or a tree run")
-    files = {p.stem: p for p in sorted(folder.iterdir()) if p.suffix.lower() in MESH_SUFFIXES}
+    files = _leaf_files(folder)
     missing = [n for n in tree.leaf_names if n not in files]
     extra = sorted(set(files) - set(tree.leaf_names))
     if missing or extra:
@@ -243,7 +220,32 @@ def _leaves(args: argparse.Namespace, tree, registry: Registry) -> _Leaves:
     sim.check_map(prepared.map, inverted=True, allow_folds=bool(getattr(args, "allow_folds", False)))
     coef = np.stack(_encode_many(prepared, [m.vertices for m in meshes]))
     reference = Reference(start=coef.mean(axis=0), sphere=sim.sphere_coefficients, encode=_no_encode)
-    return _Leaves(coef, sim.eigenvalues, sim, reference, None, prepared=prepared)
+    return _Leaves(coef, sim.eigenvalues, sim, reference, None, prepared=prepared,
+                   vertices=np.stack([m.vertices for m in meshes]))
+
+
+def _leaf_files(folder: Path) -> dict[str, Path]:
+    """``{name: mesh file}`` of a folder of leaf meshes, or of the leaves of a tree run's export.
+
+    An export (``stochshape export`` of a tree run) lists its nodes in ``nodes.csv``: its
+    leaves are taken by node name, and its internal nodes left out.
+    """
+    import csv
+
+    from .export import NODES_INDEX
+
+    index = folder / NODES_INDEX
+    if not index.is_file():
+        return {p.stem: p for p in sorted(folder.iterdir()) if p.suffix.lower() in MESH_SUFFIXES}
+    try:
+        with open(index, newline="", encoding="utf-8") as fh:
+            rows = list(csv.DictReader(fh))
+        return {row["node"]: folder / row["file"] for row in rows if row["leaf"] == "1"}
+    except (OSError, UnicodeDecodeError, KeyError, csv.Error) as exc:
+        raise InputError(
+            f"cannot read {str(index)!r} ({type(exc).__name__}); it must be the lines node,parent,depth,leaf,file "
+            "that stochshape export writes (or remove it to read the folder's meshes by file name)"
+        ) from None
 
 
 def _no_encode(vertices, faces):
@@ -265,46 +267,77 @@ def _read(args: argparse.Namespace) -> list[Path]:
 
 
 def fit_tree_command(args: argparse.Namespace) -> int:
-    """``stochshape fit LEAVES --tree TREE.nwk``: ``fit.json`` and ``fit.md``, with ``--compare`` a ranking."""
-    from .trees import read_tree
+    """``stochshape fit LEAVES --tree TREE.nwk``: ``fit.json``, ``fit.md`` and ``fit_tree.png``.
+
+    The report is that of ``stochshape fit`` (:func:`stochshape.inference.report_tree.write_tree_report`):
+    estimates, standard errors, 95 % intervals, loglik, AIC, BIC, with ``--compare`` the
+    ranking of brownian and ou by AIC and BIC, and the plot of the leaves against each model.
+    """
+    from .inference.report_tree import TREE_FILES, tree_diagnostics, write_tree_report
+    from .trees import read_tree, tree_law
 
     tree = read_tree(args.tree)
     registry = Registry()
     data = _leaves(args, tree, registry)
     base = data.run.config.get("process", {}) if data.run is not None else {}
     names = [args.process] + ([n for n in ("brownian", "ou") if n != args.process] if args.compare else [])
-    fits = {}
+    fits, diagnostics = {}, {}
+    levels, frequencies = _levels(data)
+    left_out: dict[str, str] = {}
     for name in names:
         ns = argparse.Namespace(**{**vars(args), "process": name})
-        fits[name] = _fit_one(tree, data, _process(ns, base, registry))[0]
+        try:
+            fitted, _, x0, root = _fit_one(tree, data, _process(ns, base, registry))
+        except InputError as exc:  # a model of the comparison these leaves cannot take: said, not fatal
+            if name == args.process:
+                raise
+            left_out[name] = str(exc)
+            print(f"stochshape: {name} is left out of the comparison: {exc}", file=sys.stderr)
+            continue
+        fits[name] = fitted
+        law = tree_law(fitted.process, tree, x0, fitted.rate * data.eigenvalues, check=False)
+        diagnostics[name] = tree_diagnostics(law, data.coefficients, data.eigenvalues, root=root,
+                                             levels=levels, frequencies=frequencies)
     result = fits[args.process]
     with RunFolder(args.out, overwrite=args.overwrite, command="fit", inputs=_read(args)) as folder:
-        report = {"tree": tree.to_newick(), "leaves": str(args.run), **result.as_dict()}
-        if args.compare:
-            report["comparison"] = sorted(
-                ({"process": n, "loglik": f.loglik, "aic": f.aic, "bic": f.bic, "parameters": len(f.estimates)}
-                 for n, f in fits.items()), key=lambda r: r["aic"])
-        (folder.path / "fit.json").write_text(json.dumps(report, indent=2) + "\n")
-        (folder.path / "fit.md").write_text(_markdown(args, result, report.get("comparison")))
+        extra = {"tree": tree.to_newick(), "leaves": str(args.run), "n_leaves": len(tree.leaves)}
+        write_tree_report(fits, args.process, folder.path, diagnostics=diagnostics, compare=bool(args.compare),
+                          title=f"Fit of {args.process} to {args.run} on {args.tree}", extra=extra,
+                          left_out=left_out)
     params = ", ".join(f"{k} = {v:.4g} +/- {result.standard_errors[k]:.2g}" for k, v in result.estimates.items())
     print(f"fitted {args.process} on the tree: {params}; loglik {result.loglik:.2f}, AIC {result.aic:.2f}, "
           f"BIC {result.bic:.2f} (root: {result.root})")
-    print(f"wrote fit.json and fit.md to {args.out}")
+    if args.compare:
+        print(_ranking(fits))
+    print(f"wrote {', '.join(TREE_FILES.values())} to {args.out}")
     return 0
 
 
-def _markdown(args, result, comparison) -> str:
-    lines = [f"# Fit of {args.process} to {args.run} on {args.tree}", "",
-             f"Exact tree likelihood (pruning); root {result.root!r}; {result.n_obs} leaf values.", "",
-             "| parameter | estimate | standard error | 95 % interval |", "|---|---|---|---|"]
-    for k, v in result.estimates.items():
-        lo, hi = result.intervals[k]
-        lines.append(f"| {k} | {v:.6g} | {result.standard_errors[k]:.3g} | [{lo:.4g}, {hi:.4g}] |")
-    lines += ["", f"loglik {result.loglik:.4f}, AIC {result.aic:.4f}, BIC {result.bic:.4f}", ""]
-    if comparison:
-        lines += ["| process | loglik | AIC | BIC |", "|---|---|---|---|"]
-        lines += [f"| {r['process']} | {r['loglik']:.3f} | {r['aic']:.3f} | {r['bic']:.3f} |" for r in comparison]
-        lines.append("")
+def _levels(data: _Leaves) -> tuple[np.ndarray, np.ndarray]:
+    """The basis level and frequency of each coefficient (one level for a basis that cannot say, unbound)."""
+    K = len(data.eigenvalues)
+    try:
+        levels = np.asarray(data.simulator.basis.levels)
+        frequencies = np.asarray(data.simulator.basis.frequencies, dtype=np.float64)
+    except StochShapeError:  # a basis on the mesh itself, not bound to one here
+        levels, frequencies = np.zeros(K, dtype=np.int64), np.ones(K)
+    if levels.shape != (K,) or frequencies.shape != (K,):
+        levels, frequencies = np.zeros(K, dtype=np.int64), np.ones(K)
+    return levels, frequencies
+
+
+def _ranking(fits: Mapping[str, Any]) -> str:
+    """The models ranked by AIC, one line each, as ``stochshape fit --compare`` prints them."""
+    from .inference.report_tree import tree_comparison
+
+    comparison = tree_comparison(fits)
+    rows = sorted(comparison["table"], key=lambda row: row["aic"])
+    lines = [f"ranking by AIC (best BIC: {comparison['best_bic']}):"]
+    for rank, row in enumerate(rows, 1):
+        lines.append(
+            f"  {rank}. {row['model']:12s} AIC {row['aic']:.2f} (delta {row['delta_aic']:.2f}, weight "
+            f"{row['aic_weight']:.3f}), BIC {row['bic']:.2f} (delta {row['delta_bic']:.2f})"
+        )
     return "\n".join(lines)
 
 
@@ -335,11 +368,11 @@ def reconstruct_command(args: argparse.Namespace) -> int:
         if data.prepared is not None or data.run is not None:
             verts, sd_v, faces = _node_meshes(data, rec.mean[internal], rec.sd[internal])
             arrays["mean_vertices"], arrays["sd_vertices"] = verts, sd_v
-            import trimesh
+            from .export import node_file_names, write_ply
 
             (folder.path / "nodes").mkdir()
-            for name, v in zip(names, verts):
-                trimesh.Trimesh(v, faces, process=False).export(folder.path / "nodes" / f"{name}.ply")
+            for name, file, v in zip(names, node_file_names(names, "ply"), verts):  # names made safe as files
+                write_ply(folder.path / "nodes" / file, v, faces, comments=[f"node {name}", "posterior mean"])
             written.append("nodes/")
         from .atomic import save_npz
 
@@ -347,6 +380,10 @@ def reconstruct_command(args: argparse.Namespace) -> int:
         summary = {name: f"sd {float(np.sqrt(np.mean(rec.sd[i] ** 2))):.3g}" for name, i in zip(names, internal)}
         _plot_tree(tree, folder.path / "tree.png", summary)
         written.append("tree.png")
+        if "mean_vertices" in arrays and not getattr(args, "no_render", False):
+            _render_reconstruction(tree, data, arrays["mean_vertices"], arrays["sd_vertices"], faces,
+                                   folder.path / "tree_shapes.png", args, summary)
+            written.append("tree_shapes.png")
         info = {"tree": tree.to_newick(), "root": root, "loglik": rec.loglik, "nodes": names,
                 "process": bound.to_config(), "rate": rate}
         if fitted is not None:
@@ -357,6 +394,23 @@ def reconstruct_command(args: argparse.Namespace) -> int:
           + ("" if fitted is None else " (fitted)") + f"; loglik {rec.loglik:.2f}")
     print(f"wrote {', '.join(written)} to {args.out}")
     return 0
+
+
+def _render_reconstruction(tree: Any, data: _Leaves, mean: np.ndarray, sd: np.ndarray, faces: np.ndarray, path: Path,
+                           args: argparse.Namespace, notes: dict[str, str]) -> None:
+    """``tree_shapes.png``: the leaves' shapes and the internal nodes' posterior means, coloured by the vertices' sd."""
+    from .render import TREE_SHAPE_SIZE, render_tree_shapes
+
+    verts = np.empty((len(tree.names), *mean.shape[1:]))
+    values = np.zeros(verts.shape[:2])
+    verts[tree.leaves] = data.vertices
+    verts[tree.internal], values[tree.internal] = mean, sd
+    options: dict[str, Any] = {"up": getattr(args, "up", None)}
+    if getattr(args, "view", None) is not None:
+        options["view"] = args.view
+    render_tree_shapes(tree, verts, faces, path, values=values, value_label="posterior sd of each vertex", notes=notes,
+                       size=min(int(getattr(args, "size", None) or TREE_SHAPE_SIZE), TREE_SHAPE_SIZE),
+                       title="the leaves' shapes and the posterior mean shape at each internal node", **options)
 
 
 def _node_meshes(data: _Leaves, mean: np.ndarray, sd: np.ndarray):
