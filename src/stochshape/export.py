@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from .atomic import atomic_path
-from .errors import InputError
+from .errors import InputError, StochShapeError
 from .resources import optional_package
 
 __all__ = ["FORMATS", "NODES_INDEX", "export_run", "export_nodes", "node_file_names", "write_ply", "write_obj"]

@@ -118,8 +118,8 @@ def _export_nodes(folder: Path, fmt: str, n_paths: int | None) -> str:
 
 
 def _render_nodes(folder: Path, args: argparse.Namespace) -> list[str]:
-    """``tree.png``, ``nodes.png`` and ``tree_shapes.png`` (:func:`stochshape.redraw.render_tree_run`), of path 0."""
-    from .redraw import PictureOptions, render_tree_run
+    """The pictures of a tree run, of path 0 (:func:`stochshape.render.redraw.render_tree_run`)."""
+    from .render.redraw import PictureOptions, render_tree_run
 
     return render_tree_run(folder, folder, PictureOptions.from_args(args))
 

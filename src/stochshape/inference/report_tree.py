@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from ..atomic import atomic_path
+from ..resources import optional_package
 from ..trees import TreeFit, TreeLaw
 from .report import _num
 
@@ -371,6 +372,7 @@ def write_tree_report(
 
 
 def _plot(fits: Mapping[str, TreeFit], diags: Mapping[str, Mapping[str, Any]], path: Path, *, root: str) -> None:
+    optional_package("matplotlib", "plots", "the tree fit report's plot")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter

@@ -41,6 +41,7 @@ from PIL import Image, ImageDraw, ImageFont
 
 from ..atomic import atomic_path
 from ..errors import InputError, InvalidParameterError, StochShapeError
+from ..resources import optional_package
 from ..validation import as_array, as_faces, as_points, choice_parameter, int_parameter, real_parameter
 from .camera import FRAME_FILL, Camera, up_vector, upright, view_angles
 from .raster import rasterise
@@ -1206,6 +1207,7 @@ def plot_tree(tree: Any, path: str | os.PathLike, values: dict[str, str] | None 
     Path
         ``path``.
     """
+    optional_package("matplotlib", "plots", "the figure of a tree")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -1293,6 +1295,7 @@ def render_tree_shapes(
     InputError
         If ``vertices`` or ``values`` do not have one row per node.
     """
+    optional_package("matplotlib", "plots", "the figure of a tree with its shapes")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import ListedColormap, Normalize

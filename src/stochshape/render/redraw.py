@@ -463,9 +463,9 @@ def render_tree_run(
     InputError
         If the run is not along a tree.
     """
-    from .export import tree_nodes
-    from .render import TREE_SHAPE_SIZE, plot_tree, render_strip, render_tree_shapes
-    from .trees import read_tree
+    from ..export import tree_nodes
+    from ..trees import read_tree
+    from . import TREE_SHAPE_SIZE, plot_tree, render_strip, render_tree_shapes
 
     run = run if isinstance(run, Run) else load(run)
     names = tree_nodes(run)
@@ -511,7 +511,7 @@ def render_command(args: argparse.Namespace) -> int:
     from ..runfolder import RunFolder, adding_files
 
     run = load(args.run)
-    from .export import tree_nodes
+    from ..export import tree_nodes
 
     if tree_nodes(run) is not None:  # a run along a tree: the tree with its shapes
         if args.out is None:
