@@ -7,7 +7,8 @@
 2. Runs Brownian motion (a Bessel covariance, spherical harmonics up to degree 8, the
    conformal map) along an 8-leaf tree from the mesh's shape at the root
    (:func:`stochshape.trees.run_tree`) and saves every node's shape into ``OUT/run``
-   (``stochshape.load(OUT / "run").node("A")``), with ``tree.png``.
+   (``stochshape.load(OUT / "run").node("A")``), and draws the tree (``OUT/tree.png``) and
+   the tree with every node's shape (``OUT/tree_shapes.png``).
 3. Forgets everything but the leaves' shapes and the tree, fits the Brownian rate by the
    exact tree likelihood with the root integrated out (:func:`stochshape.trees.fit_tree`,
    ``root="flat"``), and reconstructs the root and the other ancestors
@@ -57,9 +58,10 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     args.out.mkdir(parents=True, exist_ok=True)
     run = run_tree(sim, mesh, tree=tree, seed=args.seed)
     run.save(args.out / "run", overwrite=True)
-    from stochshape.tree_commands import _plot_tree
+    from stochshape.render import plot_tree, render_tree_shapes
 
-    _plot_tree(tree, args.out / "run" / "tree.png")
+    plot_tree(tree, args.out / "tree.png")
+    render_tree_shapes(tree, run.vertices, mesh.faces, args.out / "tree_shapes.png", title="Brownian motion on a tree")
     print(f"simulated {mesh.source} ({mesh.n_vertices} vertices) along {len(tree.leaves)} leaves; "
           f"nodes {load(args.out / 'run').nodes}")
 

@@ -165,6 +165,29 @@ def test_the_tree_figure_draws_every_node_then_the_leaves_only():
             render_tree_shapes(comb(4), verts[:3], f, Path(tmp) / "bad.png")
 
 
+def test_every_shape_of_the_tree_figure_is_seen_by_one_camera(tmp_path, monkeypatch):
+    """Shapes that the upright rule alone would turn differently are drawn with the root's up and view."""
+    import stochshape.render as render
+
+    v = np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+    f = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    tree = read_tree("((A:1,B:1):0.5,C:1);")
+    stretch = [np.diag(d) for d in ([1, 1, 3], [3, 1, 1], [1, 3, 1])]  # tall, long, deep
+    verts = np.stack([v @ stretch[i % 3] for i in range(len(tree.names))])
+    assert len({tuple(render.upright(x)) for x in verts}) > 1  # the shapes' own up directions differ
+    cameras = []
+    real = render.render_mesh
+
+    def recording(vertices, faces, **kw):
+        cameras.append((tuple(np.asarray(kw["up"], dtype=float)), tuple(kw["view"])))
+        return real(vertices, faces, **kw)
+
+    monkeypatch.setattr(render, "render_mesh", recording)
+    render.render_tree_shapes(tree, verts, f, tmp_path / "tree.png", size=24)
+    assert len(cameras) == len(tree.names) and len(set(cameras)) == 1
+    assert cameras[0][0] == tuple(render.upright(verts[0]))
+
+
 # -- the report of a fit on a tree -----------------------------------------------------------------------
 
 

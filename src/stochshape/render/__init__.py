@@ -1345,7 +1345,8 @@ def render_tree_shapes(
         return str(name) + (f"  {notes[name]}" if notes and name in notes else "")
 
     bounds = frame_bounds(verts[drawn]) if drawn else None
-    if drawn:
+    if drawn:  # one camera for every shape: the up and view of the root's, not each shape's own
+        up = upright(verts[0]) if up is None else up_vector(up)
         the_view = view if view is not None else silhouette_view(verts[0], up)
         colour: dict[str, Any] = {}
         if vals is not None:
