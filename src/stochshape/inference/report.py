@@ -11,7 +11,9 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from ..atomic import atomic_path
 from ..resources import optional_package
@@ -55,19 +57,7 @@ def markdown_report(result: FitResult, comparison: ModelComparison | None = None
         lines += ["## Model comparison", "", comparison.to_markdown(), ""]
     d = result.diagnostics
     if d:
-        lines += [
-            "## Mean squared increment per unit time, by level",
-            "",
-            "| level | frequency | coefficients | empirical | fitted | empirical / fitted |",
-            "|---:|---:|---:|---:|---:|---:|",
-        ]
-        for i in range(len(d["level"])):
-            ratio = d["empirical"][i] / d["fitted"][i] if d["fitted"][i] > 0 else math.nan
-            lines.append(
-                f"| {d['level'][i]} | {_num(d['frequency'][i])} | {d['count'][i]} | {_num(d['empirical'][i])} "
-                f"| {_num(d['fitted'][i])} | {_num(ratio, 3)} |"
-            )
-        lines.append("")
+        lines += level_table(d, "Mean squared increment per unit time, by level")
         if "lag1_empirical" in d:
             lines += [
                 f"Lag-1 correlation of the increments (pooled, each coefficient weighted by its fitted "
@@ -126,6 +116,27 @@ def write_report(
     else:
         del paths["plot"]
     return paths
+
+
+def level_table(d: Mapping[str, Any], heading: str) -> list[str]:
+    """The Markdown lines of a fit's per-level check: measured against fitted, by basis level.
+
+    ``d`` holds equal-length sequences ``level``, ``frequency``, ``count``, ``empirical``
+    and ``fitted`` (a fit's ``diagnostics``).
+    """
+    lines = [
+        f"## {heading}",
+        "",
+        "| level | frequency | coefficients | empirical | fitted | empirical / fitted |",
+        "|---:|---:|---:|---:|---:|---:|",
+    ]
+    for i in range(len(d["level"])):
+        ratio = d["empirical"][i] / d["fitted"][i] if d["fitted"][i] > 0 else math.nan
+        lines.append(
+            f"| {d['level'][i]} | {_num(d['frequency'][i])} | {d['count'][i]} | {_num(d['empirical'][i])} "
+            f"| {_num(d['fitted'][i])} | {_num(ratio, 3)} |"
+        )
+    return [*lines, ""]
 
 
 def _plot(result: FitResult, comparison: ModelComparison | None, path: Path) -> None:

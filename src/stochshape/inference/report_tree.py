@@ -26,7 +26,6 @@ ancestor. Every file is written atomically; matplotlib is imported only for the 
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -37,7 +36,7 @@ import numpy as np
 from ..atomic import atomic_path
 from ..resources import optional_package
 from ..trees import TreeFit, TreeLaw
-from .report import _num
+from .report import _num, level_table
 
 __all__ = ["TREE_FILES", "PAIR_LEAVES", "tree_diagnostics", "tree_comparison", "markdown_tree_report",
            "write_tree_report"]
@@ -290,19 +289,7 @@ def markdown_tree_report(
     d = diagnostics
     if d and d.get("level"):
         about = "the root's shape" if fit.root == "law" else "the leaves' mean"
-        lines += [
-            f"## Mean squared deviation of a leaf value from {about}, by level",
-            "",
-            "| level | frequency | coefficients | empirical | fitted | empirical / fitted |",
-            "|---:|---:|---:|---:|---:|---:|",
-        ]
-        for i in range(len(d["level"])):
-            ratio = d["empirical"][i] / d["fitted"][i] if d["fitted"][i] > 0 else math.nan
-            lines.append(
-                f"| {d['level'][i]} | {_num(d['frequency'][i])} | {d['count'][i]} | {_num(d['empirical'][i])} "
-                f"| {_num(d['fitted'][i])} | {_num(ratio, 3)} |"
-            )
-        lines.append("")
+        lines += level_table(d, f"Mean squared deviation of a leaf value from {about}, by level")
     return "\n".join(lines)
 
 
