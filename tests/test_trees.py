@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from scipy.stats import multivariate_normal
 
+import stochshape.trees as trees
 from stochshape import InputError, Simulator, load
 from stochshape.random import path_generators
 from stochshape.trees import (
@@ -172,9 +173,19 @@ def _flat_loglik(law, y, noise):
 
 @pytest.mark.parametrize("name", ["brownian", "ou", "ou-start", "ou-stationary"])
 @pytest.mark.parametrize("noise", [0.0, 0.3])
-def test_pruning_equals_dense_loglik(registry, x0, name, noise):
+@pytest.mark.parametrize("path", ["contrasts", "numpy"])
+def test_pruning_equals_dense_loglik(registry, x0, name, noise, path, monkeypatch):
+    """Both prunings (the compiled contrasts of a law that factors, exact leaves; the general one) equal the dense."""
     tree = read_tree(random_newick(20, 6))
     law = tree_law(_processes(registry, x0)[name], tree, x0, LAM)
+    if path == "numpy":
+        law.__dict__["factors"] = None
+    elif noise == 0.0:
+        pytest.importorskip("numba")
+        assert law.factors is not None  # Brownian motion and OU with one rate factor by node and coefficient
+        calls = []
+        real = trees._prune_factored
+        monkeypatch.setattr(trees, "_prune_factored", lambda *a: calls.append(1) or real(*a))
     y = np.random.default_rng(7).normal(size=(20, K, 3))
     ll = tree_loglik(law, y, noise=noise)
     dense = _dense_loglik(law, y, noise)
@@ -183,6 +194,21 @@ def test_pruning_equals_dense_loglik(registry, x0, name, noise):
         flat = tree_loglik(law, y, root="flat", noise=noise)
         dense_flat = _flat_loglik(law, y, noise)
         assert abs(flat - dense_flat) <= 1e-10 * abs(dense_flat)
+    if path == "contrasts" and noise == 0.0:
+        assert calls  # the compiled path was taken
+
+
+def test_without_numba_the_numpy_pruning_gives_the_likelihood(registry, x0, monkeypatch):
+    from stochshape import speed
+
+    tree = read_tree(random_newick(12, 3))
+    law = tree_law(_processes(registry, x0)["ou"], tree, x0, LAM)
+    y = np.random.default_rng(2).normal(size=(12, K, 3))
+    monkeypatch.setattr(speed, "_contrast_kernel", lambda: None)
+    assert speed.prune_contrasts(y.reshape(12, -1), *[np.zeros(1)] * 9) is None
+    ll = tree_loglik(law, y)
+    dense = _dense_loglik(law, y, 0.0)
+    assert abs(ll - dense) <= 1e-10 * abs(dense)
 
 
 def test_flat_root_refused_when_the_optimum_is_the_start(registry, x0):

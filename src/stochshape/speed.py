@@ -181,3 +181,87 @@ def _volume_sign() -> float:
 
     corners = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
     return float(np.sign(igl.volume(corners, np.array([[0, 1, 2, 3]]))[0]))
+
+
+def prune_contrasts(
+    y: np.ndarray,
+    post: np.ndarray,
+    leaf: np.ndarray,
+    generation: np.ndarray,
+    u: np.ndarray,
+    bu: np.ndarray,
+    pi: np.ndarray,
+    a: np.ndarray,
+    mu: np.ndarray,
+    w: np.ndarray,
+) -> tuple[float, np.ndarray] | None:
+    """Felsenstein's pruning of a law that factors by node and coefficient, in one pass over the leaves.
+
+    The quadratic form and the root's message of :func:`stochshape.trees.tree_loglik` when
+    every branch's variance is ``alpha_c beta_k``, its gain ``b_c`` and its offset
+    ``a_c mu_kj`` (Brownian motion and Ornstein–Uhlenbeck with one rate, exact leaves):
+    the weights are then scalars per node (``u = 1 / (alpha + pi)``, ``bu = b u``, the
+    message variance factors ``pi``), shared by every coefficient. The nodes are visited
+    depth first (``post``, children before parents), so each open node's sum lives in one
+    row per generation and stays in cache; the leaves ``y (L, J)`` (``J = 3 K``, the
+    coefficients' coordinates flattened) are read once. ``w (J,)`` is ``1 / beta`` per
+    column. Returns ``(sum over nodes of the weighted squared residuals minus the parents'
+    terms, the root's weighted sum (J,))``, or ``None`` without numba (the ``fast``
+    extra), when the caller takes its numpy path.
+    """
+    kernel = _contrast_kernel()
+    if kernel is None:
+        return None
+    acc = np.zeros((int(generation.max()) + 1, y.shape[1]))
+    quad = kernel(y, post, leaf, generation, u, bu, pi, a, mu, w, acc, bool(np.any(a)))
+    return float(quad), acc[0]
+
+
+@functools.cache
+def _contrast_kernel() -> Callable[..., float] | None:
+    """The compiled loop of :func:`prune_contrasts` (numba, compiled once and cached on disk), or ``None``."""
+    try:
+        import numba
+    except ImportError:
+        return None
+
+    @numba.njit(cache=True, fastmath=True, boundscheck=False, error_model="numpy")
+    def kernel(y, post, leaf, generation, u, bu, pi, a, mu, w, acc, offsets):  # pragma: no cover - compiled
+        J = w.shape[0]
+        quad = 0.0
+        for t in range(post.shape[0]):
+            n = post[t]
+            g = generation[n]
+            if leaf[n] < 0:  # an internal node: its sum is complete; its message is pi * sum
+                h = acc[g]
+                p = pi[n]
+                d = 0.0
+                for j in range(J):
+                    d += h[j] * h[j] * w[j]
+                quad -= p * d
+                if g == 0:
+                    return quad
+                for j in range(J):
+                    h[j] *= p
+                r = h
+            else:
+                r = y[leaf[n]]
+            up = acc[g - 1]
+            un, bun, an = u[n], bu[n], a[n]
+            d = 0.0
+            if offsets:
+                for j in range(J):
+                    x = r[j] - an * mu[j]
+                    d += x * x * w[j]
+                    up[j] += bun * x
+            else:
+                for j in range(J):
+                    x = r[j]
+                    d += x * x * w[j]
+                    up[j] += bun * x
+            quad += un * d
+            if leaf[n] < 0:
+                r[:] = 0.0
+        return quad
+
+    return kernel

@@ -180,6 +180,26 @@ class Tree:
         return order, position, levels
 
     @cached_property
+    def _depth_first(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(postorder, leaf index or -1, generation)`` per node: children before parents, subtree by subtree."""
+        N = len(self.names)
+        post: list[int] = []
+        stack = [(0, False)]
+        while stack:
+            n, done = stack.pop()
+            if done:
+                post.append(n)
+                continue
+            stack.append((n, True))
+            stack.extend((c, False) for c in reversed(self.children[n]))
+        leaf = np.full(N, -1, dtype=np.int64)
+        leaf[self.leaves] = np.arange(len(self.leaves))
+        gen = np.zeros(N, dtype=np.int64)
+        for i in range(1, N):
+            gen[i] = gen[self.parent[i]] + 1
+        return np.array(post, dtype=np.int64), leaf, gen
+
+    @cached_property
     def _down_levels(self) -> list[np.ndarray]:
         """Preorder by generations: the nodes at 1, 2, ... branches from the root."""
         N = len(self.names)
@@ -374,6 +394,39 @@ class TreeLaw:
         return cache[noise]
 
     @cached_property
+    def factors(self) -> _Factors | None:
+        """The law's factors by node and coefficient, when it has them (else ``None``).
+
+        Brownian motion and Ornstein–Uhlenbeck with one rate for every coefficient have
+        branch variances ``alpha_c beta_k``, gains ``b_c`` and offsets ``a_c mu_kj``: the
+        pruning's weights are then one number per node, shared by every coefficient
+        (Felsenstein's independent contrasts), which :func:`stochshape.speed.prune_contrasts`
+        uses. Checked to ``1e-12`` relative on the law itself.
+        """
+        var, gain, off = self.variance[1:], self.gain[1:], self.offset[1:]
+        c, k = np.unravel_index(int(np.argmax(var)), var.shape)
+        if not var.min() > 0:
+            return None
+        beta = var[c] / var[c, k]
+        alpha = var[:, k]
+        if (np.abs(var - np.outer(alpha, beta)) > 1e-12 * var).any():  # each entry to 1e-12 of itself
+            return None
+        if (np.abs(gain - gain[:, k : k + 1]) > 1e-12 * np.abs(gain)).any():
+            return None
+        j = int(np.argmax(np.abs(off).reshape(len(off), -1).max(axis=1)))
+        scale = float(np.abs(off[j]).max())
+        tol = 1e-12 * (1.0 + scale + float(np.abs(self.root_mean).max()))  # the rounding of the means' differences
+        if scale <= tol:
+            mu, a = np.zeros(off.shape[1:]), np.zeros(len(off))
+        else:
+            mu = off[j] / scale
+            a = off.reshape(len(off), -1) @ mu.reshape(-1) / float(mu.reshape(-1) @ mu.reshape(-1))
+            if np.abs(off - a[:, None, None] * mu).max() > tol:
+                return None
+        pad = np.zeros(1)
+        return _Factors(np.r_[pad, alpha], beta, np.r_[pad, gain[:, k]], np.r_[pad, a], mu)
+
+    @cached_property
     def zero_offset(self) -> bool:
         """Whether every branch's offset is zero (Brownian motion: the pruning skips it)."""
         return not np.any(self.offset[1:])
@@ -533,6 +586,17 @@ def _leaf_data(law: TreeLaw, leaves: Any) -> np.ndarray:
     return y
 
 
+@dataclass(frozen=True)
+class _Factors:
+    """A tree law's factors (:attr:`TreeLaw.factors`): variance ``alpha_c beta_k``, gain ``b_c``, offset ``a_c mu``."""
+
+    alpha: np.ndarray  # (N,), row 0 unused
+    beta: np.ndarray  # (K,)
+    gain: np.ndarray  # (N,)
+    a: np.ndarray  # (N,)
+    mu: np.ndarray  # (K, 3)
+
+
 @dataclass
 class _Pruned:
     mean: np.ndarray  # (N, K, 3) message means, in node order
@@ -564,8 +628,14 @@ def _prune(law: TreeLaw, y: np.ndarray, noise: float, *, messages: bool = False)
     The nodes are laid out so that the children of each height are one contiguous block
     (:attr:`Tree._plan`): every step works on slices, and the data pass once through a
     weighted sum per parent. With ``messages`` the means and variances of every node's
-    message come back in node order (for :func:`reconstruct`); otherwise only the root's.
+    message come back in node order (for :func:`reconstruct`); otherwise only the root's,
+    computed by the independent contrasts of :func:`_prune_factored` when the law factors
+    and the leaves are exact (the same value, to rounding).
     """
+    if not messages and noise == 0.0 and law.factors is not None:
+        factored = _prune_factored(law, y, law.factors)
+        if factored is not None:
+            return factored
     tr = law.tree
     order, position, levels = tr._plan
     off = law.planned[0]
@@ -593,6 +663,43 @@ def _prune(law: TreeLaw, y: np.ndarray, noise: float, *, messages: bool = False)
     if messages:
         return _Pruned(m[position].transpose(0, 2, 1), p[position], logc)
     return _Pruned(m[-1:].transpose(0, 2, 1).copy(), p[-1:], logc)
+
+
+def _prune_factored(law: TreeLaw, y: np.ndarray, f: _Factors) -> _Pruned | None:
+    """The root's message of exact leaves under a law that factors, by one compiled pass (``None`` without numba).
+
+    The message variances are ``beta_k pi_n`` with one number ``pi_n`` per node
+    (``pi = 0`` at a leaf, ``1 / pi_p = sum_c b_c^2 / (alpha_c + pi_c)``), so the weights
+    of the data are one number per node: :func:`stochshape.speed.prune_contrasts` reads
+    the leaves once. The log-determinant follows from the ``pi`` alone.
+    """
+    from .speed import prune_contrasts
+
+    tr = law.tree
+    N, K = law.gain.shape
+    post, leaf, gen = tr._depth_first
+    cache = law.__dict__.setdefault("_passes", {}).setdefault("factored", [])  # beside the numpy path's passes
+    if not cache:
+        pi = np.zeros(N)
+        for nodes, kids, starts in tr._up_levels:  # one height at a time, children first
+            s = f.alpha[kids] + pi[kids]
+            pi[nodes] = 1.0 / np.add.reduceat(f.gain[kids] ** 2 / s, starts)
+        u = np.zeros(N)
+        u[1:] = 1.0 / (f.alpha[1:] + pi[1:])
+        inner = tr.internal
+        log_beta = float(np.sum(np.log(f.beta)))
+        logdet = K * float(np.sum(np.log(f.alpha[1:] + pi[1:]))) + (N - 1) * log_beta
+        logdet -= K * float(np.sum(np.log(pi[inner]))) + len(inner) * log_beta
+        cache.append((pi, u, f.gain * u, np.repeat(1.0 / f.beta, 3), logdet))
+    pi, u, bu, w, logdet = cache[0]
+    out = prune_contrasts(np.ascontiguousarray(y.reshape(len(y), -1)), post, leaf, gen, u, bu, pi, f.a,
+                          np.ascontiguousarray(f.mu.reshape(-1)), w)
+    if out is None:
+        return None
+    quad, root_sum = out
+    logc = -1.5 * logdet - 0.5 * quad - 1.5 * _LOG2PI * (N - 1 - len(tr.internal)) * K
+    mean = (pi[0] * root_sum).reshape(1, K, 3)
+    return _Pruned(mean, (f.beta * pi[0])[None, :], logc)
 
 
 def tree_loglik(law: TreeLaw, leaves: Any, *, root: str = "law", noise: float = 0.0) -> float:
