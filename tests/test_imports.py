@@ -14,7 +14,7 @@ from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 #: Modules and packages of ``stochshape`` that are applications, not core.
-APPLICATIONS = ("render", "compare", "inference", "figures", "cli", "commands", "tree_commands")
+APPLICATIONS = ("render", "compare", "inference", "cli", "commands", "tree_commands")
 
 HEAVY = ("trimesh", "matplotlib", "igl", "scipy", "PIL", "pywt", "tqdm")
 
