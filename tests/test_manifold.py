@@ -278,7 +278,7 @@ def _held_fixed(monkeypatch):
     """Binding a bound basis again gives it back: the operator of the start, held fixed."""
     bind = ManifoldHarmonics.bind
     monkeypatch.setattr(
-        ManifoldHarmonics, "bind", lambda self, mesh, faces=None: self if self.bound else bind(self, mesh, faces)
+        ManifoldHarmonics, "bind", lambda self, mesh, faces=None, **kw: self if self.bound else bind(self, mesh, faces)
     )
 
 

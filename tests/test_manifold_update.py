@@ -7,7 +7,13 @@ import pytest
 
 from stochshape.mesh import Mesh
 from stochshape.shapes import blob
-from stochshape_plugins.manifold import ManifoldHarmonics, eigenpairs, mesh_operator, update_eigenpairs
+from stochshape_plugins.manifold import (
+    UPDATE_TOLERANCE,
+    ManifoldHarmonics,
+    eigenpairs,
+    mesh_operator,
+    update_eigenpairs,
+)
 
 K = 24
 
@@ -22,6 +28,19 @@ def _deformed(v, amplitude):
     return v * (1.0 + amplitude * np.sin(3.0 * v[:, [0]]) * np.cos(2.0 * v[:, [1]]))
 
 
+def _bessel(lam):
+    """The variances of the Bessel covariance with ``s = 2`` (its ``scale`` cancels in relative errors)."""
+    return (1.0 + np.asarray(lam)) ** -2.0
+
+
+def _covariance_error(phi, lam, phi_full, lam_full, m, variances):
+    """``||C' - C||_F / ||C||_F`` of the step covariances ``Phi w(Lambda) Phi^T`` in ``L^2(M)``."""
+    a = np.sqrt(m)[:, None] * phi * np.sqrt(variances(lam))
+    b = np.sqrt(m)[:, None] * phi_full * np.sqrt(variances(lam_full))
+    aa, bb, ab = a.T @ a, b.T @ b, a.T @ b
+    return np.sqrt(max((aa**2).sum() + (bb**2).sum() - 2.0 * (ab**2).sum(), 0.0) / (bb**2).sum())
+
+
 @pytest.fixture(scope="module")
 def start():
     v, f = blob(3)
@@ -29,60 +48,83 @@ def start():
     return v, f, eigenpairs(L, m, K)[1]
 
 
-@pytest.mark.parametrize("amplitude", [1e-6, 2e-2])
-def test_warm_started_eigenpairs_agree_with_a_full_solve(start, amplitude):
-    """Run to convergence (many iterations allowed), the update meets the full solve's bounds.
+@pytest.mark.parametrize("amplitude", [1e-3, 1e-2, 2e-2])
+@pytest.mark.parametrize("weighted", [True, False])
+def test_an_accepted_update_is_within_its_stated_bound_of_a_full_solve(start, amplitude, weighted):
+    """The update's step covariance against a full solve's on the same shape: within the bound it reports.
 
-    Eigenvalues to 1e-10 relative to lambda_K (measured 2e-15), the projector onto the first
-    K eigenvectors to 1e-9 in the largest entry and the largest principal angle to 1e-8
-    (measured 3e-12), and each eigenvector, with the sign the basis fixes, to 1e-8 in the
-    largest entry (measured 2e-10): the eigenvalues of this shape are simple (the smallest
-    gap is asserted), so the vectors themselves are determined.
+    The bound (``Update.bound``) must hold for the true error, and an accepted update must
+    meet the tolerance. Measured: true errors 3 to 10 times below the bound.
     """
     v, f, previous = start
+    variances = _bessel if weighted else None
     L, m = _operator(_deformed(v, amplitude), f)
     lam_full, phi_full = eigenpairs(L, m, K)
-    lam, phi, iterations = update_eigenpairs(L, m, K, previous, max_iterations=500)
-    assert iterations > 0, "the subspace iterations did not converge"
-    assert np.min(np.diff(lam_full)) > 5e-4 * lam_full[-1]
-    assert np.abs(lam - lam_full).max() <= 1e-10 * lam_full[-1]
-    projector = phi @ (phi.T * m) - phi_full @ (phi_full.T * m)
-    assert np.abs(projector).max() <= 1e-9
-    sqrt_m = np.sqrt(m)[:, None]
-    outside = sqrt_m * (phi - phi_full @ (phi_full.T @ (m[:, None] * phi)))  # the part of phi off the full span
-    assert np.linalg.norm(outside, 2) <= 1e-8  # the sine of the largest principal angle
-    assert np.abs(phi - phi_full).max() <= 1e-8
-    assert np.abs(phi.T @ (m[:, None] * phi) - np.eye(K)).max() <= 1e-12
+    update = update_eigenpairs(L, m, K, previous, variances=variances)
+    err = _covariance_error(update.vectors, update.eigenvalues, phi_full, lam_full, m, variances or np.ones_like)
+    if update.iterations > 0:
+        assert update.bound <= UPDATE_TOLERANCE
+        assert err <= update.bound, f"covariance error {err:.3g} above the bound {update.bound:.3g}"
+        assert np.all(update.eigenvalues >= lam_full - 1e-9 * lam_full[-1])  # Ritz values are upper bounds
+    else:
+        assert err <= 1e-6  # two full solves (measured 2e-8: a cluster near the cutoff)
+    assert np.abs(update.vectors.T @ (m[:, None] * update.vectors) - np.eye(K)).max() <= 1e-10
 
 
-def test_an_update_that_would_not_converge_in_time_falls_back_to_the_full_solve(start):
-    """A large deformation: the rate says the iterations would not pay, so the full solve runs."""
+def test_the_bound_holds_at_every_iteration_and_the_sines_bound_the_angles(start):
+    """Each Ritz block's bound against the truth, and each sine against the true part outside the span."""
+    from stochshape_plugins.manifold import ShiftedFactor, _rayleigh_ritz, law_error_bound
+
+    v, f, previous = start
+    L, m = _operator(_deformed(v, 2e-2), f)
+    lam_full, phi_full = eigenpairs(L, m, K + 1)
+    factor = ShiftedFactor(L, m)
+    X = np.hstack([previous, np.random.default_rng(3).standard_normal((len(m), 8))])
+    theta, X = _rayleigh_ritz(L, m, X)
+    for _ in range(4):
+        Y = factor.solve(m[:, None] * X)
+        bound = law_error_bound(X, theta, Y, m, K, _bessel)
+        err = _covariance_error(X[:, :K], theta[:K], phi_full[:, :K], lam_full[:K], m, _bessel)
+        assert err <= bound.law
+        outside = X[:, :K] - phi_full[:, :K] @ (phi_full[:, :K].T @ (m[:, None] * X[:, :K]))
+        true_sines = np.sqrt(np.einsum("vk,v,vk->k", outside, m, outside))
+        assert np.all(true_sines <= bound.sines + 1e-12)
+        assert np.all(bound.lower <= lam_full[:K] + 1e-9) and np.all(lam_full[:K] <= theta[:K] + 1e-9)
+        theta, X = _rayleigh_ritz(L, m, Y)
+
+
+def test_a_bound_that_is_not_met_falls_back_to_the_full_solve(start):
+    """A tolerance the iterations cannot meet: the full solve runs and gives its pairs."""
     v, f, previous = start
     L, m = _operator(_deformed(v, 2e-2), f)
     lam_full, phi_full = eigenpairs(L, m, K)
-    lam, phi, iterations = update_eigenpairs(L, m, K, previous)
-    assert iterations == -1
-    assert np.array_equal(lam, lam_full) or np.abs(lam - lam_full).max() <= 1e-10 * lam_full[-1]
-    assert np.abs(phi @ (phi.T * m) - phi_full @ (phi_full.T * m)).max() <= 1e-9
+    update = update_eigenpairs(L, m, K, previous, tolerance=1e-12)
+    assert update.iterations == -1 and update.bound == 0.0
+    assert np.abs(update.eigenvalues - lam_full).max() <= 1e-10 * lam_full[-1]
+    assert np.abs(update.vectors @ (update.vectors.T * m) - phi_full @ (phi_full.T * m)).max() <= 1e-9
 
 
-def test_an_update_that_is_close_is_accepted_after_few_iterations(start):
+def test_an_update_that_is_close_is_accepted_after_one_block_solve(start):
     v, f, previous = start
     L, m = _operator(_deformed(v, 1e-12), f)
-    lam_full, _ = eigenpairs(L, m, K)
-    lam, _, iterations = update_eigenpairs(L, m, K, previous)
-    assert 1 <= iterations <= 3
-    assert np.abs(lam - lam_full).max() <= 1e-10 * lam_full[-1]
+    lam_full, phi_full = eigenpairs(L, m, K)
+    update = update_eigenpairs(L, m, K, previous)
+    assert update.iterations == 1
+    assert np.abs(update.eigenvalues - lam_full).max() <= 1e-8 * lam_full[-1]
+    assert _covariance_error(update.vectors, update.eigenvalues, phi_full, lam_full, m, np.ones_like) <= 1e-8
 
 
 def test_rebinding_a_bound_basis_starts_from_its_eigenvectors_and_is_deterministic(start):
     v, f, _ = start
     basis = ManifoldHarmonics(n_modes=K).bind(v, f)
     assert basis.update_iterations == 0
-    w = _deformed(v, 1e-12)
-    a, b = basis.bind(w, f), basis.bind(w, f)
-    assert a.update_iterations >= 1
+    w = _deformed(v, 1e-2)
+    variances = lambda b: 0.1 * _bessel(b.eigenvalues)  # noqa: E731  (a covariance's eigenvalues(basis))
+    a, b = basis.bind(w, f, variances=variances), basis.bind(w, f, variances=variances)
+    assert a.update_iterations >= 1 and a.update_bound <= UPDATE_TOLERANCE
     assert np.array_equal(a.vectors, b.vectors) and np.array_equal(a.eigenvalues, b.eigenvalues)
     fresh = ManifoldHarmonics(n_modes=K).bind(w, f)
-    assert np.abs(a.eigenvalues - fresh.eigenvalues).max() <= 1e-10 * fresh.eigenvalues[-1]
-    assert np.abs(a.vectors - fresh.vectors).max() <= 1e-8
+    err = _covariance_error(a.vectors, a.eigenvalues, fresh.vectors, fresh.eigenvalues, a.masses, _bessel)
+    assert err <= a.update_bound
+    again = a.bind(_deformed(v, 2e-2), f, variances=variances)  # the guard vectors carry over
+    assert again.update_iterations >= 1 and again._guards.shape[1] > 0

@@ -44,12 +44,15 @@ move independently, each with the variance of the covariance's value at ``lambda
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import math
+from collections.abc import Callable
 from functools import cached_property
-from typing import ClassVar
+from typing import ClassVar, NamedTuple
 
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
@@ -67,8 +70,10 @@ SHIFT = -1e-2
 MAXITER_PER_MODE = 100
 #: Relative tolerance of the eigenpairs (ARPACK's ``tol``; 0 means machine precision).
 TOLERANCE = 1e-10
-#: Subspace iterations an update of the operator tries before the full solve (about half a full solve's cost).
+#: Block solves an update of the operator tries before the full solve.
 UPDATE_MAX_ITERATIONS = 3
+#: The largest bound on the relative error of a step's covariance that an update accepts (see ``docs/model.md``).
+UPDATE_TOLERANCE = 2e-3
 #: Seed of the fixed vector against which each eigenvector's sign is chosen.
 SIGN_SEED = 20230607
 #: Largest distance, relative to the mesh's RMS radius, at which a point counts as a vertex in :meth:`evaluate`.
@@ -209,28 +214,133 @@ def eigenpairs(
     return np.maximum(lam[order], 0.0), _fix_signs(phi[:, order], m)
 
 
-def _m_orthonormal(X: np.ndarray, sqrt_m: np.ndarray) -> np.ndarray:
-    """An ``M``-orthonormal basis of the columns of ``X`` (Householder QR of ``M^(1/2) X``)."""
-    Q, _ = np.linalg.qr(sqrt_m[:, None] * X)
-    return Q / sqrt_m[:, None]
+def _rayleigh_ritz(L: sp.spmatrix, m: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """All Ritz pairs of ``L phi = lambda M phi`` in the span of the columns of ``X``, increasing.
 
-
-def _rayleigh_ritz(
-    L: sp.spmatrix, m: np.ndarray, Q: np.ndarray, k: int
-) -> tuple[np.ndarray, np.ndarray, float, float]:
-    """The Ritz pairs of ``L phi = lambda M phi`` in the span of the ``M``-orthonormal ``Q``.
-
-    Returns the Ritz vectors (all of them, increasing), the first ``k`` Ritz values, their
-    largest residual ``||L phi_i - lambda_i M phi_i||_{M^-1}`` and the target it must meet,
-    ``TOLERANCE (lambda_k - SHIFT)``.
+    The columns are scaled to unit ``M``-norm and the projected pencil ``(X^T L X, X^T M X)``
+    solved directly (no orthogonalisation of the tall block): the Ritz vectors are
+    ``M``-orthonormal. The columns must be far from dependent (eigenvector approximations
+    and their shift-invert images are).
     """
-    H = Q.T @ (L @ Q)
-    theta, S = np.linalg.eigh(0.5 * (H + H.T))
-    X = Q @ S
-    lam = theta[:k]
-    R = L @ X[:, :k] - (m[:, None] * X[:, :k]) * lam
-    residual = float(np.sqrt(np.einsum("vk,v,vk->k", R, 1.0 / m, R)).max())
-    return X, lam, residual, TOLERANCE * (max(lam[-1], 0.0) - SHIFT)
+    X = X / _m_norms(X, m)
+    H = X.T @ np.asarray(L @ X)
+    G = X.T @ (m[:, None] * X)
+    theta, S = scipy.linalg.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
+    return theta, X @ S
+
+
+def _m_norms(X: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """The ``M``-norm of each column."""
+    return np.sqrt(np.einsum("vk,v,vk->k", X, m, X))
+
+
+class UpdateBound(NamedTuple):
+    """What the shift-invert residuals of a block of Ritz pairs bound (see :func:`law_error_bound`)."""
+
+    #: The bound on the relative error of the step's covariance (the acceptance test).
+    law: float
+    #: ``(k,)`` bounds on the sine of the angle of each Ritz vector to the span of the first ``k`` eigenvectors.
+    sines: np.ndarray
+    #: ``(k,)`` lower ends of the intervals that hold each eigenvalue (the Ritz values are the upper ends).
+    lower: np.ndarray
+    #: The lower bound on ``lambda_{k+1}`` the sines use.
+    next_eigenvalue: float
+
+
+def law_error_bound(
+    X: np.ndarray,
+    theta: np.ndarray,
+    Y: np.ndarray,
+    m: np.ndarray,
+    k: int,
+    variances: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> UpdateBound:
+    """How far the step covariance of the first ``k`` Ritz pairs can be from that of the first ``k`` eigenpairs.
+
+    ``X`` holds ``M``-orthonormal Ritz vectors (at least ``k + 1`` of them) with Ritz values
+    ``theta``, and ``Y = (L - SHIFT M)^(-1) M X`` (the next subspace iteration's block solve).
+    In the ``M`` inner product, with ``T = (L - SHIFT M)^(-1) M``:
+
+    * **sines.** The shift-invert residual ``s_i = x_i - (theta_i - SHIFT) T x_i`` has the
+      component ``(lambda_j - theta_i) / (lambda_j - SHIFT)`` of ``x_i`` along each
+      eigenvector ``j``; above ``theta_i`` that factor grows with ``lambda_j``, so the part
+      of ``x_i`` outside the span of the first ``k`` eigenvectors has norm (the sine ``e_i``)
+      at most ``||s_i|| (lambda_{k+1} - SHIFT) / (lambda_{k+1} - theta_i)``, and at most 1.
+    * **eigenvalues.** ``rho_i = x_i^T M T x_i`` and ``tau_i = ||T x_i - rho_i x_i||`` put an
+      eigenvalue of ``T`` within ``tau_i`` of ``rho_i``, so an eigenvalue in
+      ``[SHIFT + 1 / (rho_i + tau_i), theta_i]`` (Ritz values are upper bounds, by Cauchy
+      interlacing). For ``i = k + 1`` the lower end bounds ``lambda_{k+1}``, assuming the
+      ``k + p`` vectors miss none of the first ``k + 1`` eigenvalues (they start from the
+      previous shape's, a small deformation away); it is capped at ``theta_k`` plus the
+      half the mean spacing ``(theta_k - SHIFT) / (2 k)`` (Weyl's law), against guard vectors that have
+      not converged.
+
+    With ``w`` the covariance's variance as a function of the eigenvalue (``variances``;
+    uniform without it, the case of the identity covariance), ``C = Phi_k w(Lambda) Phi_k^T``
+    the step covariance of the exact pairs and ``C'`` that of the Ritz pairs (both in
+    ``L^2(M)``, per unit time and length), the relative error ``||C' - C||_F / ||C||_F``
+    is bounded, to first order in the residuals, by
+
+    ``law = [2 sqrt(sum_i w_i^2 e_i^2) + 2 sum_i w_i e_i^2 + sqrt(sum_i (w(lower_i) - w_i)^2)] / sqrt(sum_i w_i^2)``
+
+    (``w_i = w(theta_i)``): twice the cross terms between each scaled Ritz vector's part
+    inside and outside the true eigenspace, the outside parts of the Ritz vectors and of the
+    eigenvectors, and the error of each variance. Rotations within the span of the first
+    ``k`` eigenvectors (a cluster split differently) enter only at second order, so no gap
+    inside the block enters.
+
+    Parameters
+    ----------
+    X : (V, j) ``M``-orthonormal Ritz vectors, ``j > k``, in increasing ``theta``.
+    theta : (j,) their Ritz values.
+    Y : (V, j) ``(L - SHIFT M)^(-1) M X``.
+    m : (V,) the masses.
+    k : the pairs the law uses.
+    variances : the covariance's variance of a mode as a function of its eigenvalue, or ``None``.
+
+    Returns
+    -------
+    UpdateBound
+    """
+    rho = np.einsum("vk,v,vk->k", X, m, Y)
+    tau = _m_norms(Y - X * rho, m)
+    with np.errstate(divide="ignore"):
+        lower = np.where(rho + tau > 0, SHIFT + 1.0 / (rho + tau), -np.inf)
+    lower = np.minimum(lower, theta)
+    nxt = float(min(lower[k], theta[k - 1] + 0.5 * (theta[k - 1] - SHIFT) / k))
+    s = _m_norms(X[:, :k] - Y[:, :k] * (theta[:k] - SHIFT), m)
+    gap = nxt - theta[:k]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sines = np.where(gap > 0, s * (nxt - SHIFT) / gap, 1.0)
+    sines = np.minimum(sines, 1.0)
+    lo = np.maximum(lower[:k], 0.0)
+    th = np.maximum(theta[:k], 0.0)
+    if variances is None:
+        w, w_lo = np.ones(k), np.ones(k)
+    else:
+        w = np.asarray(variances(th), dtype=np.float64)
+        w_lo = np.asarray(variances(lo), dtype=np.float64)
+    norm = float(np.sqrt(np.sum(w**2)))
+    if not norm > 0.0:
+        return UpdateBound(0.0, sines, lower[:k], nxt)
+    err = 2.0 * math.sqrt(np.sum(w**2 * sines**2)) + 2.0 * float(np.sum(w * sines**2))
+    err += math.sqrt(np.sum((w_lo - w) ** 2))
+    return UpdateBound(err / norm, sines, lower[:k], nxt)
+
+
+class Update(NamedTuple):
+    """The result of :func:`update_eigenpairs`."""
+
+    #: ``(k,)`` increasing eigenvalues, clipped at 0.
+    eigenvalues: np.ndarray
+    #: ``(V, k)`` ``M``-orthonormal eigenvectors, signs as :func:`eigenpairs` fixes them.
+    vectors: np.ndarray
+    #: The block solves made, or ``-1`` where the full solve gave the pairs.
+    iterations: int
+    #: The bound on the relative error of the step covariance that was met (0 after the full solve).
+    bound: float
+    #: ``(V, p)`` the Ritz vectors after the first ``k``: guard vectors for the next update.
+    guards: np.ndarray
 
 
 def update_eigenpairs(
@@ -239,29 +349,25 @@ def update_eigenpairs(
     k: int,
     previous: np.ndarray,
     *,
+    variances: Callable[[np.ndarray], np.ndarray] | None = None,
+    tolerance: float = UPDATE_TOLERANCE,
     what: str = "the mesh",
     guard: int | None = None,
     max_iterations: int = UPDATE_MAX_ITERATIONS,
-) -> tuple[np.ndarray, np.ndarray, int]:
-    """The ``k`` smallest eigenpairs of ``L phi = lambda diag(m) phi``, started from nearby eigenvectors.
+) -> Update:
+    """The ``k`` smallest eigenpairs of ``L phi = lambda diag(m) phi`` to the accuracy the law needs.
 
     For an operator close to one whose eigenvectors are known (the shape a few steps
-    earlier): ``L - SHIFT M`` is factorised once, then block shift-invert subspace iterations
-    on ``k + p`` vectors (the ``previous`` ones and ``p`` fixed pseudo-random guard vectors)
-    each take ``X <- (L - SHIFT M)^(-1) M X``, ``M``-orthonormalise it and make the Rayleigh–Ritz
-    step of the generalised problem. The pairs are accepted when every residual of the first
-    ``k`` Ritz pairs is at most the full solve's tolerance on the block's scale,
-    ``||L phi_i - lambda_i M phi_i||_{M^-1} <= TOLERANCE (lambda_k - SHIFT)``. The
-    iterations run only if, from the residuals of the start vectors on the new operator and
-    the rate ``(lambda_k - SHIFT) / (lambda_{k+p+1} - SHIFT)`` (Weyl's law for
-    ``lambda_{k+p+1}``), they are expected to meet it within ``max_iterations``; otherwise,
-    or if they do not, the full shift-invert Lanczos solve (:func:`eigenpairs`) runs on the
-    same factorisation.
-
-    With ``eta_i`` the residual of a Ritz pair and ``delta_i`` the distance of its Ritz
-    value to the rest of the spectrum, an eigenvalue lies within ``eta_i^2 / delta_i`` of
-    it and the angle to its eigenvector (to its eigenspace, for a cluster) is at most
-    ``eta_i / delta_i`` (the generalised Rayleigh–Ritz bounds in the ``M`` inner product).
+    earlier). ``L - SHIFT M`` is factorised once. The ``k + p`` start vectors (``previous``,
+    padded with fixed pseudo-random guard vectors) are ``M``-orthonormalised and given the
+    Rayleigh–Ritz step of the generalised problem; then each iteration makes one block
+    solve ``Y = (L - SHIFT M)^(-1) M X`` and from it the bound :func:`law_error_bound` on
+    the relative Wasserstein-2 distance between the increment's law under the Ritz pairs and
+    under the exact first ``k`` eigenpairs, weighted by the covariance (``variances``). If
+    the bound is at most ``tolerance`` the Ritz pairs are accepted; otherwise the next
+    subspace is ``Y`` (block shift-invert subspace iteration, ``M``-orthonormalised, then
+    Rayleigh–Ritz). After ``max_iterations`` block solves without acceptance the full
+    shift-invert Lanczos solve (:func:`eigenpairs`) runs on the same factorisation.
 
     Parameters
     ----------
@@ -269,15 +375,15 @@ def update_eigenpairs(
     m : (V,) positive masses.
     k : number of pairs, ``1 <= k < V``.
     previous : (V, j) start vectors, ``j >= k`` (extra ones count as guard vectors).
+    variances : the covariance's variance of a mode as a function of its eigenvalue (``None``: uniform).
+    tolerance : the largest accepted bound on the law's relative Wasserstein-2 error.
     what : the mesh, for messages.
-    guard : the guard vectors ``p`` (default ``max(8, k // 4)``, at most ``V - k``).
-    max_iterations : the most subspace iterations tried before the full solve.
+    guard : the guard vectors ``p`` (default ``max(8, k // 4)``, at most ``V - 1 - k``).
+    max_iterations : the most block solves tried before the full solve.
 
     Returns
     -------
-    lam : (k,) increasing eigenvalues, clipped at 0.
-    phi : (V, k) eigenvectors with ``phi^T diag(m) phi = I``, signs as :func:`eigenpairs` fixes them.
-    iterations : the subspace iterations made, or ``-1`` where the full solve gave the pairs.
+    Update
 
     Raises
     ------
@@ -288,27 +394,23 @@ def update_eigenpairs(
 
     V = len(m)
     p = max(8, k // 4) if guard is None else guard
-    width = min(k + p, V - 1)
-    sqrt_m = np.sqrt(m)
+    width = max(min(k + p, V - 1), k + 1)
     start = np.asarray(previous, dtype=np.float64)[:, :width]
     if start.shape[1] < width:
         extra = np.random.default_rng(SIGN_SEED + 1).standard_normal((V, width - start.shape[1]))
         start = np.hstack([start, extra])
     with threadpool_limits(1):  # results independent of thread counts; threads only contend here
         factor = ShiftedFactor(L, m, what)
-        X, lam, residual, target = _rayleigh_ritz(L, m, _m_orthonormal(start, sqrt_m), k)
-        # Subspace iteration reduces the residuals by about (lambda_k - SHIFT) / (lambda_{k+p+1} - SHIFT)
-        # per iteration; Weyl's law (lambda_j grows like j on a surface) estimates the denominator.
-        rate = (max(lam[-1], 0.0) - SHIFT) / (max(lam[-1], 0.0) * (width + 1) / k - SHIFT)
-        needed = 0.0 if residual <= target else math.log(target / residual) / math.log(rate)
-        if needed <= max_iterations:
-            for iteration in range(1, max_iterations + 1):
-                Q = _m_orthonormal(factor.solve(m[:, None] * X), sqrt_m)
-                X, lam, residual, target = _rayleigh_ritz(L, m, Q, k)
-                if residual <= target:
-                    return np.maximum(lam, 0.0), _fix_signs(X[:, :k], m), iteration
-    lam, phi = eigenpairs(L, m, k, v0=X[:, 0], what=what, factor=factor)
-    return lam, phi, -1
+        theta, X = _rayleigh_ritz(L, m, start)
+        for iteration in range(1, max_iterations + 1):
+            Y = factor.solve(m[:, None] * X)
+            bound = law_error_bound(X, theta, Y, m, k, variances)
+            if bound.law <= tolerance:
+                lam = np.maximum(theta[:k], 0.0)
+                return Update(lam, _fix_signs(X[:, :k], m), iteration, bound.law, X[:, k:])
+            theta, X = _rayleigh_ritz(L, m, Y)
+        lam, phi = eigenpairs(L, m, k, v0=X[:, 0], what=what, factor=factor)
+    return Update(lam, phi, -1, 0.0, X[:, k:])
 
 
 def _fingerprint(vertices: np.ndarray, faces: np.ndarray) -> str:
@@ -365,6 +467,9 @@ class ManifoldHarmonics(Basis):
         #: How the eigenpairs were found: 0 a first solve, ``n > 0`` an update in ``n`` subspace
         #: iterations from the previous eigenvectors, -1 an update by the full solve.
         self.update_iterations = 0
+        #: The bound on the relative error of the step covariance that the update met (0: exact to the solver).
+        self.update_bound = 0.0
+        self._guards = np.empty((0, 0))
 
     @classmethod
     def with_size(cls, size: int) -> ManifoldHarmonics:
@@ -386,7 +491,13 @@ class ManifoldHarmonics(Basis):
             return True
         return np.shape(vertices) == v.shape and np.shape(faces) == f.shape and _fingerprint(vertices, faces) == key
 
-    def bind(self, mesh: Mesh | np.ndarray, faces: np.ndarray | None = None) -> ManifoldHarmonics:
+    def bind(
+        self,
+        mesh: Mesh | np.ndarray,
+        faces: np.ndarray | None = None,
+        *,
+        variances: Callable[[Basis], np.ndarray] | None = None,
+    ) -> ManifoldHarmonics:
         """This basis on a mesh (a :class:`~stochshape.mesh.Mesh`, or its two arrays): the eigenpairs of its operator.
 
         See the module docstring. The mesh's cached centroid and RMS radius give the operator's unit.
@@ -394,8 +505,17 @@ class ManifoldHarmonics(Basis):
         Returns a bound copy (or ``self`` if already bound to this mesh); the last binding
         is kept, so binding the same mesh again costs nothing. A bound basis bound to another
         shape of the same connectivity (an update of the operator) starts from its own
-        eigenvectors (:func:`update_eigenpairs`); its ``update_iterations`` says how
-        (subspace iterations made, ``-1`` where the full solve ran, ``0`` for a first solve).
+        eigenvectors and guard vectors (:func:`update_eigenpairs`) and accepts eigenpairs whose
+        step covariance is within :data:`UPDATE_TOLERANCE` of the exact one; its
+        ``update_iterations`` says how (block solves made, ``-1`` where the full solve ran,
+        ``0`` for a first solve) and ``update_bound`` the bound met.
+
+        Parameters
+        ----------
+        mesh, faces : the mesh.
+        variances : for an update, the covariance's variances in a basis
+            (``Covariance.eigenvalues``), which weight the accepted error; without it every
+            mode weighs the same (the strictest case).
 
         Raises
         ------
@@ -414,12 +534,31 @@ class ManifoldHarmonics(Basis):
             return cached
         out = type(self)(**self.get_params())
         warm = self._mesh is not None and self._mesh[1].shape == f.shape and np.array_equal(self._mesh[1], f)
-        out._attach(mesh, previous=self._phi if warm else None)
+        if warm:
+            weights = None if variances is None else self._variances_at(variances)
+            out._attach(mesh, previous=np.hstack([self._phi, self._guards]), variances=weights)
+        else:
+            out._attach(mesh)
         if self._mesh is None:  # a template keeps its last binding; a bound basis keeps none (no chain of them)
             self._bound_cache = out
         return out
 
-    def _attach(self, mesh: Mesh, previous: np.ndarray | None = None) -> None:
+    def _variances_at(self, variances: Callable[[Basis], np.ndarray]) -> Callable[[np.ndarray], np.ndarray]:
+        """The covariance's variances as a function of this basis' eigenvalues (a copy with others)."""
+
+        def at(eigenvalues: np.ndarray) -> np.ndarray:
+            proxy = copy.copy(self)
+            proxy._eigenvalues = np.asarray(eigenvalues, dtype=np.float64)
+            return np.asarray(variances(proxy), dtype=np.float64)
+
+        return at
+
+    def _attach(
+        self,
+        mesh: Mesh,
+        previous: np.ndarray | None = None,
+        variances: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> None:
         v, f = mesh.vertices, mesh.faces
         report = check_mesh(mesh)
         V = len(v)
@@ -446,13 +585,17 @@ class ManifoldHarmonics(Basis):
         if previous is None:
             lam, phi = eigenpairs(L, m, self.n_modes, v0=np.sqrt(m) / np.sqrt(m.sum()), what=what)
         else:  # the same connectivity, another shape: start from the eigenvectors of the last one
-            lam, phi, self.update_iterations = update_eigenpairs(L, m, self.n_modes, previous, what=what)
+            update = update_eigenpairs(L, m, self.n_modes, previous, variances=variances, what=what)
+            lam, phi, self.update_iterations, self.update_bound = update[:4]
+            self._guards = update.guards
         self._mesh = (v, f, _fingerprint(v, f))
         self._R = R
         self._centre = centre
         self._mass = m
         self._eigenvalues = lam
         self._phi = np.ascontiguousarray(phi)
+        if self._guards.shape[0] != V:
+            self._guards = np.empty((V, 0))
         self.n_components = report.components
 
     def _require_bound(self) -> None:

@@ -95,7 +95,7 @@ class EvolvingSynthesis:
             if end == n_frames - 1:
                 return out
             shape = out[end].T.astype(np.float64)
-            new = basis.bind(shape, self.faces)
+            new = basis.bind(shape, self.faces, variances=sim.covariance.eigenvalues)
             boundary += self.every
             if new is basis:  # the operator held fixed: the epoch goes on
                 continue
