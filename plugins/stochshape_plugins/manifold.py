@@ -60,6 +60,7 @@ from stochshape import Basis, MapQuality, MeshError, Parameterisation, Spherical
 from stochshape.errors import InputError, NumericalError
 from stochshape.mesh import Mesh
 from stochshape.meshcheck import check_mesh
+from stochshape.meshdefects import _degenerate
 from stochshape.validation import as_points, choice_parameter, int_parameter
 
 #: The mass matrices offered (both diagonal, so the vertices are an exact quadrature).
@@ -267,9 +268,11 @@ def law_error_bound(
       of ``x_i`` outside the span of the first ``k`` eigenvectors has norm (the sine ``e_i``)
       at most ``||s_i|| (lambda_{k+1} - SHIFT) / (lambda_{k+1} - theta_i)``, and at most 1.
     * **eigenvalues.** ``rho_i = x_i^T M T x_i`` and ``tau_i = ||T x_i - rho_i x_i||`` put an
-      eigenvalue of ``T`` within ``tau_i`` of ``rho_i``, so an eigenvalue in
-      ``[SHIFT + 1 / (rho_i + tau_i), theta_i]`` (Ritz values are upper bounds, by Cauchy
-      interlacing). For ``i = k + 1`` the lower end bounds ``lambda_{k+1}``, assuming the
+      eigenvalue ``mu`` of ``T`` within ``tau_i`` of ``rho_i``, and, when the next one below is
+      under ``rho_{i+1} + tau_{i+1} < rho_i`` (``i + 1 <= k``), at most ``tau_i^2 / (rho_i -
+      rho_{i+1} - tau_{i+1})`` above it (Kato–Temple); so an eigenvalue in ``[SHIFT + 1 / (rho_i +
+      that), theta_i]`` (Ritz values are upper bounds, by Cauchy interlacing). For
+      ``i = k + 1`` the lower end bounds ``lambda_{k+1}``, assuming the
       ``k + p`` vectors miss none of the first ``k + 1`` eigenvalues (they start from the
       previous shape's, a small deformation away); it is capped at ``theta_k`` plus the
       half the mean spacing ``(theta_k - SHIFT) / (2 k)`` (Weyl's law), against guard vectors that have
@@ -281,13 +284,16 @@ def law_error_bound(
     ``L^2(M)``, per unit time and length), the relative error ``||C' - C||_F / ||C||_F``
     is bounded, to first order in the residuals, by
 
-    ``law = [2 sqrt(sum_i w_i^2 e_i^2) + 2 sum_i w_i e_i^2 + sqrt(sum_i (w(lower_i) - w_i)^2)] / sqrt(sum_i w_i^2)``
+    ``law = sqrt(a^2 + 2 c^2 + d^2) / sqrt(sum_i w_i^2)``, with ``w_i = w(theta_i)``,
+    ``c^2 = sum_i w_i^2 e_i^2``, ``d = sum_i w_i e_i^2`` and
+    ``a = sqrt(sum_i (w(lower_i) - w_i)^2) + d``.
 
-    (``w_i = w(theta_i)``): twice the cross terms between each scaled Ritz vector's part
-    inside and outside the true eigenspace, the outside parts of the Ritz vectors and of the
-    eigenvectors, and the error of each variance. Rotations within the span of the first
-    ``k`` eigenvectors (a cluster split differently) enter only at second order, so no gap
-    inside the block enters.
+    ``C' - C`` splits into three blocks, orthogonal in the Frobenius inner product: inside
+    the span of the exact eigenvectors (``a``: the error of each variance, and the parts of
+    the Ritz vectors and of the eigenvectors outside the other's span), the two cross
+    blocks between that span and its complement (``c`` each: each scaled Ritz vector's part
+    outside it), and the complement (``d``). Rotations within the span (a cluster split
+    differently) enter only at second order, so no gap inside the block enters.
 
     Parameters
     ----------
@@ -304,9 +310,16 @@ def law_error_bound(
     """
     rho = np.einsum("vk,v,vk->k", X, m, Y)
     tau = _m_norms(Y - X * rho, m)
-    with np.errstate(divide="ignore"):
-        lower = np.where(rho + tau > 0, SHIFT + 1.0 / (rho + tau), -np.inf)
-    lower = np.minimum(lower, theta)
+    # Kato-Temple: with the next eigenvalue of T below rho_i under rho_{i+1} + tau_{i+1}, the one near rho_i
+    # is within tau_i^2 / (rho_i - rho_{i+1} - tau_{i+1}) above it (and within tau_i in any case).
+    # Only inside the block: a guard vector that has not converged may bracket an eigenvalue past the next one.
+    below = np.append(rho[1:] + tau[1:], -np.inf)
+    below[k - 1 :] = -np.inf
+    with np.errstate(divide="ignore", invalid="ignore"):
+        above = np.where(rho > below, np.minimum(tau, tau**2 / (rho - below)), tau)
+        lower = np.where(rho + above > 0, SHIFT + 1.0 / (rho + above), -np.inf)
+    # No lower end above a later one (the pairing of brackets and eigenvalues is by order).
+    lower = np.minimum.accumulate(np.minimum(lower, theta)[::-1])[::-1]
     nxt = float(min(lower[k], theta[k - 1] + 0.5 * (theta[k - 1] - SHIFT) / k))
     s = _m_norms(X[:, :k] - Y[:, :k] * (theta[:k] - SHIFT), m)
     gap = nxt - theta[:k]
@@ -323,9 +336,10 @@ def law_error_bound(
     norm = float(np.sqrt(np.sum(w**2)))
     if not norm > 0.0:
         return UpdateBound(0.0, sines, lower[:k], nxt)
-    err = 2.0 * math.sqrt(np.sum(w**2 * sines**2)) + 2.0 * float(np.sum(w * sines**2))
-    err += math.sqrt(np.sum((w_lo - w) ** 2))
-    return UpdateBound(err / norm, sines, lower[:k], nxt)
+    cross = float(np.sum(w**2 * sines**2))  # squared
+    outside = float(np.sum(w * sines**2))
+    inside = math.sqrt(np.sum((w_lo - w) ** 2)) + outside
+    return UpdateBound(math.sqrt(inside**2 + 2.0 * cross + outside**2) / norm, sines, lower[:k], nxt)
 
 
 class Update(NamedTuple):
@@ -536,7 +550,9 @@ class ManifoldHarmonics(Basis):
         warm = self._mesh is not None and self._mesh[1].shape == f.shape and np.array_equal(self._mesh[1], f)
         if warm:
             weights = None if variances is None else self._variances_at(variances)
-            out._attach(mesh, previous=np.hstack([self._phi, self._guards]), variances=weights)
+            out._attach(
+                mesh, previous=np.hstack([self._phi, self._guards]), variances=weights, components=self.n_components
+            )
         else:
             out._attach(mesh)
         if self._mesh is None:  # a template keeps its last binding; a bound basis keeps none (no chain of them)
@@ -558,22 +574,32 @@ class ManifoldHarmonics(Basis):
         mesh: Mesh,
         previous: np.ndarray | None = None,
         variances: Callable[[np.ndarray], np.ndarray] | None = None,
+        components: int | None = None,
     ) -> None:
         v, f = mesh.vertices, mesh.faces
-        report = check_mesh(mesh)
         V = len(v)
-        if report.non_manifold_edges or report.non_manifold_vertices:
-            raise MeshError(
-                f"manifold-harmonics needs a manifold mesh; this one has {report.non_manifold_edges} edges shared by "
-                f"more than two faces and {report.non_manifold_vertices} bow-tie vertices: split them "
-                "(e.g. libigl's split_nonmanifold) or remesh"
-            )
-        if report.unreferenced_vertices or report.degenerate_faces:
-            raise MeshError(
-                f"manifold-harmonics needs every vertex in a triangle of positive area; the mesh has "
-                f"{report.unreferenced_vertices} unreferenced vertices and {report.degenerate_faces} zero-area faces: "
-                "repair it (stochshape simulate --repair, or stochshape.meshio.load_mesh(..., repair=True))"
-            )
+        if components is not None:  # the connectivity of a checked mesh: only the areas can have changed
+            degenerate = int(np.count_nonzero(_degenerate(v, f)))
+            if degenerate:
+                raise MeshError(
+                    f"manifold-harmonics needs every triangle of positive area; the shape reached has {degenerate} "
+                    "zero-area faces: lower the noise (covariance.scale) or the time step"
+                )
+        else:
+            report = check_mesh(mesh)
+            if report.non_manifold_edges or report.non_manifold_vertices:
+                raise MeshError(
+                    f"manifold-harmonics needs a manifold mesh; this one has {report.non_manifold_edges} edges shared "
+                    f"by more than two faces and {report.non_manifold_vertices} bow-tie vertices: split them "
+                    "(e.g. libigl's split_nonmanifold) or remesh"
+                )
+            if report.unreferenced_vertices or report.degenerate_faces:
+                raise MeshError(
+                    f"manifold-harmonics needs every vertex in a triangle of positive area; the mesh has "
+                    f"{report.unreferenced_vertices} unreferenced vertices and {report.degenerate_faces} zero-area "
+                    "faces: repair it (stochshape simulate --repair, or stochshape.meshio.load_mesh(..., repair=True))"
+                )
+            components = report.components
         if self.n_modes >= V:
             raise MeshError(
                 f"manifold-harmonics asks for {self.n_modes} modes of a mesh of {V} vertices; a mesh has at most as "
@@ -596,7 +622,7 @@ class ManifoldHarmonics(Basis):
         self._phi = np.ascontiguousarray(phi)
         if self._guards.shape[0] != V:
             self._guards = np.empty((V, 0))
-        self.n_components = report.components
+        self.n_components = components
 
     def _require_bound(self) -> None:
         if self._mesh is None:
