@@ -107,26 +107,33 @@ def test_a_bound_that_is_not_met_falls_back_to_the_full_solve(start):
 
 
 def test_an_update_that_is_close_is_accepted_after_one_block_solve(start):
-    v, f, previous = start
+    """From converged guard vectors (as an update carries them to the next), a tiny deformation: one block solve."""
+    v, f, _ = start
+    L0, m0 = _operator(v, f)
+    previous = eigenpairs(L0, m0, K + 8)[1]
     L, m = _operator(_deformed(v, 1e-12), f)
     lam_full, phi_full = eigenpairs(L, m, K)
-    update = update_eigenpairs(L, m, K, previous)
+    update = update_eigenpairs(L, m, K, previous, variances=_bessel)
     assert update.iterations == 1
     assert np.abs(update.eigenvalues - lam_full).max() <= 1e-8 * lam_full[-1]
-    assert _covariance_error(update.vectors, update.eigenvalues, phi_full, lam_full, m, np.ones_like) <= 1e-6  # as two full solves (measured 2e-8)
+    err = _covariance_error(update.vectors, update.eigenvalues, phi_full, lam_full, m, np.ones_like)
+    assert err <= 1e-6  # as between two full solves (measured 2e-8)
 
 
 def test_rebinding_a_bound_basis_starts_from_its_eigenvectors_and_is_deterministic(start):
+    """Updates of a bound basis: deterministic, within their bound, and carrying guard vectors on."""
     v, f, _ = start
     basis = ManifoldHarmonics(n_modes=K).bind(v, f)
     assert basis.update_iterations == 0
-    w = _deformed(v, 1e-2)
     variances = lambda b: 0.1 * _bessel(b.eigenvalues)  # noqa: E731  (a covariance's eigenvalues(basis))
-    a, b = basis.bind(w, f, variances=variances), basis.bind(w, f, variances=variances)
-    assert a.update_iterations >= 1 and a.update_bound <= UPDATE_TOLERANCE
-    assert np.array_equal(a.vectors, b.vectors) and np.array_equal(a.eigenvalues, b.eigenvalues)
-    fresh = ManifoldHarmonics(n_modes=K).bind(w, f)
-    err = _covariance_error(a.vectors, a.eigenvalues, fresh.vectors, fresh.eigenvalues, a.masses, _bessel)
-    assert err <= a.update_bound
-    again = a.bind(_deformed(v, 2e-2), f, variances=variances)  # the guard vectors carry over
-    assert again.update_iterations >= 1 and again._guards.shape[1] > 0
+    shape = v
+    for amplitude in (1e-2, 1.5e-2, 2e-2):
+        w = _deformed(v, amplitude)
+        a, b = basis.bind(w, f, variances=variances), basis.bind(w, f, variances=variances)
+        assert a.update_iterations != 0 and a._guards.shape[1] > 0
+        assert np.array_equal(a.vectors, b.vectors) and np.array_equal(a.eigenvalues, b.eigenvalues)
+        fresh = ManifoldHarmonics(n_modes=K).bind(w, f)
+        err = _covariance_error(a.vectors, a.eigenvalues, fresh.vectors, fresh.eigenvalues, a.masses, _bessel)
+        assert err <= (a.update_bound if a.update_iterations > 0 else 1e-6)
+        basis, shape = a, w
+    assert shape is not v

@@ -75,6 +75,8 @@ TOLERANCE = 1e-10
 UPDATE_MAX_ITERATIONS = 3
 #: The largest bound on the relative error of a step's covariance that an update accepts (see ``docs/model.md``).
 UPDATE_TOLERANCE = 2e-3
+#: The relative residual ``tau / rho`` in ``T`` below which the ``(k+1)``-th Ritz pair brackets ``lambda_{k+1}``.
+NEXT_BRACKET = 1e-2
 #: Seed of the fixed vector against which each eigenvector's sign is chosen.
 SIGN_SEED = 20230607
 #: Largest distance, relative to the mesh's RMS radius, at which a point counts as a vertex in :meth:`evaluate`.
@@ -274,9 +276,11 @@ def law_error_bound(
       that), theta_i]`` (Ritz values are upper bounds, by Cauchy interlacing). For
       ``i = k + 1`` the lower end bounds ``lambda_{k+1}``, assuming the
       ``k + p`` vectors miss none of the first ``k + 1`` eigenvalues (they start from the
-      previous shape's, a small deformation away); it is capped at ``theta_k`` plus the
-      half the mean spacing ``(theta_k - SHIFT) / (2 k)`` (Weyl's law), against guard vectors that have
-      not converged.
+      previous shape's, a small deformation away) and that the ``(k + 1)``-th pair has
+      converged (``tau_{k+1} <= 0.01 rho_{k+1}``); until it has, the bound on ``lambda_{k+1}``
+      is ``theta_k`` (the last pair's sine is then 1, which costs the bound
+      ``sqrt(2) w(theta_k)``): guard vectors that have not converged may bracket an eigenvalue
+      past ``lambda_{k+1}``.
 
     With ``w`` the covariance's variance as a function of the eigenvalue (``variances``;
     uniform without it, the case of the identity covariance), ``C = Phi_k w(Lambda) Phi_k^T``
@@ -320,7 +324,8 @@ def law_error_bound(
         lower = np.where(rho + above > 0, SHIFT + 1.0 / (rho + above), -np.inf)
     # No lower end above a later one (the pairing of brackets and eigenvalues is by order).
     lower = np.minimum.accumulate(np.minimum(lower, theta)[::-1])[::-1]
-    nxt = float(min(lower[k], theta[k - 1] + 0.5 * (theta[k - 1] - SHIFT) / k))
+    # The (k+1)-th pair brackets lambda_{k+1} once it has converged (to 1 % in T); before, only theta_k is safe.
+    nxt = float(lower[k]) if tau[k] <= NEXT_BRACKET * rho[k] else float(min(lower[k], theta[k - 1]))
     s = _m_norms(X[:, :k] - Y[:, :k] * (theta[:k] - SHIFT), m)
     gap = nxt - theta[:k]
     with np.errstate(divide="ignore", invalid="ignore"):
