@@ -11,7 +11,9 @@ without the shared set, Spot midpoint-subdivided twice, 46 754 vertices):
 * **update_every**: a 100-step Brownian run with ``update_every = 10`` (the operator
   recomputed on the current shape 9 times) against the same run with the start's operator
   throughout (``update_every = 0``), both from the mesh to the frames in memory, each with
-  its own first binding (default ``K = 64``; target within 3x).
+  its own first binding (default ``K = 64``; target within 3x). It also reports, for each
+  update, the block solves it made (``-1``: the full solve) and the bound on the step
+  covariance's error it met, against the tolerance (``UPDATE_TOLERANCE``).
 
 Each timing is one call after a warm-up of the code paths on a small mesh (these calls
 take tens of seconds; ``--repeats`` takes the best of more), measured in turn so that both
@@ -37,11 +39,12 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from common import MESH_DIR, TEST_MESHES, machine, settle, write_json
 
+import stochshape_plugins.manifold as manifold
 from stochshape import Simulator
 from stochshape.mesh import Mesh
 from stochshape.meshio import load_mesh
 from stochshape.shapes import sphere
-from stochshape_plugins.manifold import SHIFT, ManifoldHarmonics, mesh_operator
+from stochshape_plugins.manifold import SHIFT, UPDATE_TOLERANCE, ManifoldHarmonics, mesh_operator
 
 
 def midpoint_subdivision(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -87,6 +90,20 @@ def simulator(modes: int, every: int) -> Simulator:
     )
 
 
+def recording_updates() -> list[tuple[int, float]]:
+    """Record ``(block solves, bound)`` of every update of the operator made from now on."""
+    record: list[tuple[int, float]] = []
+    solve = manifold.update_eigenpairs
+
+    def recorded(*args, **kwargs):
+        update = solve(*args, **kwargs)
+        record.append((update.iterations, update.bound))
+        return update
+
+    manifold.update_eigenpairs = recorded
+    return record
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--modes", type=int, default=256, help="eigenpairs of the eigen-solve comparison")
@@ -130,8 +147,11 @@ def main() -> None:
             return lambda: simulator(args.run_modes, every).run(v, f, steps=args.steps, seed=1).vertices
 
         fixed = timed(run(0), args.repeats)
+        updates = recording_updates()
         moving = timed(run(args.every), args.repeats)
+        updates = updates[: len(updates) // args.repeats]
         results["update"] = {
+            "updates": [{"block_solves": n, "bound": b} for n, b in updates], "tolerance": UPDATE_TOLERANCE,
             "modes": args.run_modes, "steps": args.steps, "every": args.every, "fixed_s": fixed[0],
             "update_s": moving[0], "ratio": moving[0] / fixed[0], "fixed_cpu_s": fixed[1], "update_cpu_s": moving[1],
             "cpu_ratio": moving[1] / fixed[1],
@@ -140,6 +160,10 @@ def main() -> None:
             f"{args.steps} steps, K = {args.run_modes}: update_every={args.every} {moving[0]:.2f} s "
             f"(CPU {moving[1]:.2f} s), fixed {fixed[0]:.2f} s (CPU {fixed[1]:.2f} s), ratio {moving[0] / fixed[0]:.2f} "
             f"(CPU {moving[1] / fixed[1]:.2f})"
+        )
+        print(
+            f"updates (block solves, -1 = full solve; bound on the step covariance's error, tolerance "
+            f"{UPDATE_TOLERANCE:g}): " + ", ".join(f"({n}, {b:.2g})" for n, b in updates)
         )
     print(f"wrote {write_json('manifold', results)}")
 

@@ -31,9 +31,11 @@ with ``f (f - 1) = lambda_k``, so that the Bessel potential is ``(1 + lambda_k)^
 below 0, so that ``L - sigma M`` is positive definite although ``L`` is singular): one
 sparse factorisation (:class:`ShiftedFactor`), reused by every Lanczos step, on one BLAS
 thread. An update of the operator (a bound basis bound to another shape of the same
-connectivity, as ``update_every`` does) first tries block shift-invert subspace
-iterations from the previous eigenvectors (:func:`update_eigenpairs`) and falls back to
-the full solve on the same factorisation when they would not meet its tolerance quickly.
+connectivity, as ``update_every`` does) makes block shift-invert subspace iterations from
+the previous eigenvectors and guard vectors (:func:`update_eigenpairs`) and accepts them
+once a bound on the error of the step covariance they give, weighted by the run's
+covariance (:func:`law_error_bound`), is at most :data:`UPDATE_TOLERANCE`; otherwise it
+makes the full solve on the same factorisation.
 
 **Meshes.** The mesh must be manifold (no edge shared by more than two faces, no bow-tie
 vertex), without unreferenced vertices or zero-area faces, and have more vertices than
@@ -358,7 +360,7 @@ class Update(NamedTuple):
     iterations: int
     #: The bound on the relative error of the step covariance that was met (0 after the full solve).
     bound: float
-    #: ``(V, p)`` the Ritz vectors after the first ``k``: guard vectors for the next update.
+    #: ``(V, p)`` guard vectors for the next update (the Ritz vectors after the first ``k``, one block solve on).
     guards: np.ndarray
 
 
@@ -378,13 +380,13 @@ def update_eigenpairs(
 
     For an operator close to one whose eigenvectors are known (the shape a few steps
     earlier). ``L - SHIFT M`` is factorised once. The ``k + p`` start vectors (``previous``,
-    padded with fixed pseudo-random guard vectors) are ``M``-orthonormalised and given the
-    Rayleigh–Ritz step of the generalised problem; then each iteration makes one block
-    solve ``Y = (L - SHIFT M)^(-1) M X`` and from it the bound :func:`law_error_bound` on
-    the relative Wasserstein-2 distance between the increment's law under the Ritz pairs and
-    under the exact first ``k`` eigenpairs, weighted by the covariance (``variances``). If
-    the bound is at most ``tolerance`` the Ritz pairs are accepted; otherwise the next
-    subspace is ``Y`` (block shift-invert subspace iteration, ``M``-orthonormalised, then
+    padded with fixed pseudo-random guard vectors) are given the Rayleigh–Ritz step of the
+    generalised problem (scaled to unit ``M``-norm, the projected pencil solved directly);
+    then each iteration makes one block solve ``Y = (L - SHIFT M)^(-1) M X`` and from it the
+    bound :func:`law_error_bound` on the relative error of the step covariance under the
+    Ritz pairs against the exact first ``k`` eigenpairs, weighted by the covariance
+    (``variances``). If the bound is at most ``tolerance`` the Ritz pairs are accepted;
+    otherwise the next subspace is ``Y`` (block shift-invert subspace iteration, then
     Rayleigh–Ritz). After ``max_iterations`` block solves without acceptance the full
     shift-invert Lanczos solve (:func:`eigenpairs`) runs on the same factorisation.
 
@@ -426,7 +428,8 @@ def update_eigenpairs(
             bound = law_error_bound(X, theta, Y, m, k, variances)
             if bound.law <= tolerance:
                 lam = np.maximum(theta[:k], 0.0)
-                return Update(lam, _fix_signs(X[:, :k], m), iteration, bound.law, X[:, k:])
+                # Y is one shift-invert iteration further on: better guard vectors for the next update.
+                return Update(lam, _fix_signs(X[:, :k], m), iteration, bound.law, Y[:, k:])
             theta, X = _rayleigh_ritz(L, m, Y)
         lam, phi = eigenpairs(L, m, k, v0=X[:, 0], what=what, factor=factor)
     return Update(lam, phi, -1, 0.0, X[:, k:])
@@ -483,8 +486,8 @@ class ManifoldHarmonics(Basis):
         self.update_every = update_every
         self._mesh: tuple[np.ndarray, np.ndarray, str] | None = None
         self._bound_cache: ManifoldHarmonics | None = None
-        #: How the eigenpairs were found: 0 a first solve, ``n > 0`` an update in ``n`` subspace
-        #: iterations from the previous eigenvectors, -1 an update by the full solve.
+        #: How the eigenpairs were found: 0 a first solve, ``n > 0`` an update accepted after ``n``
+        #: block solves from the previous eigenvectors, -1 an update by the full solve.
         self.update_iterations = 0
         #: The bound on the relative error of the step covariance that the update met (0: exact to the solver).
         self.update_bound = 0.0

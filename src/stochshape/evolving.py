@@ -6,9 +6,11 @@ run is cut into epochs of ``n`` steps, and at the start of each epoch the basis 
 again (:meth:`Basis.bind <stochshape.basis.Basis.bind>`) to the current vertices, which
 gives new elements ``Phi_e``, new covariance eigenvalues ``lambda_e`` and the shape's
 current size ``R_e``. The rebinding starts from the eigenvectors of the epoch before
-(``manifold-harmonics`` tries a few block subspace iterations from them and otherwise
-makes the full solve; see :func:`stochshape_plugins.manifold.update_eigenpairs`): either
-way the eigenpairs are those of the current operator to the solver's tolerance, and they
+(``manifold-harmonics`` makes block shift-invert subspace iterations from them and accepts
+them when a bound on the error of the step covariance, weighted by the run's covariance,
+which this class passes as ``variances``, is at most
+:data:`~stochshape_plugins.manifold.UPDATE_TOLERANCE`; otherwise it makes the full solve;
+see :func:`stochshape_plugins.manifold.update_eigenpairs`): either way the eigenpairs
 depend only on the path so far.
 
 **How the coefficients carry over: in vertex space.** The process' coefficient path
@@ -20,10 +22,12 @@ from the vertices ``A_e`` reached there,
 
 (``g_e`` is ``R_e`` under the run's ``"rms-radius"`` scale, else the fixed length). Nothing
 is projected from one basis onto the next: each step's increment is synthesised in the
-basis of its epoch, so, given the shape at the start of the epoch, every increment is an
-exact Gaussian increment with covariance ``g_e^2 Phi_e diag(lambda_e) Phi_e^T dt`` for a
-Brownian process. This needs a process whose increments do not depend on its state and
-scale with ``sqrt(lambda)`` (``brownian``, ``fbm``): the simulator refuses others.
+basis of its epoch, so, given the shape at the start of the epoch, every increment is a
+Gaussian increment with covariance ``g_e^2 Phi_e diag(lambda_e) Phi_e^T dt`` for a
+Brownian process, where ``(lambda_e, Phi_e)`` are the eigenpairs of the epoch's operator
+to the update's accepted error (see ``docs/model.md``). This needs a process whose
+increments do not depend on its state and scale with ``sqrt(lambda)`` (``brownian``,
+``fbm``): the simulator refuses others.
 
 **Reproducibility.** A path's frames depend only on its coefficient path, so the same seed
 gives the same path in any chunking and on any number of workers. When a rebinding gives
