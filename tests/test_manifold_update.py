@@ -48,27 +48,41 @@ def start():
     return v, f, eigenpairs(L, m, K)[1]
 
 
+@pytest.fixture(scope="module")
+def start_with_guards():
+    """The start's first ``K + 16`` eigenvectors: the last 16 are guard vectors, as an update carries them on."""
+    v, f = blob(3)
+    L, m = _operator(v, f)
+    return v, f, eigenpairs(L, m, K + 16)[1]
+
+
 @pytest.mark.parametrize("amplitude", [1e-3, 1e-2, 2e-2])
-@pytest.mark.parametrize("weighted", [True, False])
-def test_an_accepted_update_is_within_its_stated_bound_of_a_full_solve(start, amplitude, weighted):
+def test_an_accepted_update_is_within_its_stated_bound_of_a_full_solve(start_with_guards, amplitude):
     """The update's step covariance against a full solve's on the same shape: within the bound it reports.
 
-    The bound (``Update.bound``) must hold for the true error, and an accepted update must
-    meet the tolerance. Measured: true errors 3 to 10 times below the bound.
+    Bessel-weighted (``s = 2``), the update is accepted, its bound meets the tolerance and
+    the true error is below the bound (measured 20 to 40 times below on this mesh).
     """
-    v, f, previous = start
-    variances = _bessel if weighted else None
+    v, f, previous = start_with_guards
     L, m = _operator(_deformed(v, amplitude), f)
     lam_full, phi_full = eigenpairs(L, m, K)
-    update = update_eigenpairs(L, m, K, previous, variances=variances)
-    err = _covariance_error(update.vectors, update.eigenvalues, phi_full, lam_full, m, variances or np.ones_like)
-    if update.iterations > 0:
-        assert update.bound <= UPDATE_TOLERANCE
-        assert err <= update.bound, f"covariance error {err:.3g} above the bound {update.bound:.3g}"
-        assert np.all(update.eigenvalues >= lam_full - 1e-9 * lam_full[-1])  # Ritz values are upper bounds
-    else:
-        assert err <= 1e-6  # two full solves (measured 2e-8: a cluster near the cutoff)
+    update = update_eigenpairs(L, m, K, previous, variances=_bessel, guard=16)
+    assert update.iterations > 0, "the update was not accepted"
+    assert update.bound <= UPDATE_TOLERANCE
+    err = _covariance_error(update.vectors, update.eigenvalues, phi_full, lam_full, m, _bessel)
+    assert err <= update.bound, f"covariance error {err:.3g} above the bound {update.bound:.3g}"
+    assert np.all(update.eigenvalues >= lam_full - 1e-9 * lam_full[-1])  # Ritz values are upper bounds
     assert np.abs(update.vectors.T @ (m[:, None] * update.vectors) - np.eye(K)).max() <= 1e-10
+
+
+def test_without_a_covariance_every_mode_weighs_the_same_and_the_update_makes_the_full_solve(start_with_guards):
+    """Uniform weights: the cutoff modes, which converge slowest, weigh as much as any, so the bound is not met."""
+    v, f, previous = start_with_guards
+    L, m = _operator(_deformed(v, 1e-2), f)
+    lam_full, phi_full = eigenpairs(L, m, K)
+    update = update_eigenpairs(L, m, K, previous, guard=16)
+    assert update.iterations == -1
+    assert _covariance_error(update.vectors, update.eigenvalues, phi_full, lam_full, m, np.ones_like) <= 1e-6
 
 
 def test_the_bound_holds_at_every_iteration_and_the_sines_bound_the_angles(start):

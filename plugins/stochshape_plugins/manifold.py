@@ -397,7 +397,7 @@ def update_eigenpairs(
     k : number of pairs, ``1 <= k < V``.
     previous : (V, j) start vectors, ``j >= k`` (extra ones count as guard vectors).
     variances : the covariance's variance of a mode as a function of its eigenvalue (``None``: uniform).
-    tolerance : the largest accepted bound on the law's relative Wasserstein-2 error.
+    tolerance : the largest accepted bound on the relative error of the step covariance.
     what : the mesh, for messages.
     guard : the guard vectors ``p`` (default ``max(8, k // 4)``, at most ``V - 1 - k``).
     max_iterations : the most block solves tried before the full solve.
