@@ -107,7 +107,10 @@ class EvolvingSynthesis:
             lam = np.asarray(sim.covariance.eigenvalues(basis), dtype=np.float64)
             with np.errstate(divide="ignore", invalid="ignore"):
                 ratio = np.where(lam0 > 0, np.sqrt(lam / lam0), 0.0)
-            gain = Mesh(shape, self.faces).rms_radius if isinstance(self.scale, str) else float(self.scale)
+            radius = getattr(basis, "radius", None)  # the size of the shape it was bound to, if it says
+            if radius is None:
+                radius = Mesh(shape, self.faces).rms_radius
+            gain = radius if isinstance(self.scale, str) else float(self.scale)
             rows = np.ascontiguousarray(basis.evaluate(shape).T)
             layout = BlockLayout.for_run(n_frames, V, basis.size)
             synth = Synthesis(rows, shape, gain, layout, precision=self.precision, threads=self.fixed.threads)
