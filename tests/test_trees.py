@@ -370,3 +370,16 @@ def test_example_tree_of_shapes(tmp_path):
     assert out["rate_low"] < 1.0 < out["rate_high"]
     assert out["root_inside"] > 0.8
     assert (tmp_path / "ex" / "root.ply").is_file() and load(tmp_path / "ex" / "run").nodes[0] == "root"
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("path", ["contrasts", "numpy"])
+def test_a_leaf_value_that_is_not_finite_is_refused(registry, x0, bad, path):
+    tree = read_tree(random_newick(10, 4))
+    law = tree_law(_processes(registry, x0)["brownian"], tree, x0, LAM)
+    if path == "numpy":
+        law.__dict__["factors"] = None
+    y = np.random.default_rng(5).normal(size=(10, K, 3))
+    y[7, 1, 2] = bad
+    with pytest.raises(InputError, match="need finite"):
+        tree_loglik(law, y)

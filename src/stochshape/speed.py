@@ -225,43 +225,42 @@ def _contrast_kernel() -> Callable[..., float] | None:
     except ImportError:
         return None
 
-    @numba.njit(cache=True, fastmath=True, boundscheck=False, error_model="numpy")
+    # reassociation (vectorised sums) but no assumption of finite values: a NaN leaf reaches the result
+    @numba.njit(cache=True, fastmath={"reassoc", "contract", "arcp", "nsz"}, boundscheck=False, error_model="numpy")
     def kernel(y, post, leaf, generation, u, bu, pi, a, mu, w, acc, offsets):  # pragma: no cover - compiled
         J = w.shape[0]
         quad = 0.0
         for t in range(post.shape[0]):
             n = post[t]
             g = generation[n]
-            if leaf[n] < 0:  # an internal node: its sum is complete; its message is pi * sum
-                h = acc[g]
-                p = pi[n]
+            if g == 0:  # the root: its sum is complete
+                h = acc[0]
                 d = 0.0
                 for j in range(J):
                     d += h[j] * h[j] * w[j]
-                quad -= p * d
-                if g == 0:
-                    return quad
-                for j in range(J):
-                    h[j] *= p
-                r = h
-            else:
-                r = y[leaf[n]]
+                return quad - pi[n] * d
             up = acc[g - 1]
-            un, bun, an = u[n], bu[n], a[n]
+            un, bun, an = u[n], bu[n], a[n] if offsets else 0.0
             d = 0.0
-            if offsets:
+            if leaf[n] >= 0:  # a leaf: its data, less the branch's offset, into its parent's sum
+                r = y[leaf[n]]
                 for j in range(J):
                     x = r[j] - an * mu[j]
                     d += x * x * w[j]
                     up[j] += bun * x
-            else:
+                quad += un * d
+            else:  # an internal node: its sum is complete, its message pi * sum goes into its parent's
+                h = acc[g]
+                p = pi[n]
+                own = 0.0
                 for j in range(J):
-                    x = r[j]
+                    hj = h[j]
+                    own += hj * hj * w[j]
+                    x = p * hj - an * mu[j]
                     d += x * x * w[j]
                     up[j] += bun * x
-            quad += un * d
-            if leaf[n] < 0:
-                r[:] = 0.0
+                    h[j] = 0.0
+                quad += un * d - p * own
         return quad
 
     return kernel

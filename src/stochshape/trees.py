@@ -563,7 +563,13 @@ def simulate_tree(law: TreeLaw, rngs: Sequence[np.random.Generator]) -> np.ndarr
 # -- pruning ---------------------------------------------------------------------------------------------
 
 
-def _leaf_data(law: TreeLaw, leaves: Any) -> np.ndarray:
+def _leaf_data(law: TreeLaw, leaves: Any, *, check_finite: bool = True) -> np.ndarray:
+    """The leaves' ``(L, K, 3)`` coefficients; ``check_finite=False`` leaves the finiteness to the caller.
+
+    A pass of :func:`np.isfinite` over the leaves costs three matrix-vector products of
+    them; :func:`tree_loglik` instead checks the leaves only when its result is not finite
+    (NaN and infinities reach it through every path).
+    """
     tr = law.tree
     K = law.gain.shape[1]
     if isinstance(leaves, Mapping):
@@ -579,7 +585,7 @@ def _leaf_data(law: TreeLaw, leaves: Any) -> np.ndarray:
         y = np.stack([np.asarray(leaves[n], dtype=np.float64) for n in tr.leaf_names])
     else:
         y = np.asarray(leaves, dtype=np.float64)
-    if y.shape != (len(tr.leaves), K, 3) or not np.all(np.isfinite(y)):
+    if y.shape != (len(tr.leaves), K, 3) or (check_finite and not np.all(np.isfinite(y))):
         raise InputError(
             f"leaf coefficients have shape {y.shape}; need finite ({len(tr.leaves)}, {K}, 3), in the tree's leaf order"
         )
@@ -718,9 +724,12 @@ def tree_loglik(law: TreeLaw, leaves: Any, *, root: str = "law", noise: float = 
     -------
     float, summed over coefficients and coordinates. Cost ``O(N K)``.
     """
-    y = _leaf_data(law, leaves)
-    pr = _prune(law, y, float(noise))
-    return _root_term(law, pr, root)
+    y = _leaf_data(law, leaves, check_finite=False)
+    with np.errstate(invalid="ignore", over="ignore"):  # a NaN or infinity among the leaves is named below
+        value = _root_term(law, _prune(law, y, float(noise)), root)
+    if not math.isfinite(value):
+        _leaf_data(law, leaves)  # names a leaf value that is not finite
+    return value
 
 
 def _root_term(law: TreeLaw, pr: _Pruned, root: str) -> float:
