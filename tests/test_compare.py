@@ -262,7 +262,7 @@ TITLES = {"rel_l2": "Relative L2 error", "rms": "RMS vertex distance", "chamfer"
 def test_summary_has_a_table_per_measure_with_every_measurement(result, written):
     folder, _ = written
     sections = markdown_sections((folder / "summary.md").read_text())
-    assert list(sections) == [*TITLES.values(), "Skipped"]
+    assert list(sections) == [*TITLES.values(), "Chosen maps", "Skipped"]
     for measure, title in TITLES.items():
         header, rows = markdown_table(sections[title])
         assert header == ["input", "map", "basis", "mode"] + [f"K = {k}" for k in BUDGETS]
@@ -278,6 +278,22 @@ def test_summary_has_a_table_per_measure_with_every_measurement(result, written)
                     assert cell == "—" and result.skip_for(row[0], row[1], row[2], K, row[3]) is not None
         if measure != "rel_l2":
             assert "Meshes only" in " ".join(sections[title]) and not {row[0] for row in rows} & set(sphere_functions())
+
+
+def test_a_selector_names_the_map_it_chose_and_adds_no_rows(result, written, registry):
+    """auto gives the blob radial projection (star-shaped) and refuses the torus; neither adds a row."""
+    selectors = [n for n in registry.names("parameterisation") if registry.get("parameterisation", n).selector]
+    assert selectors == ["auto"] and "auto" not in result.parameterisations
+    assert not by(result.rows, parameterisation="auto") and not by(result.skipped, parameterisation="auto")
+    choices = {(c.input, c.parameterisation): c for c in result.choices}
+    assert set(choices) == {(BLOB, "auto"), ("torus", "auto")}
+    assert choices[BLOB, "auto"].chosen == "radial" and "radial chosen" in choices[BLOB, "auto"].reason
+    assert choices["torus", "auto"].chosen == "" and "manifold-harmonics" in choices["torus", "auto"].reason
+    folder, _ = written
+    section = markdown_sections((folder / "summary.md").read_text())["Chosen maps"]
+    header, rows = markdown_table(section)
+    assert header == ["input", "map", "chosen", "measured", "reason"]
+    assert [row[:4] for row in rows] == [[BLOB, "auto", "radial", "yes"], ["torus", "auto", "—", "no"]]
 
 
 def test_the_smallest_error_of_each_input_and_map_is_bold(result, written):

@@ -66,7 +66,18 @@ def run_elsewhere(line: str) -> bool:
     return True
 
 
-def run_command(line: str, cwd: Path) -> str:
+#: A count a page states for a command it shows and runs: "`COMMAND` ... 108 measurements"
+#: (no other code span between them). The test checks it against what the command prints.
+STATED_COUNT = re.compile(r"`((?:stochshape|python) [^`]+)`[^`]*?\b(\d+) (measurements|skips)\b")
+
+
+def stated_counts(page: Path) -> list[tuple[str, str]]:
+    """``(command, "N measurements")`` for every count the page states for a command."""
+    text = re.sub(r"\s+", " ", page.read_text())
+    return [(m[1], f"{m[2]} {m[3]}") for m in STATED_COUNT.finditer(text)]
+
+
+def run_command(line: str, cwd: Path) -> subprocess.CompletedProcess:
     args = shlex.split(line)
     if args[0] == "stochshape":
         args = [sys.executable, "-m", "stochshape.cli", *args[1:], "--quiet"] if len(args) > 1 else args
@@ -76,7 +87,7 @@ def run_command(line: str, cwd: Path) -> str:
         raise AssertionError(f"documented command {line!r} is neither stochshape nor python; mark it not run")
     proc = subprocess.run(args, cwd=cwd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, f"{line!r} failed:\n{proc.stderr[-2000:]}"
-    return proc.stderr
+    return proc
 
 
 def fold_warnings(stderr: str) -> list[str]:
@@ -97,6 +108,8 @@ def test_every_command_and_snippet_runs(page, workspace, monkeypatch):
     monkeypatch.chdir(workspace)
     namespace: dict = {}
     first_page = page.name == "README.md"  # its commands run without a fold warning on the meshes they name
+    counts = stated_counts(page)
+    checked = set()
     for lang, body, reason in blocks(page):
         if reason is not None:
             assert len(reason.strip()) > 10, f"{page.name}: say why a block is not run"
@@ -104,8 +117,13 @@ def test_every_command_and_snippet_runs(page, workspace, monkeypatch):
         if lang == "bash":
             for line in commands(body):
                 if not run_elsewhere(line):
-                    stderr = run_command(line, workspace)
+                    proc = run_command(line, workspace)
+                    stderr = proc.stderr
                     assert not (first_page and fold_warnings(stderr)), f"{line!r} warned: {fold_warnings(stderr)}"
+                    for command, count in counts:
+                        if line.startswith(command):
+                            assert count in proc.stdout, f"{page.name} says {command!r} gives {count}: {proc.stdout}"
+                            checked.add((command, count))
         elif lang == "python":
             with warnings.catch_warnings():
                 if first_page:
@@ -115,6 +133,9 @@ def test_every_command_and_snippet_runs(page, workspace, monkeypatch):
             path = workspace / "snippet.toml"
             path.write_text(body)
             Simulator.from_config(load_config(path))
+    shown = {line for _, body, reason in blocks(page) if reason is None for line in commands(body)}
+    unchecked = [c for c in counts if c not in checked and any(line.startswith(c[0]) for line in shown)]
+    assert not unchecked, f"{page.name}: counts of commands it shows were not checked: {unchecked}"
 
 
 @pytest.mark.slow

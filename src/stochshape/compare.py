@@ -36,6 +36,19 @@ a map that squeezes thin parts of a mesh leaves regions of the sphere without ve
 where no coefficient is determined. Plugins installed later take part without any change
 here, as long as their basis implements ``with_size``.
 
+A basis of the mesh itself (:attr:`~stochshape.Basis.domain` ``"mesh"``, such as
+``manifold-harmonics``) is measured with the parameterisations of that domain (``intrinsic``,
+the map of the mesh onto itself): its elements are bound to each mesh
+(:meth:`~stochshape.Basis.bind`) and fitted at the vertices with the basis' own quadrature
+weights (the mesh's lumped masses), so ``rel_l2`` is then the relative ``L^2`` error on the
+surface, at the same budgets ``K`` as the bases of the sphere. Every other pairing of a basis
+and a map (or a function) of different domains is an ``other-domain`` skip.
+
+A parameterisation that only chooses among the others
+(:attr:`~stochshape.parameterisation.Parameterisation.selector`, ``auto``) adds no map of
+its own: it is fitted on each mesh and recorded as a :class:`MapChoice` naming the measured
+map whose points it gave (its rows are that map's) and its reason.
+
 Every combination of input, map, basis, budget and mode that is not measured is
 recorded as a :class:`SkippedRow` with its cause (one of :data:`SKIP_CAUSES`) and the
 reason in words, so :class:`Comparison` accounts for the whole grid. The files of a
@@ -55,7 +68,7 @@ from pathlib import Path
 import numpy as np
 
 from .basis import Basis
-from .compare_results import ALL, MEASURES, MODES, SKIP_CAUSES, Comparison, ComparisonRow, SkippedRow
+from .compare_results import ALL, MEASURES, MODES, SKIP_CAUSES, Comparison, ComparisonRow, MapChoice, SkippedRow
 from .encoding import vertex_weights
 from .errors import FoldedMapError, InvalidParameterError, MeshError, NumericalError
 from .geometry import gauss_legendre_grid
@@ -72,6 +85,7 @@ __all__ = [
     "SKIP_CAUSES",
     "Comparison",
     "ComparisonRow",
+    "MapChoice",
     "SkippedRow",
     "sphere_functions",
     "comparison_bases",
@@ -331,11 +345,14 @@ def compare_reconstruction(
     # a parameterisation that only chooses among the others (auto) adds no map of its own
     params = [reg.create("parameterisation", n) for n in reg.names("parameterisation")
               if not reg.get("parameterisation", n).selector]
+    selectors = [reg.create("parameterisation", n) for n in reg.names("parameterisation")
+                 if reg.get("parameterisation", n).selector]
     function_plans = [_plan_basis(cls, budgets, None) for cls in classes] if funcs else []
     mesh_plans = {m: [_plan_basis(cls, budgets, len(v)) for cls in classes] for m, (v, _) in meshes.items()}
-    bar = _progress(_count_tasks(function_plans, mesh_plans, len(params)), progress)
+    bar = _progress(_count_tasks(function_plans, mesh_plans, len(params)) + len(meshes) * len(selectors), progress)
     rows: list[ComparisonRow] = []
     skipped: list[SkippedRow] = []
+    choices: list[MapChoice] = []
     for plan in function_plans:
         skipped += [s for f in funcs for s in plan.skips(f, "function", "-")]
         if plan.basis is not None:
@@ -344,10 +361,11 @@ def compare_reconstruction(
             bar.update()
     for mname, (v, f) in meshes.items():
         plans = mesh_plans[mname]
+        fitted: dict[str, np.ndarray] = {}  # the points of every map that fitted, folded or not
         for param in params:
             bar.set_description(f"{mname} / {param.name}")
             try:
-                mapped = _map_points(param, v, f, allow_folds)
+                mapped = _map_points(param, v, f, allow_folds, fitted)
             except (MeshError, NumericalError) as exc:
                 cause = "map-folds" if isinstance(exc, FoldedMapError) else "map-refused"
                 skipped.append(SkippedRow(mname, "mesh", param.name, ALL, ALL, ALL, cause, str(exc)))
@@ -379,6 +397,10 @@ def compare_reconstruction(
                 for s in new_skips:
                     bar.write(f"skipped {mname} / {param.name} / {plan.name} (K = {s.K}, {s.mode}): {s.reason}")
                 bar.update()
+        for selector in selectors:
+            bar.set_description(f"{mname} / {selector.name}")
+            choices.append(_choice(mname, selector, v, f, fitted))
+            bar.update()
     bar.close()
     return Comparison(
         rows=tuple(rows),
@@ -388,6 +410,7 @@ def compare_reconstruction(
         meshes=tuple(meshes),
         bases=tuple(cls.name for cls in classes),
         parameterisations=tuple(p.name for p in params),
+        choices=tuple(choices),
     )
 
 
@@ -399,15 +422,35 @@ def _count_tasks(
     return built + n_params * sum(p.basis is not None for plans in mesh_plans.values() for p in plans)
 
 
-def _map_points(param, vertices: np.ndarray, faces: np.ndarray, allow_folds: bool) -> tuple[str, np.ndarray]:
-    """``(name, points)`` of a mesh's map; a map that folds raises unless ``allow_folds``."""
+def _map_points(
+    param, vertices: np.ndarray, faces: np.ndarray, allow_folds: bool, fitted: dict[str, np.ndarray] | None = None
+) -> tuple[str, np.ndarray]:
+    """``(name, points)`` of a mesh's map; a map that folds raises unless ``allow_folds``.
+
+    The points of a map that fits (folded or not) are also put in ``fitted``, by name.
+    """
     smap = param.fit(vertices, faces)
+    if fitted is not None:
+        fitted[param.name] = smap.points
     if smap.folding is not None and not allow_folds:
         raise FoldedMapError(
             f"{smap.folding.replace('the map', f'the {param.name!r} map', 1)}, so the shape cannot be encoded "
             "through it (include it with --allow-folds)"
         )
     return param.name, smap.points
+
+
+def _choice(
+    name: str, selector, vertices: np.ndarray, faces: np.ndarray, fitted: Mapping[str, np.ndarray]
+) -> MapChoice:
+    """The measured map whose points ``selector`` gives for a mesh, and the selector's reason."""
+    try:
+        smap = selector.fit(vertices, faces)
+    except (MeshError, NumericalError) as exc:
+        return MapChoice(name, selector.name, "", f"refused: {exc}")
+    points = np.asarray(smap.points)
+    chosen = next((n for n, p in fitted.items() if p.shape == points.shape and np.array_equal(p, points)), "")
+    return MapChoice(name, selector.name, chosen, smap.quality.summary())
 
 
 class _NoProgress:

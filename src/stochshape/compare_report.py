@@ -8,7 +8,8 @@
 * ``skipped.csv``: one row per combination left out, the fields of
   :class:`~stochshape.compare.SkippedRow` (its cause and reason);
 * ``summary.md``: one table per error measure (relative L2, RMS, Chamfer, Hausdorff),
-  a row per input, map, basis and mode, a column per budget, and a section listing
+  a row per input, map, basis and mode, a column per budget, a section naming the map
+  each selector parameterisation (``auto``) chose for each mesh, and a section listing
   every skip with its reason;
 * ``summary.tex``: the same tables in LaTeX (``booktabs``);
 * ``errors.{png,pdf,svg}`` and ``figures/<input>.{png,pdf,svg}``: the figures of
@@ -51,7 +52,9 @@ _MEASURE_NOTES: dict[str, str] = {
     "rel_l2": (
         "Relative L2 error ||s - s_K|| / ||s|| on the sphere: for the analytic functions on the "
         "Gauss–Legendre reference grid, for meshes at the mapped vertices weighted by their spherical "
-        "areas (of the centred shape)."
+        "areas (of the centred shape); for a basis of the mesh itself (a map onto the mesh, such as "
+        "`intrinsic`), on the surface: at the vertices weighted by the basis' quadrature, the mesh's "
+        "vertex areas."
     ),
     "rms": "RMS distance between corresponding vertices, relative to the bounding-box diagonal.",
     "chamfer": (
@@ -152,6 +155,8 @@ def markdown_summary(result: Comparison) -> str:
         if measure != "rel_l2":
             lines[-1] += " " + _MESHES_ONLY
         lines += ["", *_markdown_table(result, table_lines(result, measure))]
+    if result.choices:
+        lines += ["", "## Chosen maps", "", *_markdown_choices(result)]
     lines += ["", "## Skipped", "", *_markdown_skipped(result.skipped)]
     return "\n".join(lines) + "\n"
 
@@ -166,12 +171,35 @@ def _markdown_intro(result: Comparison) -> list[str]:
     return [
         f"Budgets K = {', '.join(map(str, result.budgets))}. Inputs: {' and '.join(inputs) or 'none'}. "
         f"Bases: {', '.join(result.bases) or 'none'}. Maps (meshes): {', '.join(result.parameterisations) or 'none'}. "
-        f"{len(result.rows)} measurements; {len(result.skipped)} skips (listed under Skipped, and in skipped.csv).",
+        f"{len(result.rows)} measurements; {len(result.skipped)} skips (listed under Skipped, and in skipped.csv)."
+        + _selectors_sentence(result),
         "",
         "`linear`: the first K elements of the basis (coarse levels first); `best`: the K largest "
         "coefficients. Bold: the smallest error of an input and map at each K. "
         f"{_DASH}: not measured (see Skipped).",
     ]
+
+
+def _selectors_sentence(result: Comparison) -> str:
+    """What the selector parameterisations (``auto``) chose, in one sentence; empty if there are none."""
+    selectors = list(dict.fromkeys(c.parameterisation for c in result.choices))
+    if not selectors:
+        return ""
+    verb = "chooses" if len(selectors) == 1 else "choose"
+    return (f" Selectors (meshes): {', '.join(selectors)}, which only {verb} among the maps: its rows for a "
+            "mesh are those of the map it chose (listed under Chosen maps).")
+
+
+def _markdown_choices(result: Comparison) -> list[str]:
+    """The table of the maps the selectors chose, a line per mesh and selector."""
+    out = ["| input | map | chosen | measured | reason |", "|---|---|---|---|---|"]
+    for c in result.choices:
+        measured = bool(c.chosen) and any(
+            r.input == c.input and r.parameterisation == c.chosen for r in result.rows
+        )
+        cells = (c.input, c.parameterisation, c.chosen or _DASH, "yes" if measured else "no", c.reason)
+        out.append("| " + " | ".join(_md_escape(x) for x in cells) + " |")
+    return out
 
 
 def _markdown_table(result: Comparison, lines: Sequence[TableLine]) -> list[str]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["ALL", "MEASURES", "MODES", "SKIP_CAUSES", "Comparison", "ComparisonRow", "SkippedRow"]
+__all__ = ["ALL", "MEASURES", "MODES", "SKIP_CAUSES", "Comparison", "ComparisonRow", "MapChoice", "SkippedRow"]
 
 #: How ``K`` coefficients are chosen.
 MODES: tuple[str, ...] = ("linear", "best")
@@ -91,6 +91,30 @@ class SkippedRow:
 
 
 @dataclass(frozen=True)
+class MapChoice:
+    """The map a selector parameterisation (``auto``) gave for a mesh: its rows are that map's.
+
+    A selector only chooses among the other maps
+    (:attr:`~stochshape.parameterisation.Parameterisation.selector`), so it adds no
+    measurement of its own; the comparison fits it on each mesh and names the measured map
+    whose points it gave, bit for bit.
+
+    Attributes
+    ----------
+    input : the mesh.
+    parameterisation : the selector's name.
+    chosen : the name of the map whose points the selector gave; ``""`` if it refused the
+        mesh or gave points of no map fitted here.
+    reason : the selector's own account (its map's quality summary), or why it refused.
+    """
+
+    input: str
+    parameterisation: str
+    chosen: str
+    reason: str
+
+
+@dataclass(frozen=True)
 class Comparison:
     """What :func:`compare_reconstruction` measured, and what it left out.
 
@@ -100,7 +124,9 @@ class Comparison:
     skipped : one :class:`SkippedRow` per combination (or group of them) not measured.
     budgets : the budgets ``K``, increasing.
     functions, meshes : the names of the inputs, in order.
-    bases, parameterisations : the registered names that took part.
+    bases, parameterisations : the registered names that took part (the maps measured;
+        selectors are in ``choices``).
+    choices : one :class:`MapChoice` per mesh and selector parameterisation.
     """
 
     rows: tuple[ComparisonRow, ...]
@@ -110,6 +136,7 @@ class Comparison:
     meshes: tuple[str, ...]
     bases: tuple[str, ...]
     parameterisations: tuple[str, ...]
+    choices: tuple[MapChoice, ...] = ()
 
     def skip_for(self, input: str, parameterisation: str, basis: str, K: int, mode: str) -> SkippedRow | None:
         """The record that leaves out a combination, or ``None`` if it was not skipped."""
