@@ -6,7 +6,9 @@ Usage::
 
 Encodes the closed genus-0 meshes of ``../shared/data/meshes`` (and the analytic test
 functions of :func:`stochshape.compare.sphere_functions`) in every registered basis, with
-every parameterisation that accepts each mesh, and writes ``results.csv``,
+every parameterisation that accepts each mesh (a basis of the mesh itself, such as
+``manifold-harmonics``, with the map of the mesh onto itself, ``intrinsic``; for ``auto``,
+which only chooses among the maps, the map it chose), and writes ``results.csv``,
 ``skipped.csv`` (every combination left out, with its reason), ``summary.md`` and
 ``summary.tex`` (a table per error measure), ``errors.{png,pdf,svg}`` (relative L2 error
 against K, a panel per input and map) and ``figures/<input>.{png,pdf,svg}`` (every

@@ -188,15 +188,18 @@ def test_the_chosen_maps_are_today_s():
         pytest.skip("none of the page's meshes is here")
 
 
-def test_the_pages_that_quote_the_run_quote_its_counts():
-    """docs/compare.md and the README state the counts and the time the page states."""
-    measurements, skips, _, _ = _stated()
+def test_the_pages_that_quote_the_run_quote_its_command_counts_and_time():
+    """docs/compare.md and the README name the command, the counts and the time the page states."""
+    measurements, skips, budgets, _ = _stated()
     header = _text().splitlines()[2]
+    command = re.search(r"Written by `([^`]+)`", header)[1]
+    if "--budgets" in command:
+        assert f"--budgets {','.join(map(str, budgets))}" in command
     minutes = re.search(r"(\d+ min(?: \d+ s)?)", header)
     assert minutes, "the page says how long its command took"
     root = PAGE.parents[1]
     compare = re.sub(r"\s+", " ", (root / "docs" / "compare.md").read_text())
+    assert f"`{command}` ran in {minutes[1]}" in compare
     assert f"{measurements} measurements and {skips} skips" in compare
-    assert f"ran in {minutes[1]}" in compare
     readme = re.sub(r"\s+", " ", (root / "README.md").read_text())
-    assert f"`{COMMAND}`" in readme and minutes[1] in readme
+    assert f"`{command}`" in readme and minutes[1] in readme
