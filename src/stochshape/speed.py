@@ -240,26 +240,41 @@ def _contrast_kernel() -> Callable[..., float] | None:
                     d += h[j] * h[j] * w[j]
                 return quad - pi[n] * d
             up = acc[g - 1]
-            un, bun, an = u[n], bu[n], a[n] if offsets else 0.0
+            un, bun, an = u[n], bu[n], a[n]
             d = 0.0
             if leaf[n] >= 0:  # a leaf: its data, less the branch's offset, into its parent's sum
                 r = y[leaf[n]]
-                for j in range(J):
-                    x = r[j] - an * mu[j]
-                    d += x * x * w[j]
-                    up[j] += bun * x
+                if offsets:
+                    for j in range(J):
+                        x = r[j] - an * mu[j]
+                        d += x * x * w[j]
+                        up[j] += bun * x
+                else:
+                    for j in range(J):
+                        x = r[j]
+                        d += x * x * w[j]
+                        up[j] += bun * x
                 quad += un * d
             else:  # an internal node: its sum is complete, its message pi * sum goes into its parent's
                 h = acc[g]
                 p = pi[n]
                 own = 0.0
-                for j in range(J):
-                    hj = h[j]
-                    own += hj * hj * w[j]
-                    x = p * hj - an * mu[j]
-                    d += x * x * w[j]
-                    up[j] += bun * x
-                    h[j] = 0.0
+                if offsets:
+                    for j in range(J):
+                        hj = h[j]
+                        own += hj * hj * w[j]
+                        x = p * hj - an * mu[j]
+                        d += x * x * w[j]
+                        up[j] += bun * x
+                        h[j] = 0.0
+                else:  # no offset: the message's own sum is its residual's, times p^2
+                    c = bun * p
+                    for j in range(J):
+                        hj = h[j]
+                        own += hj * hj * w[j]
+                        up[j] += c * hj
+                        h[j] = 0.0
+                    d = p * p * own
                 quad += un * d - p * own
         return quad
 
