@@ -156,3 +156,21 @@ def test_a_missing_optional_package_is_one_line_naming_its_extra():
                        r"'stochshape\[plots\]' \(or pip install no_such_pkg\)"):
         optional_package("no_such_pkg.sub", "plots", "the figures")
     assert optional_package("json", "plots", "the figures").dumps([]) == "[]"
+
+
+def test_without_matplotlib_the_commands_that_draw_are_refused_before_any_work(tmp_path):
+    """matplotlib is the plots extra: fit, compare and reconstruct say so in one line, and leave nothing."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['matplotlib'] = None\n"
+        "from stochshape.cli import main\n"
+        "sys.exit(main(sys.argv[1:]))\n"
+    )
+    for argv in (["fit", str(tmp_path / "no-run"), "--out", str(tmp_path / "fit")],
+                 ["compare", "--out", str(tmp_path / "cmp")]):
+        done = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=120)
+        assert done.returncode == 1
+        assert "pip install 'stochshape[plots]'" in done.stderr and done.stderr.count("\n") == 1, done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == []

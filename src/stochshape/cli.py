@@ -355,6 +355,8 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.tree is not None or "tree" in config:
         from .tree_commands import simulate_tree_command
 
+        if not args.no_render:
+            _needs_plots("the figure of the tree (--no-render draws none)")
         return simulate_tree_command(config, args)
     if args.condition or config.get("condition"):
         from .tree_commands import simulate_conditioned_command
@@ -386,9 +388,17 @@ def _export(args: argparse.Namespace) -> int:
     return export_command(args)
 
 
+def _needs_plots(purpose: str) -> None:
+    """Refuse, before any work, a command whose figures need matplotlib when it is not installed."""
+    from .resources import optional_package
+
+    optional_package("matplotlib", "plots", purpose)
+
+
 def _fit(args: argparse.Namespace) -> int:
     from .commands import fit_command
 
+    _needs_plots("the fit report's plot")
     if args.tree is not None:
         from .tree_commands import fit_tree_command
 
@@ -412,6 +422,8 @@ def _compare(args: argparse.Namespace) -> int:
     formats = [f.strip() for f in args.formats.split(",") if f.strip()]
     if not set(formats) <= set(FIGURE_FORMATS):  # before the comparison, which takes minutes
         raise ConfigError(f"--formats must be among {','.join(FIGURE_FORMATS)}, got {args.formats!r}")
+    if formats:
+        _needs_plots("the comparison's figures (--formats '' writes none)")
     from .runfolder import RunFolder
 
     specs = args.inputs or [f"{BUILTIN_PREFIX}{name}" for name in ("ellipsoid", "blob", "torus")]
@@ -456,6 +468,7 @@ def _compare_into(folder: Path, args: argparse.Namespace, budgets: list[int], fo
 def _reconstruct(args: argparse.Namespace) -> int:
     from .tree_commands import reconstruct_command
 
+    _needs_plots("the figure of the tree")
     return reconstruct_command(args)
 
 
