@@ -16,7 +16,7 @@ Writes two PNG files into an output folder (default ``out/localised``)::
 
 It also prints the mean vertex variance on the head divided by that away from it, for
 both runs, computed exactly from the basis values (``Var v_i = t sum_k lambda_k E_ik^2``):
-about 30 for the wavelets, 1.0 for harmonics.
+18.4 for the wavelets, 1.0 for harmonics (docs/wavelets.md).
 
 Haar noise is constant on each HEALPix pixel, so the head creases along pixel edges: its
 samples lie in ``H^s`` only for ``s < 1/2`` (see ``docs/wavelets.md``). The map is the
