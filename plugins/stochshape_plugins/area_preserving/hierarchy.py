@@ -93,34 +93,65 @@ def corner_targets(faces: np.ndarray, mass: np.ndarray) -> np.ndarray:
     return share[faces].sum(axis=1)
 
 
-def _common_neighbours(adj: sp.csr_matrix, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """``|N(src) & N(dst)|`` for each pair of adjacent vertices."""
-    n = adj.shape[0]
+def _edges_with_common_neighbours(adj: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every directed edge ``(src, dst)`` of the adjacency and ``|N(src) & N(dst)|``, grouped by ``src``.
+
+    The counts are the entries of ``A @ A`` on the pattern of ``A`` (one sparse product and one
+    element-wise product); ``src`` is ascending, ``dst`` in the product's storage order.
+    """
     a = adj.astype(np.int32)
-    c = (a @ a).tocsr()
-    c.sort_indices()
-    rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(c.indptr))
-    keys = rows * n + c.indices
-    want = src * n + dst
-    pos = np.minimum(np.searchsorted(keys, want), len(keys) - 1)
-    return np.where(keys[pos] == want, c.data[pos], 0)
+    counts = sp.csr_matrix(a.multiply(a @ a))
+    src = np.repeat(np.arange(adj.shape[0], dtype=np.int64), np.diff(counts.indptr))
+    return src, counts.indices.astype(np.int64), counts.data
 
 
-def _normal_turn(vertices: np.ndarray, fc: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+def _cheapest(candidate: np.ndarray, keys: tuple[np.ndarray, ...], starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """In each group of consecutive entries, the candidate that is smallest in ``keys`` (compared in order).
+
+    Parameters
+    ----------
+    candidate : (m,) bool; keys : integer arrays (m,), the first compared first, the last unique
+        within a group; starts, counts : (g,) where each group starts and its size.
+
+    Returns
+    -------
+    The indices of the chosen entries, ascending; a group without candidates has none.
+    """
+    cand = candidate.copy()
+    big = np.iinfo(np.int64).max
+    for key in keys:
+        k = np.where(cand, key, big)
+        cand &= k == np.repeat(np.minimum.reduceat(k, starts), counts)
+    return np.flatnonzero(cand)
+
+
+@dataclass(frozen=True)
+class _CornerGroups:
+    """The corners of a mesh grouped by vertex: vertex ``i``'s are ``order[start[i]:start[i] + count[i]]``."""
+
+    order: np.ndarray
+    start: np.ndarray
+    count: np.ndarray
+
+    @classmethod
+    def of(cls, fc: np.ndarray, n: int) -> _CornerGroups:
+        corner_vertex = fc.ravel()
+        count = np.bincount(corner_vertex, minlength=n)
+        return cls(np.argsort(corner_vertex, kind="stable"), np.r_[0, np.cumsum(count)][:-1], count)
+
+
+def _normal_turn(
+    vertices: np.ndarray, fc: np.ndarray, groups: _CornerGroups, u: np.ndarray, w: np.ndarray
+) -> np.ndarray:
     """The smallest cosine between a surviving triangle's normal before and after each collapse ``u -> w``.
 
     Returns ``(len(u),)``: 1 when no triangle turns, -1 for a reversal or a triangle that becomes
     degenerate.
     """
-    n = len(vertices)
-    corner_vertex = fc.ravel()
-    order = np.argsort(corner_vertex, kind="stable")  # corners grouped by vertex
-    counts = np.bincount(corner_vertex, minlength=n)
-    start = np.r_[0, np.cumsum(counts)][:-1]
-    deg = counts[u]
+    deg = groups.count[u]
     first = np.cumsum(deg) - deg
     pair = np.repeat(np.arange(len(u)), deg)
-    corner = order[np.repeat(start[u], deg) + np.arange(int(deg.sum())) - np.repeat(first, deg)]
+    corner = groups.order[np.repeat(groups.start[u], deg) + np.arange(int(deg.sum())) - np.repeat(first, deg)]
     f, k = corner // 3, corner % 3
     a = fc[f, (k + 1) % 3]
     b = fc[f, (k + 2) % 3]
@@ -181,9 +212,8 @@ def build_hierarchy(vertices: np.ndarray, faces: np.ndarray, mass: np.ndarray) -
     min_cos = np.cos(np.radians(MAX_TURN))
     while alive.sum() > 4:
         adj = adjacency(fc, n)
-        src = fc.ravel()
-        dst = fc[:, [1, 2, 0]].ravel()
-        link = np.flatnonzero(_common_neighbours(adj, src, dst) == 2)
+        src, dst, common = _edges_with_common_neighbours(adj)
+        link = np.flatnonzero(common == 2)
         if link.size == 0:
             raise NumericalError(
                 f"mesh simplification stalled at {int(alive.sum())} vertices: no edge satisfies the link "
@@ -197,19 +227,24 @@ def build_hierarchy(vertices: np.ndarray, faces: np.ndarray, mass: np.ndarray) -
         # each vertex's collapses in order of cost (error, then length, then partner); the first
         # that turns no triangle too far is its collapse; a vertex without one has none, unless no
         # vertex has one (then the cheapest collapses are taken as they are)
-        by_vertex = np.lexsort((dst[link], q_len, q_err, src[link]))
-        sorted_src = src[link][by_vertex]
-        rank_in_vertex = np.arange(len(by_vertex)) - np.searchsorted(sorted_src, sorted_src)
+        ls, ld = src[link], dst[link]
+        starts = np.flatnonzero(np.r_[True, ls[1:] != ls[:-1]])  # the edges come grouped by source
+        counts = np.diff(np.r_[starts, len(ls)])
+        untried = np.ones(len(ls), dtype=bool)
         chosen = np.full(n, -1, dtype=np.int64)
+        groups = _CornerGroups.of(fc, n)
+        firsts = np.zeros(0, dtype=np.int64)
         for attempt in range(TURN_ATTEMPTS):
-            trial = by_vertex[(rank_in_vertex == attempt) & (chosen[sorted_src] < 0)]
+            trial = _cheapest(untried & (chosen[ls] < 0), (q_err, q_len, ld), starts, counts)
+            if attempt == 0:
+                firsts = trial
             if trial.size == 0:
                 break
-            flat = _normal_turn(vertices, fc, src[link][trial], dst[link][trial]) >= min_cos
-            chosen[src[link][trial[flat]]] = trial[flat]
+            untried[trial] = False
+            flat = _normal_turn(vertices, fc, groups, ls[trial], ld[trial]) >= min_cos
+            chosen[ls[trial[flat]]] = trial[flat]
         if not (chosen >= 0).any():
-            firsts = by_vertex[rank_in_vertex == 0]
-            chosen[src[link][firsts]] = firsts
+            chosen[ls[firsts]] = firsts
         best = chosen[chosen >= 0]
         u_all, w_all = src[link][best], dst[link][best]
         rank = np.empty(len(u_all), dtype=np.int64)

@@ -27,6 +27,8 @@ from .local import Stars, newton_moves, tangent_frames, unit
 
 __all__ = ["place_tetrahedron", "insert_round", "centre_in_kernel"]
 
+#: The analytic-centre iteration leaves a vertex once its Newton decrement (of the log barrier) is below this.
+CENTRED = 1e-6
 #: Points tried on the way from the partner into the wedge, at distances shrinking by 4.
 CANDIDATE_STEPS = 30
 
@@ -185,10 +187,15 @@ def centre_in_kernel(
         dx = -(H22 * G1 - H12 * G2) / dh
         dy = -(H11 * G2 - H12 * G1) / dh
         direction = dx[:, None] * e1 + dy[:, None] * e2
+        # a vertex whose Newton decrement is below CENTRED is at the centre to within what matters
+        # here (it only has to be away from the kernel's edges) and stays where it is
+        centred = -(G1 * dx + G2 * dy) <= CENTRED
+        if centred.all():
+            break
         f0 = -np.bincount(owner, weights=np.log(det), minlength=n)
         step = np.ones(n)
         best = f0.copy()
-        accepted = np.zeros(n, dtype=bool)
+        accepted = centred.copy()
         for _h in range(30):
             fv = barrier(p0, direction, step, ~accepted)
             good = ~accepted & (fv < f0)
@@ -197,7 +204,7 @@ def centre_in_kernel(
             if accepted.all():
                 break
             step[~accepted] *= 0.5
-        grow = accepted.copy()
+        grow = accepted & ~centred
         for _g in range(30):
             if not grow.any():
                 break
@@ -207,6 +214,7 @@ def centre_in_kernel(
             step[better] = longer[better]
             best[better] = fv[better]
             grow = better
-        if not accepted.any():
+        moved = accepted & ~centred
+        if not moved.any():
             break
-        pos[verts[accepted]] = unit(p0[accepted] + step[accepted, None] * direction[accepted])
+        pos[verts[moved]] = unit(p0[moved] + step[moved, None] * direction[moved])

@@ -8,8 +8,9 @@ nonlinear Gauss-Seidel visits the colour classes in turn.
 Each visit is a damped Newton step on the sphere: the gradient and the Gauss-Newton Hessian of
 the vertex's energy (:mod:`.energy`) in an orthonormal frame of its tangent plane give a step,
 capped at half the distance to the farthest neighbour, that is halved until the vertex's
-energy decreases (Armijo's condition); an accepted full step is doubled while the energy keeps
-falling (far from its minimum, Newton's step on a barrier only doubles the smallest area). The
+energy decreases (Armijo's condition); an accepted full step that gained nearly as much as its
+slope predicts is doubled while the energy keeps falling (far from its minimum, Newton's step
+on a barrier only doubles the smallest area). The
 energy is infinite unless every triangle around the vertex is positively oriented, so every
 accepted move keeps the map an embedding; a vertex that finds no such step stays where it is.
 """
@@ -21,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .energy import Energy, corner_terms
-from .topology import adjacency, greedy_colouring
+from .topology import adjacency, greedy_colouring, scrambled_order
 
 __all__ = ["Stars", "tangent_frames", "unit", "newton_moves", "relax"]
 
@@ -31,6 +32,8 @@ STEP_CAP = 0.5
 MAX_HALVINGS = 30
 #: Doublings of an accepted full step tried while the energy keeps falling.
 MAX_EXTENSIONS = 6
+#: An accepted full step is doubled only when it gained at least this fraction of ``-slope``.
+GROW_RATIO = 0.6
 #: Armijo's sufficient-decrease constant.
 ARMIJO = 1e-4
 
@@ -76,7 +79,7 @@ class Stars:
         classes: list[np.ndarray] = []
         if colour:
             used = counts > 0
-            col = greedy_colouring(adjacency(faces, n_vertices))
+            col = greedy_colouring(adjacency(faces, n_vertices), scrambled_order(n_vertices))
             classes = [np.flatnonzero(used & (col == c)) for c in range(int(col[used].max()) + 1)]
         return cls(faces=faces, indptr=indptr, order=order, classes=[c for c in classes if len(c)])
 
@@ -186,7 +189,9 @@ def newton_moves(
             done |= good
             active &= ~good
             step[active] *= 0.5
-        grow = done & (step >= 1.0)
+        # along a quadratic, doubling the step lowers the energy only when the full step gained
+        # more than 2/3 of the linear prediction; below GROW_RATIO of it, it is not tried
+        grow = done & (step >= 1.0) & (e0 - best > -GROW_RATIO * slope)
         for _g in range(MAX_EXTENSIONS):
             grow &= 2.0 * step * dlen <= cap
             if not grow.any():

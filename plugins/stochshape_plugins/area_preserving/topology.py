@@ -5,7 +5,10 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["adjacency", "ball_min", "greedy_colouring"]
+__all__ = ["adjacency", "ball_min", "greedy_colouring", "scrambled_order"]
+
+#: An odd multiplier (Knuth's multiplicative hash): ``i -> i * HASH mod 2**32`` permutes ``[0, 2**32)``.
+HASH = 2654435761
 
 
 def adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
@@ -28,6 +31,16 @@ def ball_min(values: np.ndarray, closed: sp.csr_matrix) -> np.ndarray:
     closed : (V, V) CSR adjacency with the diagonal set, so no row is empty.
     """
     return np.minimum.reduceat(values[closed.indices], closed.indptr[:-1])
+
+
+def scrambled_order(n: int) -> np.ndarray:
+    """Distinct priorities ``(n,)`` for :func:`greedy_colouring` that follow no spatial order.
+
+    Vertex indices of a mesh run along its surface, so with the index as priority the rounds of
+    :func:`greedy_colouring` advance like a front, one band at a time; scattered priorities (a
+    multiplicative hash of the index, the same on every call) colour in a few rounds.
+    """
+    return (np.arange(n, dtype=np.int64) * HASH) % (1 << 32)
 
 
 def greedy_colouring(adj: sp.csr_matrix, order: np.ndarray | None = None) -> np.ndarray:
