@@ -32,10 +32,9 @@ from __future__ import annotations
 
 import igl
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .energy import Energy, cross, measure
+from .factor import SPDFactor
 from .local import unit
 
 __all__ = ["density_step", "log_ratios"]
@@ -50,10 +49,6 @@ def log_ratios(points: np.ndarray, faces: np.ndarray, targets: np.ndarray) -> np
     """``log(a_f / sum a) - log(t_f)`` per triangle, with ``a`` the chord areas and ``t`` the target shares."""
     a = np.abs(measure(points, faces, "flat"))
     return np.log(a / a.sum() / targets)
-
-
-def _factor_spd(A: sp.spmatrix):
-    return spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
 
 
 def density_step(
@@ -85,7 +80,7 @@ def density_step(
         L = -igl.cotmatrix(points, faces)
         M = igl.massmatrix(points, faces, igl.MASSMATRIX_TYPE_BARYCENTRIC)
         width2 = 2.0 * float(np.median(a))
-        factors.update(mass=M, heat=_factor_spd(M + (SMOOTHING**2 * width2) * L), poisson=_factor_spd(L + 1e-8 * M))
+        factors.update(mass=M, heat=SPDFactor(M + (SMOOTHING**2 * width2) * L), poisson=SPDFactor(L + 1e-8 * M))
     M = factors["mass"]
     rhs = np.bincount(faces.ravel(), weights=np.repeat(rho * a / 3.0, 3), minlength=n)
     smooth = factors["heat"].solve(rhs)

@@ -9,9 +9,8 @@ Each step: the gradient ``g`` and the Gauss-Newton Hessian ``H = sum_f sum_t c_f
 (``J_ft`` the gradient of the logarithm of one term's ratio in the tangent coordinates of the
 triangle's three corners, see :mod:`.energy`) give, with Levenberg-Marquardt damping, the
 displacement ``(H + lambda diag(H)) d = -g``. ``H + lambda diag(H)`` is symmetric positive
-definite, so it is factored by SuperLU in a minimum-degree order of ``A + A^T`` without pivoting
-(a Cholesky factorisation in all but name). The step ``s d`` (each vertex moved in its tangent
-plane, then projected back onto the sphere) is halved from ``s = 1`` until the energy decreases;
+definite, so it is factored as such (:class:`.factor.SPDFactor`). The step ``s d`` (each vertex
+moved in its tangent plane, then projected back onto the sphere) is halved from ``s = 1`` until the energy decreases;
 the energy is infinite if any triangle is not positively oriented, so an accepted step keeps the
 map an embedding. The sparsity pattern of ``H`` is that of the mesh's vertex adjacency (2 x 2
 blocks), computed once per mesh level and reused, and so is every factorisation, for
@@ -22,9 +21,9 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .energy import Energy, corner_terms
+from .factor import SPDFactor
 from .local import tangent_frames, unit
 
 __all__ = ["Assembler", "gauss_newton"]
@@ -149,9 +148,9 @@ def gauss_newton(
         if lu is None or it % refactor_every == 0:
             diag = H.diagonal()
             diag = np.where(used.repeat(2) & (diag > 0), diag, max(float(diag.max()), 1.0))
-            A = (H + sp.diags(DAMPING * diag)).tocsc()
+            A = H + sp.diags(DAMPING * diag)
             try:
-                lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+                lu = SPDFactor(A)
             except RuntimeError:
                 break
             frames = (e1, e2)

@@ -105,7 +105,9 @@ def _edges_with_common_neighbours(adj: sp.csr_matrix) -> tuple[np.ndarray, np.nd
     return src, counts.indices.astype(np.int64), counts.data
 
 
-def _cheapest(candidate: np.ndarray, keys: tuple[np.ndarray, ...], starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+def _cheapest(
+    candidate: np.ndarray, keys: tuple[np.ndarray, ...], starts: np.ndarray, counts: np.ndarray
+) -> np.ndarray:
     """In each group of consecutive entries, the candidate that is smallest in ``keys`` (compared in order).
 
     Parameters
