@@ -128,11 +128,19 @@ def gauss_newton(
     faces : (F, 3); energy : the level's energy.
     iterations : the most steps (it stops earlier when a step gains less than
         :data:`RELATIVE_DECREASE` or no step lowers the energy).
-    assembler : a cached :class:`Assembler` of ``faces``.
+    assembler : a cached :class:`Assembler` of ``faces``; without one, the vertices used by no
+        face are left out of the systems.
     refactor_every : a new factorisation every this many steps (at least 1), the steps between
         reusing the last one.
     info : filled with ``"steps"``: ``(energy before, energy after, step fraction)`` per step.
     """
+    if assembler is None:
+        kept = np.unique(faces)
+        if len(kept) < len(pos):  # a coarse level: solve for its own vertices only
+            out = pos.copy()
+            out[kept] = gauss_newton(pos[kept], np.searchsorted(kept, faces), energy, iterations=iterations,
+                                     refactor_every=refactor_every, info=info)
+            return out
     pos = pos.copy()
     used = np.zeros(len(pos), dtype=bool)
     used[faces.ravel()] = True

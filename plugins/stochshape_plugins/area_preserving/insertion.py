@@ -29,6 +29,8 @@ __all__ = ["place_tetrahedron", "insert_round", "centre_in_kernel"]
 
 #: The analytic-centre iteration leaves a vertex once its Newton decrement (of the log barrier) is below this.
 CENTRED = 1e-6
+#: How many valid points on the way into the wedge have their energy compared with the centroid's.
+EPS_TRIED = 2
 #: Points tried on the way from the partner into the wedge, at distances shrinking by 4.
 CANDIDATE_STEPS = 30
 
@@ -50,8 +52,10 @@ def insert_round(pos: np.ndarray, rnd: Round, energy: Energy, n_vertices: int, *
     Each removed vertex ``u`` is tried at the centroid of its ring, half-way between it and the
     partner ``w``, and at points ``w + eps d`` with ``d`` the bisector of the inward normals of the
     two triangles on the edge ``u w`` and ``eps`` shrinking by 4 from a quarter of the nearest
-    neighbour's distance; it takes the valid point (every triangle around ``u`` positively
-    oriented, so of finite energy) of lowest energy, then moves towards the analytic centre of its
+    neighbour's distance. Of the valid points (every triangle around ``u`` positively oriented,
+    so of finite energy) it takes the one of lowest energy among the centroid, the midpoint and
+    the first :data:`EPS_TRIED` valid wedge points (the points nearer the partner only crowd
+    it), then moves towards the analytic centre of its
     kernel (:func:`centre_in_kernel`) and takes Newton steps on its energy
     (:func:`.local.newton_moves`).
 
@@ -105,18 +109,21 @@ def insert_round(pos: np.ndarray, rnd: Round, energy: Energy, n_vertices: int, *
     shrink = 0.25 ** np.arange(CANDIDATE_STEPS)
     cands = np.concatenate([centroid[None], unit(middle)[None],
                             pw[None] + (shrink[:, None, None] * eps[None, :, None]) * d[None]], axis=0)
-    C = len(cands)
     cands /= np.linalg.norm(cands, axis=2, keepdims=True)
-    m = len(owner)
-    rep = np.tile(np.arange(m), C)
-    terms = corner_terms(cands[:, owner].reshape(-1, 3), a[rep], b[rep], t[rep], wt[rep], energy, cot[rep])
-    det = terms.det.reshape(C, m)
-    margin = np.minimum.reduceat(det, starts, axis=1)  # (C, n)
-    ok = margin > MIN_DET
-    group = (np.arange(C)[:, None] * n + owner[None, :]).ravel()
-    e = np.bincount(group, weights=terms.energy, minlength=C * n).reshape(C, n)
-    e = np.where(ok, e, np.inf)  # the energy is finite exactly where every triangle is oriented
-    choice = np.argmin(e, axis=0)
+    # the orientation test for every candidate, the energy only for the shortlist
+    normal = cross(a, b)
+    det = np.einsum("cmj,mj->cm", cands[:, owner], normal)
+    ok = np.minimum.reduceat(det, starts, axis=1) > MIN_DET  # (C, n)
+    short = _shortlist(ok)  # (S, n) candidate indices
+    cols = np.arange(n)
+    S, m = len(short), len(owner)
+    rep = np.tile(np.arange(m), S)
+    trial = cands[short[:, owner], owner[None, :]].reshape(-1, 3)
+    terms = corner_terms(trial, a[rep], b[rep], t[rep], wt[rep], energy, cot[rep])
+    group = (np.arange(S)[:, None] * n + owner[None, :]).ravel()
+    e = np.bincount(group, weights=terms.energy, minlength=S * n).reshape(S, n)
+    e = np.where(ok[short, cols[None, :]], e, np.inf)  # finite where every triangle is oriented
+    choice = short[np.argmin(e, axis=0), cols]
     valid = ok.any(axis=0)
     pos[u[valid]] = cands[choice[valid], np.flatnonzero(valid)]
     if not valid.all():
@@ -127,6 +134,23 @@ def insert_round(pos: np.ndarray, rnd: Round, energy: Energy, n_vertices: int, *
     centre_in_kernel(pos, u, owner, a, b)
     newton_moves(pos, stars, u, energy, tau, iterations=iterations)
     return stars
+
+
+def _shortlist(ok: np.ndarray) -> np.ndarray:
+    """The candidates whose energies are compared, ``(2 + EPS_TRIED, n)`` row indices of ``ok`` ``(C, n)``.
+
+    They are the centroid (row 0), the midpoint (row 1) and the first :data:`EPS_TRIED` valid
+    points on the way into the wedge (rows 2 onwards, the farthest from the partner first); a
+    vertex with fewer valid wedge points repeats its last one (or the first wedge point).
+    """
+    n = ok.shape[1]
+    rank = np.cumsum(ok[2:], axis=0)  # how many valid wedge points up to each
+    rows = [np.zeros(n, dtype=np.int64), np.ones(n, dtype=np.int64)]
+    previous = np.zeros(n, dtype=np.int64)
+    for j in range(1, EPS_TRIED + 1):
+        previous = np.where(rank[-1] >= j, np.argmax(rank >= j, axis=0), previous)
+        rows.append(2 + previous)
+    return np.stack(rows)
 
 
 def centre_in_kernel(
