@@ -259,3 +259,17 @@ def test_solid_angles_of_the_result_sum_to_4pi_with_positive_triangles():
     # areas as fractions of the total, against the mesh's
     a0 = face_areas(v, f)
     assert np.corrcoef(np.abs(omega), a0)[0, 1] > 0.9
+
+
+def test_the_map_names_its_stages_only_while_progress_is_on(capsys):
+    from stochshape import progress
+
+    v, f = blob(subdivisions=2)
+    with progress.reporting(True):
+        area_preserving_map(v, f, **FAST)
+    shown = capsys.readouterr().err
+    for stage in ("simplifying the mesh", "embedding level 1 of", "correcting areas, cycle 1", "checking the embedding"):
+        assert f"area-preserving map of {len(v)} vertices: {stage}" in shown, shown
+    with progress.reporting(False):
+        area_preserving_map(v, f, **FAST)
+    assert capsys.readouterr().err == ""

@@ -4,7 +4,8 @@ Levels are undone one round at a time (:mod:`.insertion`); the map is relaxed wh
 of vertices has grown by :data:`GROWTH` since the last relaxation (after every round on small
 meshes), and at the finest level. A relaxation of a level with fewer than :data:`GLOBAL_BELOW`
 triangles starts with Gauss-Newton steps of the whole map (:mod:`.gauss_newton`), which are cheap
-there; every relaxation ends with sweeps of vertex-by-vertex Newton steps (:mod:`.local`).
+there; every relaxation ends with sweeps of vertex-by-vertex Newton steps (:mod:`.local`), at
+most :data:`GLOBAL_SWEEPS` of them after Gauss-Newton steps.
 
 Energies per level (:mod:`.energy`): targets from the hierarchy's masses (the input's triangle
 areas at the finest level); the solid-angle energy while triangles are large (fewer than
@@ -35,6 +36,9 @@ RELAX_EVERY_BELOW = 200
 GLOBAL_BELOW = 6000
 #: Gauss-Newton steps per relaxation of a coarse level.
 COARSE_ITERATIONS = 3
+#: The most sweeps after them (the global steps have done the long-range work; the sweeps only
+#: even out the triangles, and on a small level their cost is mostly per-call overhead).
+GLOBAL_SWEEPS = 2
 #: Levels with at least this many triangles use the chord-area energy.
 FLAT_FROM = 100
 #: Weight of the flat energy's guard term on the intermediate levels, and during the finest level's
@@ -88,6 +92,7 @@ def coarse_to_fine(
     sweeps: int,
     tolerance: float,
     callback: Callable[[int, np.ndarray, np.ndarray], None] | None = None,
+    stage: Callable[[str], None] = lambda text: None,
 ) -> np.ndarray:
     """Embed the hierarchy on the sphere, level by level, and return the points ``(V, 3)``.
 
@@ -103,6 +108,7 @@ def coarse_to_fine(
     tolerance : the finest level stops its global corrections once the mean ``|log(area ratio)|``
         is at most this.
     callback : called as ``callback(round index, points, faces)`` after each relaxation.
+    stage : called with a short description of each level's work as it starts (progress).
 
     Every step keeps the map an embedding of the current level, so the result is one of the
     input (each accepted move and placement keeps all incident triangles positively oriented).
@@ -114,22 +120,25 @@ def coarse_to_fine(
     rounds = hierarchy.rounds
     if not rounds:  # the input is a tetrahedron
         energy = level_energy(areas, hierarchy.base_faces, vertices, conformal, final=True)
-        _finish(pos, hierarchy.base_faces, energy, iterations, sweeps, tolerance, conformal)
+        _finish(pos, hierarchy.base_faces, energy, iterations, sweeps, tolerance, conformal, stage)
         return pos
     last = count = 4
     for j in range(len(rounds) - 1, -1, -1):
         rnd = rounds[j]
         final = j == 0
+        stage(f"embedding level {len(rounds) - j} of {len(rounds)} ({count + len(rnd.removed)} vertices)")
         energy = level_energy(areas if final else rnd.targets, rnd.faces, vertices if final else None,
                               conformal if final else COARSE_CONFORMAL, final=final)
         insert_round(pos, rnd, energy, n)
         count += len(rnd.removed)
         if final:
-            _finish(pos, rnd.faces, energy, iterations, sweeps, tolerance, conformal)
+            _finish(pos, rnd.faces, energy, iterations, sweeps, tolerance, conformal, stage)
         elif count >= GROWTH * last or len(rnd.faces) < RELAX_EVERY_BELOW:
+            level_sweeps = sweeps
             if len(rnd.faces) < GLOBAL_BELOW:
                 pos[:] = gauss_newton(pos, rnd.faces, energy, iterations=COARSE_ITERATIONS)
-            relax(pos, Stars.of(rnd.faces, n), energy, sweeps)
+                level_sweeps = min(sweeps, GLOBAL_SWEEPS)
+            relax(pos, Stars.of(rnd.faces, n), energy, level_sweeps)
             last = count
         else:
             continue
@@ -139,7 +148,14 @@ def coarse_to_fine(
 
 
 def _finish(
-    pos: np.ndarray, faces: np.ndarray, energy: Energy, iterations: int, sweeps: int, tolerance: float, conformal: float
+    pos: np.ndarray,
+    faces: np.ndarray,
+    energy: Energy,
+    iterations: int,
+    sweeps: int,
+    tolerance: float,
+    conformal: float,
+    stage: Callable[[str], None] = lambda text: None,
 ) -> None:
     """The finest level: sweeps, then cycles of global corrections until the areas are close enough.
 
@@ -153,7 +169,7 @@ def _finish(
     ``|log ratio|`` is at most ``tolerance``; when a cycle with Gauss-Newton steps and without
     conformal term gains less than :data:`MIN_GAIN`; when ``iterations`` Gauss-Newton steps have
     been spent, or after :data:`MAX_CYCLES` cycles; ``iterations = 0`` skips them. A last round
-    of sweeps follows.
+    of sweeps follows unless the areas are already within the tolerance.
     """
     stars = Stars.of(faces, len(pos))
     relax(pos, stars, energy, max(1, sweeps // 2))
@@ -167,6 +183,7 @@ def _finish(
     cycles = 0
     while budget > 0 and cycles < MAX_CYCLES and current > tolerance:
         cycles += 1
+        stage(f"correcting areas, cycle {cycles} (mean |log area ratio| {current:.3f}, target {tolerance:g})")
         energy.conformal = weight
         if newton:
             steps = min(CYCLE_ITERATIONS, budget)
@@ -189,4 +206,5 @@ def _finish(
             break
         if not newton and gained < SMOOTH_GAIN * (current + gained):
             newton = True
-    relax(pos, stars, energy, sweeps)
+    if current > tolerance:
+        relax(pos, stars, energy, sweeps)

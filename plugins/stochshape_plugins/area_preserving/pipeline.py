@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from stochshape import progress
 from stochshape.errors import FoldedMapError
 from stochshape.geometry import normalised_copy, solid_angles
 from stochshape.meshcheck import check_mesh
@@ -112,6 +113,10 @@ def area_preserving_map(
 
     Notes
     -----
+    While it runs, the map names its stage (simplification, each level of the embedding, each
+    cycle of the finest level's corrections) with :func:`stochshape.progress.stage`, which
+    writes only where the command line turned progress on (on a terminal, without ``--quiet``).
+
     The map depends only on the mesh's intrinsic quantities (triangle areas and shapes, and the
     order of the simplification, which uses relative distances), so it does not change under
     translation and uniform scaling, and with ``align`` it rotates with the mesh.
@@ -121,13 +126,20 @@ def area_preserving_map(
     f = np.asarray(faces, dtype=np.int64)
     outward = f if report.volume_sign >= 0 else f[:, [0, 2, 1]]
     x, areas, mass = normalised_copy(v, outward)
+
+    def stage(text: str) -> None:
+        progress.stage(f"area-preserving map of {len(v)} vertices: {text}")
+
     t0 = time.perf_counter()
+    stage("simplifying the mesh to a tetrahedron")
     hierarchy = build_hierarchy(x, outward, mass / mass.sum())
     t1 = time.perf_counter()
     points = coarse_to_fine(
-        hierarchy, x, areas, conformal=conformal_weight, iterations=iterations, sweeps=sweeps, tolerance=tolerance
+        hierarchy, x, areas, conformal=conformal_weight, iterations=iterations, sweeps=sweeps, tolerance=tolerance,
+        stage=stage,
     )
     t2 = time.perf_counter()
+    stage("checking the embedding")
     points = points / np.linalg.norm(points, axis=1, keepdims=True)
     if align:
         points = align_to_mesh(points, x, mass)
