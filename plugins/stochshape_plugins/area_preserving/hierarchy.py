@@ -46,6 +46,10 @@ __all__ = ["Round", "Hierarchy", "build_hierarchy", "corner_targets", "MAX_TURN"
 MAX_TURN = 78.0
 #: How many of a vertex's cheapest collapses are tried against :data:`MAX_TURN` in one round.
 TURN_ATTEMPTS = 3
+#: The most passes of the selection of a round's collapses: each adds the local minima of the priority
+#: among the vertices not yet blocked, until none is left (a smooth cost field has few local minima
+#: per pass, so on a smooth mesh a few passes would leave most of the round's candidates out).
+PICK_PASSES = 64
 
 #: Costs are rounded to this resolution (for a unit-area surface), and ties broken by vertex index,
 #: so that the order of the collapses does not change under a rigid motion, whose round-off
@@ -258,7 +262,7 @@ def build_hierarchy(vertices: np.ndarray, faces: np.ndarray, mass: np.ndarray) -
         closed = (adj + eye).tocsr()
         selected = np.zeros(n, dtype=bool)
         blocked = np.zeros(n, dtype=bool)
-        for _ in range(4):  # a vertex is picked when it has the lowest priority within distance 2
+        for _ in range(PICK_PASSES):  # a vertex is picked when it has the lowest priority within distance 2
             p = np.where(blocked, big, prio)
             pick = (p < big) & (p == ball_min(ball_min(p, closed), closed))
             if not pick.any():
