@@ -61,7 +61,7 @@ MAX_CYCLES = 40
 #: Factor by which the conformal weight falls from one cycle to the next.
 WEIGHT_DECAY = 3.0
 #: Cycles stop when one lowers the mean |log ratio| by less than this fraction.
-MIN_GAIN = 0.01
+MIN_GAIN = 0.005
 
 
 def quantised(x: np.ndarray) -> np.ndarray:
