@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from stochshape import Registry
+from stochshape.errors import MeshError
 from stochshape.meshio import load_mesh
 from stochshape.shapes import blob
 
@@ -112,13 +113,22 @@ def main() -> None:
         for mesh in args.meshes.split(","):
             v, f = load_mesh(MESH_DIR / f"{mesh}.obj")
             best: dict = {}
+            refused: dict = {}
             for _ in range(args.repeats):
                 for name, p in maps.items():
-                    smap, wall, cpu = timed_fit(p, v, f)
+                    try:
+                        smap, wall, cpu = timed_fit(p, v, f)
+                    except MeshError as exc:  # the conformal map refuses the meshes it would fold
+                        refused[name] = type(exc).__name__
+                        continue
                     if name not in best or cpu < best[name][2]:
                         best[name] = (smap, wall, cpu)
             for name in MAPS:
-                report(mesh, len(v), name, *best[name], rows)
+                if name in best:
+                    report(mesh, len(v), name, *best[name], rows)
+                else:
+                    rows.append({"mesh": mesh, "vertices": len(v), "map": name, "refused": refused[name]})
+                    print(f"| {mesh} | {len(v)} | {name} | refuses ({refused[name]}) | | | | | |", flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
 
