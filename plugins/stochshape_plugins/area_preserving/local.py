@@ -24,7 +24,7 @@ import numpy as np
 from .energy import Energy, corner_terms
 from .topology import adjacency, greedy_colouring, scrambled_order
 
-__all__ = ["Stars", "tangent_frames", "unit", "newton_moves", "relax"]
+__all__ = ["Stars", "Rings", "tangent_frames", "unit", "newton_moves", "relax"]
 
 #: Largest step, as a fraction of the distance from the vertex to its farthest neighbour.
 STEP_CAP = 0.5
@@ -92,6 +92,39 @@ class Stars:
         return self.order[np.repeat(start, count) + offset], owner
 
 
+@dataclass(frozen=True)
+class Rings:
+    """The triangles around independent vertices, as :func:`newton_moves` reads them (all but positions).
+
+    Attributes
+    ----------
+    f : (m,) the triangles, grouped by vertex; owner : (m,) the position in ``verts`` of each.
+    ia, ib : (m,) the triangle's other two corners, counter-clockwise after the vertex.
+    starts : where each vertex's triangles start.
+    weight : (m,) the energy's triangle weights; cot : (m, 3) its reference cotangents at the
+        vertex and at ``ia``, ``ib``.
+    """
+
+    f: np.ndarray
+    owner: np.ndarray
+    ia: np.ndarray
+    ib: np.ndarray
+    starts: np.ndarray
+    weight: np.ndarray
+    cot: np.ndarray
+
+    @classmethod
+    def of(cls, stars: Stars, verts: np.ndarray, energy: Energy) -> Rings:
+        """The rings of ``verts`` (non-empty, independent) in ``stars``, with ``energy``'s per-triangle data."""
+        corner, owner = stars.corners(verts)
+        f = corner // 3
+        k = corner % 3
+        faces = stars.faces
+        cot = np.stack([energy.cot[f, k], energy.cot[f, (k + 1) % 3], energy.cot[f, (k + 2) % 3]], axis=1)
+        return cls(f=f, owner=owner, ia=faces[f, (k + 1) % 3], ib=faces[f, (k + 2) % 3],
+                   starts=np.r_[0, np.flatnonzero(np.diff(owner)) + 1], weight=energy.weight[f], cot=cot)
+
+
 def newton_moves(
     pos: np.ndarray,
     stars: Stars,
@@ -100,6 +133,7 @@ def newton_moves(
     tau: np.ndarray,
     *,
     iterations: int = 1,
+    rings: Rings | None = None,
 ) -> int:
     """Move the independent vertices ``verts`` by damped Newton steps on their energies, in place.
 
@@ -110,6 +144,7 @@ def newton_moves(
     verts : (n,) vertices no two of which share a triangle.
     energy : the level's energy (:class:`.energy.Energy`); tau : (F,) target measures.
     iterations : Newton steps per vertex.
+    rings : ``Rings.of(stars, verts, energy)``, if the caller keeps it for repeated calls.
 
     Returns
     -------
@@ -117,17 +152,12 @@ def newton_moves(
     """
     if len(verts) == 0:
         return 0
-    corner, owner = stars.corners(verts)
-    f = corner // 3
-    k = corner % 3
-    faces = stars.faces
-    a = pos[faces[f, (k + 1) % 3]]
-    b = pos[faces[f, (k + 2) % 3]]
+    ring = rings if rings is not None else Rings.of(stars, verts, energy)
+    f, owner, starts, w, cot = ring.f, ring.owner, ring.starts, ring.weight, ring.cot
+    a = pos[ring.ia]
+    b = pos[ring.ib]
     t = tau[f]
-    w = energy.weight[f]
-    cot = np.stack([energy.cot[f, k], energy.cot[f, (k + 1) % 3], energy.cot[f, (k + 2) % 3]], axis=1)
     n = len(verts)
-    starts = np.r_[0, np.flatnonzero(np.diff(owner)) + 1]
 
     def trial_energy(p0: np.ndarray, d: np.ndarray, step: np.ndarray, sel: np.ndarray) -> np.ndarray:
         """Energies at ``p0 + step d`` (projected onto the sphere) of the vertices ``sel``."""
@@ -210,7 +240,8 @@ def newton_moves(
 
 def relax(pos: np.ndarray, stars: Stars, energy: Energy, sweeps: int) -> None:
     """Nonlinear Gauss-Seidel sweeps over the colour classes of ``stars``, in place."""
+    rings = [Rings.of(stars, cls, energy) for cls in stars.classes]
     for _ in range(sweeps):
         tau = energy.targets * energy.total_measure(pos, stars.faces)
-        for cls in stars.classes:
-            newton_moves(pos, stars, cls, energy, tau)
+        for cls, ring in zip(stars.classes, rings):
+            newton_moves(pos, stars, cls, energy, tau, rings=ring)
