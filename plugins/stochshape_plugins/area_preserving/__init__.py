@@ -51,7 +51,8 @@ class AreaPreserving(Parameterisation):
         for less area accuracy, within ``tolerance`` (docs/parameterisations.md tabulates its
         effect on the shared meshes).
     iterations : the most Gauss-Newton steps of the whole map at the finest level, in ``[0, 10000]``.
-    sweeps : vertex-by-vertex relaxation sweeps per level, in ``[1, 1000]``.
+    sweeps : vertex-by-vertex relaxation sweeps per level, in ``[1, 1000]`` (at most 2 after a
+        coarse level's Gauss-Newton steps).
     tolerance : the finest level's global corrections stop once the mean ``|log(area ratio)|`` is
         at most this, in ``[0, 1]`` (0: until they stop gaining).
     align : rotate the sphere to line up with the mesh, so the map rotates with it.
