@@ -37,30 +37,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from . import errors as _errors
 from .basis import Basis
 from .component import KINDS, Component
 from .covariance import Covariance
-from .errors import (
-    ConfigError,
-    DistortionWarning,
-    DuplicateComponentError,
-    FoldedMapError,
-    FoldWarning,
-    IncompatibleComponentsError,
-    InputError,
-    InvalidParameterError,
-    MeshError,
-    NumericalError,
-    PluginError,
-    PluginWarning,
-    RecordWarning,
-    ResourceError,
-    RunFolderError,
-    StochShapeError,
-    StochShapeWarning,
-    TruncationWarning,
-    UnknownComponentError,
-)
+from .errors import *  # noqa: F403 (the whole hierarchy: errors.__all__)
 from .geometry import (
     area_centroid,
     bounds,
@@ -171,25 +152,7 @@ __all__ = [
     "active_registry",
     "hookimpl",
     # errors and warnings
-    "ConfigError",
-    "DistortionWarning",
-    "DuplicateComponentError",
-    "FoldWarning",
-    "FoldedMapError",
-    "IncompatibleComponentsError",
-    "InputError",
-    "InvalidParameterError",
-    "MeshError",
-    "NumericalError",
-    "PluginError",
-    "PluginWarning",
-    "RecordWarning",
-    "ResourceError",
-    "RunFolderError",
-    "StochShapeError",
-    "StochShapeWarning",
-    "TruncationWarning",
-    "UnknownComponentError",
+    *_errors.__all__,
     # validation
     "as_array",
     "as_coefficients",
