@@ -62,7 +62,6 @@ from stochshape import Basis, MapQuality, MeshError, Parameterisation, Spherical
 from stochshape.errors import InputError, NumericalError
 from stochshape.mesh import Mesh
 from stochshape.meshcheck import check_mesh
-from stochshape.meshdefects import _degenerate
 from stochshape.validation import as_points, choice_parameter, int_parameter
 
 #: The mass matrices offered (both diagonal, so the vertices are an exact quadrature).
@@ -586,14 +585,7 @@ class ManifoldHarmonics(Basis):
     ) -> None:
         v, f = mesh.vertices, mesh.faces
         V = len(v)
-        if components is not None:  # the connectivity of a checked mesh: only the areas can have changed
-            degenerate = int(np.count_nonzero(_degenerate(v, f)))
-            if degenerate:
-                raise MeshError(
-                    f"manifold-harmonics needs every triangle of positive area; the shape reached has {degenerate} "
-                    "zero-area faces: lower the noise (covariance.scale) or the time step"
-                )
-        else:
+        if components is None:  # else the connectivity of a checked mesh, whose new areas the Mesh checked
             report = check_mesh(mesh)
             if report.non_manifold_edges or report.non_manifold_vertices:
                 raise MeshError(
@@ -601,13 +593,7 @@ class ManifoldHarmonics(Basis):
                     f"by more than two faces and {report.non_manifold_vertices} bow-tie vertices: split them "
                     "(e.g. libigl's split_nonmanifold) or remesh"
                 )
-            if report.unreferenced_vertices or report.degenerate_faces:
-                raise MeshError(
-                    f"manifold-harmonics needs every vertex in a triangle of positive area; the mesh has "
-                    f"{report.unreferenced_vertices} unreferenced vertices and {report.degenerate_faces} zero-area "
-                    "faces: repair it (stochshape simulate --repair, or stochshape.meshio.load_mesh(..., repair=True))"
-                )
-            components = report.components
+            components = report.components  # a Mesh has no unused vertex and no zero-area face
         if self.n_modes >= V:
             raise MeshError(
                 f"manifold-harmonics asks for {self.n_modes} modes of a mesh of {V} vertices; a mesh has at most as "

@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from .errors import MeshError
 from .mesh import Mesh
 from .synthesis import BlockLayout, Synthesis
 
@@ -99,7 +100,14 @@ class EvolvingSynthesis:
             if end == n_frames - 1:
                 return out
             shape = out[end].T.astype(np.float64)
-            new = basis.bind(shape, self.faces, variances=sim.covariance.eigenvalues)
+            try:
+                current = Mesh(shape, self.faces)  # the shape reached: the defects of any mesh refused here
+            except MeshError as exc:
+                raise MeshError(
+                    f"the shape reached at frame {end} is not a valid mesh ({str(exc).split(';')[0]}): "
+                    "lower the noise (covariance.scale) or recompute the operator more often (update_every)"
+                ) from None
+            new = basis.bind(current, variances=sim.covariance.eigenvalues)
             boundary += self.every
             if new is basis:  # the operator held fixed: the epoch goes on
                 continue
@@ -109,7 +117,7 @@ class EvolvingSynthesis:
                 ratio = np.where(lam0 > 0, np.sqrt(lam / lam0), 0.0)
             radius = getattr(basis, "radius", None)  # the size of the shape it was bound to, if it says
             if radius is None:
-                radius = Mesh(shape, self.faces).rms_radius
+                radius = current.rms_radius
             gain = radius if isinstance(self.scale, str) else float(self.scale)
             rows = np.ascontiguousarray(basis.evaluate(shape).T)
             layout = BlockLayout.for_run(n_frames, V, basis.size)

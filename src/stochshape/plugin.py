@@ -69,6 +69,7 @@ from .mesh import Mesh
 from .meshio import BUILTIN_PREFIX, load_mesh, load_shape, read_mesh
 from .parameterisation import UPDATE_RULES, Parameterisation, SphericalMap
 from .process import Process, Reference
+from .progress import stage
 from .quality import MapQuality, map_quality
 from .registry import active_registry
 from .shapes import BUILTIN_SHAPES, blob, builtin, ellipsoid, sphere, torus
@@ -151,6 +152,7 @@ __all__ = [
     # registration
     "active_registry",
     "hookimpl",
+    "stage",
     # errors and warnings
     *_errors.__all__,
     # validation

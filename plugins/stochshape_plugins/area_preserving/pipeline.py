@@ -8,10 +8,10 @@ from typing import Any
 
 import numpy as np
 
-from stochshape import progress
 from stochshape.errors import FoldedMapError
 from stochshape.geometry import normalised_copy, solid_angles
 from stochshape.meshcheck import check_mesh
+from stochshape.plugin import stage as progress_stage
 
 from .hierarchy import build_hierarchy
 from .multilevel import coarse_to_fine
@@ -128,7 +128,7 @@ def area_preserving_map(
     x, areas, mass = normalised_copy(v, outward)
 
     def stage(text: str) -> None:
-        progress.stage(f"area-preserving map of {len(v)} vertices: {text}")
+        progress_stage(f"area-preserving map of {len(v)} vertices: {text}")
 
     t0 = time.perf_counter()
     stage("simplifying the mesh to a tetrahedron")
