@@ -279,8 +279,13 @@ def fit_command(args: argparse.Namespace) -> int:
 
 def _ranking(comparison) -> str:
     """The models of a comparison ranked by AIC, one line each, with their BIC and the best of each marked."""
-    rows = sorted(comparison.table(), key=lambda row: row["aic"])
-    lines = [f"ranking by AIC (best BIC: {comparison.best_bic}):"]
+    return ranking(comparison.table(), comparison.best_bic)
+
+
+def ranking(table: list[dict[str, Any]], best_bic: str) -> str:
+    """Rows of a model comparison (``model``, ``aic``, ``delta_aic``, ``aic_weight``, ``bic``, ``delta_bic``) by AIC."""
+    rows = sorted(table, key=lambda row: row["aic"])
+    lines = [f"ranking by AIC (best BIC: {best_bic}):"]
     for rank, row in enumerate(rows, 1):
         lines.append(
             f"  {rank}. {row['model']:12s} AIC {row['aic']:.2f} (delta {row['delta_aic']:.2f}, weight "

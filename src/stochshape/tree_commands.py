@@ -328,17 +328,11 @@ def _levels(data: _Leaves) -> tuple[np.ndarray, np.ndarray]:
 
 def _ranking(fits: Mapping[str, Any]) -> str:
     """The models ranked by AIC, one line each, as ``stochshape fit --compare`` prints them."""
+    from .commands import ranking
     from .inference.report_tree import tree_comparison
 
     comparison = tree_comparison(fits)
-    rows = sorted(comparison["table"], key=lambda row: row["aic"])
-    lines = [f"ranking by AIC (best BIC: {comparison['best_bic']}):"]
-    for rank, row in enumerate(rows, 1):
-        lines.append(
-            f"  {rank}. {row['model']:12s} AIC {row['aic']:.2f} (delta {row['delta_aic']:.2f}, weight "
-            f"{row['aic_weight']:.3f}), BIC {row['bic']:.2f} (delta {row['delta_bic']:.2f})"
-        )
-    return "\n".join(lines)
+    return ranking(comparison["table"], comparison["best_bic"])
 
 
 def reconstruct_command(args: argparse.Namespace) -> int:
