@@ -1,7 +1,8 @@
 """The :class:`Mesh` value: a triangle mesh checked once, at the boundary, then passed through.
 
 Arrays given by a user or read from a file are checked when a :class:`Mesh` is made
-(finite float64 vertices ``(V, 3)``, integer faces ``(F, 3)`` indexing them); inside the
+(finite float64 vertices ``(V, 3)``, integer faces ``(F, 3)`` indexing them, and none of
+the defects of :mod:`stochshape.meshdefects`, or repaired when asked); inside the
 package the mesh travels as this value, whose arrays are read-only, so no layer needs to
 check them again. Derived quantities (the area-weighted centroid, the RMS radius, the
 bounding-box diagonal, the vertex and face areas) are computed once, on first use. Parameterisations

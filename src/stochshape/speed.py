@@ -2,8 +2,8 @@
 
 Nothing here states the maths: each function computes what a plain formula elsewhere
 defines (named in its docstring), only faster, and the results do not depend on whether
-the machinery is used. The rest of the package reads the maths; this module holds how
-it is made fast on a machine:
+the machinery is used (the tree pruning's only to rounding, ``1e-15`` relative). The
+rest of the package reads the maths; this module holds how it is made fast on a machine:
 
 * :func:`double_areas` and :func:`six_volumes`: libigl's compiled loops for triangle areas
   and tetrahedron volumes (three to four times faster than numpy's column arithmetic on
@@ -18,7 +18,10 @@ it is made fast on a machine:
   the kernel can stall for tens of milliseconds while it compacts memory into huge pages)
   is not waited for;
 * :func:`run_tasks` and :func:`one_blas_thread`: tasks on one process-wide thread pool,
-  each BLAS call on one thread, so that the result does not depend on the thread count.
+  each BLAS call on one thread, so that the result does not depend on the thread count;
+* :func:`prune_contrasts`: the tree likelihood of a law that factors by node and
+  coefficient in one compiled pass over the leaves (numba, the ``fast`` extra; ``None``
+  without it, and :mod:`stochshape.trees` prunes with numpy).
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ __all__ = [
     "double_areas",
     "one_blas_thread",
     "prefetch",
+    "prune_contrasts",
     "run_tasks",
     "six_volumes",
     "take_prefetched",
