@@ -16,7 +16,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 QUICK = ["bench_harmonics.py", "bench_simulation.py", "bench_fbm.py", "bench_wavelets.py", "bench_render.py"]
-SLOW = ["bench_streaming.py", "bench_ensemble.py", "bench_conformal.py", "bench_manifold.py"]
+SLOW = ["bench_streaming.py", "bench_ensemble.py", "bench_conformal.py", "bench_manifold.py", "bench_auto.py"]
 
 
 def main() -> int:
