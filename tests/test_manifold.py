@@ -302,6 +302,22 @@ def test_update_every_changes_the_path_only_after_the_first_update_and_not_with_
     assert np.array_equal(alone.vertices[0], moving.vertices[2])
 
 
+def test_a_shape_reached_that_no_mesh_may_be_is_one_line_naming_the_frame_and_the_fix(monkeypatch):
+    """The checks of any Mesh apply to the shape an update binds to; their refusal says what to change in the run."""
+    import stochshape.evolving as evolving
+    from stochshape.meshdefects import DegenerateMeshError
+    from stochshape.shapes import blob
+
+    def refused(vertices, faces):
+        raise DegenerateMeshError("the mesh arrays: 2 degenerate face(s) (first: face 7); make the mesh with repair")
+
+    monkeypatch.setattr(evolving, "Mesh", refused)
+    v, f = blob(3)
+    with pytest.raises(MeshError, match=r"the shape reached at frame 3 is not a valid mesh \(the mesh arrays: 2 "
+                       r"degenerate face\(s\) \(first: face 7\)\): lower the noise .* \(update_every\)$"):
+        _sim(n_modes=20, update_every=3).run(v, f, steps=9, seed=2).vertices
+
+
 @pytest.mark.slow
 def test_each_increment_has_the_covariance_of_the_operator_of_its_moment():
     """Step 2 of a run updated every step, whitened by a dense eigen-decomposition of the shape at t_1.
