@@ -315,7 +315,7 @@ def test_a_shape_reached_that_no_mesh_may_be_is_one_line_naming_the_frame_and_th
     v, f = blob(3)
     with pytest.raises(MeshError, match=r"the shape reached at frame 3 is not a valid mesh \(the mesh arrays: 2 "
                        r"degenerate face\(s\) \(first: face 7\)\): lower the noise .* \(update_every\)$"):
-        _sim(n_modes=20, update_every=3).run(v, f, steps=9, seed=2).vertices
+        _sim(n_modes=20, update_every=3).run(v, f, steps=9, seed=2).frames(0, 10)
 
 
 @pytest.mark.slow

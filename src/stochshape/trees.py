@@ -194,18 +194,20 @@ class Tree:
             stack.extend((c, False) for c in reversed(self.children[n]))
         leaf = np.full(N, -1, dtype=np.int64)
         leaf[self.leaves] = np.arange(len(self.leaves))
-        gen = np.zeros(N, dtype=np.int64)
-        for i in range(1, N):
+        return np.array(post, dtype=np.int64), leaf, self._generation.astype(np.int64)
+
+    @cached_property
+    def _generation(self) -> np.ndarray:
+        """``(N,)`` the number of branches from the root to each node."""
+        gen = np.zeros(len(self.names), dtype=np.intp)
+        for i in range(1, len(self.names)):  # preorder: a parent before its children
             gen[i] = gen[self.parent[i]] + 1
-        return np.array(post, dtype=np.int64), leaf, gen
+        return gen
 
     @cached_property
     def _down_levels(self) -> list[np.ndarray]:
         """Preorder by generations: the nodes at 1, 2, ... branches from the root."""
-        N = len(self.names)
-        gen = np.zeros(N, dtype=np.intp)
-        for i in range(1, N):
-            gen[i] = gen[self.parent[i]] + 1
+        gen = self._generation
         return [np.nonzero(gen == g)[0] for g in range(1, int(gen.max()) + 1)]
 
     def shared_time(self) -> np.ndarray:
