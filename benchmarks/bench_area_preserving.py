@@ -13,8 +13,11 @@ angle error (degrees) and the mean ``|log(area ratio)|`` from
 :func:`stochshape.quality.map_quality`, with chord-triangle and with spherical (solid-angle)
 areas, as a Markdown table.
 
-``--scale`` times the area-preserving map alone on the two scan-size meshes instead:
+``--scale`` times the area-preserving map alone on the three scan-size meshes instead:
 
+* ``bunny, holes closed``: the paper's scan, the shared ``bunny_holes.ply`` (loaded with
+  ``repair=True``, which drops its unused vertices), each of its five holes closed by a fan
+  of triangles about the centroid of its boundary loop: 34 839 vertices, closed, genus 0;
 * ``hand_closed x4``: the shared ``hand_closed.obj`` after one midpoint subdivision
   (``trimesh.remesh.subdivide``), 31 966 vertices;
 * ``blob-7``: the built-in blob at 7 subdivisions (``stochshape.shapes.blob(7)``), an icosphere
@@ -53,12 +56,33 @@ CLOSED_GENUS0 = ["spot", "blub", "bunny_closed", "armadillo", "hand_closed", "go
 MAPS = ("area-preserving", "conformal", "radial")
 
 
+def closed_holes(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh with each boundary loop closed by a fan about the loop's centroid (one new vertex per hole)."""
+    directed = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    keys = {(a, b) for a, b in directed.tolist()}
+    nxt = {a: b for a, b in directed.tolist() if (b, a) not in keys}  # boundary half-edges, in face order
+    vertices, faces = [v], [f]
+    while nxt:
+        start = next(iter(nxt))
+        loop = [start]
+        while nxt[loop[-1]] != start:
+            loop.append(nxt.pop(loop[-1]))
+        nxt.pop(loop[-1])
+        centre = len(v) + len(vertices) - 1
+        vertices.append(v[loop].mean(axis=0, keepdims=True))
+        # the fan runs against the boundary's direction, so that it is oriented as the mesh
+        faces.append(np.array([[b, a, centre] for a, b in zip(loop, loop[1:] + loop[:1])], dtype=f.dtype))
+    return np.vstack(vertices), np.vstack(faces)
+
+
 def scale_meshes() -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """The two scan-size meshes of ``--scale`` (see the module's notes)."""
+    """The three scan-size meshes of ``--scale`` (see the module's notes)."""
     import trimesh
 
+    bunny = load_mesh(MESH_DIR / "bunny_holes.ply", repair=True)
     v, f = load_mesh(MESH_DIR / "hand_closed.obj")
-    return {"hand_closed x4": trimesh.remesh.subdivide(v, f), "blob-7": blob(7)}
+    return {"bunny, holes closed": closed_holes(bunny.vertices, bunny.faces),
+            "hand_closed x4": trimesh.remesh.subdivide(v, f), "blob-7": blob(7)}
 
 
 def timed_fit(p, v: np.ndarray, f: np.ndarray):

@@ -33,8 +33,9 @@ from __future__ import annotations
 import igl
 import numpy as np
 
+from stochshape.speed import SPDFactor
+
 from .energy import Energy, cross, measure
-from .factor import SPDFactor
 from .local import unit
 
 __all__ = ["density_step", "log_ratios"]
@@ -61,7 +62,9 @@ def density_step(
     points : (V, 3) unit vectors, an embedding of ``faces``; vertices used by no face stay.
     faces : (F, 3); energy : the level's energy (its targets, and the validity test).
     factors : a dict shared by consecutive steps of the same ``faces``: empty, the step factors
-        its operators and stores them there; filled, it reuses them (see the module's notes).
+        its operators and stores them there; filled, it reuses them (see the module's notes);
+        filled with ``"current"`` false (the points have moved since), it factors the operators
+        of these points again, reusing the earlier factorisations' analyses.
     """
     used = np.unique(faces)
     if len(used) < len(points):
@@ -76,11 +79,17 @@ def density_step(
     n = len(points)
     if factors is None:
         factors = {}
-    if not factors:
+    if not factors.get("current"):
         L = -igl.cotmatrix(points, faces)
         M = igl.massmatrix(points, faces, igl.MASSMATRIX_TYPE_BARYCENTRIC)
         width2 = 2.0 * float(np.median(a))
-        factors.update(mass=M, heat=SPDFactor(M + (SMOOTHING**2 * width2) * L), poisson=SPDFactor(L + 1e-8 * M))
+        heat, poisson = M + (SMOOTHING**2 * width2) * L, L + 1e-8 * M
+        if "heat" in factors:
+            factors["heat"].update(heat)
+            factors["poisson"].update(poisson)
+        else:
+            factors.update(heat=SPDFactor(heat), poisson=SPDFactor(poisson))
+        factors.update(mass=M, current=True)
     M = factors["mass"]
     rhs = np.bincount(faces.ravel(), weights=np.repeat(rho * a / 3.0, 3), minlength=n)
     smooth = factors["heat"].solve(rhs)

@@ -9,8 +9,9 @@ Each step: the gradient ``g`` and the Gauss-Newton Hessian ``H = sum_f sum_t c_f
 (``J_ft`` the gradient of the logarithm of one term's ratio in the tangent coordinates of the
 triangle's three corners, see :mod:`.energy`) give, with Levenberg-Marquardt damping, the
 displacement ``(H + lambda diag(H)) d = -g``. ``H + lambda diag(H)`` is symmetric positive
-definite, so it is factored as such (:class:`.factor.SPDFactor`). The step ``s d`` (each vertex
-moved in its tangent plane, then projected back onto the sphere) is halved from ``s = 1`` until the energy decreases;
+definite, so it is factored as such (:class:`stochshape.speed.SPDFactor`,
+whose analysis each refactorisation reuses). The step ``s d`` (each vertex moved in its
+tangent plane, then projected back onto the sphere) is halved from ``s = 1`` until the energy decreases;
 the energy is infinite if any triangle is not positively oriented, so an accepted step keeps the
 map an embedding. The sparsity pattern of ``H`` is that of the mesh's vertex adjacency (2 x 2
 blocks), computed once per mesh level and reused, and so is every factorisation, for
@@ -19,11 +20,14 @@ blocks), computed once per mesh level and reused, and so is every factorisation,
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import scipy.sparse as sp
 
+from stochshape.speed import SPDFactor
+
 from .energy import Energy, corner_terms
-from .factor import SPDFactor
 from .local import tangent_frames, unit
 
 __all__ = ["Assembler", "gauss_newton"]
@@ -119,6 +123,7 @@ def gauss_newton(
     assembler: Assembler | None = None,
     refactor_every: int = REFACTOR_EVERY,
     info: dict | None = None,
+    done: Callable[[np.ndarray], bool] | None = None,
 ) -> np.ndarray:
     """Gauss-Newton steps on the whole map; returns the new positions (an embedding, if ``pos`` is).
 
@@ -133,13 +138,21 @@ def gauss_newton(
     refactor_every : a new factorisation every this many steps (at least 1), the steps between
         reusing the last one.
     info : filled with ``"steps"``: ``(energy before, energy after, step fraction)`` per step.
+    done : called with the positions after each step; the steps stop once it returns true (the
+        caller's goal, such as an area tolerance, is met).
     """
     if assembler is None:
         kept = np.unique(faces)
         if len(kept) < len(pos):  # a coarse level: solve for its own vertices only
             out = pos.copy()
+
+            def inner(sub: np.ndarray) -> bool:  # the caller's test, on the whole map
+                out[kept] = sub
+                return done(out)
+
             out[kept] = gauss_newton(pos[kept], np.searchsorted(kept, faces), energy, iterations=iterations,
-                                     refactor_every=refactor_every, info=info)
+                                     refactor_every=refactor_every, info=info,
+                                     done=None if done is None else inner)
             return out
     pos = pos.copy()
     used = np.zeros(len(pos), dtype=bool)
@@ -158,7 +171,7 @@ def gauss_newton(
             diag = np.where(used.repeat(2) & (diag > 0), diag, max(float(diag.max()), 1.0))
             A = H + sp.diags(DAMPING * diag)
             try:
-                lu = SPDFactor(A)
+                lu = SPDFactor(A) if lu is None else lu.update(A)
             except RuntimeError:
                 break
             frames = (e1, e2)
@@ -187,7 +200,7 @@ def gauss_newton(
             break
         steps.append((e0, e_new, step))
         pos = trial
-        if e0 - e_new < RELATIVE_DECREASE * e0:
+        if e0 - e_new < RELATIVE_DECREASE * e0 or (done is not None and done(pos)):
             break
     if info is not None:
         info["steps"] = steps

@@ -181,6 +181,11 @@ def _finish(
     weight = conformal * min(1.0, tolerance / current) if current > 0 else conformal
     newton = False
     cycles = 0
+    factors: dict = {}
+
+    def within(p: np.ndarray) -> bool:  # the Gauss-Newton steps stop once the areas meet the tolerance
+        return float(np.abs(log_ratios(p, faces, energy.targets)).mean()) <= tolerance
+
     while budget > 0 and cycles < MAX_CYCLES and current > tolerance:
         cycles += 1
         stage(f"correcting areas, cycle {cycles} (mean |log area ratio| {current:.3f}, target {tolerance:g})")
@@ -190,8 +195,8 @@ def _finish(
             budget -= steps
             assembler = assembler or Assembler(faces, len(pos))
             pos[:] = gauss_newton(pos, faces, energy, iterations=steps, assembler=assembler,
-                                  refactor_every=FINE_REFACTOR_EVERY)
-        factors: dict = {}
+                                  refactor_every=FINE_REFACTOR_EVERY, done=within)
+        factors["current"] = False  # the points have moved: factor again, on the same analyses
         for _ in range(CYCLE_DENSITY_STEPS):
             pos[:] = density_step(pos, faces, energy, factors)[0]
         relax(pos, stars, energy, 2)
