@@ -106,6 +106,40 @@ def test_an_export_feeds_a_reconstruction(tmp_path, tree_file):
     assert "Left out: `ou`" in (fit / "fit.md").read_text() and (fit / "fit_tree.png").is_file()
 
 
+@pytest.mark.slow
+def test_reconstruct_takes_the_picture_options(tmp_path, tree_file, monkeypatch, capsys):
+    """--no-render draws nothing; --view and --up reach every shape; a bad view is refused before any work."""
+    import stochshape.render as render
+
+    run = _simulate(tmp_path, tree_file, "run", "--no-render")
+    assert main(["export", str(run), "--out", str(tmp_path / "ex"), "--quiet"]) == 0
+    config = tmp_path / "c.toml"
+    config.write_text("[basis]\nmax_degree = 3\n")
+    args = ["reconstruct", str(tmp_path / "ex"), "--tree", str(tree_file), "--config", str(config), "--quiet"]
+    bare = tmp_path / "bare"
+    assert main([*args, "--out", str(bare), "--no-render"]) == 0
+    assert "tree.png" not in capsys.readouterr().out
+    assert (bare / "reconstruction.npz").is_file() and not list(bare.glob("*.png"))
+    cameras, sizes = [], []
+    real = render.render_mesh
+
+    def recording(vertices, faces, **kw):
+        cameras.append((tuple(np.asarray(kw["up"], dtype=float)), tuple(kw["view"])))
+        sizes.append(max(kw["size"]))
+        return real(vertices, faces, **kw)
+
+    monkeypatch.setattr(render, "render_mesh", recording)
+    assert main([*args, "--out", str(tmp_path / "seen"), "--view", "10,40", "--up=-y", "--size", "40"]) == 0
+    assert len(cameras) == 7 and set(cameras) == {((0.0, -1.0, 0.0), (10.0, 40.0))} and max(sizes) == 40
+    # refused in one line, before the leaves are read or anything is fitted
+    monkeypatch.setattr("stochshape.tree_commands._leaves", lambda *a: pytest.fail("read the leaves"))
+    assert main([*args, "--out", str(tmp_path / "bad"), "--view", "100,0"]) == 1
+    assert "--view elevation must lie in [-90, 90]" in capsys.readouterr().err
+    assert main([*args, "--out", str(tmp_path / "bad"), "--up", "w"]) == 1
+    assert "--up must be one of" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+
+
 # -- the tree with its shapes ----------------------------------------------------------------------------
 
 

@@ -31,7 +31,7 @@ from .ensemble import DEFAULT_MEMORY
 from .errors import ConfigError, StochShapeError, StochShapeWarning
 from .export import FORMATS
 from .meshio import BUILTIN_PREFIX, load_shape
-from .options import positive_int, view_angles
+from .options import positive_int
 from .registry import Registry
 from .resources import format_bytes
 from .synthesis import METHODS, PRECISIONS, TRANSFORM_DEGREE
@@ -158,18 +158,11 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     _code_options(sim)
+    from .render.redraw import add_picture_arguments, add_tree_picture_arguments
+
     pictures = sim.add_argument_group("pictures")
     pictures.add_argument("--no-render", action="store_true", help="write no images")
-    pictures.add_argument("--frames", type=positive_int, default=6, help="frames in the rendered strip (default 6)")
-    pictures.add_argument("--view", type=view_angles, metavar="ELEV,AZIM", help="camera elevation and azimuth, degrees")
-    pictures.add_argument("--up", metavar="AXIS", help="the up axis: x, y, z, -x, -y or -z (default: from the shape)")
-    pictures.add_argument("--size", type=positive_int, default=320, metavar="PIXELS", help="panel size (default 320)")
-    pictures.add_argument("--fps", type=float, default=10.0, help="frames per second of the animation (default 10)")
-    pictures.add_argument(
-        "--color-by", choices=("displacement", "std", "none"),
-        help="colour by the distance moved from the start, by the standard deviation across paths, or none",
-    )
-    pictures.add_argument("--animation", choices=("gif", "mp4"), default="gif", help="animation format (default gif)")
+    add_picture_arguments(pictures)
     sim.add_argument("--export", choices=FORMATS, help="also write one mesh per frame (of path 0) in this format")
     big = sim.add_argument_group("large runs and ensembles")
     big.add_argument(
@@ -236,8 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--out", type=_out, default=Path("stochshape-reconstruct"), help="output folder")
     rec.add_argument("--overwrite", action="store_true", help="replace a reconstruction already in --out")
     _tree_options(rec, required=True)
-
-    from .render.redraw import add_picture_arguments
+    pictures = rec.add_argument_group("pictures")
+    pictures.add_argument("--no-render", action="store_true", help="write no images (tree.png, tree_shapes.png)")
+    add_tree_picture_arguments(pictures)
 
     ren = sub.add_parser(
         "render",
@@ -468,7 +462,11 @@ def _compare_into(folder: Path, args: argparse.Namespace, budgets: list[int], fo
 def _reconstruct(args: argparse.Namespace) -> int:
     from .tree_commands import reconstruct_command
 
-    _needs_plots("the figure of the tree")
+    if not args.no_render:  # the picture options, before any work
+        from .render.redraw import PictureOptions
+
+        _needs_plots("the figure of the tree (--no-render draws none)")
+        PictureOptions(view=args.view, up=args.up, size=args.size).check()
     return reconstruct_command(args)
 
 

@@ -372,9 +372,10 @@ def reconstruct_command(args: argparse.Namespace) -> int:
 
         save_npz(folder.path / "reconstruction.npz", **arrays)
         summary = {name: f"sd {float(np.sqrt(np.mean(rec.sd[i] ** 2))):.3g}" for name, i in zip(names, internal)}
-        _plot_tree(tree, folder.path / "tree.png", summary)
-        written.append("tree.png")
-        if "mean_vertices" in arrays and not getattr(args, "no_render", False):
+        if not args.no_render:
+            _plot_tree(tree, folder.path / "tree.png", summary)
+            written.append("tree.png")
+        if "mean_vertices" in arrays and not args.no_render:
             _render_reconstruction(tree, data, arrays["mean_vertices"], arrays["sd_vertices"], faces,
                                    folder.path / "tree_shapes.png", args, summary)
             written.append("tree_shapes.png")
@@ -399,11 +400,11 @@ def _render_reconstruction(tree: Any, data: _Leaves, mean: np.ndarray, sd: np.nd
     values = np.zeros(verts.shape[:2])
     verts[tree.leaves] = data.vertices
     verts[tree.internal], values[tree.internal] = mean, sd
-    options: dict[str, Any] = {"up": getattr(args, "up", None)}
-    if getattr(args, "view", None) is not None:
+    options: dict[str, Any] = {"up": args.up}
+    if args.view is not None:
         options["view"] = args.view
     render_tree_shapes(tree, verts, faces, path, values=values, value_label="posterior sd of each vertex", notes=notes,
-                       size=min(int(getattr(args, "size", None) or TREE_SHAPE_SIZE), TREE_SHAPE_SIZE),
+                       size=min(args.size, TREE_SHAPE_SIZE),
                        title="the leaves' shapes and the posterior mean shape at each internal node", **options)
 
 

@@ -169,15 +169,10 @@ class PictureOptions:
 
 def add_picture_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
     """Add the picture options of ``stochshape render`` to a parser (those of :class:`PictureOptions`)."""
-    from ..options import positive_int, view_angles
+    from ..options import positive_int
 
     parser.add_argument("--frames", type=positive_int, default=6, help="frames in the rendered strip (default 6)")
-    parser.add_argument(
-        "--view", type=view_angles, metavar="ELEV,AZIM",
-        help="camera elevation and azimuth, degrees (default: the shape's largest outline, upright)",
-    )
-    parser.add_argument("--up", metavar="AXIS", help="the up axis: x, y, z, -x, -y or -z (default: from the shape)")
-    parser.add_argument("--size", type=positive_int, default=320, metavar="PIXELS", help="panel size (default 320)")
+    add_tree_picture_arguments(parser)
     parser.add_argument("--fps", type=float, default=10.0, help="frames per second of the animation (default 10)")
     parser.add_argument(
         "--color-by", choices=COLOR_BY,
@@ -185,6 +180,18 @@ def add_picture_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGr
         "(default none; std for a --summary-only run)",
     )
     parser.add_argument("--animation", choices=tuple(ANIMATIONS), default="gif", help="animation format (default gif)")
+
+
+def add_tree_picture_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """Add the options of a picture of shapes without time (a tree's): the camera and the panel size."""
+    from ..options import positive_int, view_angles
+
+    parser.add_argument(
+        "--view", type=view_angles, metavar="ELEV,AZIM",
+        help="camera elevation and azimuth, degrees (default: the shape's largest outline, upright)",
+    )
+    parser.add_argument("--up", metavar="AXIS", help="the up axis: x, y, z, -x, -y or -z (default: from the shape)")
+    parser.add_argument("--size", type=positive_int, default=320, metavar="PIXELS", help="panel size (default 320)")
 
 
 def pick_times(times: np.ndarray, n: int) -> np.ndarray:
