@@ -198,6 +198,23 @@ def test_pruning_equals_dense_loglik(registry, x0, name, noise, path, monkeypatc
         assert calls  # the compiled path was taken
 
 
+@pytest.mark.parametrize("name", ["brownian", "ou-start"])
+@pytest.mark.parametrize("path", ["contrasts", "numpy"])
+def test_pruning_of_nodes_of_one_and_of_three_children_equals_dense(registry, x0, name, path):
+    """Unary and trifurcating nodes (the compiled pruning's child-by-child pass) beside binary ones."""
+    tree = read_tree("(((A:0.3):0.2,B:0.4,(C:0.5,D:0.1):0.2):0.3,((E:0.2,F:0.6,G:0.3,H:0.2):0.1,I:0.7):0.4);")
+    assert {len(k) for k in tree.children} == {0, 1, 2, 3, 4}
+    law = tree_law(_processes(registry, x0)[name], tree, x0, LAM)
+    if path == "numpy":
+        law.__dict__["factors"] = None
+    else:
+        pytest.importorskip("numba")
+        assert law.factors is not None
+    y = np.random.default_rng(8).normal(size=(len(tree.leaves), K, 3))
+    dense = _dense_loglik(law, y, 0.0)
+    assert abs(tree_loglik(law, y) - dense) <= 1e-10 * abs(dense)
+
+
 def test_without_numba_the_numpy_pruning_gives_the_likelihood(registry, x0, monkeypatch):
     from stochshape import speed
 
@@ -205,7 +222,7 @@ def test_without_numba_the_numpy_pruning_gives_the_likelihood(registry, x0, monk
     law = tree_law(_processes(registry, x0)["ou"], tree, x0, LAM)
     y = np.random.default_rng(2).normal(size=(12, K, 3))
     monkeypatch.setattr(speed, "_contrast_kernel", lambda: None)
-    assert speed.prune_contrasts(y.reshape(12, -1), *[np.zeros(1)] * 9) is None
+    assert speed.prune_contrasts(y.reshape(12, -1), tree._contrast_layout, *[np.zeros(1)] * 6) is None
     ll = tree_loglik(law, y)
     dense = _dense_loglik(law, y, 0.0)
     assert abs(ll - dense) <= 1e-10 * abs(dense)

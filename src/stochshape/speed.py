@@ -257,9 +257,7 @@ class SPDFactor:
 
 def prune_contrasts(
     y: np.ndarray,
-    post: np.ndarray,
-    leaf: np.ndarray,
-    generation: np.ndarray,
+    layout: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int],
     u: np.ndarray,
     bu: np.ndarray,
     pi: np.ndarray,
@@ -273,20 +271,26 @@ def prune_contrasts(
     every branch's variance is ``alpha_c beta_k``, its gain ``b_c`` and its offset
     ``a_c mu_kj`` (Brownian motion and Ornstein–Uhlenbeck with one rate, exact leaves):
     the weights are then scalars per node (``u = 1 / (alpha + pi)``, ``bu = b u``, the
-    message variance factors ``pi``), shared by every coefficient. The nodes are visited
-    depth first (``post``, children before parents), so each open node's sum lives in one
-    row per generation and stays in cache; the leaves ``y (L, J)`` (``J = 3 K``, the
-    coefficients' coordinates flattened) are read once. ``w (J,)`` is ``1 / beta`` per
-    column. Returns ``(sum over nodes of the weighted squared residuals minus the parents'
-    terms, the root's weighted sum (J,))``, or ``None`` without numba (the ``fast``
-    extra), when the caller takes its numpy path.
+    message variance factors ``pi``), shared by every coefficient. Each internal node, in
+    postorder (``layout``, :attr:`stochshape.trees.Tree._contrast_layout`), makes its sum
+    ``h_n = sum_c bu_c x_c`` of its children's residuals ``x_c`` (a leaf's data, or an
+    internal child's ``pi_c h_c``, less the branch's offset) in one pass that reads the
+    children and writes ``h_n``: a leaf ``y (L, J)`` row (``J = 3 K``, the coefficients'
+    coordinates flattened) is read once, where it is used, and each sum lives in one of a
+    few scratch rows, never the row of a child it reads (so the loop vectorises), until
+    its parent has read it. ``w (J,)`` is ``1 / beta`` per column. Returns ``(sum over
+    nodes of the weighted squared residuals minus the parents' terms, the root's weighted
+    sum (J,))``, or ``None`` without numba (the ``fast`` extra), when the caller takes its
+    numpy path.
     """
     kernel = _contrast_kernel()
     if kernel is None:
         return None
-    acc = np.zeros((int(generation.max()) + 1, y.shape[1]))
-    quad = kernel(y, post, leaf, generation, u, bu, pi, a, mu, w, acc, bool(np.any(a)))
-    return float(quad), acc[0]
+    order, starts, kids, leaf, slot, rows = layout
+    scratch = np.empty((rows + 1, y.shape[1]))  # one more row: the sum of a node of more than two children
+    own = np.zeros(len(leaf))
+    quad = kernel(y, order, starts, kids, leaf, slot, u, bu, pi, a, mu, w, scratch, own, bool(np.any(a)))
+    return float(quad), scratch[slot[order[-1]]]
 
 
 @functools.cache
@@ -299,55 +303,83 @@ def _contrast_kernel() -> Callable[..., float] | None:
 
     # reassociation (vectorised sums) but no assumption of finite values: a NaN leaf reaches the result
     @numba.njit(cache=True, fastmath={"reassoc", "contract", "arcp", "nsz"}, boundscheck=False, error_model="numpy")
-    def kernel(y, post, leaf, generation, u, bu, pi, a, mu, w, acc, offsets):  # pragma: no cover - compiled
+    def kernel(y, order, starts, kids, leaf, slot, u, bu, pi, a, mu, w, scratch, own, offsets):  # pragma: no cover
         J = w.shape[0]
         quad = 0.0
-        for t in range(post.shape[0]):
-            n = post[t]
-            g = generation[n]
-            if g == 0:  # the root: its sum is complete
-                h = acc[0]
-                d = 0.0
+        spare = scratch[scratch.shape[0] - 1]
+        for t in range(order.shape[0]):
+            n = order[t]
+            h = scratch[slot[n]]
+            k0, k1 = starts[t], starts[t + 1]
+            o = 0.0  # own[n]: the weighted square of h
+            if k1 - k0 == 2:  # two children (most nodes): one fused pass
+                c1, c2 = kids[k0], kids[k0 + 1]
+                l1, l2 = leaf[c1] >= 0, leaf[c2] >= 0
+                v1 = y[leaf[c1]] if l1 else scratch[slot[c1]]
+                v2 = y[leaf[c2]] if l2 else scratch[slot[c2]]
+                s1 = 1.0 if l1 else pi[c1]  # the child's residual is s v less the branch's offset
+                s2 = 1.0 if l2 else pi[c2]
+                b1, b2 = bu[c1], bu[c2]
+                d1 = 0.0
+                d2 = 0.0
+                if offsets:
+                    a1, a2 = a[c1], a[c2]
+                    for j in range(J):
+                        x1 = s1 * v1[j] - a1 * mu[j]
+                        x2 = s2 * v2[j] - a2 * mu[j]
+                        d1 += w[j] * x1 * x1
+                        d2 += w[j] * x2 * x2
+                        hj = b1 * x1 + b2 * x2
+                        o += w[j] * hj * hj
+                        h[j] = hj
+                else:  # residual s v: an internal child's weighted square is s^2 own, known already
+                    g1, g2 = b1 * s1, b2 * s2
+                    if l1 and l2:
+                        for j in range(J):
+                            d1 += w[j] * v1[j] * v1[j]
+                            d2 += w[j] * v2[j] * v2[j]
+                            hj = g1 * v1[j] + g2 * v2[j]
+                            o += w[j] * hj * hj
+                            h[j] = hj
+                    elif l1 or l2:
+                        vl = v1 if l1 else v2
+                        dl = 0.0
+                        for j in range(J):
+                            dl += w[j] * vl[j] * vl[j]
+                            hj = g1 * v1[j] + g2 * v2[j]
+                            o += w[j] * hj * hj
+                            h[j] = hj
+                        d1, d2 = (dl, s2 * s2 * own[c2]) if l1 else (s1 * s1 * own[c1], dl)
+                    else:
+                        for j in range(J):
+                            hj = g1 * v1[j] + g2 * v2[j]
+                            o += w[j] * hj * hj
+                            h[j] = hj
+                        d1, d2 = s1 * s1 * own[c1], s2 * s2 * own[c2]
+                quad += u[c1] * d1 + u[c2] * d2
+                if not l1:
+                    quad -= s1 * own[c1]
+                if not l2:
+                    quad -= s2 * own[c2]
+            else:  # one child, or more than two: child by child into the spare row
+                for k in range(k0, k1):
+                    c = kids[k]
+                    lc = leaf[c] >= 0
+                    v = y[leaf[c]] if lc else scratch[slot[c]]
+                    sc = 1.0 if lc else pi[c]
+                    b, ac = bu[c], a[c]
+                    d = 0.0
+                    for j in range(J):
+                        x = sc * v[j] - ac * mu[j]
+                        d += w[j] * x * x
+                        spare[j] = b * x if k == k0 else spare[j] + b * x
+                    quad += u[c] * d
+                    if not lc:
+                        quad -= sc * own[c]
                 for j in range(J):
-                    d += h[j] * h[j] * w[j]
-                return quad - pi[n] * d
-            up = acc[g - 1]
-            un, bun, an = u[n], bu[n], a[n]
-            d = 0.0
-            if leaf[n] >= 0:  # a leaf: its data, less the branch's offset, into its parent's sum
-                r = y[leaf[n]]
-                if offsets:
-                    for j in range(J):
-                        x = r[j] - an * mu[j]
-                        d += x * x * w[j]
-                        up[j] += bun * x
-                else:
-                    for j in range(J):
-                        x = r[j]
-                        d += x * x * w[j]
-                        up[j] += bun * x
-                quad += un * d
-            else:  # an internal node: its sum is complete, its message pi * sum goes into its parent's
-                h = acc[g]
-                p = pi[n]
-                own = 0.0
-                if offsets:
-                    for j in range(J):
-                        hj = h[j]
-                        own += hj * hj * w[j]
-                        x = p * hj - an * mu[j]
-                        d += x * x * w[j]
-                        up[j] += bun * x
-                        h[j] = 0.0
-                else:  # no offset: the message's own sum is its residual's, times p^2
-                    c = bun * p
-                    for j in range(J):
-                        hj = h[j]
-                        own += hj * hj * w[j]
-                        up[j] += c * hj
-                        h[j] = 0.0
-                    d = p * p * own
-                quad += un * d - p * own
-        return quad
+                    o += w[j] * spare[j] * spare[j]
+                    h[j] = spare[j]
+            own[n] = o
+        return quad - pi[order[order.shape[0] - 1]] * own[order[order.shape[0] - 1]]
 
     return kernel

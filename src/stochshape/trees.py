@@ -180,8 +180,15 @@ class Tree:
         return order, position, levels
 
     @cached_property
-    def _depth_first(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(postorder, leaf index or -1, generation)`` per node: children before parents, subtree by subtree."""
+    def _contrast_layout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+        """The order of :func:`stochshape.speed.prune_contrasts`: ``(order, starts, kids, leaf, slot, rows)``.
+
+        ``order``: the internal nodes in postorder (children before parents, subtree by
+        subtree; the root last); the children of ``order[t]`` are ``kids[starts[t]:starts[t + 1]]``;
+        ``leaf``: each node's row among the leaves, or -1; ``slot``: each internal node's
+        scratch row, taken from the rows its predecessors have freed once read, never one of
+        its own children's; ``rows``: the scratch rows needed.
+        """
         N = len(self.names)
         post: list[int] = []
         stack = [(0, False)]
@@ -194,20 +201,28 @@ class Tree:
             stack.extend((c, False) for c in reversed(self.children[n]))
         leaf = np.full(N, -1, dtype=np.int64)
         leaf[self.leaves] = np.arange(len(self.leaves))
-        return np.array(post, dtype=np.int64), leaf, self._generation.astype(np.int64)
-
-    @cached_property
-    def _generation(self) -> np.ndarray:
-        """``(N,)`` the number of branches from the root to each node."""
-        gen = np.zeros(len(self.names), dtype=np.intp)
-        for i in range(1, len(self.names)):  # preorder: a parent before its children
-            gen[i] = gen[self.parent[i]] + 1
-        return gen
+        order = [n for n in post if self.children[n]]
+        starts, kids = [0], []
+        slot = np.full(N, -1, dtype=np.int64)
+        free: list[int] = []
+        rows = 0
+        for n in order:
+            kids.extend(self.children[n])
+            starts.append(len(kids))
+            if free:
+                slot[n] = free.pop()
+            else:
+                slot[n], rows = rows, rows + 1
+            free.extend(int(slot[c]) for c in self.children[n] if self.children[c])  # read by now
+        order_, starts_, kids_ = (np.array(x, dtype=np.int64) for x in (order, starts, kids))
+        return order_, starts_, kids_, leaf, slot, rows
 
     @cached_property
     def _down_levels(self) -> list[np.ndarray]:
         """Preorder by generations: the nodes at 1, 2, ... branches from the root."""
-        gen = self._generation
+        gen = np.zeros(len(self.names), dtype=np.intp)
+        for i in range(1, len(self.names)):  # preorder: a parent before its children
+            gen[i] = gen[self.parent[i]] + 1
         return [np.nonzero(gen == g)[0] for g in range(1, int(gen.max()) + 1)]
 
     def shared_time(self) -> np.ndarray:
@@ -685,7 +700,6 @@ def _prune_factored(law: TreeLaw, y: np.ndarray, f: _Factors) -> _Pruned | None:
 
     tr = law.tree
     N, K = law.gain.shape
-    post, leaf, gen = tr._depth_first
     cache = law.__dict__.setdefault("_passes", {}).setdefault("factored", [])  # beside the numpy path's passes
     if not cache:
         pi = np.zeros(N)
@@ -700,7 +714,7 @@ def _prune_factored(law: TreeLaw, y: np.ndarray, f: _Factors) -> _Pruned | None:
         logdet -= K * float(np.sum(np.log(pi[inner]))) + len(inner) * log_beta
         cache.append((pi, u, f.gain * u, np.repeat(1.0 / f.beta, 3), logdet))
     pi, u, bu, w, logdet = cache[0]
-    out = prune_contrasts(np.ascontiguousarray(y.reshape(len(y), -1)), post, leaf, gen, u, bu, pi, f.a,
+    out = prune_contrasts(np.ascontiguousarray(y.reshape(len(y), -1)), tr._contrast_layout, u, bu, pi, f.a,
                           np.ascontiguousarray(f.mu.reshape(-1)), w)
     if out is None:
         return None
