@@ -62,6 +62,7 @@ from stochshape import Basis, MapQuality, MeshError, Parameterisation, Spherical
 from stochshape.errors import InputError, NumericalError
 from stochshape.mesh import Mesh
 from stochshape.meshcheck import check_mesh
+from stochshape.speed import SPDFactor
 from stochshape.validation import as_points, choice_parameter, int_parameter
 
 #: The mass matrices offered (both diagonal, so the vertices are an exact quadrature).
@@ -115,9 +116,10 @@ def mesh_operator(vertices: np.ndarray, faces: np.ndarray, mass: str = "voronoi"
 class ShiftedFactor:
     """One sparse factorisation of ``L - SHIFT M``, reused by every solve of an eigen-solve.
 
-    ``L - sigma M`` with ``sigma < 0`` is symmetric positive definite, so the factorisation
-    is SuperLU's with a symmetric fill-reducing ordering (minimum degree on ``A^T + A``) and
-    diagonal pivoting: about a fifth less fill than the column ordering a general LU uses.
+    ``L - sigma M`` with ``sigma < 0`` is symmetric positive definite, so it is factored as
+    such (:class:`stochshape.speed.SPDFactor`, an ``L D L^T`` in a minimum-degree order).
+    :meth:`refactor` factors the operator of another shape of the same connectivity in
+    place, reusing the ordering and symbolic analysis (an update of ``update_every``).
 
     Parameters
     ----------
@@ -132,23 +134,34 @@ class ShiftedFactor:
     """
 
     def __init__(self, L: sp.spmatrix, m: np.ndarray, what: str = "the mesh") -> None:
+        self._factor: SPDFactor | None = None
+        self.refactor(L, m, what)
+
+    def refactor(self, L: sp.spmatrix, m: np.ndarray, what: str = "the mesh") -> ShiftedFactor:
+        """Factor ``L - SHIFT M`` of these matrices in place of the last; returns this factorisation."""
         A = sp.csc_matrix(L - SHIFT * sp.diags(m))
         try:
-            self._lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-        except RuntimeError as exc:  # a singular factorisation
+            self._factor = SPDFactor(A) if self._factor is None else self._factor.update(A)
+        except RuntimeError as exc:  # a zero pivot
+            self._factor = None
             raise NumericalError(
                 f"the shifted operator of {what} could not be factorised ({exc}): remove its degenerate triangles "
                 "(stochshape simulate --repair) or remesh it"
             ) from None
         self.shape = A.shape
+        return self
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         """``(L - SHIFT M)^(-1) b`` for a vector or a block of columns."""
-        return self._lu.solve(np.asarray(b, dtype=np.float64))
+        assert self._factor is not None
+        return self._factor.solve(b)
 
     def operator(self) -> spla.LinearOperator:
         """The inverse as a :class:`~scipy.sparse.linalg.LinearOperator` (``eigsh``'s ``OPinv``)."""
         return spla.LinearOperator(self.shape, matvec=self.solve, matmat=self.solve, dtype=np.float64)
+
+    def __getstate__(self) -> dict:
+        raise TypeError("a ShiftedFactor is a workspace of one process and is not pickled")
 
 
 def _fix_signs(phi: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -361,6 +374,8 @@ class Update(NamedTuple):
     bound: float
     #: ``(V, p)`` guard vectors for the next update (the Ritz vectors after the first ``k``, one block solve on).
     guards: np.ndarray
+    #: The factorisation of this operator, for the next update to refactor.
+    factor: ShiftedFactor
 
 
 def update_eigenpairs(
@@ -374,6 +389,7 @@ def update_eigenpairs(
     what: str = "the mesh",
     guard: int | None = None,
     max_iterations: int = UPDATE_MAX_ITERATIONS,
+    factor: ShiftedFactor | None = None,
 ) -> Update:
     """The ``k`` smallest eigenpairs of ``L phi = lambda diag(m) phi`` to the accuracy the law needs.
 
@@ -400,6 +416,8 @@ def update_eigenpairs(
     what : the mesh, for messages.
     guard : the guard vectors ``p`` (default ``max(8, k // 4)``, at most ``V - 1 - k``).
     max_iterations : the most block solves tried before the full solve.
+    factor : a factorisation of an earlier operator of the same connectivity, refactored
+        in place with its analysis reused (made afresh if ``None``).
 
     Returns
     -------
@@ -420,7 +438,7 @@ def update_eigenpairs(
         extra = np.random.default_rng(SIGN_SEED + 1).standard_normal((V, width - start.shape[1]))
         start = np.hstack([start, extra])
     with threadpool_limits(1):  # results independent of thread counts; threads only contend here
-        factor = ShiftedFactor(L, m, what)
+        factor = ShiftedFactor(L, m, what) if factor is None else factor.refactor(L, m, what)
         theta, X = _rayleigh_ritz(L, m, start)
         for iteration in range(1, max_iterations + 1):
             Y = factor.solve(m[:, None] * X)
@@ -428,10 +446,10 @@ def update_eigenpairs(
             if bound.law <= tolerance:
                 lam = np.maximum(theta[:k], 0.0)
                 # Y is one shift-invert iteration further on: better guard vectors for the next update.
-                return Update(lam, _fix_signs(X[:, :k], m), iteration, bound.law, Y[:, k:])
+                return Update(lam, _fix_signs(X[:, :k], m), iteration, bound.law, Y[:, k:], factor)
             theta, X = _rayleigh_ritz(L, m, Y)
         lam, phi = eigenpairs(L, m, k, v0=X[:, 0], what=what, factor=factor)
-    return Update(lam, phi, -1, 0.0, X[:, k:])
+    return Update(lam, phi, -1, 0.0, X[:, k:], factor)
 
 
 def _fingerprint(vertices: np.ndarray, faces: np.ndarray) -> str:
@@ -491,6 +509,13 @@ class ManifoldHarmonics(Basis):
         #: The bound on the relative error of the step covariance that the update met (0: exact to the solver).
         self.update_bound = 0.0
         self._guards = np.empty((0, 0))
+        self._factor: ShiftedFactor | None = None
+
+    def __getstate__(self) -> dict:
+        """The state without the factorisation (a workspace of this process; an update makes it afresh)."""
+        state = self.__dict__.copy()
+        state["_factor"] = None
+        return state
 
     @classmethod
     def with_size(cls, size: int) -> ManifoldHarmonics:
@@ -558,8 +583,10 @@ class ManifoldHarmonics(Basis):
         if warm:
             weights = None if variances is None else self._variances_at(variances)
             out._attach(
-                mesh, previous=np.hstack([self._phi, self._guards]), variances=weights, components=self.n_components
+                mesh, previous=np.hstack([self._phi, self._guards]), variances=weights, components=self.n_components,
+                workspace=self._factor,
             )
+            self._factor = None  # refactored for the new shape: no longer this shape's
         else:
             out._attach(mesh)
         if self._mesh is None:  # a template keeps its last binding; a bound basis keeps none (no chain of them)
@@ -582,6 +609,7 @@ class ManifoldHarmonics(Basis):
         previous: np.ndarray | None = None,
         variances: Callable[[np.ndarray], np.ndarray] | None = None,
         components: int | None = None,
+        workspace: ShiftedFactor | None = None,
     ) -> None:
         v, f = mesh.vertices, mesh.faces
         V = len(v)
@@ -603,11 +631,14 @@ class ManifoldHarmonics(Basis):
         L, m = mesh_operator((v - centre) / R, f, self.mass)
         what = f"the {V}-vertex mesh"
         if previous is None:
-            lam, phi = eigenpairs(L, m, self.n_modes, v0=np.sqrt(m) / np.sqrt(m.sum()), what=what)
+            factor = ShiftedFactor(L, m, what)
+            lam, phi = eigenpairs(L, m, self.n_modes, v0=np.sqrt(m) / np.sqrt(m.sum()), what=what, factor=factor)
         else:  # the same connectivity, another shape: start from the eigenvectors of the last one
-            update = update_eigenpairs(L, m, self.n_modes, previous, variances=variances, what=what)
+            update = update_eigenpairs(L, m, self.n_modes, previous, variances=variances, what=what, factor=workspace)
             lam, phi, self.update_iterations, self.update_bound = update[:4]
-            self._guards = update.guards
+            self._guards, factor = update.guards, update.factor
+        # an operator that will be updated keeps its factorisation, which the update refactors in place
+        self._factor = factor if self.update_every else None
         self._mesh = (v, f, _fingerprint(v, f))
         self._R = R
         self._centre = centre

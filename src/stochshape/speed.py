@@ -249,9 +249,10 @@ class SPDFactor:
         b = np.asarray(b, dtype=np.float64)
         if b.ndim == 1:
             return self._solver.solve(b)
+        b = np.asfortranarray(b)  # each column contiguous, as qdldl reads one
         out = np.empty_like(b)
         for j in range(b.shape[1]):
-            out[:, j] = self._solver.solve(np.ascontiguousarray(b[:, j]))
+            out[:, j] = self._solver.solve(b[:, j])
         return out
 
 
