@@ -25,6 +25,8 @@ What it holds:
   constructor parameters, each raising the error the contract kit expects);
 * the geometry helpers of :mod:`stochshape.geometry`, the :class:`Mesh` value, the mesh
   checks (:func:`check_mesh`, :class:`MeshReport`), mesh loading and the built-in shapes;
+* :class:`SPDFactor`, a sparse symmetric positive definite factorisation that a matrix
+  of the same pattern refactors in place (for operators of a moving shape);
 * the contract kit's entry points (:func:`check_component`,
   :func:`parametrize_with_checks`, :class:`CheckReport`, :class:`CheckSkipped`).
 
@@ -73,6 +75,7 @@ from .progress import stage
 from .quality import MapQuality, map_quality
 from .registry import active_registry
 from .shapes import BUILTIN_SHAPES, blob, builtin, ellipsoid, sphere, torus
+from .speed import SPDFactor
 from .toeplitz import ToeplitzFactor, durbin_levinson, toeplitz_logdet, toeplitz_solve
 from .validation import (
     as_array,
@@ -149,6 +152,7 @@ __all__ = [
     "durbin_levinson",
     "toeplitz_logdet",
     "toeplitz_solve",
+    "SPDFactor",
     # registration
     "active_registry",
     "hookimpl",
