@@ -199,6 +199,29 @@ def test_the_tree_figure_draws_every_node_then_the_leaves_only():
             render_tree_shapes(comb(4), verts[:3], f, Path(tmp) / "bad.png")
 
 
+def test_the_tree_plot_of_a_large_tree_stays_readable_in_size(tmp_path):
+    """A tree of 1 000 leaves is drawn at most TREE_PLOT_INCHES tall, unnamed; a small one is named."""
+    pytest.importorskip("matplotlib")
+    from stochshape.render import TREE_PLOT_INCHES, plot_tree, render_tree_shapes
+
+    rng = np.random.default_rng(3)
+    parts = [f"L{i}:{rng.uniform(0.1, 1):.3f}" for i in range(1000)]
+    while len(parts) > 1:
+        i, j = sorted(rng.choice(len(parts), 2, replace=False))
+        b, a = parts.pop(j), parts.pop(i)
+        parts.append(f"({a},{b}):0.5")
+    tree = read_tree(parts[0] + ";")
+    big = plot_tree(tree, tmp_path / "big.png")
+    assert Image.open(big).size[1] <= TREE_PLOT_INCHES * 120
+    v = np.array([[1.0, 0, 0], [0, 1, 0], [0, 0, 1], [-1, -1, -1]])
+    f = np.array([[0, 1, 2], [0, 3, 1], [1, 3, 2], [2, 3, 0]])
+    verts = np.broadcast_to(v, (len(tree.names), 4, 3))
+    assert render_tree_shapes(tree, verts, f, tmp_path / "shapes.png") == "no shape"
+    assert Image.open(tmp_path / "shapes.png").size[1] <= TREE_PLOT_INCHES * 100 + 200
+    small = plot_tree(read_tree("((A:1,B:1):0.5,C:1);"), tmp_path / "small.png", {"A": "sd 0.1"})
+    assert 0 < _ink(small) and Image.open(small).size[1] < Image.open(big).size[1]
+
+
 def test_every_shape_of_the_tree_figure_is_seen_by_one_camera(tmp_path, monkeypatch):
     """Shapes that the upright rule alone would turn differently are drawn with the root's up and view."""
     import stochshape.render as render

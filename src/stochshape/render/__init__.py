@@ -77,6 +77,7 @@ __all__ = [
     "TREE_SHAPES_ALL",
     "TREE_SHAPES_LEAVES",
     "TREE_SHAPE_SIZE",
+    "TREE_PLOT_INCHES",
     "tree_rows",
     "plot_tree",
     "render_tree_shapes",
@@ -1170,6 +1171,11 @@ TREE_SHAPES_LEAVES = 80
 TREE_SHAPE_SIZE = 96
 #: Pixels per inch of the tree figures (so that a shape of ``size`` pixels is drawn at its size).
 _TREE_DPI = 100
+#: The tallest :func:`plot_tree` figure, inches: beyond about 64 leaves the rows close up.
+TREE_PLOT_INCHES = 24.0
+#: The narrowest row of :func:`plot_tree` (points) at which the nodes are named: the names of a
+#: larger tree would overlap, and are left out (they are in the run's ``nodes`` and exports).
+_NAMED_ROW_POINTS = 7.0
 
 
 def tree_rows(tree: Any) -> np.ndarray:
@@ -1193,8 +1199,19 @@ def tree_rows(tree: Any) -> np.ndarray:
     return y
 
 
+def _elbows(tree: Any, depth: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``(N - 1, 3, 2)`` the branches as elbows: down the parent's depth to the child's row, then across to it."""
+    child = np.arange(1, len(tree.names))
+    parent = np.asarray(tree.parent)[child]
+    return np.stack([np.c_[depth[parent], rows[parent]], np.c_[depth[parent], rows[child]],
+                     np.c_[depth[child], rows[child]]], axis=1)
+
+
 def plot_tree(tree: Any, path: str | os.PathLike, values: dict[str, str] | None = None) -> Path:
     """A PNG of a tree: depth across, leaves down, every node named (and annotated with ``values``).
+
+    At most :data:`TREE_PLOT_INCHES` tall: the rows of a large tree close up, and once they are
+    too narrow for a name the nodes are left unnamed (the title says so).
 
     Parameters
     ----------
@@ -1209,19 +1226,24 @@ def plot_tree(tree: Any, path: str | os.PathLike, values: dict[str, str] | None 
     """
     optional_package("matplotlib", "plots", "the figure of a tree")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.collections import LineCollection
     from matplotlib.figure import Figure
 
     y = tree_rows(tree)
     d = tree.depth
-    fig = Figure(figsize=(6, 0.35 * len(tree.leaves) + 1.5))
+    rows = len(tree.leaves)
+    height = min(0.35 * rows + 1.5, TREE_PLOT_INCHES)
+    fig = Figure(figsize=(6, height))
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
-    for c in range(1, len(tree.names)):
-        p = tree.parent[c]
-        ax.plot([d[p], d[p], d[c]], [y[p], y[c], y[c]], color="0.3", lw=1)
-    for i, name in enumerate(tree.names):
-        label = name + (f"  {values[name]}" if values and name in values else "")
-        ax.annotate(label, (d[i], y[i]), xytext=(3, 2), textcoords="offset points", fontsize=8)
+    ax.add_collection(LineCollection(_elbows(tree, d, y), colors="0.3", linewidths=1 if rows <= 200 else 0.5))
+    ax.autoscale_view()
+    if (height - 1.5) * 72.0 / max(rows, 1) >= _NAMED_ROW_POINTS:
+        for i, name in enumerate(tree.names):
+            label = name + (f"  {values[name]}" if values and name in values else "")
+            ax.annotate(label, (d[i], y[i]), xytext=(3, 2), textcoords="offset points", fontsize=8)
+    else:
+        ax.set_title(f"{rows} leaves, {len(tree.names)} nodes: too many to name here", fontsize=9)
     ax.set_xlabel("time from the root")
     ax.set_yticks([])
     ax.invert_yaxis()
@@ -1298,6 +1320,7 @@ def render_tree_shapes(
     optional_package("matplotlib", "plots", "the figure of a tree with its shapes")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.cm import ScalarMappable
+    from matplotlib.collections import LineCollection
     from matplotlib.colors import ListedColormap, Normalize
     from matplotlib.figure import Figure
 
@@ -1320,7 +1343,9 @@ def render_tree_shapes(
     y = tree_rows(tree)
     n_rows = len(leaves)
     small = max(16, int(round(0.8 * size)))
-    row_px = (size + 12) if drawn else 18
+    # a row per leaf: a shape's height, or with no shape 18 pixels, closing up to fit TREE_PLOT_INCHES
+    row_px = (size + 12) if drawn else min(18.0, TREE_PLOT_INCHES * _TREE_DPI / n_rows)
+    named = row_px >= 10  # else the names would overlap, and are left out
     depth = float(d.max()) if float(d.max()) > 0 else 1.0
     tree_px = max(480, 5 * size)
     name_px = 8 + 7 * max(len(tree.names[i]) for i in leaves)
@@ -1336,9 +1361,7 @@ def render_tree_shapes(
     FigureCanvasAgg(fig)
     ax = fig.add_axes((side / width, bottom / height, axes_w / width, axes_h / height))
     ax.set_axis_off()
-    for c in range(1, n_nodes):
-        p = int(tree.parent[c])
-        ax.plot([d[p], d[p], d[c]], [y[p], y[c], y[c]], color="0.35", lw=1, zorder=1)
+    ax.add_collection(LineCollection(_elbows(tree, d, y), colors="0.35", linewidths=1 if named else 0.5, zorder=1))
 
     def label(i: int) -> str:
         name = tree.names[i]
@@ -1372,11 +1395,11 @@ def render_tree_shapes(
             if i not in leaves:
                 ax.annotate(label(i), (float(d[i]), y[i] - h * half_row), xytext=(0, 1), textcoords="offset points",
                             fontsize=7, ha="center", va="bottom", zorder=4)
-    for i in leaves:
+    for i in leaves if named else []:
         ax.annotate(label(i), (float(d[i]), y[i]), xytext=(3, 2), textcoords="offset points", fontsize=8)
         if drawn:
             ax.plot([d[i], x_column - size / 2 / k], [y[i], y[i]], color="0.6", lw=0.8, ls=":", zorder=1)
-    for i in internal:
+    for i in internal if named else []:
         if i not in drawn:
             ax.plot([d[i]], [y[i]], "o", color="0.35", ms=3, zorder=2)
             ax.annotate(label(i), (float(d[i]), y[i]), xytext=(3, 2), textcoords="offset points", fontsize=7)
@@ -1388,7 +1411,8 @@ def render_tree_shapes(
     said = {
         "every node": "every node's shape, drawn at the node (leaves: at the right); depth across, one scale",
         "the leaves": f"the leaves' shapes only ({n_nodes} nodes, more than {max_nodes}); depth across, one scale",
-        "no shape": f"no shapes: {len(leaves)} leaves, more than {max_leaves} (export the nodes to see them)",
+        "no shape": f"no shapes: {len(leaves)} leaves, more than {max_leaves} (export the nodes to see them)"
+        + ("" if named else "; too many to name here"),
     }[shown]
     fig.text(side / width, 1 - 28 / height, said, fontsize=8, va="top", color="0.3")
     fig.text(side / width, 6 / height, f"depth from the root: 0 to {depth:.3g}", fontsize=7, va="bottom", color="0.3")
