@@ -1171,7 +1171,7 @@ TREE_SHAPES_LEAVES = 80
 TREE_SHAPE_SIZE = 96
 #: Pixels per inch of the tree figures (so that a shape of ``size`` pixels is drawn at its size).
 _TREE_DPI = 100
-#: The tallest :func:`plot_tree` figure, inches: beyond about 64 leaves the rows close up.
+#: The tallest :func:`plot_tree` figure, inches: beyond about 64 leaves the rows close up, beyond about 230 unnamed.
 TREE_PLOT_INCHES = 24.0
 #: The narrowest row of :func:`plot_tree` (points) at which the nodes are named: the names of a
 #: larger tree would overlap, and are left out (they are in the run's ``nodes`` and exports).
