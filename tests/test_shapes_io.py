@@ -32,6 +32,9 @@ def test_bad_shape_parameters():
         builtin("cube")
     with pytest.raises(InvalidParameterError):
         ellipsoid(axes=(1.0, -1.0, 1.0))
+    for wrong in (2, "abc", (1.0, 2.0), [[1.0, 1.0, 1.0]]):  # the subdivisions given first, and other shapes
+        with pytest.raises(InvalidParameterError, match="three semi-axis lengths"):
+            ellipsoid(wrong)
 
 
 def test_load_mesh(mesh_file, tmp_path):

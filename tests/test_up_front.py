@@ -174,3 +174,24 @@ def test_without_matplotlib_the_commands_that_draw_are_refused_before_any_work(t
         assert done.returncode == 1
         assert "pip install 'stochshape[plots]'" in done.stderr and done.stderr.count("\n") == 1, done.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+    # a reconstruction draws with matplotlib; with --no-render it needs none
+    import trimesh
+
+    from stochshape.shapes import ellipsoid
+
+    leaves = tmp_path / "leaves"
+    leaves.mkdir()
+    v, f = ellipsoid(subdivisions=2)
+    for i, name in enumerate("ABCD"):
+        trimesh.Trimesh(v * (1 + 0.02 * i), f, process=False).export(leaves / f"{name}.obj")
+    (tmp_path / "t.nwk").write_text("((A:0.3,B:0.5):0.2,(C:0.4,D:0.4):0.3);\n")
+    (tmp_path / "c.toml").write_text("[basis]\nmax_degree = 2\n")
+    argv = ["reconstruct", str(leaves), "--tree", str(tmp_path / "t.nwk"), "--config", str(tmp_path / "c.toml"),
+            "--quiet", "--out"]
+    done = subprocess.run([sys.executable, "-c", code, *argv, str(tmp_path / "drawn")], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 1 and "--no-render draws none" in done.stderr and not (tmp_path / "drawn").exists()
+    done = subprocess.run([sys.executable, "-c", code, *argv, str(tmp_path / "rec"), "--no-render"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "rec" / "reconstruction.npz").is_file() and not list((tmp_path / "rec").glob("*.png"))

@@ -56,9 +56,12 @@ def sphere(subdivisions: int = 4) -> Mesh:
 
 def ellipsoid(axes: tuple[float, float, float] = (1.2, 0.9, 0.6), subdivisions: int = 4) -> Mesh:
     """An axis-aligned ellipsoid with semi-axes ``axes``, a scaled icosphere."""
+    if isinstance(axes, (str, bytes)) or np.ndim(axes) != 1 or len(axes) != 3:
+        raise InvalidParameterError(
+            f"axes must be three semi-axis lengths, e.g. (1.2, 0.9, 0.6), got {axes!r}"
+            + (" (the subdivisions are the second argument: ellipsoid(subdivisions=...))" if np.ndim(axes) == 0 else "")
+        )
     a = np.array([real_parameter(x, "axes", low=0.0, low_open=True) for x in axes])
-    if a.shape != (3,):
-        raise InvalidParameterError(f"axes must be three semi-axis lengths, got {axes!r}")
     v, f = sphere(subdivisions)
     return v * a, f
 
