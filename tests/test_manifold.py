@@ -243,7 +243,8 @@ def test_an_eigen_solve_that_does_not_converge_says_what_to_change(monkeypatch):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["bob.obj", "bunny_holes.ply", "holed-sphere"])
-def test_simulate_alone_implies_intrinsic_and_the_run_loads_exports_fits_and_renders(tmp_path, mesh_file, name):
+def test_simulate_alone_implies_intrinsic_and_the_run_loads_exports_fits_and_renders(tmp_path, mesh_file, name,
+                                                                                     capsys):
     """Genus 1 (Bob), an open scan with 5 holes (the shared bunny) and an open sphere with 3 holes made here."""
     if name == "holed-sphere":
         import trimesh
@@ -260,6 +261,8 @@ def test_simulate_alone_implies_intrinsic_and_the_run_loads_exports_fits_and_ren
     if name == "bunny_holes.ply":
         args.append("--repair")  # the scan has 1113 vertices used by no face
     assert main(args) == 0
+    said = capsys.readouterr().out
+    assert "map (intrinsic): 0/" in said and "nan" not in said  # no spherical areas to report
     run = load(out)
     assert run.config["parameterisation"] == {"name": "intrinsic"}
     vertices = np.asarray(run.vertices[...])

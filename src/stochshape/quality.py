@@ -73,7 +73,10 @@ class MapQuality:
             f"{'bijective' if self.bijective else 'not bijective'}, "
             f"angle error mean {self.angle_mean:.2f} deg (sd {self.angle_sd:.2f}, p95 {self.angle_p95:.2f}), "
             f"mean |mu| {self.beltrami_mean:.3f}, area mean |log ratio| {self.area_log_mean:.3f} "
-            f"(min ratio {self.area_ratio_min:.2g}; spherical areas {self.area_log_mean_spherical:.3f})"
+            f"(min ratio {self.area_ratio_min:.2g}"
+            # a map onto the mesh itself (intrinsic) has no spherical areas
+            + (f"; spherical areas {self.area_log_mean_spherical:.3f})" if np.isfinite(self.area_log_mean_spherical)
+               else ")")
         )
 
 
