@@ -7,11 +7,12 @@ side, each fitted through the registry with its default parameters:
 * **conformal**: the conformal map (Choi, Lam & Lui 2015, Möbius-balanced);
 * **radial**: radial projection from the area-weighted centroid;
 
-and reports seconds (best of ``--repeats``, the repeats of the three maps interleaved so that
-they see the same load; wall-clock and CPU time of this process), flipped triangles, the mean
-angle error (degrees) and the mean ``|log(area ratio)|`` from
-:func:`stochshape.quality.map_quality`, with chord-triangle and with spherical (solid-angle)
-areas, as a Markdown table.
+and prints, as a Markdown table with a row per mesh and the three maps side by side (the
+*Results* table of docs/parameterisations.md), flipped triangles, the mean angle error
+(degrees) and the mean ``|log(area ratio)|`` from :func:`stochshape.quality.map_quality`, with
+chord-triangle and (area-preserving) spherical, solid-angle, areas, and CPU seconds (best of
+``--repeats``, the repeats of the three maps interleaved so that they see the same load; the
+``--json`` file has wall-clock seconds too).
 
 ``--scale`` times the area-preserving map alone on the three scan-size meshes instead:
 
@@ -23,14 +24,16 @@ areas, as a Markdown table.
 * ``blob-7``: the built-in blob at 7 subdivisions (``stochshape.shapes.blob(7)``), an icosphere
   of 163 842 vertices with a smooth radial bump field.
 
-``--conformal-weights 0,0.1,0.3`` runs the area-preserving map alone once per weight (the
-trade-off table of docs/parameterisations.md).
+``--conformal-weights 0,0.1,0.5`` runs the area-preserving map alone once per weight and prints
+a row per mesh, a cell per weight (the trade-off table of docs/parameterisations.md).
+``--scale`` prints a row per mesh and map (docs/benchmarks.md). ``--mesh-dir`` names the folder
+of the shared meshes (by default ``../shared/data/meshes`` beside the project).
 
 Run on demand, not part of the test suite::
 
     .venv/bin/python benchmarks/bench_area_preserving.py [--repeats 3] [--meshes spot,scorpion] [--json out.json]
     .venv/bin/python benchmarks/bench_area_preserving.py --scale [--repeats 1]
-    .venv/bin/python benchmarks/bench_area_preserving.py --conformal-weights 0,0.1,0.3 --repeats 1
+    .venv/bin/python benchmarks/bench_area_preserving.py --conformal-weights 0,0.1,0.5 --repeats 1
 
 On a shared 2-core machine wall-clock timings are indicative only; CPU time is steadier.
 """
@@ -75,12 +78,12 @@ def closed_holes(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.vstack(vertices), np.vstack(faces)
 
 
-def scale_meshes() -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def scale_meshes(mesh_dir: Path = MESH_DIR) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """The three scan-size meshes of ``--scale`` (see the module's notes)."""
     import trimesh
 
-    bunny = load_mesh(MESH_DIR / "bunny_holes.ply", repair=True)
-    v, f = load_mesh(MESH_DIR / "hand_closed.obj")
+    bunny = load_mesh(mesh_dir / "bunny_holes.ply", repair=True)
+    v, f = load_mesh(mesh_dir / "hand_closed.obj")
     return {"bunny, holes closed": closed_holes(bunny.vertices, bunny.faces),
             "hand_closed x4": trimesh.remesh.subdivide(v, f), "blob-7": blob(7)}
 
@@ -96,6 +99,16 @@ def timed_fit(p, v: np.ndarray, f: np.ndarray):
 
 HEADER = ("| mesh | V | map | flips | mean angle error (deg) | mean abs log area ratio, chord | ... spherical | "
           "wall s | CPU s |\n|---|---:|---|---:|---:|---:|---:|---:|---:|")
+#: The table of the default run (docs/parameterisations.md, "Results"): one row per mesh, the three maps side by side.
+MAPS_HEADER = ("| mesh | V | area-preserving flips | angle | chord | spherical | CPU s | conformal flips | angle | "
+               "chord | CPU s | radial flips | angle | chord |\n"
+               "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+
+
+def weights_header(weights: list[float]) -> str:
+    """The header of the ``--conformal-weights`` table (docs/parameterisations.md, "Area against angles")."""
+    cells = " | ".join(f"w={w:g}: flips, angle, chord, spherical, CPU s" for w in weights)
+    return f"| mesh | V | {cells} |\n|---|---:|{'---|' * len(weights)}"
 
 
 def report(mesh: str, n: int, name: str, smap, wall: float, cpu: float, rows: list) -> None:
@@ -107,52 +120,107 @@ def report(mesh: str, n: int, name: str, smap, wall: float, cpu: float, rows: li
           f"{q.area_log_mean_spherical:.3f} | {wall:.2f} | {cpu:.2f} |", flush=True)
 
 
-def main() -> None:
+def fit_maps(registry: Registry, v: np.ndarray, f: np.ndarray, repeats: int) -> dict:
+    """``{map: (map, wall s, CPU s)}`` of :data:`MAPS` (best CPU time of ``repeats``, interleaved), or
+    ``{map: "ErrorName"}`` where the map refuses the mesh."""
+    maps = {name: registry.create("parameterisation", name) for name in MAPS}
+    best: dict = {}
+    refused: dict = {}
+    for _ in range(repeats):
+        for name, p in maps.items():
+            try:
+                smap, wall, cpu = timed_fit(p, v, f)
+            except MeshError as exc:  # the conformal map refuses the meshes it would fold
+                refused[name] = type(exc).__name__
+                continue
+            if name not in best or cpu < best[name][2]:
+                best[name] = (smap, wall, cpu)
+    return {name: best.get(name, refused.get(name)) for name in MAPS}
+
+
+def maps_row(mesh: str, n: int, fits: dict) -> str:
+    """One row of :data:`MAPS_HEADER` from :func:`fit_maps`."""
+    cells = [mesh, str(n)]
+    for name in MAPS:
+        fit = fits[name]
+        if isinstance(fit, str):
+            cells += [f"refuses (`{fit}`)", "", ""] + ([""] if name == "area-preserving" else []) + \
+                     ([] if name == "radial" else [""])
+            continue
+        q, cpu = fit[0].quality, fit[2]
+        cells += [str(q.n_flipped), f"{q.angle_mean:.2f}", f"{q.area_log_mean:.3f}"]
+        if name == "area-preserving":
+            cells.append(f"{q.area_log_mean_spherical:.3f}")
+        if name != "radial":  # radial projection takes under 0.01 s
+            cells.append(f"{cpu:.2f}")
+    return "| " + " | ".join(cells) + " |"
+
+
+def weights_row(mesh: str, n: int, fits: list) -> str:
+    """One row of :func:`weights_header`: ``fits`` the ``(map, wall s, CPU s)`` of each weight, in order."""
+    cells = [mesh, str(n)]
+    for smap, _, cpu in fits:
+        q = smap.quality
+        cells.append(f"{q.n_flipped}, {q.angle_mean:.1f}, {q.area_log_mean:.3f}, {q.area_log_mean_spherical:.3f}, "
+                     f"{cpu:.1f}")
+    return "| " + " | ".join(cells) + " |"
+
+
+def record(mesh: str, n: int, name: str, fit, rows: list) -> None:
+    """Append one map's figures (or its refusal) to ``rows``, the ``--json`` output."""
+    if isinstance(fit, str):
+        rows.append({"mesh": mesh, "vertices": n, "map": name, "refused": fit})
+        return
+    smap, wall, cpu = fit
+    q = smap.quality
+    rows.append({"mesh": mesh, "vertices": n, "map": name, "flips": q.n_flipped, "bijective": q.bijective,
+                 "angle_mean": q.angle_mean, "area_log_mean": q.area_log_mean,
+                 "area_log_mean_spherical": q.area_log_mean_spherical, "seconds": wall, "cpu_seconds": cpu})
+
+
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--meshes", default=",".join(CLOSED_GENUS0))
+    parser.add_argument("--mesh-dir", type=Path, default=MESH_DIR, help="folder of the shared meshes")
     parser.add_argument("--scale", action="store_true", help="the area-preserving map on the scan-size meshes")
     parser.add_argument("--conformal-weights", help="comma-separated conformal weights of the area-preserving map")
     parser.add_argument("--json", type=Path)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     registry = Registry()
     rows: list = []
-    print(HEADER)
-    if args.scale or args.conformal_weights:
-        weights = [float(w) for w in args.conformal_weights.split(",")] if args.conformal_weights else [None]
-        meshes = scale_meshes() if args.scale else {m: load_mesh(MESH_DIR / f"{m}.obj")
-                                                    for m in args.meshes.split(",")}
-        for mesh, (v, f) in meshes.items():
+    if args.scale:
+        print(HEADER)
+        for mesh, (v, f) in scale_meshes(args.mesh_dir).items():
+            p = registry.create("parameterisation", "area-preserving")
+            best = None
+            for _ in range(args.repeats):
+                smap, wall, cpu = timed_fit(p, v, f)
+                best = (smap, wall, cpu) if best is None or cpu < best[2] else best
+            report(mesh, len(v), "area-preserving", *best, rows)
+    elif args.conformal_weights:
+        weights = [float(w) for w in args.conformal_weights.split(",")]
+        print(weights_header(weights))
+        for mesh in args.meshes.split(","):
+            v, f = load_mesh(args.mesh_dir / f"{mesh}.obj")
+            fits = []
             for w in weights:
-                p = registry.create("parameterisation", "area-preserving",
-                                    **({} if w is None else {"conformal_weight": w}))
-                label = "area-preserving" if w is None else f"area-preserving, conformal_weight {w:g}"
+                p = registry.create("parameterisation", "area-preserving", conformal_weight=w)
                 best = None
                 for _ in range(args.repeats):
                     smap, wall, cpu = timed_fit(p, v, f)
                     best = (smap, wall, cpu) if best is None or cpu < best[2] else best
-                report(mesh, len(v), label, *best, rows)
+                fits.append(best)
+                record(mesh, len(v), f"area-preserving, conformal_weight {w:g}", best, rows)
+            print(weights_row(mesh, len(v), fits), flush=True)
     else:
-        maps = {name: registry.create("parameterisation", name) for name in MAPS}
+        print(MAPS_HEADER)
         for mesh in args.meshes.split(","):
-            v, f = load_mesh(MESH_DIR / f"{mesh}.obj")
-            best: dict = {}
-            refused: dict = {}
-            for _ in range(args.repeats):
-                for name, p in maps.items():
-                    try:
-                        smap, wall, cpu = timed_fit(p, v, f)
-                    except MeshError as exc:  # the conformal map refuses the meshes it would fold
-                        refused[name] = type(exc).__name__
-                        continue
-                    if name not in best or cpu < best[name][2]:
-                        best[name] = (smap, wall, cpu)
-            for name in MAPS:
-                if name in best:
-                    report(mesh, len(v), name, *best[name], rows)
-                else:
-                    rows.append({"mesh": mesh, "vertices": len(v), "map": name, "refused": refused[name]})
-                    print(f"| {mesh} | {len(v)} | {name} | refuses ({refused[name]}) | | | | | |", flush=True)
+            v, f = load_mesh(args.mesh_dir / f"{mesh}.obj")
+            fits = fit_maps(registry, v, f, args.repeats)
+            for name, fit in fits.items():
+                record(mesh, len(v), name, fit, rows)
+            print(maps_row(mesh, len(v), fits), flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
 

@@ -3,7 +3,8 @@
 For each mesh, :class:`~stochshape_plugins.auto.Auto` with its defaults (``radial``, then
 ``conformal``, then ``area-preserving``, the first that maps the mesh bijectively): the
 map chosen, its folds, the reason it reports, and the wall and CPU seconds of the whole
-choice (every map tried included). ``docs/parameterisations.md`` shows the table. Run::
+choice (every map tried included), as a Markdown table; ``docs/parameterisations.md`` shows
+it as printed. Run::
 
     .venv/bin/python benchmarks/bench_auto.py
 """
@@ -18,6 +19,8 @@ from common import MESH_DIR, table, write_json
 from stochshape import Registry
 from stochshape.meshio import load_mesh
 
+#: The columns of the printed table (docs/parameterisations.md shows it as printed).
+COLUMNS = ["mesh", "V", "map chosen", "folds", "why", "wall s", "CPU s"]
 MESHES = ("spot", "blub", "bunny_closed", "armadillo", "hand_closed", "goathead", "human_man", "scorpion", "stuffedtoy")
 
 
@@ -35,9 +38,9 @@ def main() -> None:
             warnings.simplefilter("ignore")
             smap = registry.create("parameterisation", "auto").fit(mesh)
         rows.append({"mesh": name, "V": mesh.n_vertices, "map chosen": smap.chosen, "folds": smap.folds,
-                     "why": smap.quality.choice, "wall_s": time.perf_counter() - started,
-                     "cpu_s": time.process_time() - cpu})
-    print(table(rows, ["mesh", "V", "map chosen", "folds", "why", "wall_s", "cpu_s"]))
+                     "why": smap.quality.choice, "wall s": time.perf_counter() - started,
+                     "CPU s": time.process_time() - cpu})
+    print(table(rows, COLUMNS))
     print(write_json("auto", {"rows": rows}))
 
 
