@@ -87,44 +87,72 @@ def curves(rows: np.ndarray, dist: np.ndarray, sources: np.ndarray) -> np.ndarra
     return out
 
 
-def main() -> None:
+LABELS = ("manifold-harmonics", *(f"SH, {m}" for m in MAPS))
+AT = 0.2  #: the distance (in diagonals) of the printed table
+
+
+def models(degree: int) -> dict[str, tuple[dict, str]]:
+    """``{label: (basis config, parameterisation)}`` of the four laws compared, all with ``(degree + 1)^2`` elements."""
+    out = {"manifold-harmonics": ({"name": "manifold-harmonics", "n_modes": (degree + 1) ** 2}, "intrinsic")}
+    return out | {f"SH, {m}": ({"name": "spherical-harmonics", "max_degree": degree}, m) for m in MAPS}
+
+
+def mesh_curves(mesh, degree: int, n_sources: int, labels=LABELS) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The geodesic distances from the mesh's sources and ``{label: curves(...)}`` of each law that maps the mesh."""
+    v, f = mesh.vertices, mesh.faces
+    sources = np.random.default_rng(0).choice(len(v), size=min(n_sources, len(v)), replace=False)
+    dist = geodesic_distances(v, f, sources) / mesh.diagonal
+    out = {}
+    for label, (basis, param) in models(degree).items():
+        if label not in labels:
+            continue
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                rows = vertex_rows(simulator(basis, param), v, f)
+        except StochShapeError as exc:
+            print(f"{len(v)} vertices, {label}: left out ({exc})")
+            continue
+        out[label] = curves(rows, dist, sources)
+    return dist, out
+
+
+def at_distance(c: np.ndarray) -> str:
+    """``median (5-95 %)`` of a law's correlation in the bin of :data:`AT`, as the table prints it."""
+    b = np.searchsorted(0.5 * (BINS[1:] + BINS[:-1]), AT)
+    return f"{c[1, b]:.3f} ({c[0, b]:.2f}-{c[2, b]:.2f})"
+
+
+def table_row(name: str, laws: dict[str, np.ndarray]) -> str:
+    """One row of the printed table (docs/model.md): the mesh, then each law's :func:`at_distance`, "-" if left out."""
+    return "| " + " | ".join([name.removesuffix(".obj"), *(at_distance(laws[lb]) if lb in laws else "-"
+                                                          for lb in LABELS)]) + " |"
+
+
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("docs/figures/correlation_distance.png"))
     parser.add_argument("--meshes", default="spot.obj,goathead.obj,bunny_closed.obj,hand_closed.obj")
     parser.add_argument("--degree", type=int, default=15)
     parser.add_argument("--sources", type=int, default=24)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     names = [n for n in args.meshes.split(",") if (MESH_DIR / n).is_file()]
-    K = (args.degree + 1) ** 2
     fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6), squeeze=False, sharey=True)
     centres = 0.5 * (BINS[1:] + BINS[:-1])
-    summary = []
+    rows = []
     for ax, name in zip(axes[0], names):
         mesh = load_mesh(MESH_DIR / name)
-        v, f = mesh.vertices, mesh.faces
-        sources = np.random.default_rng(0).choice(len(v), size=min(args.sources, len(v)), replace=False)
-        dist = geodesic_distances(v, f, sources) / mesh.diagonal
-        models = {"manifold-harmonics": ({"name": "manifold-harmonics", "n_modes": K}, "intrinsic")}
-        models |= {f"SH, {m}": ({"name": "spherical-harmonics", "max_degree": args.degree}, m) for m in MAPS}
-        for label, (basis, param) in models.items():
-            try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    rows = vertex_rows(simulator(basis, param), v, f)
-            except StochShapeError as exc:
-                print(f"{name}, {label}: left out ({exc})")
-                continue
-            c = curves(rows, dist, sources)
+        _, laws = mesh_curves(mesh, args.degree, args.sources)
+        for label, c in laws.items():
             line, = ax.plot(centres, c[1], label=label, lw=2 if label == "manifold-harmonics" else 1.2)
             ax.fill_between(centres, c[0], c[2], color=line.get_color(), alpha=0.12)
-            at = np.searchsorted(centres, 0.2)
-            summary.append((name, label, float(c[1, at]), float(c[0, at]), float(c[2, at])))
-        ax.set_title(f"{name} ({len(v)} vertices)")
+        rows.append(table_row(name, laws))
+        ax.set_title(f"{name} ({len(mesh.vertices)} vertices)")
         ax.set_xlabel("geodesic distance / bounding-box diagonal")
         ax.axhline(0.0, color="0.7", lw=0.8)
     axes[0, 0].set_ylabel("displacement correlation")
@@ -133,10 +161,10 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=110)
     print(f"wrote {args.out}")
-    print("| mesh | basis | median at 0.2 | 5-95 % |")
-    print("|---|---|---|---|")
-    for name, label, med, lo, hi in summary:
-        print(f"| {name} | {label} | {med:.3f} | {lo:.2f}-{hi:.2f} |")
+    print(f"Correlation at a distance of {AT:g} diagonals, median (5-95 %):")
+    print("| mesh | " + " | ".join(LABELS) + " |")
+    print("|---|" + "---|" * len(LABELS))
+    print("\n".join(rows))
 
 
 if __name__ == "__main__":
