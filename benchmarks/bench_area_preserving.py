@@ -26,14 +26,18 @@ chord-triangle and (area-preserving) spherical, solid-angle, areas, and CPU seco
 
 ``--conformal-weights 0,0.1,0.5`` runs the area-preserving map alone once per weight and prints
 a row per mesh, a cell per weight (the trade-off table of docs/parameterisations.md).
-``--scale`` prints a row per mesh and map (docs/benchmarks.md). ``--mesh-dir`` names the folder
-of the shared meshes (by default ``../shared/data/meshes`` beside the project).
+``--scale`` prints a row per mesh and map (docs/benchmarks.md). ``--cycles`` prints, per mesh, how
+many correction cycles the area-preserving map's finest level ran and the mean ``|log area
+ratio|`` it started them at (from the stages the map names, :mod:`stochshape.progress`).
+``--meshes`` takes names of shared meshes and built-in shapes (``builtin:blob``); ``--mesh-dir``
+names the folder of the shared meshes (by default ``../shared/data/meshes`` beside the project).
 
 Run on demand, not part of the test suite::
 
     .venv/bin/python benchmarks/bench_area_preserving.py [--repeats 3] [--meshes spot,scorpion] [--json out.json]
     .venv/bin/python benchmarks/bench_area_preserving.py --scale [--repeats 1]
     .venv/bin/python benchmarks/bench_area_preserving.py --conformal-weights 0,0.1,0.5 --repeats 1
+    .venv/bin/python benchmarks/bench_area_preserving.py --cycles
 
 On a shared 2-core machine wall-clock timings are indicative only; CPU time is steadier.
 """
@@ -41,7 +45,10 @@ On a shared 2-core machine wall-clock timings are indicative only; CPU time is s
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
+import re
 import time
 import warnings
 from pathlib import Path
@@ -50,7 +57,8 @@ import numpy as np
 
 from stochshape import Registry
 from stochshape.errors import MeshError
-from stochshape.meshio import load_mesh
+from stochshape.meshio import BUILTIN_PREFIX, load_mesh, load_shape
+from stochshape.progress import reporting
 from stochshape.shapes import blob
 
 MESH_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"
@@ -86,6 +94,11 @@ def scale_meshes(mesh_dir: Path = MESH_DIR) -> dict[str, tuple[np.ndarray, np.nd
     v, f = load_mesh(mesh_dir / "hand_closed.obj")
     return {"bunny, holes closed": closed_holes(bunny.vertices, bunny.faces),
             "hand_closed x4": trimesh.remesh.subdivide(v, f), "blob-7": blob(7)}
+
+
+def load(name: str, mesh_dir: Path = MESH_DIR):
+    """A mesh of ``--meshes``: ``NAME`` is ``NAME.obj`` of the shared folder, ``builtin:NAME`` a built-in shape."""
+    return load_shape(name) if name.startswith(BUILTIN_PREFIX) else load_mesh(mesh_dir / f"{name}.obj")
 
 
 def timed_fit(p, v: np.ndarray, f: np.ndarray):
@@ -178,6 +191,24 @@ def record(mesh: str, n: int, name: str, fit, rows: list) -> None:
                  "area_log_mean_spherical": q.area_log_mean_spherical, "seconds": wall, "cpu_seconds": cpu})
 
 
+CYCLES_HEADER = ("| mesh | V | finest-level cycles | mean abs log area ratio at the first cycle |\n"
+                 "|---|---:|---:|---:|")
+
+
+def finest_level(p, v: np.ndarray, f: np.ndarray) -> tuple[int, float | None]:
+    """The finest level's correction cycles of the map and the mean ``|log area ratio|`` it started them at.
+
+    Read from the stages the map names as it goes (:func:`stochshape.progress.stage`, ``correcting
+    areas, cycle N (mean |log area ratio| X, ...)``); ``(0, None)`` if it needed none.
+    """
+    text = io.StringIO()
+    with warnings.catch_warnings(), contextlib.redirect_stderr(text), reporting(True):
+        warnings.simplefilter("ignore")
+        p.fit(v, f)
+    cycles = re.findall(r"correcting areas, cycle (\d+) \(mean \|log area ratio\| ([\d.]+)", text.getvalue())
+    return (int(cycles[-1][0]), float(cycles[0][1])) if cycles else (0, None)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=3)
@@ -185,6 +216,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--mesh-dir", type=Path, default=MESH_DIR, help="folder of the shared meshes")
     parser.add_argument("--scale", action="store_true", help="the area-preserving map on the scan-size meshes")
     parser.add_argument("--conformal-weights", help="comma-separated conformal weights of the area-preserving map")
+    parser.add_argument("--cycles", action="store_true",
+                        help="the area-preserving map's finest-level cycles and where they started")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args(argv)
     registry = Registry()
@@ -198,11 +231,18 @@ def main(argv: list[str] | None = None) -> None:
                 smap, wall, cpu = timed_fit(p, v, f)
                 best = (smap, wall, cpu) if best is None or cpu < best[2] else best
             report(mesh, len(v), "area-preserving", *best, rows)
+    elif args.cycles:
+        print(CYCLES_HEADER)
+        for mesh in args.meshes.split(","):
+            v, f = load(mesh, args.mesh_dir)
+            n, start = finest_level(registry.create("parameterisation", "area-preserving"), v, f)
+            rows.append({"mesh": mesh, "vertices": len(v), "cycles": n, "start": start})
+            print(f"| {mesh} | {len(v)} | {n} | {'-' if start is None else f'{start:.3f}'} |", flush=True)
     elif args.conformal_weights:
         weights = [float(w) for w in args.conformal_weights.split(",")]
         print(weights_header(weights))
         for mesh in args.meshes.split(","):
-            v, f = load_mesh(args.mesh_dir / f"{mesh}.obj")
+            v, f = load(mesh, args.mesh_dir)
             fits = []
             for w in weights:
                 p = registry.create("parameterisation", "area-preserving", conformal_weight=w)
@@ -216,7 +256,7 @@ def main(argv: list[str] | None = None) -> None:
     else:
         print(MAPS_HEADER)
         for mesh in args.meshes.split(","):
-            v, f = load_mesh(args.mesh_dir / f"{mesh}.obj")
+            v, f = load(mesh, args.mesh_dir)
             fits = fit_maps(registry, v, f, args.repeats)
             for name, fit in fits.items():
                 record(mesh, len(v), name, fit, rows)

@@ -148,6 +148,37 @@ def test_a_row_of_the_conformal_weight_table_is_today_s(mesh):
             assert close(x, float(y), AREA), (w, old, new)
 
 
+@pytest.mark.slow  # the area-preserving map of the goat's head: about 2 s
+def test_a_row_of_the_finest_level_table_is_today_s(mesh):
+    bench = script("benchmarks/bench_area_preserving.py")
+    text = section(*RESULTS)
+    assert names_command(text, "python benchmarks/bench_area_preserving.py --cycles")
+    assert header_of(text, "| mesh | V | finest-level cycles") == bench.CYCLES_HEADER
+    _, n, cycles, start = table(text, "| mesh | V | finest-level cycles")["goathead"]
+    v, f = mesh("goathead.obj")
+    today, first = bench.finest_level(Registry().create("parameterisation", "area-preserving"), v, f)
+    assert n == str(len(v)) and first is not None
+    assert abs(int(cycles) - today) <= 1 and close(start, first, AREA), (cycles, start, today, first)
+
+
+@pytest.mark.slow  # two area-preserving maps of the built-in blob: about 3 s
+def test_the_blob_s_angles_are_today_s():
+    """The built-in blob's mean angle error at conformal_weight 0 and 0.1, as the Results prose quotes them."""
+    bench = script("benchmarks/bench_area_preserving.py")
+    text = re.sub(r"\s+", " ", section(*RESULTS))
+    assert ("`python benchmarks/bench_area_preserving.py --meshes builtin:blob --conformal-weights 0,0.1 "
+            "--repeats 1`") in text
+    v, f = bench.load("builtin:blob")
+    registry = Registry()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        maps = [registry.create("parameterisation", "area-preserving", conformal_weight=w) for w in (0.0, 0.1)]
+        angles = [p.fit(v, f).quality.angle_mean for p in maps]
+    stated = re.search(rf"built-in blob of {len(v)} vertices: ([\d.]+) against ([\d.]+)", text)
+    assert stated, "the Results prose quotes the blob's angles"
+    assert all(close(x, y, ANGLE) for x, y in zip(stated.groups(), angles, strict=True)), (stated.groups(), angles)
+
+
 # -- docs/parameterisations.md: auto and the default run ---------------------------------------------
 
 
@@ -222,6 +253,14 @@ def test_the_spot_rows_of_the_hard_mesh_table_are_today_s(mesh):
             assert a.startswith("refuses") == b.startswith("refuses"), (old, new)
             for x, y in zip(number.findall(a), number.findall(b), strict=True):
                 assert close(x, float(y), AREA), (old, new)
+
+
+def test_the_fold_contrast_names_its_command():
+    """Point 6 of compare.md (4096 harmonics on the armadillo, a minute of CPU): only its command is checked."""
+    text = re.sub(r"\s+", " ", section("compare.md", "Results"))
+    point = text[text.index("6. **The map matters as much as the basis.**"):text.index("7. **Cost.**")]
+    assert "`python benchmarks/bench_hard_meshes.py --folds`" in point
+    assert "--folds" in script("benchmarks/bench_hard_meshes.py").__doc__
 
 
 # -- docs/model.md: displacement correlation against geodesic distance ------------------------------
