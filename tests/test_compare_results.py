@@ -203,3 +203,12 @@ def test_the_pages_that_quote_the_run_quote_its_command_counts_and_time():
     assert f"{measurements} measurements and {skips} skips" in compare
     readme = re.sub(r"\s+", " ", (root / "README.md").read_text())
     assert f"`{command}`" in readme and minutes[1] in readme
+
+
+def test_the_pages_that_quote_the_run_quote_its_cpu_time():
+    """The CPU time the page states for its command is the one docs/compare.md and the README quote."""
+    cpu = re.search(r"(\d+ min(?: \d+ s)?) of CPU", _text().splitlines()[2])
+    assert cpu, "the page says how much CPU time its command took"
+    root = PAGE.parents[1]
+    for page in (root / "docs" / "compare.md", root / "README.md"):
+        assert f"{cpu[1]} of CPU" in re.sub(r"\s+", " ", page.read_text()), page.name
