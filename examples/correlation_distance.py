@@ -111,7 +111,7 @@ def mesh_curves(mesh, degree: int, n_sources: int, labels=LABELS) -> tuple[np.nd
                 warnings.simplefilter("ignore")
                 rows = vertex_rows(simulator(basis, param), v, f)
         except StochShapeError as exc:
-            print(f"{len(v)} vertices, {label}: left out ({exc})")
+            print(f"{Path(mesh.source).name if mesh.source else f'{len(v)} vertices'}, {label}: left out ({exc})")
             continue
         out[label] = curves(rows, dist, sources)
     return dist, out
