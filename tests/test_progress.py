@@ -68,3 +68,17 @@ def test_off_a_terminal_nothing_but_the_result(tmp_path, capsys):
                  "--out", str(tmp_path / "run")]) == 0
     err = capsys.readouterr().err
     assert "\r" not in err and "mapping" not in err
+
+
+@pytest.mark.slow
+def test_a_fit_and_a_reconstruction_on_a_tree_name_their_stages_on_a_terminal(tmp_path):
+    tree = tmp_path / "t.nwk"
+    tree.write_text("((A:0.3,B:0.5):0.2,(C:0.4,D:0.4):0.3);\n")
+    small = ["--set", "basis.max_degree=3", "--no-render", "--quiet"]
+    assert main(["simulate", *small, "--tree", str(tree), "--out", str(tmp_path / "run")]) == 0
+    shown = _on_a_terminal(["fit", str(tmp_path / "run"), "--tree", str(tree), "--process", "brownian",
+                            "--out", str(tmp_path / "fit")], tmp_path)
+    assert "reading the 4 leaves' shapes" in shown and "fitting brownian on the tree of 4 leaves" in shown
+    shown = _on_a_terminal(["reconstruct", str(tmp_path / "run"), "--tree", str(tree), "--no-render",
+                            "--out", str(tmp_path / "rec")], tmp_path)
+    assert "fitting brownian on the tree" in shown and "the posterior of the 3 internal nodes" in shown

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from . import progress as status
 from .errors import InputError, StochShapeError
 from .meshio import load_shape
 from .process import Process, Reference
@@ -273,31 +274,15 @@ def fit_tree_command(args: argparse.Namespace) -> int:
     estimates, standard errors, 95 % intervals, loglik, AIC, BIC, with ``--compare`` the
     ranking of brownian and ou by AIC and BIC, and the plot of the leaves against each model.
     """
-    from .inference.report_tree import TREE_FILES, tree_diagnostics, write_tree_report
-    from .trees import read_tree, tree_law
+    from .inference.report_tree import TREE_FILES, write_tree_report
+    from .trees import read_tree
 
     tree = read_tree(args.tree)
     registry = Registry()
-    data = _leaves(args, tree, registry)
-    base = data.run.config.get("process", {}) if data.run is not None else {}
-    names = [args.process] + ([n for n in ("brownian", "ou") if n != args.process] if args.compare else [])
-    fits, diagnostics = {}, {}
-    levels, frequencies = _levels(data)
-    left_out: dict[str, str] = {}
-    for name in names:
-        ns = argparse.Namespace(**{**vars(args), "process": name})
-        try:
-            fitted, _, x0, root = _fit_one(tree, data, _process(ns, base, registry))
-        except InputError as exc:  # a model of the comparison these leaves cannot take: said, not fatal
-            if name == args.process:
-                raise
-            left_out[name] = str(exc)
-            print(f"stochshape: {name} is left out of the comparison: {exc}", file=sys.stderr)
-            continue
-        fits[name] = fitted
-        law = tree_law(fitted.process, tree, x0, fitted.rate * data.eigenvalues, check=False)
-        diagnostics[name] = tree_diagnostics(law, data.coefficients, data.eigenvalues, root=root,
-                                             levels=levels, frequencies=frequencies)
+    with status.reporting(status.wanted(args)):
+        status.stage(f"reading the {len(tree.leaves)} leaves' shapes from {args.run}")
+        data = _leaves(args, tree, registry)
+        fits, diagnostics, left_out = _fit_models(args, tree, data, registry)
     result = fits[args.process]
     with RunFolder(args.out, overwrite=args.overwrite, command="fit", inputs=_read(args)) as folder:
         extra = {"tree": tree.to_newick(), "leaves": str(args.run), "n_leaves": len(tree.leaves)}
@@ -311,6 +296,34 @@ def fit_tree_command(args: argparse.Namespace) -> int:
         print(_ranking(fits))
     print(f"wrote {', '.join(TREE_FILES.values())} to {args.out}")
     return 0
+
+
+def _fit_models(args: argparse.Namespace, tree, data: _Leaves, registry: Registry):
+    """``(fits, diagnostics, left out)`` of ``args.process`` and, with ``--compare``, of the others on the tree."""
+    from .inference.report_tree import tree_diagnostics
+    from .trees import tree_law
+
+    base = data.run.config.get("process", {}) if data.run is not None else {}
+    names = [args.process] + ([n for n in ("brownian", "ou") if n != args.process] if args.compare else [])
+    fits, diagnostics = {}, {}
+    levels, frequencies = _levels(data)
+    left_out: dict[str, str] = {}
+    for name in names:
+        status.stage(f"fitting {name} on the tree of {len(tree.leaves)} leaves by maximum likelihood")
+        ns = argparse.Namespace(**{**vars(args), "process": name})
+        try:
+            fitted, _, x0, root = _fit_one(tree, data, _process(ns, base, registry))
+        except InputError as exc:  # a model of the comparison these leaves cannot take: said, not fatal
+            if name == args.process:
+                raise
+            left_out[name] = str(exc)
+            print(f"stochshape: {name} is left out of the comparison: {exc}", file=sys.stderr)
+            continue
+        fits[name] = fitted
+        law = tree_law(fitted.process, tree, x0, fitted.rate * data.eigenvalues, check=False)
+        diagnostics[name] = tree_diagnostics(law, data.coefficients, data.eigenvalues, root=root,
+                                             levels=levels, frequencies=frequencies)
+    return fits, diagnostics, left_out
 
 
 def _levels(data: _Leaves) -> tuple[np.ndarray, np.ndarray]:
@@ -341,19 +354,23 @@ def reconstruct_command(args: argparse.Namespace) -> int:
 
     tree = read_tree(args.tree)
     registry = Registry()
-    data = _leaves(args, tree, registry)
-    base = data.run.config.get("process", {}) if data.run is not None else {}
-    process = _process(args, base, registry)
-    given = any(s.startswith("process.") for s in getattr(args, "settings", None) or [])
-    if given:
-        bound = process.bind(data.reference)
-        x0 = data.root_x0 if data.root_x0 is not None else data.reference.start
-        root, rate, fitted = ("law" if data.root_x0 is not None else "flat"), 1.0, None
-    else:
-        fitted, _, x0, root = _fit_one(tree, data, process)
-        bound, rate = fitted.process, fitted.rate
-    law = tree_law(bound, tree, x0, rate * data.eigenvalues)
-    rec = reconstruct(law, data.coefficients, root=root)
+    with status.reporting(status.wanted(args)):
+        status.stage(f"reading the {len(tree.leaves)} leaves' shapes from {args.run}")
+        data = _leaves(args, tree, registry)
+        base = data.run.config.get("process", {}) if data.run is not None else {}
+        process = _process(args, base, registry)
+        given = any(s.startswith("process.") for s in getattr(args, "settings", None) or [])
+        if given:
+            bound = process.bind(data.reference)
+            x0 = data.root_x0 if data.root_x0 is not None else data.reference.start
+            root, rate, fitted = ("law" if data.root_x0 is not None else "flat"), 1.0, None
+        else:
+            status.stage(f"fitting {process.name} on the tree of {len(tree.leaves)} leaves by maximum likelihood")
+            fitted, _, x0, root = _fit_one(tree, data, process)
+            bound, rate = fitted.process, fitted.rate
+        status.stage(f"the posterior of the {len(tree.internal)} internal nodes")
+        law = tree_law(bound, tree, x0, rate * data.eigenvalues)
+        rec = reconstruct(law, data.coefficients, root=root)
     internal = [int(i) for i in tree.internal]
     names = [tree.names[i] for i in internal]
     arrays: dict[str, Any] = {"names": np.array(names), "mean": rec.mean[internal], "sd": rec.sd[internal]}
