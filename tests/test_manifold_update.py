@@ -151,3 +151,28 @@ def test_rebinding_a_bound_basis_starts_from_its_eigenvectors_and_is_determinist
         assert err <= (a.update_bound if a.update_iterations > 0 else 1e-6)
         basis, shape = a, w
     assert shape is not v
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_block_solve_gives_the_numbers_of_column_by_column_solves(monkeypatch, compiled):
+    """SPDFactor's block solve (compiled where numba is) equals qdldl's own solves bit for bit, also refactored."""
+    import scipy.sparse as sp
+
+    from stochshape import speed
+
+    if compiled:
+        pytest.importorskip("numba")
+    else:
+        monkeypatch.setattr(speed, "_block_solve_kernel", lambda: None)
+    v, f = blob(3)
+    L, m = _operator(v, f)
+    factor = speed.SPDFactor(sp.csc_matrix(L + 0.01 * sp.diags(m)))
+    b = np.random.default_rng(5).standard_normal((len(m), 7))
+    for A in (None, sp.csc_matrix(1.5 * L + 0.02 * sp.diags(m))):
+        if A is not None:
+            factor.update(A)  # the same pattern: analysis reused, the factor read afresh
+        block = factor.solve(b)
+        columns = np.column_stack([factor.solve(b[:, j].copy()) for j in range(b.shape[1])])
+        np.testing.assert_array_equal(block, columns)
+        M = sp.csc_matrix(L + 0.01 * sp.diags(m)) if A is None else A
+        assert np.abs(M @ block - b).max() <= 1e-10 * np.abs(b).max()
