@@ -106,6 +106,33 @@ def _write_pvd(path: Path, entries: list[tuple[float, str]]) -> None:
         tmp.write_text(text)
 
 
+def _check_format(fmt: str) -> None:
+    if fmt not in FORMATS:
+        raise InputError(f"export format must be one of {', '.join(FORMATS)}; got {fmt!r}")
+
+
+def _new_folder(out: Path, names: Sequence[str]) -> None:
+    """Make ``out``, refusing in one line if any of the export's files ``names`` is there already."""
+    there = [name for name in names if os.path.lexists(out / name)]
+    if there:
+        raise InputError(
+            f"{str(out)!r} already holds {', '.join(there[:3])}{' ...' if len(there) > 3 else ''}, which the export "
+            "would replace; export into a new folder (stochshape export --out replaces only an earlier export)"
+        )
+    out.mkdir(parents=True, exist_ok=True)
+
+
+def _write_mesh(fmt: str, path: Path, vertices: np.ndarray, faces: np.ndarray, vtk_time: float, *,
+                time: float | None = None, comments: Sequence[str] = ()) -> None:
+    """One mesh file of an export: PLY or OBJ (with ``time`` and ``comments``), or VTU (at ``vtk_time``)."""
+    if fmt == "ply":
+        write_ply(path, vertices, faces, time=time, comments=comments)
+    elif fmt == "obj":
+        write_obj(path, vertices, faces, time=time, comments=comments)
+    else:
+        _write_vtu(path, vertices, faces, vtk_time)
+
+
 def export_run(
     run,
     folder: str | os.PathLike,
@@ -131,29 +158,16 @@ def export_run(
     """
     if tree_nodes(run) is not None:
         return export_nodes(run, folder, fmt, path=path, progress=progress)
-    if fmt not in FORMATS:
-        raise InputError(f"export format must be one of {', '.join(FORMATS)}; got {fmt!r}")
+    _check_format(fmt)
     out = Path(folder)
     ext = "vtu" if fmt == "vtk" else fmt
     names = [f"frame_{i:04d}.{ext}" for i in range(len(run.times))] + ["frames.csv"] + (["series.pvd"] * (fmt == "vtk"))
-    there = [name for name in names if os.path.lexists(out / name)]
-    if there:
-        raise InputError(
-            f"{str(out)!r} already holds {', '.join(there[:3])}{' ...' if len(there) > 3 else ''}, which the export "
-            "would replace; export into a new folder (stochshape export --out replaces only an earlier export)"
-        )
-    out.mkdir(parents=True, exist_ok=True)
+    _new_folder(out, names)
     faces = run.faces
     written, rows = [], ["frame,time,file"]
     for i, t in enumerate(run.times.tolist()):
         name = f"frame_{i:04d}.{ext}"
-        vertices = run.frame(i, path)
-        if fmt == "ply":
-            write_ply(out / name, vertices, faces, time=t)
-        elif fmt == "obj":
-            write_obj(out / name, vertices, faces, time=t)
-        else:
-            _write_vtu(out / name, vertices, faces, t)
+        _write_mesh(fmt, out / name, run.frame(i, path), faces, t, time=t)
         written.append(out / name)
         rows.append(f"{i},{t!r},{name}")
         if progress is not None:
@@ -243,8 +257,7 @@ def export_nodes(
     names = tree_nodes(run)
     if names is None:
         raise InputError(f"the run in {str(run.folder)!r} is not along a tree; export its frames with export_run")
-    if fmt not in FORMATS:
-        raise InputError(f"export format must be one of {', '.join(FORMATS)}; got {fmt!r}")
+    _check_format(fmt)
     from .trees import read_tree
 
     tree = read_tree(str(run._group.attrs["tree"]))
@@ -255,26 +268,14 @@ def export_nodes(
         )
     out = Path(folder)
     files = node_file_names(names, "vtu" if fmt == "vtk" else fmt)
-    there = [name for name in [*files, NODES_INDEX] if os.path.lexists(out / name)]
-    if there:
-        raise InputError(
-            f"{str(out)!r} already holds {', '.join(there[:3])}{' ...' if len(there) > 3 else ''}, which the export "
-            "would replace; export into a new folder (stochshape export --out replaces only an earlier export)"
-        )
-    out.mkdir(parents=True, exist_ok=True)
+    _new_folder(out, [*files, NODES_INDEX])
     faces = run.faces
     depth = tree.depth
     leaf = {int(i) for i in tree.leaves}
     written, rows = [], ["node,parent,depth,leaf,file"]
     for i, (name, file) in enumerate(zip(names, files)):
-        vertices = run.frame(i, path)
         notes = [f"node {name}", f"depth {float(depth[i])!r}"]
-        if fmt == "ply":
-            write_ply(out / file, vertices, faces, comments=notes)
-        elif fmt == "obj":
-            write_obj(out / file, vertices, faces, comments=notes)
-        else:
-            _write_vtu(out / file, vertices, faces, float(depth[i]))
+        _write_mesh(fmt, out / file, run.frame(i, path), faces, float(depth[i]), comments=notes)
         written.append(out / file)
         parent = "" if tree.parent[i] < 0 else names[int(tree.parent[i])]
         rows.append(",".join([_csv_field(name), _csv_field(parent), repr(float(depth[i])), str(int(i in leaf)),

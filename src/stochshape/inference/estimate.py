@@ -989,6 +989,32 @@ def _fitted_config(setup: _Setup, params: Mapping[str, float], process_values: M
     return {"process": fitted.to_config(), "covariance": setup.family.config(cov_values)}
 
 
+def by_level(levels: Any, frequency: Any, empirical: Any, fitted: Any) -> dict[str, list]:
+    """A fit's per-level check (what :func:`level_table` shows): the coefficients' means at each basis level.
+
+    Parameters
+    ----------
+    levels, frequency, empirical, fitted : ``(K,)`` per coefficient: its level, its frequency,
+        the measured and the fitted mean square.
+
+    Returns
+    -------
+    dict of equal-length lists ``level``, ``frequency``, ``count``, ``empirical``, ``fitted``,
+    one entry per level, increasing.
+    """
+    lv = np.asarray(levels)
+    freq, emp, fit = (np.asarray(x, dtype=np.float64) for x in (frequency, empirical, fitted))
+    out: dict[str, list] = {"level": [], "frequency": [], "count": [], "empirical": [], "fitted": []}
+    for level in np.unique(lv):
+        sel = lv == level
+        out["level"].append(int(level))
+        out["frequency"].append(float(freq[sel].mean()))
+        out["count"].append(int(sel.sum()))
+        out["empirical"].append(float(emp[sel].mean()))
+        out["fitted"].append(float(fit[sel].mean()))
+    return out
+
+
 def _diagnostics(
     setup: _Setup, process_values: Mapping[str, float], eigenvalues: np.ndarray, stats: PathStatistics
 ) -> dict[str, Any]:
@@ -1005,14 +1031,7 @@ def _diagnostics(
     fitted = lam * float(np.mean(var / dt))
     if mean is not None:
         fitted = fitted + np.einsum("ptkc,t->k", mean * mean, 1.0 / dt) / (3 * obs.n_paths * obs.n_steps)
-    out: dict[str, Any] = {"level": [], "frequency": [], "count": [], "empirical": [], "fitted": []}
-    for level in np.unique(levels):
-        sel = levels == level
-        out["level"].append(int(level))
-        out["frequency"].append(float(freq[sel].mean()))
-        out["count"].append(int(sel.sum()))
-        out["empirical"].append(float(ms[sel].mean()))
-        out["fitted"].append(float(fitted[sel].mean()))
+    out: dict[str, Any] = by_level(levels, freq, ms, fitted)
     # lag-1 correlation of the increments, every coefficient weighted by 1 / (a lambda_k)
     w = np.where(active, 1.0 / np.where(active, lam, 1.0), 0.0)
     cross = float(np.einsum("ptkc,ptkc,k->", d[:, :-1], d[:, 1:], w))

@@ -36,6 +36,7 @@ import numpy as np
 from ..atomic import atomic_path
 from ..resources import optional_package
 from ..trees import TreeFit, TreeLaw
+from .estimate import by_level
 from .report import _num, level_table
 
 __all__ = ["TREE_FILES", "PAIR_LEAVES", "tree_diagnostics", "tree_comparison", "markdown_tree_report",
@@ -150,14 +151,7 @@ def tree_diagnostics(
         fit = np.mean(var, axis=0) + np.mean(mu * mu, axis=(0, 2))
     else:
         fit = np.mean(var - 2 * centre[0], axis=0) + centre[1] + np.mean(mu * mu, axis=(0, 2))
-    out: dict[str, Any] = {"level": [], "frequency": [], "count": [], "empirical": [], "fitted": []}
-    for level in np.unique(lv):
-        sel = lv == level
-        out["level"].append(int(level))
-        out["frequency"].append(float(freq[sel].mean()))
-        out["count"].append(int(sel.sum()))
-        out["empirical"].append(float(emp[sel].mean()))
-        out["fitted"].append(float(fit[sel].mean()))
+    out: dict[str, Any] = by_level(lv, freq, emp, fit)
     active = lam > 0
     w = np.where(active, 1.0 / np.where(active, lam, 1.0), 0.0)
     n = 3.0 * max(int(active.sum()), 1)
