@@ -14,8 +14,9 @@ from stochshape.quality import map_quality
 from stochshape.shapes import blob, ellipsoid, sphere, torus
 from stochshape.testing.data import holed_sphere, rigid_motion
 from stochshape_plugins.area_preserving import AreaPreserving, area_preserving_map
-from stochshape_plugins.area_preserving.energy import MIN_DET, Energy, corner_terms, reference_cotangents
+from stochshape_plugins.area_preserving.energy import MIN_DET, EdgeTerms, Energy, corner_terms, reference_cotangents
 from stochshape_plugins.area_preserving.hierarchy import build_hierarchy
+from stochshape_plugins.area_preserving.local import Stars
 from stochshape_plugins.area_preserving.pipeline import verify_embedding
 from stochshape_plugins.area_preserving.topology import adjacency, greedy_colouring
 
@@ -220,6 +221,49 @@ def test_energy_is_infinite_for_reversed_triangles_and_zero_at_the_target():
     assert abs(exact[0]) < 1e-6  # right area, right shape: only O(size^2) curvature effects remain
     reversed_ = corner_terms(p, b, a, tau, np.ones(1), energy, cot)
     assert reversed_.det[0] < -MIN_DET and np.isinf(reversed_.energy[0])
+
+
+@pytest.mark.parametrize("kind", ["flat", "solid"])
+def test_corner_terms_are_the_same_numbers_with_kept_edges_and_beside_invalid_triangles(kind):
+    """Edge terms computed once, and a batch holding a reversed triangle, change no valid triangle's numbers."""
+    rng = np.random.default_rng(4)
+    unit = lambda x: x / np.linalg.norm(x, axis=-1, keepdims=True)  # noqa: E731
+    m = 12
+    centre = unit(rng.standard_normal(3))
+    p, a, b = (unit(centre + 0.3 * rng.standard_normal((m, 3))) for _ in range(3))
+    swap = np.einsum("ij,ij->i", p, np.cross(a, b)) < 0
+    a[swap], b[swap] = b[swap].copy(), a[swap].copy()
+    tau, w, cot = np.full(m, 0.05), rng.random(m) + 0.5, rng.random((m, 3)) + 0.2
+    energy = Energy(targets=tau, kind=kind, guard=0.7, conformal=0.1, cot=cot)
+    plain = corner_terms(p, a, b, tau, w, energy, cot, gradient=True)
+    kept = corner_terms(p, a, b, tau, w, energy, cot, gradient=True, edges=EdgeTerms.of(a, b, cot))
+    a2, b2 = a.copy(), b.copy()
+    a2[3], b2[3] = b[3], a[3]  # one reversed triangle: the batch takes the masked path
+    mixed = corner_terms(p, a2, b2, tau, w, energy, cot, gradient=True)
+    valid = np.arange(m) != 3
+    assert np.isfinite(plain.energy).all() and np.isinf(mixed.energy[3]) and not mixed.grad[3].any()
+    for other, rows in ((kept, slice(None)), (mixed, valid)):
+        np.testing.assert_array_equal(other.energy[rows], plain.energy[rows])
+        np.testing.assert_array_equal(other.grad[rows], plain.grad[rows])
+        for (c1, v1), (c2, v2) in zip(other.hess, plain.hess):
+            np.testing.assert_array_equal(c1[rows], c2[rows])
+            np.testing.assert_array_equal(v1[rows], v2[rows])
+        np.testing.assert_array_equal(np.broadcast_to(other.iso, (m,))[rows], np.broadcast_to(plain.iso, (m,))[rows])
+
+
+def test_a_level_numbered_on_its_own_is_coloured_as_within_the_whole_mesh():
+    """Stars.of with ``ids`` colours a coarse level's own numbering exactly as the input's numbering would."""
+    v, f = blob(subdivisions=3)
+    rnd = build_hierarchy(v, f, vertex_areas(v, f)).rounds[5]
+    ids = np.unique(rnd.faces)
+    local = np.searchsorted(ids, rnd.faces)
+    whole = Stars.of(rnd.faces, len(v))
+    part = Stars.of(local, len(ids), ids=ids)
+    assert len(whole.classes) == len(part.classes) > 1
+    for big, small in zip(whole.classes, part.classes):
+        np.testing.assert_array_equal(ids[small], big)
+    other = Stars.of(local, len(ids))  # numbered without ids, the level is coloured otherwise
+    assert [ids[c].tolist() for c in other.classes] != [c.tolist() for c in whole.classes]
 
 
 def test_hierarchy_rounds_are_independent_and_keep_a_closed_genus0_surface():

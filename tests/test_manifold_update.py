@@ -176,3 +176,20 @@ def test_a_block_solve_gives_the_numbers_of_column_by_column_solves(monkeypatch,
         np.testing.assert_array_equal(block, columns)
         M = sp.csc_matrix(L + 0.01 * sp.diags(m)) if A is None else A
         assert np.abs(M @ block - b).max() <= 1e-10 * np.abs(b).max()
+
+
+def test_factorisations_side_by_side_are_those_made_one_after_the_other():
+    """speed.factor_side_by_side (pool threads) gives the factors of SPDFactor and update, bit for bit."""
+    import scipy.sparse as sp
+
+    from stochshape import speed
+
+    v, f = blob(3)
+    L, m = _operator(v, f)
+    A, B = (sp.csc_matrix(L + c * sp.diags(m)) for c in (0.01, 1.0))
+    b = np.random.default_rng(6).standard_normal(len(m))
+    made = speed.factor_side_by_side([A, B])
+    assert [np.array_equal(F.solve(b), speed.SPDFactor(M).solve(b)) for F, M in zip(made, (A, B))] == [True, True]
+    again = speed.factor_side_by_side([B, A], made)  # refactored in place, on the same analyses
+    assert again[0] is made[0] and again[1] is made[1]
+    assert [np.array_equal(F.solve(b), speed.SPDFactor(M).solve(b)) for F, M in zip(again, (B, A))] == [True, True]

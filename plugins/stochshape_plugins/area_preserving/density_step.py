@@ -33,7 +33,7 @@ from __future__ import annotations
 import igl
 import numpy as np
 
-from stochshape.speed import SPDFactor
+from stochshape.speed import factor_side_by_side
 
 from .energy import Energy, cross, measure
 from .local import unit
@@ -84,11 +84,8 @@ def density_step(
         M = igl.massmatrix(points, faces, igl.MASSMATRIX_TYPE_BARYCENTRIC)
         width2 = 2.0 * float(np.median(a))
         heat, poisson = M + (SMOOTHING**2 * width2) * L, L + 1e-8 * M
-        if "heat" in factors:
-            factors["heat"].update(heat)
-            factors["poisson"].update(poisson)
-        else:
-            factors.update(heat=SPDFactor(heat), poisson=SPDFactor(poisson))
+        previous = [factors["heat"], factors["poisson"]] if "heat" in factors else None
+        factors["heat"], factors["poisson"] = factor_side_by_side([heat, poisson], previous)
         factors.update(mass=M, current=True)
     M = factors["mass"]
     rhs = np.bincount(faces.ravel(), weights=np.repeat(rho * a / 3.0, 3), minlength=n)

@@ -51,6 +51,7 @@ __all__ = [
     "reference_cotangents",
     "Energy",
     "CornerTerms",
+    "EdgeTerms",
     "corner_terms",
 ]
 
@@ -175,6 +176,35 @@ class CornerTerms:
     iso: np.ndarray | float = 0.0
 
 
+@dataclass(frozen=True)
+class EdgeTerms:
+    """The parts of :func:`corner_terms` that depend only on the edge ``(a, b)`` opposite ``p``.
+
+    A vertex that moves while its neighbours stay (:mod:`.local`) evaluates its triangles at
+    many points ``p`` with the same ``a`` and ``b``; these are computed once, by the same
+    formulas, so the energies are the same numbers either way.
+
+    Attributes
+    ----------
+    axb : (m, 3) ``a x b``; ab_dot : (m,) ``a . b``; ab : (m, 3) ``b - a``;
+    opposite : (m,) ``cot[:, 0] |b - a|^2``, the conformal term's part of the edge opposite ``p``.
+    """
+
+    axb: np.ndarray
+    ab_dot: np.ndarray
+    ab: np.ndarray
+    opposite: np.ndarray
+
+    @classmethod
+    def of(cls, a: np.ndarray, b: np.ndarray, cot: np.ndarray) -> EdgeTerms:
+        ab = b - a
+        return cls(axb=cross(a, b), ab_dot=_dot(a, b), ab=ab, opposite=cot[:, 0] * _dot(ab, ab))
+
+    def take(self, rows: np.ndarray) -> EdgeTerms:
+        """The terms of the edges ``rows`` (an index or a boolean mask)."""
+        return EdgeTerms(self.axb[rows], self.ab_dot[rows], self.ab[rows], self.opposite[rows])
+
+
 def corner_terms(
     p: np.ndarray,
     a: np.ndarray,
@@ -185,6 +215,7 @@ def corner_terms(
     cot: np.ndarray,
     *,
     gradient: bool = False,
+    edges: EdgeTerms | None = None,
 ) -> CornerTerms:
     """Energy (and, with ``gradient``, its derivatives in ``p``) of triangles ``(p, a, b)``.
 
@@ -194,17 +225,27 @@ def corner_terms(
     tau : (m,) target measures; weight : (m,) weights.
     energy : the kind and the weights of the terms (its per-triangle arrays are not used).
     cot : (m, 3) reference cotangents at ``p``, ``a``, ``b``.
+    edges : ``EdgeTerms.of(a, b, cot)``, if the caller keeps it for repeated calls with these edges.
     """
-    axb = cross(a, b)
+    e_ab = edges if edges is not None else EdgeTerms.of(a, b, cot)
+    axb = e_ab.axb
     det = _dot(p, axb)
     ok = det > MIN_DET
-    safe_det = np.where(ok, det, 1.0)
+    valid = bool(ok.all())  # the usual case: no masking needed
+
+    def masked(x: np.ndarray, fill: float) -> np.ndarray:  # x where the triangle is valid, else fill
+        if valid:
+            return x
+        return np.where(ok if x.ndim == 1 else ok[:, None], x, fill)
+
+    safe_det = masked(det, 1.0)
     pa, pb = a - p, b - p
     n = cross(pa, pb)
     twice = np.sqrt(_dot(n, n))
-    area = np.where(ok, 0.5 * twice, 1.0)
-    den = 1.0 + _dot(p, a) + _dot(a, b) + _dot(b, p)
-    omega = np.where(ok, 2.0 * np.arctan2(det, den), 1.0)
+    area = masked(0.5 * twice, 1.0)
+    den = 1.0 + _dot(p, a) + e_ab.ab_dot + _dot(b, p)
+    omega = masked(2.0 * np.arctan2(det, den), 1.0)
+    safe_twice = masked(twice, 1.0)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         if energy.kind == "solid":
             x1 = omega / tau
@@ -214,18 +255,17 @@ def corner_terms(
         e = chi(x1)
         if energy.kind == "flat":
             e = e + energy.guard * chi(x2)
-        height = np.minimum(safe_det / np.where(ok, twice, 1.0) / HEIGHT_FLOOR, 1.0)
+        height = np.minimum(safe_det / safe_twice / HEIGHT_FLOOR, 1.0)
         e = e + chi(height)
         c = energy.conformal
         if c > 0:
-            ab = b - a
-            mips = (cot[:, 0] * _dot(ab, ab) + cot[:, 1] * _dot(pb, pb) + cot[:, 2] * _dot(pa, pa)) / (4.0 * area)
+            mips = (e_ab.opposite + cot[:, 1] * _dot(pb, pb) + cot[:, 2] * _dot(pa, pa)) / (4.0 * area)
             e = e + c * (mips - 1.0)
-        value = np.where(ok, weight * e, np.inf)
+        value = masked(weight * e, np.inf)
     if not gradient:
         return CornerTerms(value, det)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        la = cross(n / np.where(ok, twice, 1.0)[:, None], b - a) / np.where(ok, twice, 1.0)[:, None]  # grad log A
+        la = cross(n / safe_twice[:, None], e_ab.ab) / safe_twice[:, None]  # grad log A
         lo = ((2.0 / (den * den + det * det))[:, None] * (den[:, None] * axb - det[:, None] * (a + b))) / omega[:, None]
         s1, h1 = 0.5 * (x1 - 1.0 / x1), 0.5 * (x1 + 1.0 / x1)
         if energy.kind == "solid":
@@ -253,8 +293,8 @@ def corner_terms(
             )
             hess.append((cw * mips, la))
             iso = cw * (cot[:, 1] + cot[:, 2]) / (2.0 * area)
-    grad = np.where(ok[:, None], grad, 0.0)
-    hess = [(np.where(ok, hc, 0.0), np.where(ok[:, None], hv, 0.0)) for hc, hv in hess]
+    grad = masked(grad, 0.0)
+    hess = [(masked(hc, 0.0), masked(hv, 0.0)) for hc, hv in hess]
     if c > 0:
-        iso = np.where(ok, iso, 0.0)
+        iso = masked(iso, 0.0)
     return CornerTerms(value, det, grad, hess, iso)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .energy import Energy, corner_terms
+from .energy import EdgeTerms, Energy, corner_terms, cross
 from .topology import adjacency, greedy_colouring, scrambled_order
 
 __all__ = ["Stars", "Rings", "tangent_frames", "unit", "newton_moves", "relax"]
@@ -45,10 +45,12 @@ def unit(x: np.ndarray) -> np.ndarray:
 
 def tangent_frames(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Orthonormal tangent vectors ``(e1, e2)``, each ``(n, 3)``, with ``e1 x e2 = p`` for unit ``p``."""
-    axis = np.zeros_like(p)
-    axis[np.arange(len(p)), np.argmin(np.abs(p), axis=1)] = 1.0
-    e1 = unit(axis - np.einsum("ij,ij->i", axis, p)[:, None] * p)
-    return e1, np.cross(p, e1)
+    rows = np.arange(len(p))
+    k = np.argmin(np.abs(p), axis=1)  # the axis least aligned with p, made orthogonal to it
+    e1 = -p[rows, k][:, None] * p
+    e1[rows, k] += 1.0
+    e1 = unit(e1)
+    return e1, cross(p, e1)
 
 
 @dataclass
@@ -70,8 +72,13 @@ class Stars:
     classes: list[np.ndarray]
 
     @classmethod
-    def of(cls, faces: np.ndarray, n_vertices: int, *, colour: bool = True) -> Stars:
-        """Corner arrays and, with ``colour``, a colouring (:func:`.topology.greedy_colouring`) of a mesh."""
+    def of(cls, faces: np.ndarray, n_vertices: int, *, colour: bool = True, ids: np.ndarray | None = None) -> Stars:
+        """Corner arrays and, with ``colour``, a colouring (:func:`.topology.greedy_colouring`) of a mesh.
+
+        ``ids`` (V,) numbers the vertices in a larger mesh of which this is a part (by default
+        ``0, ..., V - 1``): a vertex's priority in the colouring follows it, so a part is coloured
+        as it would be within the whole.
+        """
         cv = faces.ravel()
         order = np.argsort(cv, kind="stable")
         counts = np.bincount(cv, minlength=n_vertices)
@@ -79,7 +86,8 @@ class Stars:
         classes: list[np.ndarray] = []
         if colour:
             used = counts > 0
-            col = greedy_colouring(adjacency(faces, n_vertices), scrambled_order(n_vertices))
+            priority = scrambled_order(np.arange(n_vertices) if ids is None else ids)
+            col = greedy_colouring(adjacency(faces, n_vertices), priority)
             classes = [np.flatnonzero(used & (col == c)) for c in range(int(col[used].max()) + 1)]
         return cls(faces=faces, indptr=indptr, order=order, classes=[c for c in classes if len(c)])
 
@@ -158,15 +166,21 @@ def newton_moves(
     b = pos[ring.ib]
     t = tau[f]
     n = len(verts)
+    edges = EdgeTerms.of(a, b, cot)  # the neighbours stay while these vertices move
 
     def trial_energy(p0: np.ndarray, d: np.ndarray, step: np.ndarray, sel: np.ndarray) -> np.ndarray:
         """Energies at ``p0 + step d`` (projected onto the sphere) of the vertices ``sel``."""
+        if sel.all():
+            trial = unit(p0 + step[:, None] * d)
+            e = corner_terms(trial[owner], a, b, t, w, energy, cot, edges=edges).energy
+            return np.bincount(owner, weights=e, minlength=n)
         out = np.full(n, np.inf)
         rows = sel[owner]
         trial = unit(p0[sel] + step[sel, None] * d[sel])
         where = np.full(n, -1)
         where[np.flatnonzero(sel)] = np.arange(int(sel.sum()))
-        e = corner_terms(trial[where[owner[rows]]], a[rows], b[rows], t[rows], w[rows], energy, cot[rows]).energy
+        e = corner_terms(trial[where[owner[rows]]], a[rows], b[rows], t[rows], w[rows], energy, cot[rows],
+                         edges=edges.take(rows)).energy
         out[sel] = np.bincount(where[owner[rows]], weights=e, minlength=int(sel.sum()))
         return out
 
@@ -175,7 +189,7 @@ def newton_moves(
         p0 = pos[verts]
         P = p0[owner]
         ring = np.sqrt(np.maximum(np.einsum("ij,ij->i", a - P, a - P), np.einsum("ij,ij->i", b - P, b - P)))
-        terms = corner_terms(P, a, b, t, w, energy, cot, gradient=True)
+        terms = corner_terms(P, a, b, t, w, energy, cot, gradient=True, edges=edges)
         e0 = np.bincount(owner, weights=terms.energy, minlength=n)
         e1, e2 = tangent_frames(p0)
         E1, E2 = e1[owner], e2[owner]

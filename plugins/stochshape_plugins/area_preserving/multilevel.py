@@ -22,7 +22,7 @@ import numpy as np
 from .density_step import density_step, log_ratios
 from .energy import Energy, reference_cotangents
 from .gauss_newton import Assembler, gauss_newton
-from .hierarchy import Hierarchy
+from .hierarchy import Hierarchy, Round
 from .insertion import insert_round, place_tetrahedron
 from .local import Stars, relax
 
@@ -124,27 +124,44 @@ def coarse_to_fine(
         return pos
     last = count = 4
     for j in range(len(rounds) - 1, -1, -1):
-        rnd = rounds[j]
         final = j == 0
-        stage(f"embedding level {len(rounds) - j} of {len(rounds)} ({count + len(rnd.removed)} vertices)")
-        energy = level_energy(areas if final else rnd.targets, rnd.faces, vertices if final else None,
+        stage(f"embedding level {len(rounds) - j} of {len(rounds)} ({count + len(rounds[j].removed)} vertices)")
+        # the level's own vertices, numbered in order: a coarse level's work then scales with its
+        # size, not the input's, and every number is what it would be on the whole array
+        ids, rnd = _own_vertices(rounds[j])
+        level = pos[ids]
+        energy = level_energy(areas if final else rnd.targets, rnd.faces, vertices[ids] if final else None,
                               conformal if final else COARSE_CONFORMAL, final=final)
-        insert_round(pos, rnd, energy, n)
+        insert_round(level, rnd, energy, len(ids))
         count += len(rnd.removed)
+        relaxed = True
         if final:
-            _finish(pos, rnd.faces, energy, iterations, sweeps, tolerance, conformal, stage)
+            _finish(level, rnd.faces, energy, iterations, sweeps, tolerance, conformal, stage, ids)
         elif count >= GROWTH * last or len(rnd.faces) < RELAX_EVERY_BELOW:
             level_sweeps = sweeps
             if len(rnd.faces) < GLOBAL_BELOW:
-                pos[:] = gauss_newton(pos, rnd.faces, energy, iterations=COARSE_ITERATIONS)
+                level[:] = gauss_newton(level, rnd.faces, energy, iterations=COARSE_ITERATIONS)
                 level_sweeps = min(sweeps, GLOBAL_SWEEPS)
-            relax(pos, Stars.of(rnd.faces, n), energy, level_sweeps)
+            relax(level, Stars.of(rnd.faces, len(ids), ids=ids), energy, level_sweeps)
             last = count
         else:
-            continue
-        if callback is not None:
-            callback(j, pos, rnd.faces)
+            relaxed = False
+        pos[ids] = level
+        if relaxed and callback is not None:
+            callback(j, pos, rounds[j].faces)
     return pos
+
+
+def _own_vertices(rnd: Round) -> tuple[np.ndarray, Round]:
+    """The vertices ``ids`` (ascending) of a round's finer mesh, and the round with vertex ``ids[i]`` numbered ``i``."""
+    n = int(rnd.faces.max()) + 1
+    used = np.zeros(n, dtype=bool)
+    used[rnd.faces.ravel()] = True
+    ids = np.flatnonzero(used)
+    local = np.zeros(n, dtype=np.int64)
+    local[ids] = np.arange(len(ids))
+    return ids, Round(faces=local[rnd.faces], targets=rnd.targets, removed=local[rnd.removed],
+                      partner=local[rnd.partner])
 
 
 def _finish(
@@ -156,6 +173,7 @@ def _finish(
     tolerance: float,
     conformal: float,
     stage: Callable[[str], None] = lambda text: None,
+    ids: np.ndarray | None = None,
 ) -> None:
     """The finest level: sweeps, then cycles of global corrections until the areas are close enough.
 
@@ -169,9 +187,10 @@ def _finish(
     ``|log ratio|`` is at most ``tolerance``; when a cycle with Gauss-Newton steps and without
     conformal term gains less than :data:`MIN_GAIN`; when ``iterations`` Gauss-Newton steps have
     been spent, or after :data:`MAX_CYCLES` cycles; ``iterations = 0`` skips them. A last round
-    of sweeps follows unless the areas are already within the tolerance.
+    of sweeps follows unless the areas are already within the tolerance. ``ids`` numbers the
+    level's vertices in the input (:meth:`.local.Stars.of`).
     """
-    stars = Stars.of(faces, len(pos))
+    stars = Stars.of(faces, len(pos), ids=ids)
     relax(pos, stars, energy, max(1, sweeps // 2))
     energy.guard = FINAL_GUARD
     assembler: Assembler | None = None

@@ -33,14 +33,15 @@ def ball_min(values: np.ndarray, closed: sp.csr_matrix) -> np.ndarray:
     return np.minimum.reduceat(values[closed.indices], closed.indptr[:-1])
 
 
-def scrambled_order(n: int) -> np.ndarray:
-    """Distinct priorities ``(n,)`` for :func:`greedy_colouring` that follow no spatial order.
+def scrambled_order(ids: np.ndarray) -> np.ndarray:
+    """Distinct priorities for :func:`greedy_colouring` of the vertices ``ids`` that follow no spatial order.
 
     Vertex indices of a mesh run along its surface, so with the index as priority the rounds of
     :func:`greedy_colouring` advance like a front, one band at a time; scattered priorities (a
-    multiplicative hash of the index, the same on every call) colour in a few rounds.
+    multiplicative hash of the index, the same on every call) colour in a few rounds. A vertex
+    keeps its priority in any submesh that numbers it ``i`` with ``ids[i]`` its index in the mesh.
     """
-    return (np.arange(n, dtype=np.int64) * HASH) % (1 << 32)
+    return (np.asarray(ids, dtype=np.int64) * HASH) % (1 << 32)
 
 
 def greedy_colouring(adj: sp.csr_matrix, order: np.ndarray | None = None) -> np.ndarray:
