@@ -120,15 +120,16 @@ def test_a_bound_that_is_not_met_falls_back_to_the_full_solve(start):
     assert np.abs(update.vectors @ (update.vectors.T * m) - phi_full @ (phi_full.T * m)).max() <= 1e-9
 
 
-def test_an_update_that_is_close_is_accepted_after_one_block_solve(start):
-    """From converged guard vectors (as an update carries them to the next), a tiny deformation: one block solve."""
+def test_an_update_that_is_close_is_accepted_at_its_first_check(start):
+    """From converged guard vectors (as an update carries them to the next), a tiny deformation: accepted at the
+    first check, after the unchecked block solve of the start vectors and one of their Ritz vectors."""
     v, f, _ = start
     L0, m0 = _operator(v, f)
     previous = eigenpairs(L0, m0, K + 8)[1]
     L, m = _operator(_deformed(v, 1e-12), f)
     lam_full, phi_full = eigenpairs(L, m, K)
     update = update_eigenpairs(L, m, K, previous, variances=_bessel)
-    assert update.iterations == 1
+    assert update.iterations == 2
     assert np.abs(update.eigenvalues - lam_full).max() <= 1e-8 * lam_full[-1]
     err = _covariance_error(update.vectors, update.eigenvalues, phi_full, lam_full, m, np.ones_like)
     assert err <= 1e-6  # as between two full solves (measured 2e-8)

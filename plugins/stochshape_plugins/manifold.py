@@ -62,7 +62,7 @@ from stochshape import Basis, MapQuality, MeshError, Parameterisation, Spherical
 from stochshape.errors import InputError, NumericalError
 from stochshape.mesh import Mesh
 from stochshape.meshcheck import check_mesh
-from stochshape.speed import SPDFactor
+from stochshape.speed import SPDFactor, default_threads, run_tasks
 from stochshape.validation import as_points, choice_parameter, int_parameter
 
 #: The mass matrices offered (both diagonal, so the vertices are an exact quadrature).
@@ -151,10 +151,10 @@ class ShiftedFactor:
         self.shape = A.shape
         return self
 
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        """``(L - SHIFT M)^(-1) b`` for a vector or a block of columns."""
+    def solve(self, b: np.ndarray, scale: np.ndarray | None = None) -> np.ndarray:
+        """``(L - SHIFT M)^(-1) (scale b)`` for a vector or a block of columns (``scale``: row weights, say ``m``)."""
         assert self._factor is not None
-        return self._factor.solve(b)
+        return self._factor.solve(b, scale)
 
     def operator(self) -> spla.LinearOperator:
         """The inverse as a :class:`~scipy.sparse.linalg.LinearOperator` (``eigsh``'s ``OPinv``)."""
@@ -231,19 +231,39 @@ def eigenpairs(
     return np.maximum(lam[order], 0.0), _fix_signs(phi[:, order], m)
 
 
+def _side_by_side(*tasks: Callable[[], None]) -> None:
+    """Run the tasks on the pool's threads at once, where the machine has the CPUs (each BLAS call on one thread)."""
+    run_tasks(min(len(tasks), default_threads()), list(tasks))
+
+
 def _rayleigh_ritz(L: sp.spmatrix, m: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """All Ritz pairs of ``L phi = lambda M phi`` in the span of the columns of ``X``, increasing.
 
-    The columns are scaled to unit ``M``-norm and the projected pencil ``(X^T L X, X^T M X)``
-    solved directly (no orthogonalisation of the tall block): the Ritz vectors are
-    ``M``-orthonormal. The columns must be far from dependent (eigenvector approximations
-    and their shift-invert images are).
+    The projected pencil ``(X^T L X, X^T M X)``, scaled to unit diagonal (the columns to unit
+    ``M``-norm), is solved directly (no orthogonalisation of the tall block): the Ritz
+    vectors are ``M``-orthonormal. The columns must be far from dependent (eigenvector
+    approximations and their shift-invert images are). The two projections, and then the
+    two halves of the Ritz vectors' rows, are made side by side on pool threads, a fixed
+    split, so the numbers are the same on any machine.
     """
-    X = X / _m_norms(X, m)
-    H = X.T @ np.asarray(L @ X)
-    G = X.T @ (m[:, None] * X)
-    theta, S = scipy.linalg.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
-    return theta, X @ S
+    parts: dict[str, np.ndarray] = {}
+
+    def stiffness() -> None:
+        parts["H"] = X.T @ np.asarray(L @ X)
+
+    def mass() -> None:
+        parts["G"] = X.T @ (m[:, None] * X)
+
+    _side_by_side(stiffness, mass)
+    H, G = parts["H"], parts["G"]
+    d = 1.0 / np.sqrt(np.diag(G))
+    dd = np.outer(d, d)
+    theta, S = scipy.linalg.eigh(0.5 * (H + H.T) * dd, 0.5 * (G + G.T) * dd)
+    S = d[:, None] * S
+    out = np.empty((len(X), S.shape[1]))
+    half = len(X) // 2
+    _side_by_side(lambda: np.matmul(X[:half], S, out=out[:half]), lambda: np.matmul(X[half:], S, out=out[half:]))
+    return theta, out
 
 
 def _m_norms(X: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -327,7 +347,16 @@ def law_error_bound(
     UpdateBound
     """
     rho = np.einsum("vk,v,vk->k", X, m, Y)
-    tau = _m_norms(Y - X * rho, m)
+    norms: dict[str, np.ndarray] = {}
+
+    def spread() -> None:
+        norms["tau"] = _m_norms(Y - X * rho, m)
+
+    def residual() -> None:
+        norms["s"] = _m_norms(X[:, :k] - Y[:, :k] * (theta[:k] - SHIFT), m)
+
+    _side_by_side(spread, residual)
+    tau = norms["tau"]
     # Kato-Temple: with the next eigenvalue of T below rho_i under rho_{i+1} + tau_{i+1}, the one near rho_i
     # is within tau_i^2 / (rho_i - rho_{i+1} - tau_{i+1}) above it (and within tau_i in any case).
     # Only inside the block: a guard vector that has not converged may bracket an eigenvalue past the next one.
@@ -340,7 +369,7 @@ def law_error_bound(
     lower = np.minimum.accumulate(np.minimum(lower, theta)[::-1])[::-1]
     # The (k+1)-th pair brackets lambda_{k+1} once it has converged (to 1 % in T); before, only theta_k is safe.
     nxt = float(lower[k]) if tau[k] <= NEXT_BRACKET * rho[k] else float(min(lower[k], theta[k - 1]))
-    s = _m_norms(X[:, :k] - Y[:, :k] * (theta[:k] - SHIFT), m)
+    s = norms["s"]
     gap = nxt - theta[:k]
     with np.errstate(divide="ignore", invalid="ignore"):
         sines = np.where(gap > 0, s * (nxt - SHIFT) / gap, 1.0)
@@ -395,15 +424,17 @@ def update_eigenpairs(
 
     For an operator close to one whose eigenvectors are known (the shape a few steps
     earlier). ``L - SHIFT M`` is factorised once. The ``k + p`` start vectors (``previous``,
-    padded with fixed pseudo-random guard vectors) are given the Rayleigh–Ritz step of the
-    generalised problem (scaled to unit ``M``-norm, the projected pencil solved directly);
-    then each iteration makes one block solve ``Y = (L - SHIFT M)^(-1) M X`` and from it the
-    bound :func:`law_error_bound` on the relative error of the step covariance under the
-    Ritz pairs against the exact first ``k`` eigenpairs, weighted by the covariance
+    padded with fixed pseudo-random guard vectors) are mapped by one block solve
+    ``Y = (L - SHIFT M)^(-1) M X``, which is not checked: they are eigenvectors of a shape
+    that has moved since, which the law does not take as they are. Then each iteration gives
+    ``Y`` the Rayleigh–Ritz step of the generalised problem (scaled to unit ``M``-norm, the
+    projected pencil solved directly), makes one block solve of its Ritz vectors, and from
+    it the bound :func:`law_error_bound` on the relative error of the step covariance under
+    the Ritz pairs against the exact first ``k`` eigenpairs, weighted by the covariance
     (``variances``). If the bound is at most ``tolerance`` the Ritz pairs are accepted;
-    otherwise the next subspace is ``Y`` (block shift-invert subspace iteration, then
-    Rayleigh–Ritz). After ``max_iterations`` block solves without acceptance the full
-    shift-invert Lanczos solve (:func:`eigenpairs`) runs on the same factorisation.
+    otherwise the next subspace is the new ``Y`` (block shift-invert subspace iteration).
+    After ``max_iterations`` block solves without acceptance the full shift-invert Lanczos
+    solve (:func:`eigenpairs`) runs on the same factorisation.
 
     Parameters
     ----------
@@ -415,7 +446,7 @@ def update_eigenpairs(
     tolerance : the largest accepted bound on the relative error of the step covariance.
     what : the mesh, for messages.
     guard : the guard vectors ``p`` (default ``max(8, k // 4)``, at most ``V - 1 - k``).
-    max_iterations : the most block solves tried before the full solve.
+    max_iterations : the most block solves (at least 2, the first unchecked) before the full solve.
     factor : a factorisation of an earlier operator of the same connectivity, refactored
         in place with its analysis reused (made afresh if ``None``).
 
@@ -439,15 +470,15 @@ def update_eigenpairs(
         start = np.hstack([start, extra])
     with threadpool_limits(1):  # results independent of thread counts; threads only contend here
         factor = ShiftedFactor(L, m, what) if factor is None else factor.refactor(L, m, what)
-        theta, X = _rayleigh_ritz(L, m, start)
-        for iteration in range(1, max_iterations + 1):
-            Y = factor.solve(m[:, None] * X)
+        Y = factor.solve(start, m)
+        for iteration in range(2, max(max_iterations, 2) + 1):
+            theta, X = _rayleigh_ritz(L, m, Y)
+            Y = factor.solve(X, m)
             bound = law_error_bound(X, theta, Y, m, k, variances)
             if bound.law <= tolerance:
                 lam = np.maximum(theta[:k], 0.0)
                 # Y is one shift-invert iteration further on: better guard vectors for the next update.
                 return Update(lam, _fix_signs(X[:, :k], m), iteration, bound.law, Y[:, k:], factor)
-            theta, X = _rayleigh_ritz(L, m, Y)
         lam, phi = eigenpairs(L, m, k, v0=X[:, 0], what=what, factor=factor)
     return Update(lam, phi, -1, 0.0, X[:, k:], factor)
 

@@ -249,18 +249,20 @@ class SPDFactor:
             self.__init__(A)
         return self
 
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        """``A^(-1) b`` for ``b`` of shape ``(n,)`` or a block ``(n, k)`` of columns.
+    def solve(self, b: np.ndarray, scale: np.ndarray | None = None) -> np.ndarray:
+        """``A^(-1) (scale b)`` for ``b`` of shape ``(n,)`` or a block ``(n, k)`` of columns.
 
-        A block is solved in one pass over the factor for all its columns where numba is
-        installed (the ``fast`` extra; 0.05 s against 0.29 s for 80 columns of the bunny's
-        operator, whose factor has 1.3 million entries and is read once instead of 80
-        times), with the operations of qdldl's own solve in its order, so the same numbers
-        bit for bit as column by column.
+        ``scale`` (n,) multiplies the rows of ``b`` first (a diagonal matrix, such as a lumped
+        mass; none by default). A block is solved in one pass over the factor for its
+        columns where numba is installed (the ``fast`` extra; 0.05 s against 0.29 s for 80
+        columns of the bunny's operator, whose factor has 1.3 million entries and is read
+        once instead of 80 times), the columns split between two pool threads where the
+        machine has two CPUs, with the operations of qdldl's own solve in its order, so the
+        same numbers bit for bit as column by column, whatever the threads.
         """
         b = np.asarray(b, dtype=np.float64)
         if b.ndim == 1:
-            return self._solver.solve(b)
+            return self._solver.solve(b if scale is None else scale * b)
         kernel = _block_solve_kernel()
         if kernel is not None and b.shape[1] > 1:
             if self._factors is None:
@@ -269,11 +271,18 @@ class SPDFactor:
                 self._factors = (L.indptr.astype(np.int64), L.indices.astype(np.int64), L.data, 1.0 / d,
                                  np.asarray(order, dtype=np.int64))
             indptr, rows, values, dinv, order = self._factors
-            x = np.ascontiguousarray(b[order])
-            kernel(indptr, rows, values, dinv, x)
-            out = np.empty_like(x)
-            out[order] = x
+            b = np.ascontiguousarray(b)
+            rescale = np.ones(len(b)) if scale is None else np.asarray(scale, dtype=np.float64)
+            out = np.empty_like(b)
+            threads = min(2, default_threads(), b.shape[1] // 8 or 1)
+            cuts = np.linspace(0, b.shape[1], threads + 1).astype(np.int64)
+            run_tasks(threads, [
+                functools.partial(kernel, indptr, rows, values, dinv, order, b, rescale, out, int(c0), int(c1))
+                for c0, c1 in zip(cuts[:-1], cuts[1:])
+            ])
             return out
+        if scale is not None:
+            b = scale[:, None] * b
         b = np.asfortranarray(b)  # each column contiguous, as qdldl reads one
         out = np.empty_like(b)
         for j in range(b.shape[1]):
@@ -308,10 +317,15 @@ def _block_solve_kernel() -> Callable[..., None] | None:
     except ImportError:
         return None
 
-    # no fast-math: each column's operations are qdldl's (``L x = b``, times ``1 / D``, ``L^T x``), in its order
-    @numba.njit(cache=True, boundscheck=False)
-    def kernel(indptr, rows, values, dinv, x):  # pragma: no cover - compiled
-        n, r = x.shape
+    # no fast-math: each column's operations are qdldl's (``L x = P b``, times ``1 / D``, ``L^T x``), in its order
+    @numba.njit(cache=True, boundscheck=False, nogil=True)
+    def kernel(indptr, rows, values, dinv, order, b, scale, out, c0, c1):  # pragma: no cover - compiled
+        n, r = len(order), c1 - c0
+        x = np.empty((n, r))  # the columns c0:c1 in the factor's order
+        for i in range(n):
+            p = order[i]
+            for c in range(r):
+                x[i, c] = scale[p] * b[p, c0 + c]
         for i in range(n):  # forward, column by column of L (unit diagonal)
             for j in range(indptr[i], indptr[i + 1]):
                 k, lk = rows[j], values[j]
@@ -325,6 +339,10 @@ def _block_solve_kernel() -> Callable[..., None] | None:
                 k, lk = rows[j], values[j]
                 for c in range(r):
                     x[i, c] -= lk * x[k, c]
+        for i in range(n):
+            p = order[i]
+            for c in range(r):
+                out[p, c0 + c] = x[i, c]
 
     return kernel
 
