@@ -180,7 +180,8 @@ def _finish(
     A cycle is :data:`CYCLE_DENSITY_STEPS` smooth corrections (:mod:`.density_step`, sharing one
     pair of factorisations) and two sweeps, preceded, once the cycles without them gain less than
     :data:`SMOOTH_GAIN`, by up to :data:`CYCLE_ITERATIONS` Gauss-Newton steps (one factorisation per
-    :data:`FINE_REFACTOR_EVERY` steps). The conformal term has weight ``conformal * min(1,
+    :data:`FINE_REFACTOR_EVERY` steps), which stop once the areas are within ``tolerance``; the
+    smooth corrections are then left out. The conformal term has weight ``conformal * min(1,
     tolerance / error)`` in the first cycle (``error`` the mean ``|log ratio|`` when the level
     starts) and a third of the previous weight in each next one (0 once it falls below 3e-4): the
     map keeps as much conformality as the area tolerance allows. Cycles stop when the mean
@@ -216,7 +217,9 @@ def _finish(
             pos[:] = gauss_newton(pos, faces, energy, iterations=steps, assembler=assembler,
                                   refactor_every=FINE_REFACTOR_EVERY, done=within)
         factors["current"] = False  # the points have moved: factor again, on the same analyses
-        for _ in range(CYCLE_DENSITY_STEPS):
+        # smooth corrections only while the areas are off by more than the tolerance (once the
+        # Gauss-Newton steps have met it, the sweeps alone even out the triangles)
+        for _ in range(0 if newton and within(pos) else CYCLE_DENSITY_STEPS):
             pos[:] = density_step(pos, faces, energy, factors)[0]
         relax(pos, stars, energy, 2)
         value = float(np.abs(log_ratios(pos, faces, energy.targets)).mean())
