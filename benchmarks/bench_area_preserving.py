@@ -14,7 +14,9 @@ chord-triangle and (area-preserving) spherical, solid-angle, areas, and CPU seco
 ``--repeats``, the repeats of the three maps interleaved so that they see the same load; the
 ``--json`` file has wall-clock seconds too).
 
-``--scale`` times the area-preserving map alone on the three scan-size meshes instead:
+``--scale`` times the area-preserving map alone on the three scan-size meshes instead (the best
+wall-clock time of ``--repeats``, which is what the targets are about: on two CPUs the map makes
+two factorisations at once, so its CPU time is more than its wall-clock time):
 
 * ``bunny, holes closed``: the paper's scan, the shared ``bunny_holes.ply`` (loaded with
   ``repair=True``, which drops its unused vertices), each of its five holes closed by a fan
@@ -227,9 +229,9 @@ def main(argv: list[str] | None = None) -> None:
         for mesh, (v, f) in scale_meshes(args.mesh_dir).items():
             p = registry.create("parameterisation", "area-preserving")
             best = None
-            for _ in range(args.repeats):
+            for _ in range(args.repeats):  # the best wall-clock time: the map factors two systems at once on two CPUs
                 smap, wall, cpu = timed_fit(p, v, f)
-                best = (smap, wall, cpu) if best is None or cpu < best[2] else best
+                best = (smap, wall, cpu) if best is None or wall < best[1] else best
             report(mesh, len(v), "area-preserving", *best, rows)
     elif args.cycles:
         print(CYCLES_HEADER)

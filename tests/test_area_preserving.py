@@ -251,6 +251,25 @@ def test_corner_terms_are_the_same_numbers_with_kept_edges_and_beside_invalid_tr
         np.testing.assert_array_equal(np.broadcast_to(other.iso, (m,))[rows], np.broadcast_to(plain.iso, (m,))[rows])
 
 
+def test_gauss_newton_steps_on_an_earlier_call_s_factorisation_are_those_of_a_fresh_one():
+    """A factorisation handed on (its analysis reused, as the finest level's cycles do) changes no step's numbers."""
+    from stochshape_plugins.area_preserving.gauss_newton import Assembler, gauss_newton
+    from stochshape_plugins.area_preserving.multilevel import level_energy
+
+    v, f = sphere(2)
+    pos = v / np.linalg.norm(v, axis=1, keepdims=True)
+    areas = face_areas(pos, f) * (1.0 + 0.4 * np.sin(3.0 * pos[f].mean(axis=1)[:, 0]))
+    energy = level_energy(areas, f, None, 0.0, final=True)
+    assembler = Assembler(f, len(pos))
+    info: dict = {}
+    start = gauss_newton(pos, f, energy, iterations=2, assembler=assembler, info=info)
+    assert info["factor"] is not None and len(info["steps"]) == 2
+    handed_on = gauss_newton(start, f, energy, iterations=4, assembler=assembler, factor=info["factor"])
+    fresh = gauss_newton(start, f, energy, iterations=4, assembler=assembler)
+    assert not np.array_equal(fresh, start)
+    np.testing.assert_array_equal(handed_on, fresh)
+
+
 def test_a_level_numbered_on_its_own_is_coloured_as_within_the_whole_mesh():
     """Stars.of with ``ids`` colours a coarse level's own numbering exactly as the input's numbering would."""
     v, f = blob(subdivisions=3)

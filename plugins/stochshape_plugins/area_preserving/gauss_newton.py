@@ -124,6 +124,7 @@ def gauss_newton(
     refactor_every: int = REFACTOR_EVERY,
     info: dict | None = None,
     done: Callable[[np.ndarray], bool] | None = None,
+    factor: SPDFactor | None = None,
 ) -> np.ndarray:
     """Gauss-Newton steps on the whole map; returns the new positions (an embedding, if ``pos`` is).
 
@@ -137,9 +138,13 @@ def gauss_newton(
         face are left out of the systems.
     refactor_every : a new factorisation every this many steps (at least 1), the steps between
         reusing the last one.
-    info : filled with ``"steps"``: ``(energy before, energy after, step fraction)`` per step.
+    info : filled with ``"steps"``: ``(energy before, energy after, step fraction)`` per step, and
+        ``"factor"``: the last factorisation (``None`` if none was made), for the next call.
     done : called with the positions after each step; the steps stop once it returns true (the
         caller's goal, such as an area tolerance, is met).
+    factor : an earlier call's factorisation (its ``info["factor"]``), refactored in place so that
+        its ordering and symbolic analysis are reused (the same numbers as a fresh one); with
+        ``assembler`` only.
     """
     if assembler is None:
         kept = np.unique(faces)
@@ -159,21 +164,24 @@ def gauss_newton(
     used[faces.ravel()] = True
     assemble = assembler if assembler is not None else Assembler(faces, len(pos))
     steps = []
-    lu = None
+    lu = factor if assembler is not None else None
+    fresh = True  # the first step factors its Hessian (into ``factor``'s analysis if given)
     frames = None
     for it in range(iterations):
         tau = energy.targets * energy.total_measure(pos, faces)
         e0, g, H, e1, e2 = assemble(pos, energy, tau)
         if not np.isfinite(e0):
             break
-        if lu is None or it % refactor_every == 0:
+        if fresh or it % refactor_every == 0:
             diag = H.diagonal()
             diag = np.where(used.repeat(2) & (diag > 0), diag, max(float(diag.max()), 1.0))
             A = H + sp.diags(DAMPING * diag)
             try:
                 lu = SPDFactor(A) if lu is None else lu.update(A)
             except RuntimeError:
+                lu = None  # a zero pivot: no factorisation to hand on
                 break
+            fresh = False
             frames = (e1, e2)
         else:
             # the factor of an earlier Hessian, in that step's tangent frames: rotate the gradient
@@ -204,4 +212,5 @@ def gauss_newton(
             break
     if info is not None:
         info["steps"] = steps
+        info["factor"] = lu
     return pos

@@ -19,6 +19,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from stochshape.speed import SPDFactor
+
 from .density_step import density_step, log_ratios
 from .energy import Energy, reference_cotangents
 from .gauss_newton import Assembler, gauss_newton
@@ -195,6 +197,7 @@ def _finish(
     relax(pos, stars, energy, max(1, sweeps // 2))
     energy.guard = FINAL_GUARD
     assembler: Assembler | None = None
+    hessian: SPDFactor | None = None  # the last Gauss-Newton factorisation, whose analysis the next reuses
     current = float(np.abs(log_ratios(pos, faces, energy.targets)).mean())
     budget = iterations
     # far from the tolerance, start with a proportionally lighter conformal term
@@ -214,8 +217,10 @@ def _finish(
             steps = min(CYCLE_ITERATIONS, budget)
             budget -= steps
             assembler = assembler or Assembler(faces, len(pos))
+            info: dict = {}
             pos[:] = gauss_newton(pos, faces, energy, iterations=steps, assembler=assembler,
-                                  refactor_every=FINE_REFACTOR_EVERY, done=within)
+                                  refactor_every=FINE_REFACTOR_EVERY, done=within, info=info, factor=hessian)
+            hessian = info["factor"]
         factors["current"] = False  # the points have moved: factor again, on the same analyses
         # smooth corrections only while the areas are off by more than the tolerance (once the
         # Gauss-Newton steps have met it, the sweeps alone even out the triangles)
