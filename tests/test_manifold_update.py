@@ -168,13 +168,18 @@ def test_a_block_solve_gives_the_numbers_of_column_by_column_solves(monkeypatch,
     v, f = blob(3)
     L, m = _operator(v, f)
     factor = speed.SPDFactor(sp.csc_matrix(L + 0.01 * sp.diags(m)))
-    b = np.random.default_rng(5).standard_normal((len(m), 7))
+    b = np.random.default_rng(5).standard_normal((len(m), 20))  # enough columns to split between two threads
     for A in (None, sp.csc_matrix(1.5 * L + 0.02 * sp.diags(m))):
         if A is not None:
             factor.update(A)  # the same pattern: analysis reused, the factor read afresh
         block = factor.solve(b)
         columns = np.column_stack([factor.solve(b[:, j].copy()) for j in range(b.shape[1])])
         np.testing.assert_array_equal(block, columns)
+        # rows scaled inside the pass (a mass matrix): the numbers of scaling first; one thread or two
+        scaled = np.column_stack([factor.solve(m * b[:, j]) for j in range(b.shape[1])])
+        for threads in (1, 2):
+            monkeypatch.setattr(speed, "default_threads", lambda threads=threads: threads)
+            np.testing.assert_array_equal(factor.solve(b, m), scaled)
         M = sp.csc_matrix(L + 0.01 * sp.diags(m)) if A is None else A
         assert np.abs(M @ block - b).max() <= 1e-10 * np.abs(b).max()
 

@@ -297,7 +297,6 @@ def factor_side_by_side(matrices: list, factors: list[SPDFactor] | None = None) 
     the time of one on two cores (0.11 s against 0.21 s for the area-preserving map's two
     operators of the 34 839-vertex bunny), with the numbers of one after the other.
     """
-
     out: list = [None] * len(matrices)
 
     def task(i: int) -> Callable[[], None]:
