@@ -120,15 +120,16 @@ def test_a_bound_that_is_not_met_falls_back_to_the_full_solve(start):
     assert np.abs(update.vectors @ (update.vectors.T * m) - phi_full @ (phi_full.T * m)).max() <= 1e-9
 
 
-def test_an_update_that_is_close_is_accepted_after_one_block_solve(start):
-    """From converged guard vectors (as an update carries them to the next), a tiny deformation: one block solve."""
+def test_an_update_that_is_close_is_accepted_at_its_first_check(start):
+    """From converged guard vectors (as an update carries them to the next), a tiny deformation: accepted at the
+    first check, after the unchecked block solve of the start vectors and one of their Ritz vectors."""
     v, f, _ = start
     L0, m0 = _operator(v, f)
     previous = eigenpairs(L0, m0, K + 8)[1]
     L, m = _operator(_deformed(v, 1e-12), f)
     lam_full, phi_full = eigenpairs(L, m, K)
     update = update_eigenpairs(L, m, K, previous, variances=_bessel)
-    assert update.iterations == 1
+    assert update.iterations == 2
     assert np.abs(update.eigenvalues - lam_full).max() <= 1e-8 * lam_full[-1]
     err = _covariance_error(update.vectors, update.eigenvalues, phi_full, lam_full, m, np.ones_like)
     assert err <= 1e-6  # as between two full solves (measured 2e-8)
@@ -167,12 +168,34 @@ def test_a_block_solve_gives_the_numbers_of_column_by_column_solves(monkeypatch,
     v, f = blob(3)
     L, m = _operator(v, f)
     factor = speed.SPDFactor(sp.csc_matrix(L + 0.01 * sp.diags(m)))
-    b = np.random.default_rng(5).standard_normal((len(m), 7))
+    b = np.random.default_rng(5).standard_normal((len(m), 20))  # enough columns to split between two threads
     for A in (None, sp.csc_matrix(1.5 * L + 0.02 * sp.diags(m))):
         if A is not None:
             factor.update(A)  # the same pattern: analysis reused, the factor read afresh
         block = factor.solve(b)
         columns = np.column_stack([factor.solve(b[:, j].copy()) for j in range(b.shape[1])])
         np.testing.assert_array_equal(block, columns)
+        # rows scaled inside the pass (a mass matrix): the numbers of scaling first; one thread or two
+        scaled = np.column_stack([factor.solve(m * b[:, j]) for j in range(b.shape[1])])
+        for threads in (1, 2):
+            monkeypatch.setattr(speed, "default_threads", lambda threads=threads: threads)
+            np.testing.assert_array_equal(factor.solve(b, m), scaled)
         M = sp.csc_matrix(L + 0.01 * sp.diags(m)) if A is None else A
         assert np.abs(M @ block - b).max() <= 1e-10 * np.abs(b).max()
+
+
+def test_factorisations_side_by_side_are_those_made_one_after_the_other():
+    """speed.factor_side_by_side (pool threads) gives the factors of SPDFactor and update, bit for bit."""
+    import scipy.sparse as sp
+
+    from stochshape import speed
+
+    v, f = blob(3)
+    L, m = _operator(v, f)
+    A, B = (sp.csc_matrix(L + c * sp.diags(m)) for c in (0.01, 1.0))
+    b = np.random.default_rng(6).standard_normal(len(m))
+    made = speed.factor_side_by_side([A, B])
+    assert [np.array_equal(F.solve(b), speed.SPDFactor(M).solve(b)) for F, M in zip(made, (A, B))] == [True, True]
+    again = speed.factor_side_by_side([B, A], made)  # refactored in place, on the same analyses
+    assert again[0] is made[0] and again[1] is made[1]
+    assert [np.array_equal(F.solve(b), speed.SPDFactor(M).solve(b)) for F, M in zip(again, (B, A))] == [True, True]

@@ -19,10 +19,12 @@ from collections.abc import Callable
 
 import numpy as np
 
+from stochshape.speed import SPDFactor
+
 from .density_step import density_step, log_ratios
 from .energy import Energy, reference_cotangents
 from .gauss_newton import Assembler, gauss_newton
-from .hierarchy import Hierarchy
+from .hierarchy import Hierarchy, Round
 from .insertion import insert_round, place_tetrahedron
 from .local import Stars, relax
 
@@ -124,27 +126,44 @@ def coarse_to_fine(
         return pos
     last = count = 4
     for j in range(len(rounds) - 1, -1, -1):
-        rnd = rounds[j]
         final = j == 0
-        stage(f"embedding level {len(rounds) - j} of {len(rounds)} ({count + len(rnd.removed)} vertices)")
-        energy = level_energy(areas if final else rnd.targets, rnd.faces, vertices if final else None,
+        stage(f"embedding level {len(rounds) - j} of {len(rounds)} ({count + len(rounds[j].removed)} vertices)")
+        # the level's own vertices, numbered in order: a coarse level's work then scales with its
+        # size, not the input's, and every number is what it would be on the whole array
+        ids, rnd = _own_vertices(rounds[j])
+        level = pos[ids]
+        energy = level_energy(areas if final else rnd.targets, rnd.faces, vertices[ids] if final else None,
                               conformal if final else COARSE_CONFORMAL, final=final)
-        insert_round(pos, rnd, energy, n)
+        insert_round(level, rnd, energy, len(ids))
         count += len(rnd.removed)
+        relaxed = True
         if final:
-            _finish(pos, rnd.faces, energy, iterations, sweeps, tolerance, conformal, stage)
+            _finish(level, rnd.faces, energy, iterations, sweeps, tolerance, conformal, stage, ids)
         elif count >= GROWTH * last or len(rnd.faces) < RELAX_EVERY_BELOW:
             level_sweeps = sweeps
             if len(rnd.faces) < GLOBAL_BELOW:
-                pos[:] = gauss_newton(pos, rnd.faces, energy, iterations=COARSE_ITERATIONS)
+                level[:] = gauss_newton(level, rnd.faces, energy, iterations=COARSE_ITERATIONS)
                 level_sweeps = min(sweeps, GLOBAL_SWEEPS)
-            relax(pos, Stars.of(rnd.faces, n), energy, level_sweeps)
+            relax(level, Stars.of(rnd.faces, len(ids), ids=ids), energy, level_sweeps)
             last = count
         else:
-            continue
-        if callback is not None:
-            callback(j, pos, rnd.faces)
+            relaxed = False
+        pos[ids] = level
+        if relaxed and callback is not None:
+            callback(j, pos, rounds[j].faces)
     return pos
+
+
+def _own_vertices(rnd: Round) -> tuple[np.ndarray, Round]:
+    """The vertices ``ids`` (ascending) of a round's finer mesh, and the round with vertex ``ids[i]`` numbered ``i``."""
+    n = int(rnd.faces.max()) + 1
+    used = np.zeros(n, dtype=bool)
+    used[rnd.faces.ravel()] = True
+    ids = np.flatnonzero(used)
+    local = np.zeros(n, dtype=np.int64)
+    local[ids] = np.arange(len(ids))
+    return ids, Round(faces=local[rnd.faces], targets=rnd.targets, removed=local[rnd.removed],
+                      partner=local[rnd.partner])
 
 
 def _finish(
@@ -156,25 +175,29 @@ def _finish(
     tolerance: float,
     conformal: float,
     stage: Callable[[str], None] = lambda text: None,
+    ids: np.ndarray | None = None,
 ) -> None:
     """The finest level: sweeps, then cycles of global corrections until the areas are close enough.
 
     A cycle is :data:`CYCLE_DENSITY_STEPS` smooth corrections (:mod:`.density_step`, sharing one
     pair of factorisations) and two sweeps, preceded, once the cycles without them gain less than
     :data:`SMOOTH_GAIN`, by up to :data:`CYCLE_ITERATIONS` Gauss-Newton steps (one factorisation per
-    :data:`FINE_REFACTOR_EVERY` steps). The conformal term has weight ``conformal * min(1,
+    :data:`FINE_REFACTOR_EVERY` steps), which stop once the areas are within ``tolerance``; the
+    smooth corrections are then left out. The conformal term has weight ``conformal * min(1,
     tolerance / error)`` in the first cycle (``error`` the mean ``|log ratio|`` when the level
     starts) and a third of the previous weight in each next one (0 once it falls below 3e-4): the
     map keeps as much conformality as the area tolerance allows. Cycles stop when the mean
     ``|log ratio|`` is at most ``tolerance``; when a cycle with Gauss-Newton steps and without
     conformal term gains less than :data:`MIN_GAIN`; when ``iterations`` Gauss-Newton steps have
     been spent, or after :data:`MAX_CYCLES` cycles; ``iterations = 0`` skips them. A last round
-    of sweeps follows unless the areas are already within the tolerance.
+    of sweeps follows unless the areas are already within the tolerance. ``ids`` numbers the
+    level's vertices in the input (:meth:`.local.Stars.of`).
     """
-    stars = Stars.of(faces, len(pos))
+    stars = Stars.of(faces, len(pos), ids=ids)
     relax(pos, stars, energy, max(1, sweeps // 2))
     energy.guard = FINAL_GUARD
     assembler: Assembler | None = None
+    hessian: SPDFactor | None = None  # the last Gauss-Newton factorisation, whose analysis the next reuses
     current = float(np.abs(log_ratios(pos, faces, energy.targets)).mean())
     budget = iterations
     # far from the tolerance, start with a proportionally lighter conformal term
@@ -194,10 +217,14 @@ def _finish(
             steps = min(CYCLE_ITERATIONS, budget)
             budget -= steps
             assembler = assembler or Assembler(faces, len(pos))
+            info: dict = {}
             pos[:] = gauss_newton(pos, faces, energy, iterations=steps, assembler=assembler,
-                                  refactor_every=FINE_REFACTOR_EVERY, done=within)
+                                  refactor_every=FINE_REFACTOR_EVERY, done=within, info=info, factor=hessian)
+            hessian = info["factor"]
         factors["current"] = False  # the points have moved: factor again, on the same analyses
-        for _ in range(CYCLE_DENSITY_STEPS):
+        # smooth corrections only while the areas are off by more than the tolerance (once the
+        # Gauss-Newton steps have met it, the sweeps alone even out the triangles)
+        for _ in range(0 if newton and within(pos) else CYCLE_DENSITY_STEPS):
             pos[:] = density_step(pos, faces, energy, factors)[0]
         relax(pos, stars, energy, 2)
         value = float(np.abs(log_ratios(pos, faces, energy.targets)).mean())
