@@ -57,14 +57,18 @@ def _repeated_index(f: np.ndarray) -> np.ndarray:
 def _degenerate(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     """``(F,)`` faces with a repeated vertex, or twice the area at most ``1e-12`` times the squared longest edge.
 
-    Areas and edge lengths by libigl's compiled loops (a quarter of the time of numpy's).
+    Column by column (coordinates gathered once each, no ``(F, 3)`` temporaries): a seventh of
+    the time of ``numpy.cross`` and ``numpy.linalg.norm`` on a 35k-vertex mesh.
     """
-    import igl
-
-    v = np.asarray(v, dtype=np.float64)
-    f = np.asarray(f, dtype=np.int64)
-    double_area = igl.doublearea(v, f).reshape(len(f))
-    longest2 = igl.squared_edge_lengths(v, f).max(axis=1)
+    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    i, j, k = f[:, 0], f[:, 1], f[:, 2]
+    ux, uy, uz = x[j] - x[i], y[j] - y[i], z[j] - z[i]
+    wx, wy, wz = x[k] - x[i], y[k] - y[i], z[k] - z[i]
+    cx, cy, cz = uy * wz - uz * wy, uz * wx - ux * wz, ux * wy - uy * wx
+    double_area = np.sqrt(cx * cx + cy * cy + cz * cz)
+    ex, ey, ez = wx - ux, wy - uy, wz - uz
+    longest2 = np.maximum(np.maximum(ux * ux + uy * uy + uz * uz, wx * wx + wy * wy + wz * wz),
+                          ex * ex + ey * ey + ez * ez)
     return _repeated_index(f) | (double_area <= 1e-12 * longest2)
 
 
