@@ -181,17 +181,22 @@ def test_a_folded_map_is_never_returned():
 # -- the parts ----------------------------------------------------------------------------------
 
 
+def _spherical_triangles(rng: np.random.Generator, m: int, spread: float) -> tuple[np.ndarray, ...]:
+    """``m`` positively oriented triangles ``(p, a, b)`` of unit vectors about a random centre, ``spread`` apart."""
+    unit = lambda x: x / np.linalg.norm(x, axis=-1, keepdims=True)  # noqa: E731
+    centre = unit(rng.standard_normal(3))
+    p, a, b = (unit(centre + spread * rng.standard_normal((m, 3))) for _ in range(3))
+    swap = np.einsum("ij,ij->i", p, np.cross(a, b)) < 0
+    a[swap], b[swap] = b[swap].copy(), a[swap].copy()
+    return p, a, b
+
+
 @pytest.mark.parametrize("kind", ["solid", "flat"])
 @pytest.mark.parametrize("conformal", [0.0, 0.3])
 def test_energy_gradient_matches_finite_differences(kind, conformal):
     rng = np.random.default_rng(3)
-    unit = lambda x: x / np.linalg.norm(x, axis=-1, keepdims=True)  # noqa: E731
     m = 8
-    centre = unit(rng.standard_normal(3))
-    # corners spread enough that some triangles fall under the height barrier's floor
-    p, a, b = (unit(centre + 0.6 * rng.standard_normal((m, 3))) for _ in range(3))
-    swap = np.einsum("ij,ij->i", p, np.cross(a, b)) < 0
-    a[swap], b[swap] = b[swap].copy(), a[swap].copy()
+    p, a, b = _spherical_triangles(rng, m, 0.6)  # spread enough that some fall under the height barrier's floor
     tau = np.full(m, 0.2)
     w = rng.random(m) + 0.5
     cot = rng.random((m, 3)) + 0.2
@@ -227,12 +232,8 @@ def test_energy_is_infinite_for_reversed_triangles_and_zero_at_the_target():
 def test_corner_terms_are_the_same_numbers_with_kept_edges_and_beside_invalid_triangles(kind):
     """Edge terms computed once, and a batch holding a reversed triangle, change no valid triangle's numbers."""
     rng = np.random.default_rng(4)
-    unit = lambda x: x / np.linalg.norm(x, axis=-1, keepdims=True)  # noqa: E731
     m = 12
-    centre = unit(rng.standard_normal(3))
-    p, a, b = (unit(centre + 0.3 * rng.standard_normal((m, 3))) for _ in range(3))
-    swap = np.einsum("ij,ij->i", p, np.cross(a, b)) < 0
-    a[swap], b[swap] = b[swap].copy(), a[swap].copy()
+    p, a, b = _spherical_triangles(rng, m, 0.3)
     tau, w, cot = np.full(m, 0.05), rng.random(m) + 0.5, rng.random((m, 3)) + 0.2
     energy = Energy(targets=tau, kind=kind, guard=0.7, conformal=0.1, cot=cot)
     plain = corner_terms(p, a, b, tau, w, energy, cot, gradient=True)
