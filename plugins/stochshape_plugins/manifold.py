@@ -62,7 +62,7 @@ from stochshape import Basis, MapQuality, MeshError, Parameterisation, Spherical
 from stochshape.errors import InputError, NumericalError
 from stochshape.mesh import Mesh
 from stochshape.meshcheck import check_mesh
-from stochshape.speed import SPDFactor, default_threads, run_tasks
+from stochshape.speed import SPDFactor, side_by_side
 from stochshape.validation import as_points, choice_parameter, int_parameter
 
 #: The mass matrices offered (both diagonal, so the vertices are an exact quadrature).
@@ -231,11 +231,6 @@ def eigenpairs(
     return np.maximum(lam[order], 0.0), _fix_signs(phi[:, order], m)
 
 
-def _side_by_side(*tasks: Callable[[], None]) -> None:
-    """Run the tasks on the pool's threads at once, where the machine has the CPUs (each BLAS call on one thread)."""
-    run_tasks(min(len(tasks), default_threads()), list(tasks))
-
-
 def _rayleigh_ritz(L: sp.spmatrix, m: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """All Ritz pairs of ``L phi = lambda M phi`` in the span of the columns of ``X``, increasing.
 
@@ -254,7 +249,7 @@ def _rayleigh_ritz(L: sp.spmatrix, m: np.ndarray, X: np.ndarray) -> tuple[np.nda
     def mass() -> None:
         parts["G"] = X.T @ (m[:, None] * X)
 
-    _side_by_side(stiffness, mass)
+    side_by_side(stiffness, mass)
     H, G = parts["H"], parts["G"]
     d = 1.0 / np.sqrt(np.diag(G))
     dd = np.outer(d, d)
@@ -262,7 +257,7 @@ def _rayleigh_ritz(L: sp.spmatrix, m: np.ndarray, X: np.ndarray) -> tuple[np.nda
     S = d[:, None] * S
     out = np.empty((len(X), S.shape[1]))
     half = len(X) // 2
-    _side_by_side(lambda: np.matmul(X[:half], S, out=out[:half]), lambda: np.matmul(X[half:], S, out=out[half:]))
+    side_by_side(lambda: np.matmul(X[:half], S, out=out[:half]), lambda: np.matmul(X[half:], S, out=out[half:]))
     return theta, out
 
 
@@ -355,7 +350,7 @@ def law_error_bound(
     def residual() -> None:
         norms["s"] = _m_norms(X[:, :k] - Y[:, :k] * (theta[:k] - SHIFT), m)
 
-    _side_by_side(spread, residual)
+    side_by_side(spread, residual)
     tau = norms["tau"]
     # Kato-Temple: with the next eigenvalue of T below rho_i under rho_{i+1} + tau_{i+1}, the one near rho_i
     # is within tau_i^2 / (rho_i - rho_{i+1} - tau_{i+1}) above it (and within tau_i in any case).

@@ -26,7 +26,9 @@ What it holds:
 * the geometry helpers of :mod:`stochshape.geometry`, the :class:`Mesh` value, the mesh
   checks (:func:`check_mesh`, :class:`MeshReport`), mesh loading and the built-in shapes;
 * :class:`SPDFactor`, a sparse symmetric positive definite factorisation that a matrix
-  of the same pattern refactors in place (for operators of a moving shape);
+  of the same pattern refactors in place (for operators of a moving shape), with
+  :func:`factor_side_by_side` for independent ones at once and :func:`side_by_side` for
+  any independent tasks on the machine's CPUs;
 * the contract kit's entry points (:func:`check_component`,
   :func:`parametrize_with_checks`, :class:`CheckReport`, :class:`CheckSkipped`).
 
@@ -75,7 +77,7 @@ from .progress import stage
 from .quality import MapQuality, map_quality
 from .registry import active_registry
 from .shapes import BUILTIN_SHAPES, blob, builtin, ellipsoid, sphere, torus
-from .speed import SPDFactor
+from .speed import SPDFactor, factor_side_by_side, side_by_side
 from .toeplitz import ToeplitzFactor, durbin_levinson, toeplitz_logdet, toeplitz_solve
 from .validation import (
     as_array,
@@ -153,6 +155,8 @@ __all__ = [
     "toeplitz_logdet",
     "toeplitz_solve",
     "SPDFactor",
+    "factor_side_by_side",
+    "side_by_side",
     # registration
     "active_registry",
     "hookimpl",

@@ -24,7 +24,8 @@ rest of the package reads the maths; this module holds how it is made fast on a 
   reuses (:meth:`SPDFactor.update`): the area-preserving map's systems and the manifold
   harmonics' shifted operator, refactored as the shape moves; a block of right-hand sides
   is solved in one compiled pass over the factor (numba), with qdldl's own numbers;
-  :func:`factor_side_by_side` factors independent matrices on pool threads at once;
+  :func:`factor_side_by_side` factors independent matrices on pool threads at once, and
+  :func:`side_by_side` runs any independent tasks so;
 * :func:`prune_contrasts`: the tree likelihood of a law that factors by node and
   coefficient in one compiled pass over the leaves (numba, the ``fast`` extra; ``None``
   without it, and :mod:`stochshape.trees` prunes with numpy).
@@ -54,6 +55,7 @@ __all__ = [
     "prefetch",
     "prune_contrasts",
     "run_tasks",
+    "side_by_side",
     "six_volumes",
     "take_prefetched",
 ]
@@ -276,10 +278,10 @@ class SPDFactor:
             out = np.empty_like(b)
             threads = min(2, default_threads(), b.shape[1] // 8 or 1)
             cuts = np.linspace(0, b.shape[1], threads + 1).astype(np.int64)
-            run_tasks(threads, [
+            side_by_side(*(
                 functools.partial(kernel, indptr, rows, values, dinv, order, b, rescale, out, int(c0), int(c1))
                 for c0, c1 in zip(cuts[:-1], cuts[1:])
-            ])
+            ))
             return out
         if scale is not None:
             b = scale[:, None] * b
@@ -288,6 +290,16 @@ class SPDFactor:
         for j in range(b.shape[1]):
             out[:, j] = self._solver.solve(b[:, j])
         return out
+
+
+def side_by_side(*tasks: Callable[[], None]) -> None:
+    """Run independent tasks at once on the pool's threads, as many as the machine has CPUs; re-raise the first failure.
+
+    One after the other on one CPU (or from a pool thread, :func:`run_tasks`). For work whose
+    numbers do not depend on how it is shared out: each task's own, each BLAS call on one
+    thread where the caller asks (:func:`one_blas_thread`).
+    """
+    run_tasks(min(len(tasks), default_threads()), list(tasks))
 
 
 def factor_side_by_side(matrices: list, factors: list[SPDFactor] | None = None) -> list[SPDFactor]:
@@ -304,7 +316,7 @@ def factor_side_by_side(matrices: list, factors: list[SPDFactor] | None = None) 
             out[i] = SPDFactor(matrices[i]) if factors is None else factors[i].update(matrices[i])
         return run
 
-    run_tasks(min(len(matrices), default_threads()), [task(i) for i in range(len(matrices))])
+    side_by_side(*(task(i) for i in range(len(matrices))))
     return out
 
 
