@@ -241,16 +241,7 @@ def _rayleigh_ritz(L: sp.spmatrix, m: np.ndarray, X: np.ndarray) -> tuple[np.nda
     two halves of the Ritz vectors' rows, are made side by side on pool threads, a fixed
     split, so the numbers are the same on any machine.
     """
-    parts: dict[str, np.ndarray] = {}
-
-    def stiffness() -> None:
-        parts["H"] = X.T @ np.asarray(L @ X)
-
-    def mass() -> None:
-        parts["G"] = X.T @ (m[:, None] * X)
-
-    side_by_side(stiffness, mass)
-    H, G = parts["H"], parts["G"]
+    H, G = side_by_side(lambda: X.T @ np.asarray(L @ X), lambda: X.T @ (m[:, None] * X))
     d = 1.0 / np.sqrt(np.diag(G))
     dd = np.outer(d, d)
     theta, S = scipy.linalg.eigh(0.5 * (H + H.T) * dd, 0.5 * (G + G.T) * dd)
@@ -342,16 +333,10 @@ def law_error_bound(
     UpdateBound
     """
     rho = np.einsum("vk,v,vk->k", X, m, Y)
-    norms: dict[str, np.ndarray] = {}
-
-    def spread() -> None:
-        norms["tau"] = _m_norms(Y - X * rho, m)
-
-    def residual() -> None:
-        norms["s"] = _m_norms(X[:, :k] - Y[:, :k] * (theta[:k] - SHIFT), m)
-
-    side_by_side(spread, residual)
-    tau = norms["tau"]
+    # the spread of T x_i about rho_i, and the shift-invert residuals of the first k (below)
+    tau, s = side_by_side(
+        lambda: _m_norms(Y - X * rho, m), lambda: _m_norms(X[:, :k] - Y[:, :k] * (theta[:k] - SHIFT), m)
+    )
     # Kato-Temple: with the next eigenvalue of T below rho_i under rho_{i+1} + tau_{i+1}, the one near rho_i
     # is within tau_i^2 / (rho_i - rho_{i+1} - tau_{i+1}) above it (and within tau_i in any case).
     # Only inside the block: a guard vector that has not converged may bracket an eigenvalue past the next one.
@@ -364,7 +349,6 @@ def law_error_bound(
     lower = np.minimum.accumulate(np.minimum(lower, theta)[::-1])[::-1]
     # The (k+1)-th pair brackets lambda_{k+1} once it has converged (to 1 % in T); before, only theta_k is safe.
     nxt = float(lower[k]) if tau[k] <= NEXT_BRACKET * rho[k] else float(min(lower[k], theta[k - 1]))
-    s = norms["s"]
     gap = nxt - theta[:k]
     with np.errstate(divide="ignore", invalid="ignore"):
         sines = np.where(gap > 0, s * (nxt - SHIFT) / gap, 1.0)

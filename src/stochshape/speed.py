@@ -39,6 +39,7 @@ import os
 import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 import numpy as np
 
@@ -292,14 +293,22 @@ class SPDFactor:
         return out
 
 
-def side_by_side(*tasks: Callable[[], None]) -> None:
-    """Run independent tasks at once on the pool's threads, as many as the machine has CPUs; re-raise the first failure.
+def side_by_side(*tasks: Callable[[], Any]) -> list[Any]:
+    """The tasks' results, the tasks run at once on the pool's threads, as many as the machine has CPUs.
 
-    One after the other on one CPU (or from a pool thread, :func:`run_tasks`). For work whose
-    numbers do not depend on how it is shared out: each task's own, each BLAS call on one
-    thread where the caller asks (:func:`one_blas_thread`).
+    One after the other on one CPU (or from a pool thread, :func:`run_tasks`); the first
+    failure is re-raised. For work whose numbers do not depend on how it is shared out: each
+    task's own, each BLAS call on one thread where the caller asks (:func:`one_blas_thread`).
     """
-    run_tasks(min(len(tasks), default_threads()), list(tasks))
+    out: list[Any] = [None] * len(tasks)
+
+    def run(i: int) -> Callable[[], None]:
+        def task() -> None:
+            out[i] = tasks[i]()
+        return task
+
+    run_tasks(min(len(tasks), default_threads()), [run(i) for i in range(len(tasks))])
+    return out
 
 
 def factor_side_by_side(matrices: list, factors: list[SPDFactor] | None = None) -> list[SPDFactor]:
@@ -309,15 +318,9 @@ def factor_side_by_side(matrices: list, factors: list[SPDFactor] | None = None) 
     the time of one on two cores (0.11 s against 0.21 s for the area-preserving map's two
     operators of the 34 839-vertex bunny), with the numbers of one after the other.
     """
-    out: list = [None] * len(matrices)
-
-    def task(i: int) -> Callable[[], None]:
-        def run() -> None:
-            out[i] = SPDFactor(matrices[i]) if factors is None else factors[i].update(matrices[i])
-        return run
-
-    side_by_side(*(task(i) for i in range(len(matrices))))
-    return out
+    if factors is None:
+        return side_by_side(*(functools.partial(SPDFactor, A) for A in matrices))
+    return side_by_side(*(functools.partial(F.update, A) for F, A in zip(factors, matrices, strict=True)))
 
 
 @functools.cache

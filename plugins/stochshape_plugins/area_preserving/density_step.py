@@ -37,6 +37,7 @@ from stochshape.speed import factor_side_by_side
 
 from .energy import Energy, cross, measure
 from .local import unit
+from .topology import own_vertices
 
 __all__ = ["density_step", "log_ratios"]
 
@@ -66,10 +67,9 @@ def density_step(
         filled with ``"current"`` false (the points have moved since), it factors the operators
         of these points again, reusing the earlier factorisations' analyses.
     """
-    used = np.unique(faces)
+    used, local = own_vertices(faces)
     if len(used) < len(points):
-        local = np.searchsorted(used, faces)
-        moved, value = density_step(points[used], local, energy, factors)
+        moved, value = density_step(points[used], local[faces], energy, factors)
         out = points.copy()
         out[used] = moved
         return out, value

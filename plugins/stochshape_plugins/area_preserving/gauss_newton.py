@@ -29,6 +29,7 @@ from stochshape.speed import SPDFactor
 
 from .energy import Energy, corner_terms
 from .local import tangent_frames, unit
+from .topology import own_vertices
 
 __all__ = ["Assembler", "gauss_newton"]
 
@@ -147,7 +148,7 @@ def gauss_newton(
         ``assembler`` only.
     """
     if assembler is None:
-        kept = np.unique(faces)
+        kept, local = own_vertices(faces)
         if len(kept) < len(pos):  # a coarse level: solve for its own vertices only
             out = pos.copy()
 
@@ -155,7 +156,7 @@ def gauss_newton(
                 out[kept] = sub
                 return done(out)
 
-            out[kept] = gauss_newton(pos[kept], np.searchsorted(kept, faces), energy, iterations=iterations,
+            out[kept] = gauss_newton(pos[kept], local[faces], energy, iterations=iterations,
                                      refactor_every=refactor_every, info=info,
                                      done=None if done is None else inner)
             return out

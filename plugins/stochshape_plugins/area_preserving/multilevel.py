@@ -27,6 +27,7 @@ from .gauss_newton import Assembler, gauss_newton
 from .hierarchy import Hierarchy, Round
 from .insertion import insert_round, place_tetrahedron
 from .local import Stars, relax
+from .topology import own_vertices
 
 __all__ = ["coarse_to_fine", "level_energy", "GROWTH", "GLOBAL_BELOW", "FLAT_FROM"]
 
@@ -156,12 +157,7 @@ def coarse_to_fine(
 
 def _own_vertices(rnd: Round) -> tuple[np.ndarray, Round]:
     """The vertices ``ids`` (ascending) of a round's finer mesh, and the round with vertex ``ids[i]`` numbered ``i``."""
-    n = int(rnd.faces.max()) + 1
-    used = np.zeros(n, dtype=bool)
-    used[rnd.faces.ravel()] = True
-    ids = np.flatnonzero(used)
-    local = np.zeros(n, dtype=np.int64)
-    local[ids] = np.arange(len(ids))
+    ids, local = own_vertices(rnd.faces)
     return ids, Round(faces=local[rnd.faces], targets=rnd.targets, removed=local[rnd.removed],
                       partner=local[rnd.partner])
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["adjacency", "ball_min", "greedy_colouring", "scrambled_order"]
+__all__ = ["adjacency", "ball_min", "greedy_colouring", "own_vertices", "scrambled_order"]
 
 #: An odd multiplier (Knuth's multiplicative hash): ``i -> i * HASH mod 2**32`` permutes ``[0, 2**32)``.
 HASH = 2654435761
@@ -20,6 +20,20 @@ def adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
     a.sum_duplicates()
     a.data[:] = 1
     return a
+
+
+def own_vertices(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices ``ids`` (ascending) that ``faces`` uses, and ``local`` with ``local[ids[i]] = i``.
+
+    ``local[faces]`` is the same mesh on its own vertices, numbered in the order of ``ids``.
+    """
+    n = int(faces.max()) + 1
+    used = np.zeros(n, dtype=bool)
+    used[faces.ravel()] = True
+    ids = np.flatnonzero(used)
+    local = np.zeros(n, dtype=np.int64)
+    local[ids] = np.arange(len(ids))
+    return ids, local
 
 
 def ball_min(values: np.ndarray, closed: sp.csr_matrix) -> np.ndarray:
