@@ -252,6 +252,50 @@ def test_corner_terms_are_the_same_numbers_with_kept_edges_and_beside_invalid_tr
         np.testing.assert_array_equal(np.broadcast_to(other.iso, (m,))[rows], np.broadcast_to(plain.iso, (m,))[rows])
 
 
+@pytest.mark.parametrize("kind", ["flat", "solid"])
+@pytest.mark.parametrize("conformal", [0.0, 0.2])
+def test_the_compiled_vertex_moves_are_the_numpy_moves_bit_for_bit(monkeypatch, kind, conformal):
+    """newton_moves compiled (numba, one or two threads) gives the positions of its numpy path, folds included."""
+    pytest.importorskip("numba")
+    from stochshape import speed
+    from stochshape_plugins.area_preserving import compiled, local
+
+    y, x = np.random.default_rng(0).standard_normal((2, 10000))
+    if not np.array_equal(np.arctan2(y, x), [math.atan2(*yx) for yx in zip(y, x)]):
+        pytest.skip("numpy's arctan2 is not the C library's on this machine: the two paths agree to rounding only")
+
+    v, f = sphere(3)
+    rng = np.random.default_rng(11)
+    start = local.unit(v / np.linalg.norm(v, axis=1, keepdims=True) + 0.04 * rng.standard_normal(v.shape))
+    stars = Stars.of(f, len(v))
+    energy = Energy(targets=np.full(len(f), 1.0 / len(f)), kind=kind, guard=0.7, conformal=conformal,
+                    cot=reference_cotangents(v, f), weight=rng.random(len(f)) + 0.5)
+    tau = energy.targets * (4 * np.pi if kind == "solid" else energy.total_measure(start, f))
+    folded = int((corner_terms(*(start[f[:, k]] for k in range(3)), tau, energy.weight, energy, energy.cot).det
+                  <= MIN_DET).sum())
+    assert folded > 0  # some vertices start with infinite energy
+
+    def moved(iterations: int) -> tuple[np.ndarray, list[int]]:
+        pos = start.copy()
+        return pos, [local.newton_moves(pos, stars, c, energy, tau, iterations=iterations) for c in stars.classes]
+
+    kernel = compiled.newton_kernel()
+    assert kernel is not None
+    for iterations in (1, 3):
+        fast = {}
+        for threads in (1, 2):  # every colour class in halves, on two threads or one after the other
+            monkeypatch.setattr(local, "THREADED_MOVES", 1)
+            monkeypatch.setattr(speed, "default_threads", lambda threads=threads: threads)
+            fast[threads] = moved(iterations)
+        monkeypatch.setattr(compiled, "newton_kernel", lambda: None)
+        plain = moved(iterations)
+        monkeypatch.setattr(compiled, "newton_kernel", lambda: kernel)
+        assert sum(plain[1]) > 0 and not np.array_equal(plain[0], start)
+        for threads in (1, 2):
+            assert fast[threads][1] == plain[1]
+            np.testing.assert_array_equal(fast[threads][0], plain[0])
+
+
 def test_gauss_newton_steps_on_an_earlier_call_s_factorisation_are_those_of_a_fresh_one():
     """A factorisation handed on (its analysis reused, as the finest level's cycles do) changes no step's numbers."""
     from stochshape_plugins.area_preserving.gauss_newton import Assembler, gauss_newton

@@ -13,13 +13,17 @@ slope predicts is doubled while the energy keeps falling (far from its minimum, 
 on a barrier only doubles the smallest area). The
 energy is infinite unless every triangle around the vertex is positively oriented, so every
 accepted move keeps the map an embedding; a vertex that finds no such step stays where it is.
+The moves are compiled where numba is installed (:mod:`.compiled`), with the same numbers.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
+
+from stochshape.speed import side_by_side
 
 from .energy import EdgeTerms, Energy, corner_terms, cross
 from .topology import adjacency, greedy_colouring, scrambled_order
@@ -36,6 +40,8 @@ MAX_EXTENSIONS = 6
 GROW_RATIO = 0.6
 #: Armijo's sufficient-decrease constant.
 ARMIJO = 1e-4
+#: Independent vertices, at least, that the compiled moves share between two threads.
+THREADED_MOVES = 2000
 
 
 def unit(x: np.ndarray) -> np.ndarray:
@@ -145,6 +151,10 @@ def newton_moves(
 ) -> int:
     """Move the independent vertices ``verts`` by damped Newton steps on their energies, in place.
 
+    Below is the numpy path, which states the steps. Where numba is installed (the ``fast``
+    extra) the same steps run in one compiled loop (:mod:`.compiled`), the halves of a set of
+    at least :data:`THREADED_MOVES` vertices on two threads, with the same numbers.
+
     Parameters
     ----------
     pos : (V, 3) unit vectors, updated in place; the map must be an embedding around ``verts``.
@@ -161,6 +171,18 @@ def newton_moves(
     if len(verts) == 0:
         return 0
     ring = rings if rings is not None else Rings.of(stars, verts, energy)
+    from .compiled import newton_kernel  # here: it reads this module's constants
+
+    kernel = newton_kernel()
+    if kernel is not None:  # the same moves, bit for bit, vertex by vertex in one compiled loop
+        bounds = np.r_[ring.starts, len(ring.f)]
+        args = (ring.ia, ring.ib, tau[ring.f], ring.weight, ring.cot, energy.kind == "solid",
+                float(energy.guard), float(energy.conformal), iterations)
+        # the vertices are independent: halves of a large set move on two threads (one after the
+        # other on one CPU), with the same numbers
+        cuts = [0, len(verts) // 2, len(verts)] if len(verts) >= THREADED_MOVES else [0, len(verts)]
+        return sum(side_by_side(*(functools.partial(kernel, pos, verts[i:j], bounds[i:j + 1], *args)
+                                  for i, j in zip(cuts[:-1], cuts[1:]))))
     f, owner, starts, w, cot = ring.f, ring.owner, ring.starts, ring.weight, ring.cot
     a = pos[ring.ia]
     b = pos[ring.ib]
@@ -235,7 +257,8 @@ def newton_moves(
             step[active] *= 0.5
         # along a quadratic, doubling the step lowers the energy only when the full step gained
         # more than 2/3 of the linear prediction; below GROW_RATIO of it, it is not tried
-        grow = done & (step >= 1.0) & (e0 - best > -GROW_RATIO * slope)
+        with np.errstate(invalid="ignore"):  # inf - inf for a folded vertex that found no step: not grown
+            grow = done & (step >= 1.0) & (e0 - best > -GROW_RATIO * slope)
         for _g in range(MAX_EXTENSIONS):
             grow &= 2.0 * step * dlen <= cap
             if not grow.any():
