@@ -90,6 +90,33 @@ def x0():
     return np.random.default_rng(0).normal(size=(K, 3))
 
 
+@pytest.mark.parametrize("name", ["brownian", "ou", "ou-start", "ou-stationary"])
+def test_closed_form_transitions_give_the_tree_law_read_off_the_law(registry, x0, name, monkeypatch):
+    """tree_law with the process's own transition equals tree_law with the transitions read off its law."""
+    from stochshape import Process
+
+    tree = read_tree(random_newick(9, 4))
+    proc = _processes(registry, x0)[name]
+    fast = tree_law(proc, tree, x0, LAM)
+    monkeypatch.setattr(type(proc), "transition", Process.transition)
+    slow = tree_law(proc, tree, x0, LAM)
+    assert fast.start_free == slow.start_free == (name in ("brownian", "ou"))  # else the optimum is the start
+    np.testing.assert_allclose(fast.variance, slow.variance, rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(fast.root_mean, slow.root_mean)
+    np.testing.assert_array_equal(fast.root_variance, slow.root_variance)
+    # a child of a known root: only its mean given the root is fixed by the law
+    at_root = tree.parent == 0
+    at_root[0] = False
+    random = ~at_root
+    random[0] = False
+    np.testing.assert_allclose(fast.gain[random], slow.gain[random], rtol=1e-12)
+    np.testing.assert_allclose(fast.offset[random], slow.offset[random], rtol=1e-12, atol=1e-14)
+    for law in (fast, slow):
+        assert np.allclose(law.offset[at_root] + law.gain[at_root][..., None] * law.root_mean, slow.dense()[0][at_root])
+    y = np.random.default_rng(1).normal(size=(len(tree.leaves), K, 3))
+    assert abs(tree_loglik(fast, y) - tree_loglik(slow, y)) <= 1e-10 * abs(tree_loglik(slow, y))
+
+
 def test_brownian_tree_covariance_is_shared_time(registry, x0):
     tree = read_tree(random_newick(8, 1))
     mean, cov = tree_law(registry.create("process", "brownian"), tree, x0, LAM).dense()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stochshape import GaussianLaw, Process, hookimpl
+from stochshape import GaussianLaw, Process, Transition, hookimpl
 from stochshape.law import PathStatistics
 
 
@@ -16,6 +16,8 @@ class BrownianMotion(Process):
     paper's text misprints it), on any increasing grid. Law:
     ``x_k(t) ~ N(x_k(t_0), lambda_k (t - t_0))`` with independent increments, so
     ``Cov(x_k(s), x_k(t)) = lambda_k (min(s, t) - t_0)``.
+
+    Transition (:meth:`transition`, for trees): ``x_k(t) = x_k(s) + sqrt(lambda_k (t - s)) z``.
 
     Cost: one normal draw per coefficient, coordinate and step; ``O(T K)``.
 
@@ -44,6 +46,13 @@ class BrownianMotion(Process):
         mean = np.broadcast_to(x0, (len(times), *x0.shape)).copy()
         cov = np.asarray(eigenvalues, dtype=np.float64)[:, None, None] * self.time_covariance(times)[None]
         return GaussianLaw(mean=mean, covariance=cov)
+
+    def transition(self, x0, start, end, eigenvalues):
+        # x(end) = x(start) + sqrt(lambda_k (end - start)) z
+        E, K = len(start), len(eigenvalues)
+        dt = np.asarray(end, dtype=np.float64) - np.asarray(start, dtype=np.float64)
+        return Transition(offset=np.zeros((E, K, 3)), gain=np.ones((E, K)),
+                          variance=dt[:, None] * np.asarray(eigenvalues, dtype=np.float64)[None, :])
 
     def path_statistics(self, paths, times):
         dt = np.diff(times)

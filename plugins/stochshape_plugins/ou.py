@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from stochshape import GaussianLaw, Process, hookimpl
+from stochshape import GaussianLaw, Process, Transition, hookimpl
 from stochshape.errors import InputError
 from stochshape.law import Estimable, PathStatistics
 from stochshape.process import Reference
@@ -219,10 +219,23 @@ class OrnsteinUhlenbeck(Process):
         )
 
     def _transition(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per step: the decay ``e^{-theta dt}`` and the unit variance ``(1 - e^{-2 theta dt}) / (2 theta)``."""
+        """Per step of the grid: the decay and the unit variance of :meth:`_over`."""
+        return self._over(np.diff(times))
+
+    def _over(self, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Over intervals ``dt``: the decay ``e^{-theta dt}``, unit variance ``(1 - e^{-2 theta dt}) / (2 theta)``."""
         theta = float(self.theta)
-        dt = np.diff(times)
         return np.exp(-theta * dt), -np.expm1(-2.0 * theta * dt) / (2.0 * theta)
+
+    def transition(self, x0, start, end, eigenvalues):
+        # x(end) = m + e^{-theta dt} (x(start) - m) + sigma sqrt(lambda_k w) z, stationary or not
+        dt = np.asarray(end, dtype=np.float64) - np.asarray(start, dtype=np.float64)
+        m = self.mean_coefficients(x0)
+        a, w = self._over(dt)
+        lam = np.asarray(eigenvalues, dtype=np.float64)
+        return Transition(offset=-np.expm1(-float(self.theta) * dt)[:, None, None] * m[None],
+                          gain=np.repeat(a[:, None], lam.size, axis=1),
+                          variance=float(self.sigma) ** 2 * w[:, None] * lam[None, :])
 
     def path_statistics(self, paths, times):
         theta = float(self.theta)

@@ -33,7 +33,7 @@ from .errors import (
 from .hookspecs import hookimpl
 from .mesh import Mesh
 from .parameterisation import Parameterisation, SphericalMap
-from .process import Estimable, GaussianLaw, PathStatistics, Process
+from .process import Estimable, GaussianLaw, PathStatistics, Process, Transition
 from .quality import MapQuality
 from .registry import Registry
 from .simulator import PreparedRun, Simulator, Trajectory, run_config
@@ -64,6 +64,7 @@ __all__ = [
     "FoldedMapError",
     "FoldWarning",
     "GaussianLaw",
+    "Transition",
     "IncompatibleComponentsError",
     "InputError",
     "InvalidParameterError",

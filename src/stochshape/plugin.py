@@ -16,7 +16,8 @@ What it holds:
 * the four interfaces and their value types: :class:`Basis`, :class:`Parameterisation`
   and :class:`SphericalMap`, :class:`Covariance`, :class:`Process` with
   :class:`Reference`, and the Gaussian law a process declares (:class:`GaussianLaw`,
-  :class:`Estimable`, :class:`PathStatistics`, :func:`gaussian_statistics`,
+  :class:`Transition` and :func:`transitions_from_law`, the transitions along a tree's
+  branches, :class:`Estimable`, :class:`PathStatistics`, :func:`gaussian_statistics`,
   :func:`increment_moments`, the Toeplitz solver of stationary increments);
 * :data:`hookimpl`, the marker of the ``register_*`` hooks, and :func:`active_registry`
   for a component that builds another from a config table;
@@ -68,7 +69,16 @@ from .geometry import (
     vertex_areas,
 )
 from .hookspecs import hookimpl
-from .law import TRANSFORMS, Estimable, GaussianLaw, PathStatistics, gaussian_statistics, increment_moments
+from .law import (
+    TRANSFORMS,
+    Estimable,
+    GaussianLaw,
+    PathStatistics,
+    Transition,
+    gaussian_statistics,
+    increment_moments,
+    transitions_from_law,
+)
 from .mesh import Mesh
 from .meshio import BUILTIN_PREFIX, load_mesh, load_shape, read_mesh
 from .parameterisation import UPDATE_RULES, Parameterisation, SphericalMap
@@ -146,6 +156,8 @@ __all__ = [
     # the law of a process
     "Estimable",
     "GaussianLaw",
+    "Transition",
+    "transitions_from_law",
     "PathStatistics",
     "TRANSFORMS",
     "gaussian_statistics",

@@ -11,7 +11,7 @@ import numpy as np
 
 from .component import Component
 from .errors import InputError, StochShapeError
-from .law import Estimable, GaussianLaw, PathStatistics, gaussian_statistics
+from .law import Estimable, GaussianLaw, PathStatistics, Transition, gaussian_statistics, transitions_from_law
 from .random import as_generator
 from .validation import as_array, as_coefficients, as_eigenvalues, as_times
 
@@ -91,7 +91,9 @@ class Process(Component, abc.ABC):
       mean) back into the process.
 
     So a third-party process becomes fittable by implementing :meth:`law` (and
-    :meth:`estimable` for its parameters), with no change to the core.
+    :meth:`estimable` for its parameters), with no change to the core. A Markov process
+    may also give its :meth:`transition` in closed form, which trees use (by default it
+    is read off :meth:`law`).
     """
 
     kind: ClassVar[str] = "process"
@@ -129,6 +131,24 @@ class Process(Component, abc.ABC):
     def law(self, x0: np.ndarray, times: np.ndarray, eigenvalues: np.ndarray) -> GaussianLaw | None:
         """The exact law on the grid, or ``None`` when the process does not declare one."""
         return None
+
+    def transition(
+        self, x0: np.ndarray, start: np.ndarray, end: np.ndarray, eigenvalues: np.ndarray
+    ) -> Transition | None:
+        """The Gaussian transitions of a Markov process from ``start[e]`` to ``end[e]``, started at ``x0`` at time 0.
+
+        For processes along a tree (:func:`stochshape.trees.tree_law`: one interval per
+        branch). The default reads them off :meth:`law`
+        (:func:`~stochshape.law.transitions_from_law`: a few law evaluations per chunk of
+        intervals); a Markov process with a closed form overrides it, and the contract kit
+        checks the override against the default. ``None`` when the process declares no law.
+
+        Parameters
+        ----------
+        x0 : (K, 3) the start at time 0; start, end : (E,) times, ``0 <= start <= end``;
+        eigenvalues : (K,).
+        """
+        return transitions_from_law(self, x0, start, end, eigenvalues)[0]
 
     # -- the law, for fitting ------------------------------------------------------------
 

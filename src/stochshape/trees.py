@@ -50,6 +50,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .errors import InputError, InvalidParameterError, NumericalError
+from .law import transitions_from_law
 from .process import Process
 from .random import path_generators
 
@@ -76,8 +77,6 @@ _FLAT_REFUSAL = (
     "the process's transitions depend on the root's shape (e.g. an optimum mean='start'), so the root cannot be "
     "integrated out; give the root shape, or a fixed optimum (mean='sphere' or a mesh: --set process.mean=sphere)"
 )
-#: Numbers of one law evaluation along a tree (coefficients x grid times squared).
-_LAW_BUDGET = 200_000
 
 
 # -- the tree ---------------------------------------------------------------------------------------
@@ -517,42 +516,25 @@ def tree_law(process: Process, tree: Tree | str, x0: Any, eigenvalues: Any, *, c
     if check:
         _check_law_on_tree(process, x, lam, float(d.max()))
     N, K = len(tr.names), lam.size
-    offset = np.zeros((N, K, 3))
-    gain = np.zeros((N, K))
-    var = np.zeros((N, K))
     first = process.law(x, np.array([0.0, float(d.max())]), lam)
-    root_mean = np.array(first.mean[0], dtype=np.float64)
-    root_var = np.array(first.covariance[:, 0, 0], dtype=np.float64)
-    tiny = 1e-12 * max(float(np.max(first.covariance)), 1e-300)
-    start_free = True
-    shifted = x + 1.0
-    # the branches in chunks, each chunk's depths on one grid from the root: a few law
-    # evaluations per chunk, of at most about _LAW_BUDGET numbers each
-    per_chunk = max(1, int(math.sqrt(_LAW_BUDGET / K) / 2))
-    edges = np.arange(1, N)
-    for e0 in range(0, N - 1, per_chunk):
-        c = edges[e0 : e0 + per_chunk]
-        p = tr.parent[c]
-        grid = np.unique(np.concatenate([[0.0], d[p], d[c]]))
-        ip, ic = np.searchsorted(grid, d[p]), np.searchsorted(grid, d[c])
-        law = process.law(x, grid, lam)
-        moved = process.law(shifted, grid, lam).mean
-        cov, mean = np.asarray(law.covariance), np.asarray(law.mean)
-        C11, C12, C22 = cov[:, ip, ip].T, cov[:, ip, ic].T, cov[:, ic, ic].T  # (E, K)
-        mu1, mu2 = mean[ip], mean[ic]  # (E, K, 3)
-        random = C11 > tiny
-        # a parent without variance (a known root): the slope of the mean in the start
-        slope = (moved[ic] - mu2)[:, :, 0]
-        b = np.where(random, C12 / np.where(random, C11, 1.0), slope)
-        offset[c] = mu2 - b[..., None] * mu1
-        gain[c] = b
-        var[c] = np.maximum(C22 - b * C12, 0.0)
-        if start_free:
-            other = moved[ic] - b[..., None] * moved[ip]
-            start_free = bool(
-                np.allclose(other, offset[c], rtol=1e-9, atol=1e-9 * (1.0 + float(np.max(np.abs(offset[c])))))
-            )
-    return TreeLaw(tr, offset, gain, var, root_mean, root_var, start_free)
+    children = np.arange(1, N)
+    start, end, shifted = d[tr.parent[children]], d[children], x + 1.0
+    if first is None:
+        step = moved = None
+    elif type(process).transition is Process.transition:  # read off the law, the shifted start's offsets with it
+        step, moved = transitions_from_law(process, x, start, end, lam, also=shifted)
+    else:  # a closed form
+        step, other = process.transition(x, start, end, lam), process.transition(shifted, start, end, lam)
+        moved = None if other is None else other.offset
+    if first is None or step is None or moved is None:
+        raise InputError(f"{process.describe()} declares no Gaussian law, so it cannot run on a tree exactly")
+    offset, gain, var = np.zeros((N, K, 3)), np.zeros((N, K)), np.zeros((N, K))  # row 0, the root's, unused
+    offset[1:], gain[1:], var[1:] = step.offset, step.gain, step.variance
+    # the transitions do not depend on the start when their offsets are the same from x0 + 1
+    scale = 1.0 + float(np.max(np.abs(step.offset), initial=0.0))
+    start_free = bool(np.allclose(moved, step.offset, rtol=1e-9, atol=1e-9 * scale))
+    return TreeLaw(tr, offset, gain, var, np.array(first.mean[0], dtype=np.float64),
+                   np.array(first.covariance[:, 0, 0], dtype=np.float64), start_free)
 
 
 # -- simulation ------------------------------------------------------------------------------------------

@@ -12,6 +12,8 @@ import numpy as np
 import scipy.stats
 
 from ..errors import InputError
+from ..law import transitions_from_law
+from ..process import Process
 from ..random import path_generators
 from .skips import CheckSkipped, applies_when
 
@@ -21,6 +23,9 @@ UNEVEN_TIMES = np.array([0.0, 0.1, 0.15, 0.4, 0.5, 0.9, 1.0])
 EVEN_TIMES = np.linspace(0.0, 1.2, 7)
 #: Paths sampled for the law check (times 3 coordinates).
 LAW_PATHS = 2000
+#: Intervals of the transition check: from a known start, between random times, of length zero.
+TRANSITION_STARTS = np.array([0.0, 0.0, 0.1, 0.35, 0.35, 0.9])
+TRANSITION_ENDS = np.array([0.2, 1.0, 0.4, 0.35, 1.3, 1.0])
 #: Standard errors allowed on each moment, and the KS p-value floor.
 Z_MAX = 5.0
 KS_P_MIN = 1e-4
@@ -170,6 +175,44 @@ def check_likelihood_matches_law(cls, params) -> None:
     )
 
 
+def _transition_from_law(cls, params=None) -> str | None:
+    if cls.transition is Process.transition:
+        return f"process {cls.name!r} reads its transitions off its law (no closed form to check)"
+    return None
+
+
+@applies_when(_transition_from_law)
+def check_transition_matches_law(cls, params) -> None:
+    """A closed-form :meth:`~stochshape.Process.transition` is the conditional law read off ``law()``, to 1e-10.
+
+    From a random state the gain, offset and variance are compared with those of
+    :func:`~stochshape.law.transitions_from_law`; from a known start (no variance) only the
+    mean it gives that start and the variance, which is all the law fixes there.
+    """
+    proc, _, x0, _ = _declared_law(cls, params)
+    start, end = TRANSITION_STARTS, TRANSITION_ENDS
+    got = proc.transition(x0, start, end, EIGENVALUES)
+    ref, _ = transitions_from_law(proc, x0, start, end, EIGENVALUES)
+    E, K = len(start), EIGENVALUES.size
+    assert got is not None and ref is not None, "transition() or law() returned None"
+    assert got.offset.shape == (E, K, 3) and got.gain.shape == got.variance.shape == (E, K), "transition() shapes"
+    grid = np.unique(np.concatenate([[0.0], start, end]))
+    law = proc.law(x0, grid, EIGENVALUES)
+    at = np.searchsorted(grid, start)
+    mu_start, mu_end = law.mean[at], law.mean[np.searchsorted(grid, end)]
+    scale = 1.0 + float(np.abs(law.mean).max())
+    assert np.abs(got.variance - ref.variance).max() <= 1e-10 * float(ref.variance.max()), (
+        "transition() variances differ from the law's conditional variances"
+    )
+    given = got.offset + got.gain[..., None] * mu_start
+    assert np.abs(given - mu_end).max() <= 1e-10 * scale, "transition() from the law's mean does not give its mean"
+    random = law.covariance[:, at, at].T > 1e-12 * float(law.covariance.max())  # (E, K)
+    assert np.abs(got.gain - ref.gain)[random].max(initial=0.0) <= 1e-10, "transition() gains differ from the law's"
+    assert np.abs(got.offset - ref.offset)[random].max(initial=0.0) <= 1e-10 * scale, (
+        "transition() offsets differ from the law's"
+    )
+
+
 def _state_dependent(cls, params=None) -> str | None:
     if not cls.state_independent:
         return f"process {cls.name!r} is not declared state_independent"
@@ -220,6 +263,7 @@ CHECKS = (
     check_reproducible,
     check_exact_law,
     check_likelihood_matches_law,
+    check_transition_matches_law,
     check_state_independence,
     check_bad_input,
 )
