@@ -75,6 +75,24 @@ def test_export_of_a_tree_run_writes_one_mesh_per_node(tmp_path, tree_file, caps
     np.testing.assert_array_equal(load_mesh(files[2]).vertices, r.node("A")[0])
 
 
+def test_a_vtk_export_of_a_tree_run_has_a_collection_of_named_nodes(tmp_path, tree_file, capsys):
+    """nodes.pvd names every node's .vtu once, as a block without time; the meshes read back exactly."""
+    import xml.etree.ElementTree as ET
+
+    meshio = pytest.importorskip("meshio")
+    run = _simulate(tmp_path, tree_file, "run", "--no-render")
+    out = tmp_path / "vtk"
+    assert main(["export", str(run), "--format", "vtk", "--out", str(out), "--quiet"]) == 0
+    assert f"wrote 7 files (the 7 nodes of the tree, vtk) and {NODES_INDEX} and nodes.pvd" in capsys.readouterr().out
+    sets = ET.parse(out / "nodes.pvd").getroot().findall("./Collection/DataSet")
+    assert [(d.get("name"), d.get("file"), d.get("part")) for d in sets] == [
+        (n, f"{n}.vtu", str(i)) for i, n in enumerate(NODES)]
+    assert all(d.get("timestep") is None for d in sets)  # not a time series
+    r = load(run)
+    for d in sets:
+        np.testing.assert_array_equal(meshio.read(out / d.get("file")).points, r.node(d.get("name")))
+
+
 def test_node_file_names_are_safe_and_distinct():
     names = ["A", "a", "x/y", "..", ".hidden", "b c", "nodes", "A"]
     files = node_file_names(names, "ply")

@@ -184,7 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Write every frame of a finished run (one path) as a mesh file with its time: PLY, OBJ, or VTK "
         "with a ParaView series.pvd time series; frames.csv lists the files and times. A run along a tree "
         "(simulate --tree) writes each node's shape instead, as NAME.FORMAT named as the node, and nodes.csv "
-        "(node,parent,depth,leaf,file).",
+        "(node,parent,depth,leaf,file); for VTK also nodes.pvd, every node one named block for ParaView.",
     )
     exp.add_argument("run", type=Path, help="the run's folder (the --out of stochshape simulate)")
     exp.add_argument("--format", choices=FORMATS, default="ply", help="mesh format (default ply)")

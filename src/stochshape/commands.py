@@ -228,11 +228,13 @@ def export_command(args: argparse.Namespace) -> int:
         bar = _bar(len(run.times), "exporting", _progress(args))
         files = export_run(run, folder.path, args.format, path=args.path, progress=bar.update)
         bar.close()
-    from .export import NODES_INDEX, tree_nodes
+    from .export import tree_nodes
 
     if tree_nodes(run) is not None:  # a run along a tree: one file per node, named as the node
-        print(f"wrote {len(files) - 1} files (the {len(run.times)} nodes of the tree, {args.format}"
-              + ("" if args.path is None else f", path {args.path}") + f") and {NODES_INDEX} to {out}")
+        n = len(run.times)
+        extra = " and ".join(f.name for f in files[n:])  # nodes.csv, and for VTK nodes.pvd
+        print(f"wrote {n} files (the {n} nodes of the tree, {args.format}"
+              + ("" if args.path is None else f", path {args.path}") + f") and {extra} to {out}")
         return 0
     print(f"wrote {len(files) - 1} files ({len(run.times)} frames, {args.format}) and frames.csv to {out}")
     return 0

@@ -14,9 +14,10 @@ A run along a tree (``stochshape simulate --tree``) has nodes, not frames:
 :func:`export_nodes` (which :func:`export_run` hands such a run to) writes each node's
 shape as ``NAME.EXT``, named as the node, with a ``nodes.csv`` index
 (``node,parent,depth,leaf,file``) and the node's name and depth in the file (PLY
-``comment node ...`` and ``comment depth ...`` lines, OBJ ``#`` lines). It writes no
-``frames.csv`` and no ``series.pvd``: the nodes are not a time series (two leaves may have
-one depth), so ``stochshape fit`` does not read them as one.
+``comment node ...`` and ``comment depth ...`` lines, OBJ ``#`` lines); for VTK a
+``nodes.pvd`` collection holds every node as one named block, so that ParaView opens the
+whole tree at once. It writes no ``frames.csv`` and no ``series.pvd``: the nodes are not a
+time series (two leaves may have one depth), so ``stochshape fit`` does not read them as one.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
+from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
@@ -33,12 +35,17 @@ from .atomic import atomic_path
 from .errors import InputError, StochShapeError
 from .resources import optional_package
 
-__all__ = ["FORMATS", "NODES_INDEX", "export_run", "export_nodes", "node_file_names", "write_ply", "write_obj"]
+__all__ = [
+    "FORMATS", "NODES_COLLECTION", "NODES_INDEX", "export_run", "export_nodes", "node_file_names", "write_ply",
+    "write_obj",
+]
 
 #: The formats :func:`export_run` writes.
 FORMATS: tuple[str, ...] = ("ply", "obj", "vtk")
 #: The index of an export of a tree run: ``node,parent,depth,leaf,file`` lines.
 NODES_INDEX = "nodes.csv"
+#: The ParaView collection of a VTK export of a tree run: every node one named block, with no time.
+NODES_COLLECTION = "nodes.pvd"
 
 
 def write_ply(
@@ -96,8 +103,14 @@ def _write_vtu(path: Path, vertices: np.ndarray, faces: np.ndarray, time: float)
                      file_format="vtu")
 
 
-def _write_pvd(path: Path, entries: list[tuple[float, str]]) -> None:
-    items = "\n".join(f'    <DataSet timestep="{t!r}" part="0" file="{name}"/>' for t, name in entries)
+def _write_pvd(path: Path, entries: Sequence[tuple[Any, str]], *, parts: bool = False) -> None:
+    """A ParaView collection of ``(time, file)`` entries, a time series; with ``parts``, of
+    ``(name, file)`` entries, the named blocks of one dataset without time."""
+    if parts:
+        items = "\n".join(f'    <DataSet part="{i}" name={quoteattr(str(name))} file={quoteattr(file)}/>'
+                          for i, (name, file) in enumerate(entries))
+    else:
+        items = "\n".join(f'    <DataSet timestep="{t!r}" part="0" file={quoteattr(file)}/>' for t, file in entries)
     text = (
         '<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n'
         f"  <Collection>\n{items}\n  </Collection>\n</VTKFile>\n"
@@ -246,7 +259,8 @@ def export_nodes(
     Returns
     -------
     The files written: one per node, in preorder (:func:`node_file_names`), then ``nodes.csv``
-    (``node,parent,depth,leaf,file``; the root's parent is empty, ``leaf`` is 1 or 0).
+    (``node,parent,depth,leaf,file``; the root's parent is empty, ``leaf`` is 1 or 0), then
+    for VTK ``nodes.pvd`` (:data:`NODES_COLLECTION`).
 
     Raises
     ------
@@ -268,7 +282,7 @@ def export_nodes(
         )
     out = Path(folder)
     files = node_file_names(names, "vtu" if fmt == "vtk" else fmt)
-    _new_folder(out, [*files, NODES_INDEX])
+    _new_folder(out, [*files, NODES_INDEX, *([NODES_COLLECTION] if fmt == "vtk" else [])])
     faces = run.faces
     depth = tree.depth
     leaf = {int(i) for i in tree.leaves}
@@ -285,4 +299,7 @@ def export_nodes(
     with atomic_path(out / NODES_INDEX) as tmp:
         tmp.write_text("\n".join(rows) + "\n", encoding="utf-8")
     written.append(out / NODES_INDEX)
+    if fmt == "vtk":  # every node one named block: ParaView opens the whole tree at once
+        _write_pvd(out / NODES_COLLECTION, list(zip(names, files)), parts=True)
+        written.append(out / NODES_COLLECTION)
     return written

@@ -110,7 +110,7 @@ def simulate_tree_command(config: dict[str, Any], args: argparse.Namespace) -> i
 
 
 def _export_nodes(folder: Path, fmt: str, n_paths: int | None) -> str:
-    """One mesh file per node (path 0), named as the node: ``meshes-FMT/NAME.FMT`` and ``nodes.csv``."""
+    """One mesh file per node (path 0), named as the node, in ``meshes-FMT/``, and ``nodes.csv`` (``nodes.pvd``)."""
     from .export import export_nodes
     from .store import load
 
