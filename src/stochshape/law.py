@@ -90,64 +90,55 @@ LAW_BUDGET = 200_000
 
 
 def transitions_from_law(
-    process: Any,
-    x0: np.ndarray,
-    start: np.ndarray,
-    end: np.ndarray,
-    eigenvalues: np.ndarray,
-    *,
-    also: np.ndarray | None = None,
-) -> tuple[Transition | None, np.ndarray | None]:
+    process: Any, x0: np.ndarray, start: np.ndarray, end: np.ndarray, eigenvalues: np.ndarray
+) -> tuple[Transition, np.ndarray] | None:
     """The transitions of a Markov Gaussian process read off its :meth:`~stochshape.Process.law`.
 
     The conditional law of ``x(end)`` given ``x(start)`` from the joint law at the two
     times, for a process started at ``x0 (K, 3)`` at time 0: the gain
     ``C(start, end) / C(start, start)``, the offset ``mu(end) - gain mu(start)`` and the
     variance ``C(end, end) - gain C(start, end)``. Where ``x(start)`` has no variance (a
-    known start), the gain is the slope of ``mu(end)`` in the start, ``x0 -> x0 + 1``.
-    The intervals go in chunks, each chunk's times on one grid from 0, so that a law
-    evaluation holds at most about :data:`LAW_BUDGET` numbers.
+    known start), the gain is the slope of ``mu(end)`` in the start, from the law started
+    at ``x0 + 1``. The intervals go in chunks, each chunk's times on one grid from 0, so
+    that a law evaluation holds at most about :data:`LAW_BUDGET` numbers.
 
     Parameters
     ----------
     process : a bound process (the Markov property is the caller's to check).
     x0 : (K, 3); start, end : (E,) times with ``0 <= start <= end``; eigenvalues : (K,).
-    also : (K, 3), another start: its offsets are returned too, from the same law evaluations.
 
     Returns
     -------
-    ``(Transition, offsets (E, K, 3) from also, or None)``; ``(None, None)`` when the
-    process declares no law.
+    The transitions and the offsets ``(E, K, 3)`` of the process started at ``x0 + 1``
+    (with the same gains: they show whether the offsets depend on the start), or ``None``
+    when the process declares no law.
     """
     start, end = (np.asarray(t, dtype=np.float64) for t in (start, end))
     lam = np.asarray(eigenvalues, dtype=np.float64)
     E, K = len(start), lam.size
     first = process.law(x0, np.array([0.0, float(end.max())]), lam)
     if first is None:
-        return None, None
+        return None
     tiny = 1e-12 * max(float(np.max(first.covariance)), 1e-300)
-    offset, other = np.zeros((E, K, 3)), (np.zeros((E, K, 3)) if also is not None else None)
+    offset, shifted_offset = np.zeros((E, K, 3)), np.zeros((E, K, 3))
     gain, variance = np.zeros((E, K)), np.zeros((E, K))
-    shifted = x0 + 1.0
     per_chunk = max(1, int(math.sqrt(LAW_BUDGET / K) / 2))
     for e0 in range(0, E, per_chunk):
         c = slice(e0, e0 + per_chunk)
         grid = np.unique(np.concatenate([[0.0], start[c], end[c]]))
         ip, ic = np.searchsorted(grid, start[c]), np.searchsorted(grid, end[c])
         law = process.law(x0, grid, lam)
-        moved = process.law(shifted, grid, lam).mean
+        moved = process.law(x0 + 1.0, grid, lam).mean
         cov, mean = np.asarray(law.covariance), np.asarray(law.mean)
         C11, C12, C22 = cov[:, ip, ip].T, cov[:, ip, ic].T, cov[:, ic, ic].T  # (chunk, K)
         random = C11 > tiny
         slope = (moved[ic] - mean[ic])[:, :, 0]  # a start without variance: the slope of the mean in x0
         b = np.where(random, C12 / np.where(random, C11, 1.0), slope)
         offset[c] = mean[ic] - b[..., None] * mean[ip]
+        shifted_offset[c] = moved[ic] - b[..., None] * moved[ip]
         gain[c] = b
         variance[c] = np.maximum(C22 - b * C12, 0.0)
-        if also is not None and other is not None:
-            seen = moved if np.array_equal(also, shifted) else process.law(also, grid, lam).mean
-            other[c] = seen[ic] - b[..., None] * seen[ip]
-    return Transition(offset, gain, variance), other
+    return Transition(offset, gain, variance), shifted_offset
 
 
 @dataclass(frozen=True)

@@ -148,7 +148,8 @@ class Process(Component, abc.ABC):
         x0 : (K, 3) the start at time 0; start, end : (E,) times, ``0 <= start <= end``;
         eigenvalues : (K,).
         """
-        return transitions_from_law(self, x0, start, end, eigenvalues)[0]
+        read = transitions_from_law(self, x0, start, end, eigenvalues)
+        return None if read is None else read[0]
 
     # -- the law, for fitting ------------------------------------------------------------
 

@@ -518,13 +518,14 @@ def tree_law(process: Process, tree: Tree | str, x0: Any, eigenvalues: Any, *, c
     N, K = len(tr.names), lam.size
     first = process.law(x, np.array([0.0, float(d.max())]), lam)
     children = np.arange(1, N)
-    start, end, shifted = d[tr.parent[children]], d[children], x + 1.0
-    if first is None:
-        step = moved = None
-    elif type(process).transition is Process.transition:  # read off the law, the shifted start's offsets with it
-        step, moved = transitions_from_law(process, x, start, end, lam, also=shifted)
-    else:  # a closed form
-        step, other = process.transition(x, start, end, lam), process.transition(shifted, start, end, lam)
+    start, end = d[tr.parent[children]], d[children]
+    step = moved = None
+    if first is not None and type(process).transition is Process.transition:  # read off the law
+        read = transitions_from_law(process, x, start, end, lam)
+        if read is not None:
+            step, moved = read[0], read[1]
+    elif first is not None:  # a closed form
+        step, other = process.transition(x, start, end, lam), process.transition(x + 1.0, start, end, lam)
         moved = None if other is None else other.offset
     if first is None or step is None or moved is None:
         raise InputError(f"{process.describe()} declares no Gaussian law, so it cannot run on a tree exactly")

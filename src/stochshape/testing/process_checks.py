@@ -192,9 +192,10 @@ def check_transition_matches_law(cls, params) -> None:
     proc, _, x0, _ = _declared_law(cls, params)
     start, end = TRANSITION_STARTS, TRANSITION_ENDS
     got = proc.transition(x0, start, end, EIGENVALUES)
-    ref, _ = transitions_from_law(proc, x0, start, end, EIGENVALUES)
+    read = transitions_from_law(proc, x0, start, end, EIGENVALUES)
     E, K = len(start), EIGENVALUES.size
-    assert got is not None and ref is not None, "transition() or law() returned None"
+    assert got is not None and read is not None, "transition() or law() returned None"
+    ref = read[0]
     assert got.offset.shape == (E, K, 3) and got.gain.shape == got.variance.shape == (E, K), "transition() shapes"
     grid = np.unique(np.concatenate([[0.0], start, end]))
     law = proc.law(x0, grid, EIGENVALUES)
