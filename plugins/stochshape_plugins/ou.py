@@ -218,10 +218,6 @@ class OrnsteinUhlenbeck(Process):
             ),
         )
 
-    def _transition(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per step of the grid: the decay and the unit variance of :meth:`_over`."""
-        return self._over(np.diff(times))
-
     def _over(self, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Over intervals ``dt``: the decay ``e^{-theta dt}``, unit variance ``(1 - e^{-2 theta dt}) / (2 theta)``."""
         theta = float(self.theta)
@@ -239,7 +235,7 @@ class OrnsteinUhlenbeck(Process):
 
     def path_statistics(self, paths, times):
         theta = float(self.theta)
-        a, w = self._transition(times)
+        a, w = self._over(np.diff(times))
         P, n_times, K, _ = paths.shape
         T = n_times - 1
         w0 = 0.5 / theta  # the stationary unit variance
