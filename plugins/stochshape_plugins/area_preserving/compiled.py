@@ -15,7 +15,6 @@ and without folded triangles, for both energies.
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 
 import numpy as np
@@ -44,7 +43,14 @@ def newton_kernel() -> Callable[..., int] | None:
 
 
 if numba is not None:
-    _jit = functools.partial(numba.njit, cache=True, boundscheck=False, nogil=True, error_model="numpy")
+    def _jit(fn: Callable) -> Callable:
+        """Compiled without fast-math, cached on disk where numba finds a writable place (else per process)."""
+        options = {"boundscheck": False, "nogil": True, "error_model": "numpy"}
+        try:
+            return numba.njit(cache=True, **options)(fn)
+        except RuntimeError:  # no writable cache: neither beside this file nor in the user's cache folder
+            return numba.njit(**options)(fn)
+
 
     @_jit
     def _npmin(x, y):  # pragma: no cover - compiled; numpy.minimum: a NaN wins
