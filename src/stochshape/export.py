@@ -116,7 +116,7 @@ def _write_pvd(path: Path, entries: Sequence[tuple[Any, str]], *, parts: bool = 
         f"  <Collection>\n{items}\n  </Collection>\n</VTKFile>\n"
     )
     with atomic_path(path) as tmp:
-        tmp.write_text(text)
+        tmp.write_text(text, encoding="utf-8")
 
 
 def _check_format(fmt: str) -> None:
