@@ -11,20 +11,25 @@ likelihood is timed with the message variances (the data-free half of the prunin
 per law) known, and computed afresh. Target (issue 19): within 3x. Run::
 
     .venv/bin/python benchmarks/bench_trees.py [--leaves 1000] [--coefficients 768]
+
+``--fit``: instead, the law along the tree (``tree_law``) and a whole ``fit_tree`` of leaves
+simulated from it (root known), each with the process's closed-form ``Process.transition``
+and with the transitions read off its law (the default of ``Process.transition``), in turn.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import time
 
 import numpy as np
 from common import best_in_turn, table, write_json
 from threadpoolctl import threadpool_limits
 
-from stochshape import Registry
+from stochshape import Process, Registry
 from stochshape.speed import _contrast_kernel
-from stochshape.trees import read_tree, tree_law, tree_loglik
+from stochshape.trees import fit_tree, read_tree, simulate_tree, tree_law, tree_loglik
 
 
 def random_newick(n: int, seed: int) -> str:
@@ -42,7 +47,10 @@ def main() -> None:
     parser.add_argument("--leaves", type=int, default=1000)
     parser.add_argument("--coefficients", type=int, default=768)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--fit", action="store_true", help="time tree_law and fit_tree, closed form against law")
     args = parser.parse_args()
+    if args.fit:
+        return fits(args)
     tree = read_tree(random_newick(args.leaves, 1))
     K = args.coefficients
     lam = 1.0 / (1.0 + np.arange(K))
@@ -75,6 +83,38 @@ def main() -> None:
     print(table(rows, ["process", "path", "levels", "loglik_s", "with_variances_s", "numpy_path_s", "matvec_s",
                        "ratio", "ratio_with_variances", "ratio_numpy_path"]))
     print(write_json("trees", {"leaves": args.leaves, "coefficients": K, "rows": rows}))
+
+
+def fits(args: argparse.Namespace) -> None:
+    """The law along the tree and a fit on it, with the closed-form transitions and with those of the law."""
+    import scipy.optimize  # noqa: F401  (imported by the first fit: not timed)
+
+    tree = read_tree(random_newick(args.leaves, 1))
+    K = args.coefficients
+    lam = 1.0 / (1.0 + np.arange(K))
+    x0 = np.zeros((K, 3))
+    rows = []
+    for name in ("brownian", "ou"):
+        proc = Registry().create("process", name)
+        leaves = simulate_tree(tree_law(proc, tree, x0, lam), [np.random.default_rng(3)])[0][tree.leaves]
+        read_off = type(proc)  # the same process with the transitions read off its law
+        read_off = type(f"{read_off.__name__}FromLaw", (read_off,), {"transition": Process.transition})
+        slow = read_off(**proc.get_params())
+        t_fast, t_slow = best_in_turn([lambda p=proc: tree_law(p, tree, x0, lam, check=False),
+                                       lambda p=slow: tree_law(p, tree, x0, lam, check=False)], repeat=args.repeats)
+        timed = {}
+        for label, p in (("closed", proc), ("law", slow)):
+            start = time.perf_counter()
+            fit = fit_tree(tree, leaves, p, lam, x0=x0)
+            timed[label] = (time.perf_counter() - start, fit)
+        rows.append({"process": name, "tree_law_closed_s": t_fast, "tree_law_from_law_s": t_slow,
+                     "fit_closed_s": timed["closed"][0], "fit_from_law_s": timed["law"][0],
+                     "estimates": ", ".join(f"{k} {v:.4f}" for k, v in timed["closed"][1].estimates.items()),
+                     "same_estimates": all(abs(v - timed["law"][1].estimates[k]) <= 1e-6 * abs(v)
+                                           for k, v in timed["closed"][1].estimates.items())})
+    print(table(rows, ["process", "tree_law_closed_s", "tree_law_from_law_s", "fit_closed_s", "fit_from_law_s",
+                       "estimates", "same_estimates"]))
+    print(write_json("tree_fits", {"leaves": args.leaves, "coefficients": K, "rows": rows}))
 
 
 if __name__ == "__main__":
