@@ -26,6 +26,10 @@ two factorisations at once, so its CPU time is more than its wall-clock time):
 * ``blob-7``: the built-in blob at 7 subdivisions (``stochshape.shapes.blob(7)``), an icosphere
   of 163 842 vertices with a smooth radial bump field.
 
+``--moves`` fits the area-preserving map to the scan-size meshes with its compiled vertex moves
+(numba) and with their numpy path, in turn, and prints the best wall-clock time of each and
+whether the two maps are the same bit for bit.
+
 ``--conformal-weights 0,0.1,0.5`` runs the area-preserving map alone once per weight and prints
 a row per mesh, a cell per weight (the trade-off table of docs/parameterisations.md).
 ``--scale`` prints a row per mesh and map (docs/benchmarks.md). ``--cycles`` prints, per mesh, how
@@ -38,6 +42,7 @@ Run on demand, not part of the test suite::
 
     .venv/bin/python benchmarks/bench_area_preserving.py [--repeats 3] [--meshes spot,scorpion] [--json out.json]
     .venv/bin/python benchmarks/bench_area_preserving.py --scale [--repeats 1]
+    .venv/bin/python benchmarks/bench_area_preserving.py --moves [--repeats 3]
     .venv/bin/python benchmarks/bench_area_preserving.py --conformal-weights 0,0.1,0.5 --repeats 1
     .venv/bin/python benchmarks/bench_area_preserving.py --cycles
 
@@ -211,6 +216,26 @@ def finest_level(p, v: np.ndarray, f: np.ndarray) -> tuple[int, float | None]:
     return (int(cycles[-1][0]), float(cycles[0][1])) if cycles else (0, None)
 
 
+def moves_in_turn(p, v: np.ndarray, f: np.ndarray, repeats: int) -> dict:
+    """The map with compiled vertex moves and with their numpy path, in turn: the best ``(map, wall s)`` of each."""
+    from stochshape_plugins.area_preserving import compiled
+
+    original = compiled.newton_kernel
+    if original() is None:
+        raise SystemExit("--moves needs numba (pip install -e '.[fast]')")
+    best: dict = {}
+    try:
+        for _ in range(repeats):
+            for label, choose in (("compiled", original), ("numpy", lambda: None)):
+                compiled.newton_kernel = choose
+                smap, wall, _cpu = timed_fit(p, v, f)
+                if label not in best or wall < best[label][1]:
+                    best[label] = (smap, wall)
+    finally:
+        compiled.newton_kernel = original
+    return best
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=3)
@@ -220,11 +245,23 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--conformal-weights", help="comma-separated conformal weights of the area-preserving map")
     parser.add_argument("--cycles", action="store_true",
                         help="the area-preserving map's finest-level cycles and where they started")
+    parser.add_argument("--moves", action="store_true",
+                        help="the scan-size maps with the compiled vertex moves and with their numpy path")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args(argv)
     registry = Registry()
     rows: list = []
-    if args.scale:
+    if args.moves:
+        print("| mesh | V | compiled moves, wall s | numpy moves, wall s | ratio | the same map bit for bit |\n"
+              "|---|---:|---:|---:|---:|---|")
+        for mesh, (v, f) in scale_meshes(args.mesh_dir).items():
+            best = moves_in_turn(registry.create("parameterisation", "area-preserving"), v, f, args.repeats)
+            same = np.array_equal(best["compiled"][0].points, best["numpy"][0].points)
+            rows.append({"mesh": mesh, "vertices": len(v), "compiled_s": best["compiled"][1],
+                         "numpy_s": best["numpy"][1], "same": same})
+            print(f"| {mesh} | {len(v)} | {best['compiled'][1]:.2f} | {best['numpy'][1]:.2f} | "
+                  f"{best['numpy'][1] / best['compiled'][1]:.2f} | {'yes' if same else 'no'} |", flush=True)
+    elif args.scale:
         print(HEADER)
         for mesh, (v, f) in scale_meshes(args.mesh_dir).items():
             p = registry.create("parameterisation", "area-preserving")
