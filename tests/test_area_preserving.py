@@ -263,6 +263,9 @@ def test_the_compiled_vertex_moves_are_the_numpy_moves_bit_for_bit(monkeypatch, 
     y, x = np.random.default_rng(0).standard_normal((2, 10000))
     if not np.array_equal(np.arctan2(y, x), [math.atan2(*yx) for yx in zip(y, x)]):
         pytest.skip("numpy's arctan2 is not the C library's on this machine: the two paths agree to rounding only")
+    a, b = np.random.default_rng(1).standard_normal((2, 10000, 3))
+    if not np.array_equal(np.einsum("ij,ij->i", a, b), (a[:, 0] * b[:, 0] + a[:, 2] * b[:, 2]) + a[:, 1] * b[:, 1]):
+        pytest.skip("numpy's einsum adds three columns in another order on this machine: the paths agree to rounding")
 
     v, f = sphere(3)
     rng = np.random.default_rng(11)

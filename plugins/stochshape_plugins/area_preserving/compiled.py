@@ -6,8 +6,9 @@ moving them all at once as array operations; a vertex reads only its neighbours,
 move, so the order of the visits does not matter. Each number is made by the formulas of
 :func:`.energy.corner_terms` and :func:`.local.newton_moves`, operation by operation in the order
 numpy evaluates them (no fast-math), so the map is the numpy path's bit for bit where numpy's
-``arctan2`` is the C library's (as on x86-64 without AVX-512). Two orders are numpy's own: its
-row-wise ``einsum`` over three columns adds ``(x0 y0 + x2 y2) + x1 y1``, and :func:`.energy._dot`
+``arctan2`` is the C library's (as on x86-64 without AVX-512) and its ``einsum`` adds as here.
+Two orders are numpy's own: its row-wise ``einsum`` over three columns adds ``(x0 y0 + x2 y2) +
+x1 y1`` (the test checks it first), and :func:`.energy._dot`
 adds ``(x0 y0 + x1 y1) + x2 y2``; sums over a vertex's triangles run in their order from 0, as
 ``numpy.bincount`` does. ``tests/test_area_preserving.py`` compares the two paths on moves with
 and without folded triangles, for both energies.
