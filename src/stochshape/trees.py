@@ -531,9 +531,10 @@ def tree_law(process: Process, tree: Tree | str, x0: Any, eigenvalues: Any, *, c
         raise InputError(f"{process.describe()} declares no Gaussian law, so it cannot run on a tree exactly")
     offset, gain, var = np.zeros((N, K, 3)), np.zeros((N, K)), np.zeros((N, K))  # row 0, the root's, unused
     offset[1:], gain[1:], var[1:] = step.offset, step.gain, step.variance
-    # the transitions do not depend on the start when their offsets are the same from x0 + 1
+    # the transitions do not depend on the start when their offsets are the same from x0 + 1,
+    # to 1e-9 of the largest (one pass each: a fit builds a law per evaluation)
     scale = 1.0 + float(np.max(np.abs(step.offset), initial=0.0))
-    start_free = bool(np.allclose(moved, step.offset, rtol=1e-9, atol=1e-9 * scale))
+    start_free = bool(np.max(np.abs(moved - step.offset), initial=0.0) <= 1e-9 * scale)
     return TreeLaw(tr, offset, gain, var, np.array(first.mean[0], dtype=np.float64),
                    np.array(first.covariance[:, 0, 0], dtype=np.float64), start_free)
 
