@@ -519,16 +519,14 @@ def tree_law(process: Process, tree: Tree | str, x0: Any, eigenvalues: Any, *, c
     first = process.law(x, np.array([0.0, float(d.max())]), lam)
     children = np.arange(1, N)
     start, end = d[tr.parent[children]], d[children]
-    step = moved = None
-    if first is not None and type(process).transition is Process.transition:  # read off the law
-        read = transitions_from_law(process, x, start, end, lam)
-        if read is not None:
-            step, moved = read[0], read[1]
-    elif first is not None:  # a closed form
+    if type(process).transition is Process.transition:  # read off the law, with the offsets from x0 + 1
+        read = transitions_from_law(process, x, start, end, lam) if first is not None else None
+    else:  # a closed form
         step, other = process.transition(x, start, end, lam), process.transition(x + 1.0, start, end, lam)
-        moved = None if other is None else other.offset
-    if first is None or step is None or moved is None:
+        read = None if first is None or step is None or other is None else (step, other.offset)
+    if read is None:
         raise InputError(f"{process.describe()} declares no Gaussian law, so it cannot run on a tree exactly")
+    step, moved = read
     offset, gain, var = np.zeros((N, K, 3)), np.zeros((N, K)), np.zeros((N, K))  # row 0, the root's, unused
     offset[1:], gain[1:], var[1:] = step.offset, step.gain, step.variance
     # the transitions do not depend on the start when their offsets are the same from x0 + 1,
